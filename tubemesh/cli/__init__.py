@@ -1,0 +1,98 @@
+"""`tubemesh` command line: one module per subcommand, each with `register(subparsers)`.
+
+Every subcommand prints progress per stage on stderr (unless --quiet), a summary as JSON
+with --json, and exits with code 2 and a one-line reason on bad input.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import json
+import sys
+import time
+
+COMMANDS = ("demo", "skeleton", "surface", "blocks", "mesh", "quality")
+
+EPILOG = """examples:
+  tubemesh demo -o demo_out
+  tubemesh skeleton vessel.stl -o skeleton.vtp
+  tubemesh mesh skeleton.vtp -o mesh.vtu --order 3 --elements 2 --grading 0.5
+  tubemesh quality mesh.vtu --strict
+"""
+
+
+class InputError(Exception):
+    """Bad user input: reported as one line, exit code 2."""
+
+
+class Progress:
+    """Stage timer that reports on stderr: `with progress.stage("blocks"): ...`."""
+
+    def __init__(self, quiet=False):
+        self.quiet = quiet
+        self.seconds = {}
+
+    def stage(self, name):
+        progress = self
+
+        class _Stage:
+            def __enter__(self):
+                self.t = time.perf_counter()
+                if not progress.quiet:
+                    print(f"[tubemesh] {name} ...", file=sys.stderr, flush=True)
+
+            def __exit__(self, *exc):
+                dt = time.perf_counter() - self.t
+                progress.seconds[name] = round(dt, 4)
+                if not progress.quiet and exc[0] is None:
+                    print(f"[tubemesh] {name} done in {dt:.2f} s", file=sys.stderr, flush=True)
+
+        return _Stage()
+
+    def message(self, text):
+        if not self.quiet:
+            print(f"[tubemesh] {text}", file=sys.stderr, flush=True)
+
+
+def emit(summary: dict, as_json: bool):
+    """Print the summary: JSON on stdout, or key: value lines."""
+    if as_json:
+        print(json.dumps(summary, indent=2, default=float))
+    else:
+        for k, v in summary.items():
+            print(f"{k}: {v}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="tubemesh", description="Structured higher-order hex meshes of blood vessels.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMANDS:
+        if importlib.util.find_spec(f"tubemesh.cli.{name}") is not None:
+            importlib.import_module(f"tubemesh.cli.{name}").register(sub)
+    return parser
+
+
+def add_common(p):
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except (InputError, FileNotFoundError, ValueError) as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(f"tubemesh {args.command}: error: {msg}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

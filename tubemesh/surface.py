@@ -1,0 +1,136 @@
+"""Implicit surfaces {x : f(x) = C} and projection onto them (paper Algorithm 1).
+
+`ImplicitSurface` is the protocol every stage uses for geometry: the convolution
+surface implements it, and so do the analytic test surfaces below. f is taken to be
+larger inside the domain than outside (f > C inside).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+class ProjectionError(RuntimeError):
+    """Some points did not reach the surface; `.indices` names them."""
+
+    def __init__(self, message, indices):
+        super().__init__(message)
+        self.indices = np.asarray(indices)
+
+
+@dataclass
+class Projection:
+    """Result of :meth:`ImplicitSurface.project_to_surface`.
+
+    points: (n, 3) float, projected positions.
+    converged: (n,) bool, |f - C| <= tol reached.
+    iterations: (n,) int, Newton steps taken per point.
+    residual: (n,) float, final |f - C|.
+    """
+
+    points: np.ndarray
+    converged: np.ndarray
+    iterations: np.ndarray
+    residual: np.ndarray
+
+
+class ImplicitSurface:
+    """Base class: subclasses implement `value_and_gradient` and set `iso`."""
+
+    iso: float = 0.0
+
+    def value_and_gradient(self, points: np.ndarray):
+        """points: (n, 3) float -> f (n,) float, grad f (n, 3) float."""
+        raise NotImplementedError
+
+    def value(self, points: np.ndarray) -> np.ndarray:
+        return self.value_and_gradient(points)[0]
+
+    def gradient(self, points: np.ndarray) -> np.ndarray:
+        return self.value_and_gradient(points)[1]
+
+    def project_to_surface(self, points: np.ndarray, tol: float = 1e-10, max_iter: int = 30,
+                           max_step: float | None = None, strict: bool = True) -> Projection:
+        """Move points onto f = iso by Newton steps along the gradient (Algorithm 1).
+
+        x <- x - (f(x) - C) grad f / |grad f|^2, vectorised over points; only points not yet
+        converged are re-evaluated. max_step (length) clamps each step, so a point with a
+        tiny gradient cannot jump across the domain. strict: raise ProjectionError naming the
+        points that did not converge instead of returning them.
+        """
+        x = np.array(points, dtype=float).reshape(-1, 3)
+        n = len(x)
+        iters = np.zeros(n, dtype=np.int64)
+        residual = np.full(n, np.inf)
+        active = np.arange(n)
+        for it in range(max_iter + 1):
+            if active.size == 0:
+                break
+            f, g = self.value_and_gradient(x[active])
+            F = f - self.iso
+            residual[active] = np.abs(F)
+            done = np.abs(F) <= tol
+            active = active[~done]
+            if it == max_iter or active.size == 0:
+                break
+            F, g = F[~done], g[~done]
+            g2 = np.einsum("ij,ij->i", g, g)
+            ok = g2 > 0
+            step = np.zeros_like(g)
+            step[ok] = (F[ok] / g2[ok])[:, None] * g[ok]
+            if max_step is not None:
+                length = np.linalg.norm(step, axis=1)
+                scale = np.minimum(1.0, max_step / np.maximum(length, 1e-300))
+                step *= scale[:, None]
+            x[active] -= step
+            iters[active] += 1
+            active = active[ok]  # zero gradient: cannot move, stays unconverged
+        converged = residual <= tol
+        if strict and not converged.all():
+            bad = np.flatnonzero(~converged)
+            raise ProjectionError(
+                f"{bad.size} of {n} points did not reach the surface within {max_iter} Newton steps "
+                f"(first: point {bad[0]} at {x[bad[0]].tolist()}, |f - C| = {residual[bad[0]]:.3g}); "
+                "is the point far outside the kernel support?", bad)
+        return Projection(x, converged, iters, residual)
+
+
+class SphereSurface(ImplicitSurface):
+    """f(x) = R^2 - |x - c|^2 with iso 0: a sphere, for tests."""
+
+    def __init__(self, radius=1.0, center=(0.0, 0.0, 0.0)):
+        self.radius, self.center, self.iso = float(radius), np.asarray(center, float), 0.0
+
+    def value_and_gradient(self, points):
+        d = np.asarray(points, float).reshape(-1, 3) - self.center
+        return self.radius ** 2 - np.einsum("ij,ij->i", d, d), -2.0 * d
+
+
+class CylinderSurface(ImplicitSurface):
+    """Infinite cylinder of radius R around the line through `origin` along `axis`; iso 0."""
+
+    def __init__(self, radius=1.0, axis=(0.0, 0.0, 1.0), origin=(0.0, 0.0, 0.0)):
+        a = np.asarray(axis, float)
+        self.radius, self.axis, self.origin, self.iso = float(radius), a / np.linalg.norm(a), np.asarray(origin, float), 0.0
+
+    def value_and_gradient(self, points):
+        d = np.asarray(points, float).reshape(-1, 3) - self.origin
+        d = d - (d @ self.axis)[:, None] * self.axis
+        return self.radius ** 2 - np.einsum("ij,ij->i", d, d), -2.0 * d
+
+
+class TorusSurface(ImplicitSurface):
+    """Torus around the z axis: major radius R, tube radius r; f = r^2 - dist^2, iso 0."""
+
+    def __init__(self, major=4.0, minor=1.0):
+        self.major, self.minor, self.iso = float(major), float(minor), 0.0
+
+    def value_and_gradient(self, points):
+        x = np.asarray(points, float).reshape(-1, 3)
+        rho = np.hypot(x[:, 0], x[:, 1])
+        q = rho - self.major
+        f = self.minor ** 2 - q ** 2 - x[:, 2] ** 2
+        safe = np.maximum(rho, 1e-300)
+        g = np.c_[-2 * q * x[:, 0] / safe, -2 * q * x[:, 1] / safe, -2 * x[:, 2]]
+        return f, g

@@ -1,0 +1,1 @@
+"""The only place that converts between numpy/tubemesh objects and VTK objects."""
