@@ -1,0 +1,153 @@
+"""tubemesh ParaView plugin: the tubemesh filters and a skeleton reader, menu "tubemesh".
+
+Load it
+  GUI:       Tools > Manage Plugins > Load New... > plugin/tubemesh_plugin.py
+             (tick "Auto Load" to keep it), or start with PV_PLUGIN_PATH=<checkout>/plugin
+  pvpython:  LoadPlugin("<checkout>/plugin/tubemesh_plugin.py", remote=False, ns=globals())
+
+ParaView 5.11 on Python 3.11 (Debian bookworm) cannot load ANY Python plugin unless
+``<checkout>/plugin`` is on PYTHONPATH, because plugin/sitecustomize.py restores the
+``inspect.getargspec`` that ParaView 5.11 still calls (fixed upstream in 5.12)::
+
+    PYTHONPATH=<checkout>:<checkout>/plugin paraview      # or pvpython / pvbatch
+
+The filters run tubemesh's numpy/scipy core inside ParaView's own Python with ParaView's VTK:
+never put a pip-installed ``vtk`` on that Python's path (two VTKs in one process crash).
+
+Each proxy below is a thin decorated subclass of a plain ``VTKPythonAlgorithmBase`` filter in
+``tubemesh.filters``; the property defaults and ranges written here are those of the filter.
+A filter module that is missing or fails to import is skipped (a warning names it) and the
+others still load; ``AVAILABLE`` and ``SKIPPED`` list what happened.
+"""
+import importlib
+import os
+import sys
+
+
+# ----------------------------------------------------------------- find the tubemesh package
+def _import_tubemesh():
+    """Import tubemesh; else retry with the checkout that holds this file (plugin/..)."""
+    try:
+        import tubemesh  # noqa: F401
+        return tubemesh
+    except ImportError as exc:
+        first = exc
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    if first.name in (None, "tubemesh") and os.path.isfile(os.path.join(root, "tubemesh", "__init__.py")):
+        if root not in sys.path:
+            sys.path.insert(0, root)
+        try:
+            import tubemesh  # noqa: F401
+            return tubemesh
+        except ImportError as exc:
+            first = exc
+    missing = first.name or "tubemesh"
+    if missing.split(".")[0] != "tubemesh":
+        hint = (f"tubemesh needs the Python package '{missing}' in ParaView's Python "
+                f"({sys.executable}, Python {sys.version.split()[0]}); on Debian/Ubuntu: "
+                f"apt-get install python3-numpy python3-scipy. Do not pip-install vtk there.")
+    else:
+        hint = ("put the tubemesh checkout on ParaView's Python path: start ParaView/pvpython with "
+                "PYTHONPATH=/path/to/tubemesh:/path/to/tubemesh/plugin, or load "
+                "tubemesh_plugin.py from the plugin/ folder of the checkout (it then finds "
+                f"../tubemesh itself; looked in {root}).")
+    raise ImportError(f"tubemesh ParaView plugin: cannot import tubemesh ({first}). {hint}") from first
+
+
+tubemesh = _import_tubemesh()
+
+from paraview.util.vtkAlgorithm import smdomain, smhint, smproperty, smproxy  # noqa: E402
+
+paraview_plugin_name = "tubemesh"
+paraview_plugin_version = tubemesh.__version__
+
+MENU = '<ShowInMenu category="tubemesh" />'
+
+#: label -> proxy name of every proxy this plugin registered; filled below.
+AVAILABLE = {}
+#: label -> reason, for every filter whose module could not be imported.
+SKIPPED = {}
+
+
+def _base(label, module, cls):
+    """The filter class tubemesh.filters.<module>.<cls>, or None (recorded in SKIPPED)."""
+    try:
+        return getattr(importlib.import_module(f"tubemesh.filters.{module}"), cls)
+    except Exception as exc:  # ImportError, AttributeError, or an error inside the module
+        SKIPPED[label] = f"tubemesh.filters.{module}.{cls}: {type(exc).__name__}: {exc}"
+        return None
+
+
+def _documented(func):
+    """Decorator (place right below an smproperty decorator): the method's docstring becomes
+    the property's <Documentation> (the tooltip in the GUI, `help` in pvpython)."""
+    from xml.sax.saxutils import escape
+    original = getattr(func, "_pv_original_func", func)
+    text = " ".join((original.__doc__ or "").split())
+    return smdomain.xml(f"<Documentation>{escape(text)}</Documentation>")(func) if text else func
+
+
+def _proxy_doc(short, long):
+    """Class decorator: proxy <Documentation> (short help in menus, long help in the GUI)."""
+    from xml.sax.saxutils import escape, quoteattr
+    return smproperty.xml(f"<Documentation short_help={quoteattr(short)} long_help={quoteattr(short)}>"
+                          f"{escape(' '.join(long.split()))}</Documentation>")
+
+
+# ===================================================================== Tubemesh Skeleton Reader
+_SkeletonReader = _base("Tubemesh Skeleton Reader", "skeleton_reader", "SkeletonReader")
+if _SkeletonReader is not None:
+    @smproxy.reader(name="TubemeshSkeletonReader", label="Tubemesh Skeleton Reader",
+                    extensions=["swc", "csv", "json"], file_description="tubemesh skeleton (SWC, CSV, JSON)")
+    @_proxy_doc("Reads a vessel skeleton (centerline with radii) for the tubemesh filters.",
+                """Skeleton file (.swc, .csv, .json; also .vtp/.vtk polylines when FileName is
+                set from Python) -> skeleton polydata: one line per skeleton edge, point arrays
+                Radius (file units) and Degree (edges at the point).""")
+    class TubemeshSkeletonReader(_SkeletonReader):
+        """ParaView proxy of tubemesh.filters.skeleton_reader.SkeletonReader."""
+
+        @smproperty.stringvector(name="FileName", panel_visibility="never")
+        @smdomain.filelist()
+        @_documented
+        @smhint.filechooser(extensions=["swc", "csv", "json"], file_description="tubemesh skeleton (SWC, CSV, JSON)")
+        def SetFileName(self, name):
+            """Skeleton file; .swc (id type x y z radius parent), .csv (x,y,z,radius + edges),
+            .json (points, radii, edges), or .vtp/.vtk polylines with a radius array."""
+            return _SkeletonReader.SetFileName(self, name)
+
+        @smproperty.stringvector(name="RadiusArray", default_values="", panel_visibility="advanced")
+        @_documented
+        def SetRadiusArray(self, name):
+            """Name of the radius point array of .vtp/.vtk polylines. Empty (default): try
+            Radius, radius, radii, Radii, MaximumInscribedSphereRadius."""
+            return _SkeletonReader.SetRadiusArray(self, name)
+
+        @smproperty.doublevector(name="MergeTolerance", default_values=0.01, panel_visibility="advanced")
+        @smdomain.doublerange(min=0.0, max=1.0)
+        @_documented
+        def SetMergeTolerance(self, tol):
+            """VTK polylines only: leading/trailing points of a later polyline within this
+            fraction of the radius of an earlier one are merged (VMTK centerlines repeat the
+            trunk). Range [0, 1], default 0.01."""
+            return _SkeletonReader.SetMergeTolerance(self, tol)
+
+        @smproperty.intvector(name="Validate", default_values=1)
+        @smdomain.xml('<BooleanDomain name="bool"/>')
+        @_documented
+        def SetValidate(self, flag):
+            """Check the skeleton (finite points, radius > 0, no duplicate edges or coincident
+            points, junction degree <= 6) and fail naming the bad point. Default on."""
+            return _SkeletonReader.SetValidate(self, flag)
+
+    AVAILABLE["Tubemesh Skeleton Reader"] = "TubemeshSkeletonReader"
+
+
+# ============================================================================== bookkeeping
+if SKIPPED:
+    try:
+        from paraview import print_warning as _warn
+    except ImportError:  # pragma: no cover - outside ParaView
+        def _warn(msg):
+            sys.stderr.write(msg + "\n")
+    for _label, _why in SKIPPED.items():
+        _warn(f"tubemesh plugin: '{_label}' skipped ({_why})")
