@@ -17,6 +17,10 @@ EDGES = np.array([[0, 1], [3, 2], [4, 5], [7, 6],     # i-edges
                   [0, 4], [1, 5], [3, 7], [2, 6]])    # k-edges
 
 
+#: For each corner, the three neighbouring corners in right-handed order (VTK hex convention).
+_CORNER_EDGES = [(1, 3, 4), (2, 0, 5), (3, 1, 6), (0, 2, 7), (7, 5, 0), (4, 6, 1), (5, 7, 2), (6, 4, 3)]
+
+
 class BlockStructureError(ValueError):
     """A block structure that cannot be built or is not conforming; names the skeleton point."""
 
@@ -105,6 +109,18 @@ class BlockStructure:
                     vol += w[a] * w[b] * w[c] * np.linalg.det(_trilinear_jacobian(X, (g[a], g[b], g[c])))
         return vol
 
+    def corner_scaled_jacobian(self) -> np.ndarray:
+        """(nb,) float, min over the 8 corners of det(e1, e2, e3) / (|e1||e2||e3|) of the three
+        edges at the corner (the linear-hex scaled Jacobian of vtkMeshQuality)."""
+        X = self.vertices[self.blocks]
+        sj = np.full(self.n_blocks, np.inf)
+        for c, (a, b, d) in enumerate(_CORNER_EDGES):
+            e1, e2, e3 = X[:, a] - X[:, c], X[:, b] - X[:, c], X[:, d] - X[:, c]
+            det = np.einsum("ij,ij->i", e1, np.cross(e2, e3))
+            norm = np.linalg.norm(e1, axis=1) * np.linalg.norm(e2, axis=1) * np.linalg.norm(e3, axis=1)
+            sj = np.minimum(sj, det / np.maximum(norm, 1e-300))
+        return sj
+
     def validate(self, tol: float = 1e-12) -> "BlockStructure":
         """Check conformity, closure, orientation and tags; raise BlockStructureError."""
         nv, nb = self.n_vertices, self.n_blocks
@@ -145,6 +161,12 @@ class BlockStructure:
         if (vol <= tol * scale ** 3).any():
             b = np.flatnonzero(vol <= tol * scale ** 3)[0]
             raise BlockStructureError(f"block {b} (skeleton point {self.block_point[b]}) has volume {vol[b]:.3g} <= 0")
+        sj = self.corner_scaled_jacobian()
+        if (sj <= 0).any():
+            b = int(np.argmin(sj))
+            raise BlockStructureError(
+                f"{int((sj <= 0).sum())} blocks are inverted at a corner; worst: block {b} near skeleton point "
+                f"{self.block_point[b]} (scaled Jacobian {sj[b]:.3g})")
         if self.boundary_ids.min() < 0 or self.boundary_ids.max() >= len(self.boundary_names):
             raise BlockStructureError("a boundary id has no name")
         return self

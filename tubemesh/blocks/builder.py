@@ -1,0 +1,453 @@
+"""Build the conforming hex block structure of a skeleton (paper Sec. 3.1).
+
+Outline:
+1. every junction gets a cube (inner cube + one block per face, ports on faces with a branch),
+   oriented so branch directions meet face normals (weighted by radius);
+2. every branch keeps the skeleton points that lie beyond the junction cubes and beyond the
+   point where neighbouring branches separate (small angles, Fig. 9), thinned to a minimum
+   spacing; each kept point gets a 5-block cross-section (Fig. 6) in the plane bisecting its
+   two neighbours (perpendicular at an endpoint, Fig. 7);
+3. cross-section frames are parallel-transported from the junction port along the branch; the
+   twist left where the branch meets the next port (or closes a loop) is taken mod 90 deg and
+   spread evenly along the branch;
+4. consecutive sections are joined by 5 blocks; wall vertices are projected onto the surface
+   (Algorithm 1), cap rings within their cap plane.
+
+Sections are 8 vertex ids [inner 0..3, outer 0..3], ordered counter-clockwise about the
+direction of travel along the branch; corner k sits at angle 45 + 90 k degrees of the frame.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..skeleton import Skeleton, SkeletonError
+from ..surface import ImplicitSurface, ProjectionError
+from .junction import SQUARE, JunctionGeometry, face_frame, orient_cube
+from .structure import FACES, BlockStructure, BlockStructureError
+
+_UNIT = SQUARE / np.sqrt(2.0)          # (4, 2) unit diagonals
+_MIRROR_I = np.array([1, 0, 3, 2, 5, 4, 7, 6])
+
+
+def _unit(v):
+    v = np.asarray(v, float)
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    return v / np.where(n > 0, n, 1.0)
+
+
+class _Builder:
+    def __init__(self, skeleton: Skeleton, core_ratio, min_spacing, separation):
+        self.sk = skeleton
+        self.core = core_ratio
+        self.min_spacing = min_spacing
+        self.separation = separation
+        self.verts = []
+        self.blocks = []          # list of (8,) int
+        self.bpoint, self.bsegment, self.bbranch, self.bkind = [], [], [], []
+        self.caps = []            # (section ids (8,), endpoint point id, plane normal, plane point)
+        self.port = {}            # (junction point, neighbour point) -> (section (8,), u, v, n)
+        self.edge_id = {}
+        for k, (a, b) in enumerate(skeleton.edges):
+            self.edge_id[(a, b)] = self.edge_id[(b, a)] = k
+        self.geo = JunctionGeometry()
+
+    # -------------------------------------------------------------- helpers
+    def add_vertices(self, pts) -> np.ndarray:
+        pts = np.atleast_2d(pts)
+        base = sum(len(v) for v in self.verts)
+        self.verts.append(pts)
+        return np.arange(base, base + len(pts))
+
+    def add_block(self, corners, point, segment=-1, branch=-1, kind=(1, 1, 2)):
+        self.blocks.append(np.asarray(corners, np.int64))
+        self.bpoint.append(point)
+        self.bsegment.append(segment)
+        self.bbranch.append(branch)
+        self.bkind.append(kind)
+
+    def section(self, centre, u, v, radius):
+        """Vertices of a 5-block cross-section: inner square (half-diagonal core*r) + outer ring."""
+        d = _UNIT[:, :1] * u + _UNIT[:, 1:] * v          # (4, 3) unit diagonals
+        return self.add_vertices(np.r_[centre + self.core * radius * d, centre + radius * d])
+
+    def connect(self, a, b, point, segment, branch):
+        """5 blocks between sections a (upstream) and b."""
+        ai, ao, bi, bo = a[:4], a[4:], b[:4], b[4:]
+        self.add_block(np.r_[ai, bi], point, segment, branch, (1, 1, 2))
+        for k in range(4):
+            k1 = (k + 1) % 4
+            self.add_block([ai[k1], ai[k], ao[k], ao[k1], bi[k1], bi[k], bo[k], bo[k1]],
+                           point, segment, branch, (1, 0, 2))
+
+    # ------------------------------------------------------------ junctions
+    def branch_polyline(self, chain):
+        return self.sk.points[chain]
+
+    def junction_sizes(self):
+        sk = self.sk
+        J = sk.junctions
+        size = sk.radii[J].copy()
+        if len(J) > 1:
+            from scipy.spatial import cKDTree
+            d, _ = cKDTree(sk.points[J]).query(sk.points[J], k=2)
+            size = np.minimum(size, 0.42 * d[:, 1])
+        return dict(zip(J.tolist(), size.tolist()))
+
+    def kept_points(self, chain, size):
+        """Indices into chain of the points that get a cross-section (ends excluded if junctions)."""
+        sk, P, R = self.sk, self.sk.points[chain], self.sk.radii[chain]
+        deg = sk.degree[chain]
+        n = len(chain)
+        s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))]
+        ok = np.ones(n, bool)
+        for end, sign in ((0, 1), (n - 1, -1)):
+            x = chain[end]
+            if deg[end] < 3:
+                continue
+            sz = size[int(x)]
+            dist = np.linalg.norm(P - sk.points[x], axis=1)
+            clear = dist >= self.geo.port_depth * sz + 0.5 * R
+            clear &= self.separated(chain, x, end)
+            # only the run of points beyond the first clear one
+            idx = np.arange(n) if sign > 0 else np.arange(n)[::-1]
+            first = np.argmax(clear[idx]) if clear[idx].any() else n
+            mask = np.zeros(n, bool)
+            mask[idx[first:]] = True
+            ok &= mask
+        inner = np.arange(n)
+        if deg[0] >= 3 or chain[0] == chain[-1]:
+            ok[0] = False if deg[0] >= 3 else ok[0]
+        if deg[-1] >= 3:
+            ok[-1] = False
+        if chain[0] == chain[-1]:
+            ok[-1] = False  # a closed loop: the last point is the first
+        keep = inner[ok]
+        # thin to a minimum spacing relative to the radius; keep endpoints
+        if self.min_spacing > 0 and len(keep) > 1:
+            out = [keep[0]]
+            for k in keep[1:]:
+                if s[k] - s[out[-1]] >= self.min_spacing * min(R[k], R[out[-1]]) or (k == n - 1 and deg[k] == 1):
+                    out.append(k)
+            if deg[-1] == 1 and out[-1] != n - 1 and (n - 1) in keep:
+                out[-1] = n - 1
+            keep = np.asarray(out)
+        return keep
+
+    def separated(self, chain, x, end):
+        """(len(chain),) bool: the cross-section disc at each point is clear of the other branches
+        leaving junction x (its ring stays separation * r_j away from branch j's axis)."""
+        sk = self.sk
+        P, R = sk.points[chain], sk.radii[chain]
+        tang = _unit(np.gradient(P, axis=0)) if len(P) > 1 else np.zeros_like(P)
+        a = np.eye(3)[np.argmin(np.abs(tang), axis=1)]
+        e1 = _unit(np.cross(tang, a))
+        e2 = np.cross(tang, e1)
+        th = np.linspace(0, 2 * np.pi, 12, endpoint=False)
+        ring = P[:, None] + R[:, None, None] * (np.cos(th)[None, :, None] * e1[:, None] + np.sin(th)[None, :, None] * e2[:, None])
+        ring = ring.reshape(-1, 3)
+        ok = np.ones(len(chain), bool)
+        for other in self.branches_at[int(x)]:
+            if other is chain:
+                continue
+            o = other if other[0] == x else other[::-1]
+            Q, Rq = sk.points[o], sk.radii[o]
+            qa, ab = Q[:-1], np.diff(Q, axis=0)
+            t = np.clip(np.einsum("pij,ij->pi", ring[:, None] - qa[None], ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0, 1)
+            d = np.linalg.norm(ring[:, None] - (qa[None] + t[..., None] * ab[None]), axis=2)
+            rq = Rq[:-1][None] * (1 - t) + Rq[1:][None] * t
+            clear = (d >= self.separation * rq).all(axis=1).reshape(len(chain), -1).all(axis=1)
+            ok &= clear
+        return ok
+
+    def build_junction(self, x, size, targets):
+        """Cube around junction x; targets: neighbour-side target points per branch (k, 3)."""
+        sk, g = self.sk, self.geo
+        X = sk.points[x]
+        dirs = _unit(targets - X)
+        weights = np.array([sk.radii[t] for t in self.first_points[x]])
+        R, faces = orient_cube(dirs, weights)
+        corners = np.array([[sx, sy, sz] for sz in (-1, 1) for sy in (-1, 1) for sx in (-1, 1)], float)
+        inner = self.add_vertices(X + g.inner * size * corners @ R.T)
+        outer = self.add_vertices(X + g.corner * size * _unit(corners) @ R.T)
+        cidx = {tuple(c.astype(int)): k for k, c in enumerate(corners)}
+        # inner cube (canonical corner order)
+        self.add_block(inner[[cidx[c] for c in [(-1, -1, -1), (1, -1, -1), (1, 1, -1), (-1, 1, -1),
+                                                 (-1, -1, 1), (1, -1, 1), (1, 1, 1), (-1, 1, 1)]]], x, kind=(1, 1, 1))
+        port_of_face = {int(f): b for b, f in enumerate(faces)}
+        for f in range(6):
+            u, v, n = face_frame(f)
+            ids = [cidx[tuple((n + SQUARE[k, 0] * u + SQUARE[k, 1] * v).astype(int))] for k in range(4)]
+            c, o = inner[ids], outer[ids]
+            if f not in port_of_face:
+                self.add_block(np.r_[c, o], x, kind=(1, 1, 0))
+                continue
+            b = port_of_face[f]
+            uw, vw, nw = R @ u, R @ v, R @ n
+            # tilt the port (and halfway the middle square) towards the branch direction
+            tilt = _unit((1 - g.tilt) * nw + g.tilt * dirs[b])
+            rot_mid = _rotation_between(nw, _unit(nw + tilt))
+            rot_port = _rotation_between(nw, tilt)
+            um, vm, nm = rot_mid @ uw, rot_mid @ vw, rot_mid @ nw
+            uw, vw, nw = rot_port @ uw, rot_port @ vw, tilt
+            dm = _UNIT[:, :1] * um + _UNIT[:, 1:] * vm
+            d = _UNIT[:, :1] * uw + _UNIT[:, 1:] * vw
+            m = self.add_vertices(X + size * (g.mid_depth * nm + np.sqrt(2) * g.mid_half * dm))
+            q = self.add_vertices(X + size * (g.port_depth * nw + np.sqrt(2) * g.port_half * d))
+            self.add_block(np.r_[c, m], x, kind=(1, 1, 2))
+            self.add_block(np.r_[m, q], x, kind=(1, 1, 2))
+            for k in range(4):
+                k1 = (k + 1) % 4
+                self.add_block([c[k], c[k1], o[k1], o[k], m[k], m[k1], q[k1], q[k]], x, kind=(1, 0, 2))
+            nb = self.first_points[x][b]
+            self.port[(x, nb)] = (np.r_[q, o], uw, vw, nw)
+
+    # -------------------------------------------------------------- branches
+    def build_branch(self, bid, chain, keep):
+        sk = self.sk
+        P, R = sk.points, sk.radii
+        start, end = int(chain[0]), int(chain[-1])
+        loop = start == end and sk.degree[start] == 2
+        pts = chain[keep]
+        jstart = sk.degree[start] >= 3
+        jend = sk.degree[end] >= 3
+        # neighbours for plane normals: junction centres at junction ends
+        seq = list(pts)
+        prev = [start] + seq[:-1] if jstart else [None] + seq[:-1]
+        nxt = seq[1:] + [end] if jend else seq[1:] + [None]
+        if loop:
+            prev[0], nxt[-1] = seq[-1], seq[0]
+        normals = []
+        for p, a, b in zip(seq, prev, nxt):
+            tin = _unit(P[p] - P[a]) if a is not None else None
+            tout = _unit(P[b] - P[p]) if b is not None else None
+            if tin is None:
+                normals.append(tout)
+            elif tout is None:
+                normals.append(tin)
+            else:
+                nrm = tin + tout
+                normals.append(_unit(nrm) if np.linalg.norm(nrm) > 1e-6 else tin)
+        normals = np.asarray(normals).reshape(-1, 3)
+        # start frame
+        if jstart:
+            sec0, u0, v0, n0 = self.port[(start, int(chain[1]))]
+        else:
+            n0 = normals[0]
+            a = np.eye(3)[np.argmin(np.abs(n0))]
+            u0 = _unit(a - (a @ n0) * n0)
+            v0 = np.cross(n0, u0)
+            sec0 = None
+        us = []
+        u = u0
+        for nrm in normals:
+            u = u - (u @ nrm) * nrm
+            if np.linalg.norm(u) < 1e-8:
+                u = us[-1] if us else u0
+            u = _unit(u)
+            us.append(u)
+        us = np.asarray(us).reshape(-1, 3)
+        # twist to close on the end port / loop start
+        walk = ([start] if jstart else []) + seq + ([end] if jend else []) + ([seq[0]] if loop else [])
+        arc = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(P[walk], axis=0), axis=1))]
+        frac = (arc / max(arc[-1], 1e-300))[1 if jstart else 0:][:len(seq)]
+        shift, resid, end_sec = 0, 0.0, None
+        if jend or loop:
+            if jend:
+                sec_e, ue, ve, ne = self.port[(end, int(chain[-2]))]
+                t_end, target_u = -ne, ve          # frame (v_e, u_e) is ccw about -n_e
+                end_sec = np.r_[sec_e[:4][[0, 3, 2, 1]], sec_e[4:][[0, 3, 2, 1]]]
+            else:
+                t_end, target_u = normals[0], us[0]
+            last_u = us[-1] if len(us) else u0
+            tu = _unit(last_u - (last_u @ t_end) * t_end)
+            theta = np.arctan2(np.cross(tu, target_u) @ t_end, tu @ target_u)
+            shift = int(np.round(theta / (np.pi / 2)))
+            resid = theta - shift * np.pi / 2
+        sections = []
+        for i, p in enumerate(seq):
+            nrm = normals[i]
+            ang = resid * frac[i]
+            uu = np.cos(ang) * us[i] + np.sin(ang) * np.cross(nrm, us[i])
+            vv = np.cross(nrm, uu)
+            sec = self.section(P[p], uu, vv, R[p])
+            sections.append(sec)
+            if sk.degree[p] == 1:
+                self.caps.append((sec, int(p), nrm, P[p]))
+        if loop:
+            end_sec = sections[0]
+        if end_sec is not None:
+            # roll so that end vertex k matches section vertex k; shift m quarter turns
+            end_sec = np.r_[np.roll(end_sec[:4], shift), np.roll(end_sec[4:], shift)]
+        chainsecs = ([sec0] if sec0 is not None else []) + sections + ([end_sec] if end_sec is not None else [])
+        chainpts = ([start] if sec0 is not None else []) + seq + ([end] if end_sec is not None else [])
+        if len(chainsecs) < 2:
+            raise BlockStructureError(
+                f"branch {bid} from skeleton point {start} to {end} has no room for a cross-section: "
+                "its points lie inside the junction cube (shorten the junction radius or add points)")
+        for i in range(len(chainsecs) - 1):
+            a, b = chainpts[i], chainpts[i + 1]
+            seg = self.edge_id.get((a, b), -1)
+            self.connect(chainsecs[i], chainsecs[i + 1], int(b if sk.degree[b] < 3 else a), seg, bid)
+
+
+def _rotation_between(a, b):
+    """(3, 3) rotation taking unit vector a to unit vector b about a x b (identity if parallel)."""
+    v = np.cross(a, b)
+    c = float(a @ b)
+    if np.linalg.norm(v) < 1e-12:
+        return np.eye(3)
+    K = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    return np.eye(3) + K + K @ K / (1 + c)
+
+
+def _project_plane(surface, x, normal, origin, tol=1e-10, max_iter=50, max_step=None):
+    """Newton projection onto f = iso restricted to the plane through origin with normal."""
+    x = x.copy()
+    done = np.zeros(len(x), bool)
+    for _ in range(max_iter):
+        f, g = surface.value_and_gradient(x)
+        F = f - surface.iso
+        done = np.abs(F) <= tol
+        if done.all():
+            break
+        g = g - np.einsum("ij,ij->i", g, normal)[:, None] * normal
+        g2 = np.einsum("ij,ij->i", g, g)
+        step = np.where((g2 > 0)[:, None], (F / np.where(g2 > 0, g2, 1))[:, None] * g, 0.0)
+        if max_step is not None:
+            L = np.linalg.norm(step, axis=1)
+            step *= np.minimum(1, max_step / np.maximum(L, 1e-300))[:, None]
+        x[~done] -= step[~done]
+    x -= np.einsum("ij,ij->i", x - origin, normal)[:, None] * normal
+    return x, done
+
+
+def build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = None, *,
+                          core_ratio: float = 0.55, min_spacing: float = 0.0, separation: float = 1.05,
+                          inlet: int | None = None, project: bool = True, validate: bool = True) -> BlockStructure:
+    """Coarse conforming hex blocks of a skeleton.
+
+    skeleton: validated Skeleton (junctions of 3..6 branches, cycles allowed).
+    surface: implicit surface to project the wall vertices onto (e.g. ConvolutionSurface);
+        None leaves the vertices where the construction puts them (rings at the skeleton radius).
+    core_ratio: half-diagonal of the centre square of a cross-section / radius.
+    min_spacing: drop skeleton points closer than min_spacing * radius (arc length) to the
+        previous kept point (0 keeps every point; endpoints are always kept).
+    separation: near a junction, a branch point gets a cross-section only once its disc is
+        clear of the other branches: distance >= separation * (r_i + r_j).
+    inlet: skeleton endpoint that is the inlet (default: the endpoint with the largest radius).
+    """
+    skeleton.validate()
+    if skeleton.n_components > 1:
+        raise BlockStructureError(
+            f"the skeleton has {skeleton.n_components} disconnected parts; mesh each of "
+            "skeleton.components() separately")
+    B = _Builder(skeleton, core_ratio, min_spacing, separation)
+    sk = skeleton
+    branches = sk.branches
+    # orient branches so that they start at a junction when they touch one
+    oriented = []
+    for c in branches:
+        if sk.degree[c[0]] < 3 and sk.degree[c[-1]] >= 3:
+            c = c[::-1]
+        oriented.append(c)
+    B.branches_at = {int(j): [c for c in oriented if c[0] == j or c[-1] == j] for j in sk.junctions}
+    for j in sk.junctions:
+        lst = []
+        for c in oriented:
+            if c[0] == j:
+                lst.append(c)
+            if c[-1] == j and c[0] != j:
+                lst.append(c)
+        B.branches_at[int(j)] = lst
+    sizes = B.junction_sizes()
+    keeps = [B.kept_points(c, sizes) for c in oriented]
+    # junction cubes, with target directions towards the first kept point of each branch
+    B.first_points = {}
+    for j in sk.junctions:
+        j = int(j)
+        targets, firsts = [], []
+        for c, k in zip(oriented, keeps):
+            for cc, kk in ((c, k), (c[::-1], (len(c) - 1 - k)[::-1])):
+                if cc[0] != j:
+                    continue
+                tgt = sk.points[cc[kk[0]]] if len(kk) else sk.points[cc[-1]]
+                targets.append(tgt)
+                firsts.append(int(cc[1]))
+                if c[0] == c[-1]:
+                    break
+        if len(firsts) != len(set(firsts)):
+            raise BlockStructureError(f"junction at skeleton point {j} has two branches through the same neighbour")
+        B.first_points[j] = firsts
+        B.build_junction(j, sizes[j], np.asarray(targets))
+    for bid, (c, k) in enumerate(zip(oriented, keeps)):
+        B.build_branch(bid, c, k)
+    V = np.concatenate(B.verts)
+    blocks = np.asarray(B.blocks)
+    kinds = np.asarray(B.bkind, np.int8)
+    # orientation from the construction geometry (before any projection)
+    tmp = BlockStructure(V, blocks, np.zeros((0, 4), int), np.zeros(0, int), ("wall",),
+                         np.asarray(B.bpoint), np.asarray(B.bsegment), np.asarray(B.bbranch))
+    neg = tmp.block_volumes() < 0
+    blocks[neg] = blocks[neg][:, _MIRROR_I]
+    # boundary faces and tags
+    bs = BlockStructure(V, blocks, np.zeros((0, 4), int), np.zeros(0, int), ("wall",),
+                        np.asarray(B.bpoint), np.asarray(B.bsegment), np.asarray(B.bbranch))
+    faces, _, owners = bs.face_topology
+    bfaces = faces[owners[:, 1] < 0]
+    ends = sk.endpoints
+    if inlet is None:
+        inlet_pt = int(ends[np.argmax(sk.radii[ends])]) if len(ends) else -1
+    else:
+        if inlet not in set(ends.tolist()):
+            raise BlockStructureError(f"inlet skeleton point {inlet} is not an endpoint (endpoints: {ends.tolist()})")
+        inlet_pt = int(inlet)
+    outlets = [int(e) for e in ends if e != inlet_pt]
+    names = ["wall"] + (["inlet"] if inlet_pt >= 0 else []) + [f"outlet_{k + 1}" for k in range(len(outlets))]
+    cap_id = {inlet_pt: 1, **{e: 2 + k for k, e in enumerate(outlets)}}
+    ids = np.zeros(len(bfaces), np.int64)
+    vert_cap = -np.ones(len(V), np.int64)
+    for sec, p, nrm, org in B.caps:
+        vert_cap[sec] = cap_id[p]
+    fc = vert_cap[bfaces]
+    is_cap = (fc >= 0).all(1) & (fc == fc[:, :1]).all(1)
+    ids[is_cap] = fc[is_cap, 0]
+    endpoint_of_boundary = np.array([-1] + ([inlet_pt] if inlet_pt >= 0 else []) + outlets)
+    bs = BlockStructure(V, blocks, bfaces, ids, tuple(names), np.asarray(B.bpoint), np.asarray(B.bsegment),
+                        np.asarray(B.bbranch), endpoint_of_boundary,
+                        info={"block_axis_kind": kinds, "junction_size": sizes,
+                              "kept_points": [c[k].tolist() for c, k in zip(oriented, keeps)]})
+    if project and surface is not None:
+        _project_wall(bs, B, surface)
+    if validate:
+        _check(bs)
+    return bs
+
+
+def _project_wall(bs: BlockStructure, B: _Builder, surface: ImplicitSurface):
+    V = bs.vertices
+    wall = bs.wall_vertex.copy()
+    scale = float(np.median(B.sk.radii))
+    for sec, p, nrm, org in B.caps:
+        ring = sec[4:]
+        x, ok = _project_plane(surface, V[ring], np.broadcast_to(nrm, (4, 3)).copy(), org, max_step=0.5 * B.sk.radii[p])
+        if not ok.all():
+            raise BlockStructureError(f"the cap at skeleton endpoint {p} does not meet the surface in its plane")
+        V[ring] = x
+        wall[ring] = False
+    idx = np.flatnonzero(wall)
+    try:
+        pr = surface.project_to_surface(V[idx], max_step=0.5 * scale, max_iter=60)
+    except ProjectionError as exc:
+        v = idx[exc.indices[0]]
+        b = np.flatnonzero((bs.blocks == v).any(1))[0]
+        raise BlockStructureError(
+            f"block vertex near skeleton point {bs.block_point[b]} could not be projected onto the surface: {exc}") from None
+    V[idx] = pr.points
+
+
+def _check(bs: BlockStructure):
+    """validate() with an error that names the skeleton point of the first bad block."""
+    try:
+        bs.validate()
+    except BlockStructureError:
+        raise
