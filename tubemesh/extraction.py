@@ -1,0 +1,668 @@
+"""Curve skeletons with radii from closed or open triangle surfaces (numpy/scipy only).
+
+Pipeline (paper §2.1 and §4.1; Au et al. 2008, "Skeleton extraction by mesh contraction"):
+
+1. :func:`clean_triangles` merges duplicate vertices, drops degenerate/duplicate triangles and
+   keeps the largest connected piece.
+2. :func:`cap_boundary_loops` closes every open end with a fan around the loop centroid.
+3. :func:`contract_mesh` — implicit Laplacian contraction with cotangent weights and
+   attraction weights, in coordinates normalised by the bounding-box diagonal, until the
+   surface area has collapsed.
+4. Connectivity surgery (:func:`skeleton_from_triangles`): the contracted vertices are clustered
+   at a spacing tied to the local radius, clusters that share mesh edges are joined and the
+   cluster graph is reduced to a tree (minimum spanning tree, genus-0 surfaces) — genuine
+   cycles are kept when the surface genus says so. Each skeleton point is moved to the centroid
+   of the original positions of the surface vertices it absorbed.
+5. Clean-up: spurious terminal branches are pruned, close junctions merged, the branches
+   smoothed, resampled at a spacing tied to the radius and re-centred in their cross-sections;
+   the radius of each point is its distance to the surface (KD-tree of surface samples).
+
+Units: any length unit; the skeleton is in the unit of the input vertices.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.sparse import coo_matrix, csr_matrix, diags
+from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
+from scipy.sparse.linalg import splu
+from scipy.spatial import cKDTree
+
+from .skeleton import Skeleton, SkeletonError
+
+__all__ = ["ExtractionError", "ExtractionOptions", "ContractionResult", "clean_triangles",
+           "boundary_loops", "cap_boundary_loops", "cotangent_laplacian", "contract_mesh",
+           "skeleton_from_triangles", "surface_genus", "triangle_areas"]
+
+
+class ExtractionError(SkeletonError):
+    """The surface cannot be turned into a skeleton; the message says why and what to change."""
+
+
+@dataclass
+class ExtractionOptions:
+    """Parameters of :func:`skeleton_from_triangles` (all lengths relative to the local radius).
+
+    spacing:        distance between consecutive output skeleton points, in local radii.
+    prune_length:   terminal branches that stick out of their parent vessel by less than
+                    prune_length local radii are removed as contraction artefacts.
+    merge_length:   junctions closer than merge_length times their radius are merged.
+    cluster_size:   radius of the clusters of contracted vertices, in local radii.
+    max_iterations: contraction iterations at most.
+    area_ratio:     contraction stops once area / initial area falls below this.
+    s_l:            growth factor of the contraction weight per iteration.
+    keep_cycles:    keep genus-many cycles (True) or always return a tree (False).
+    center:         re-centre the resampled points in their local cross-sections.
+    embedding:      "contracted" (cluster mean of the contracted vertices) or "original"
+                    (centroid of the original positions of the absorbed vertices).
+    """
+
+    spacing: float = 1.0
+    prune_length: float = 1.0
+    merge_length: float = 0.5
+    cluster_size: float = 0.5
+    max_iterations: int = 30
+    area_ratio: float = 1e-4
+    s_l: float = 2.0
+    keep_cycles: bool = True
+    center: bool = True
+    embedding: str = "contracted"
+
+
+@dataclass
+class ContractionResult:
+    """Output of :func:`contract_mesh`.
+
+    points:     (n, 3) float, contracted vertex positions (input unit).
+    iterations: number of solves done.
+    area_ratio: final surface area / initial surface area.
+    history:    area ratio after each iteration.
+    """
+
+    points: np.ndarray
+    iterations: int
+    area_ratio: float
+    history: list = field(default_factory=list)
+
+
+# --------------------------------------------------------------------------- mesh basics
+def triangle_areas(vertices, faces) -> np.ndarray:
+    """(m,) float, area of each triangle. vertices (n,3) float, faces (m,3) int."""
+    v = vertices[faces]
+    return 0.5 * np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=1)
+
+
+def _diag(vertices) -> float:
+    d = float(np.linalg.norm(vertices.max(0) - vertices.min(0)))
+    if not np.isfinite(d) or d <= 0:
+        raise ExtractionError("the surface has zero size (all vertices coincide)")
+    return d
+
+
+def clean_triangles(vertices, faces, merge_tol: float = 1e-7, largest_only: bool = True):
+    """Merge duplicate vertices, drop degenerate/duplicate triangles and unused vertices.
+
+    vertices: (n, 3) float; faces: (m, 3) int. merge_tol is relative to the bounding-box
+    diagonal. With largest_only the largest connected piece (by triangle count) is kept.
+    Returns (vertices (n', 3) float, faces (m', 3) int64).
+    """
+    v = np.asarray(vertices, float).reshape(-1, 3)
+    f = np.asarray(faces, np.int64).reshape(-1, 3)
+    if len(f) == 0:
+        raise ExtractionError("the surface has no triangles")
+    if not np.isfinite(v).all():
+        raise ExtractionError("the surface has non-finite vertex coordinates")
+    diag = _diag(v)
+    key = np.round((v - v.min(0)) / (merge_tol * diag)).astype(np.int64)
+    _, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    inv = inv.reshape(-1)
+    f = inv[f]
+    v = v[first]
+    f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])]
+    f = f[triangle_areas(v, f) > (1e-12 * diag) ** 2]
+    _, keep = np.unique(np.sort(f, axis=1), axis=0, return_index=True)
+    f = f[np.sort(keep)]
+    if len(f) == 0:
+        raise ExtractionError("the surface has only degenerate triangles")
+    if largest_only:
+        n = len(v)
+        e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]]])
+        ncomp, lab = connected_components(coo_matrix((np.ones(len(e)), tuple(e.T)), shape=(n, n)), directed=False)
+        if ncomp > 1:
+            counts = np.bincount(lab[f[:, 0]], minlength=ncomp)
+            f = f[lab[f[:, 0]] == np.argmax(counts)]
+    used = np.unique(f)
+    new = -np.ones(len(v), np.int64)
+    new[used] = np.arange(len(used))
+    return v[used], new[f]
+
+
+def _edges(faces):
+    """Half-edges (3m, 2) in face order: (f0,f1), (f1,f2), (f2,f0) for each face."""
+    return np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+
+
+def boundary_loops(faces, n_vertices=None):
+    """Boundary half-edges and their loop label.
+
+    faces: (m, 3) int. Returns (half_edges (b, 2) int in face orientation, labels (b,) int
+    loop id 0..k-1). A boundary edge belongs to exactly one triangle.
+    """
+    he = _edges(np.asarray(faces, np.int64))
+    key = np.sort(he, axis=1)
+    _, inv, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    inv = inv.reshape(-1)
+    b = he[counts[inv] == 1]
+    if len(b) == 0:
+        return b, np.zeros(0, np.int64)
+    n = int(n_vertices if n_vertices is not None else faces.max() + 1)
+    _, lab = connected_components(coo_matrix((np.ones(len(b)), tuple(b.T)), shape=(n, n)), directed=False)
+    _, labels = np.unique(lab[b[:, 0]], return_inverse=True)
+    return b, labels.reshape(-1)
+
+
+def cap_boundary_loops(vertices, faces):
+    """Close each boundary loop with a fan of triangles around the loop centroid.
+
+    Returns (vertices (n+k, 3), faces (m+b, 3), centres (k,) int indices of the new centre
+    vertices, one per loop, and loop_radius (k,) float mean distance of the loop to its centre).
+    """
+    v = np.asarray(vertices, float)
+    f = np.asarray(faces, np.int64)
+    b, lab = boundary_loops(f, len(v))
+    k = int(lab.max()) + 1 if len(lab) else 0
+    if k == 0:
+        return v, f, np.zeros(0, np.int64), np.zeros(0)
+    # centroid weighted by edge length (robust to uneven sampling of the rim)
+    mid = 0.5 * (v[b[:, 0]] + v[b[:, 1]])
+    w = np.linalg.norm(v[b[:, 1]] - v[b[:, 0]], axis=1)
+    wsum = np.bincount(lab, w, minlength=k)
+    c = np.stack([np.bincount(lab, w * mid[:, d], minlength=k) for d in range(3)], 1) / wsum[:, None]
+    rad = np.bincount(lab, w * np.linalg.norm(mid - c[lab], axis=1), minlength=k) / wsum
+    centres = len(v) + np.arange(k)
+    fan = np.c_[b[:, 1], b[:, 0], centres[lab]]  # reversed: consistent with the neighbour face
+    return np.vstack([v, c]), np.vstack([f, fan]), centres, rad
+
+
+def surface_genus(vertices, faces) -> int:
+    """Genus of a closed connected triangle surface from its Euler characteristic."""
+    f = np.asarray(faces, np.int64)
+    n_v = len(np.unique(f))
+    n_e = len(np.unique(np.sort(_edges(f), axis=1), axis=0))
+    chi = n_v - n_e + len(f)
+    return max(0, (2 - chi) // 2)
+
+
+# ------------------------------------------------------------------------- contraction
+def cotangent_laplacian(vertices, faces, max_cot: float = 5.0):
+    """Symmetric cotangent weight matrix L (n, n) csr with L_ij = cot a + cot b, L_ii = -sum.
+
+    Robust: cotangents come from dot/|cross| with the cross product floored relative to the
+    edge lengths (degenerate triangles give finite values), then clamped to [0, max_cot]
+    (obtuse angles do not produce negative weights).
+    """
+    v = np.asarray(vertices, float)
+    f = np.asarray(faces, np.int64)
+    n = len(v)
+    rows, cols, vals = [], [], []
+    for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+        a = v[f[:, j]] - v[f[:, i]]
+        b = v[f[:, k]] - v[f[:, i]]
+        dot = np.einsum("ij,ij->i", a, b)
+        cr = np.linalg.norm(np.cross(a, b), axis=1)
+        scale = np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1)
+        cot = dot / np.maximum(cr, 1e-12 * scale + 1e-300)
+        cot = np.clip(np.nan_to_num(cot, nan=0.0, posinf=max_cot, neginf=0.0), 0.0, max_cot)
+        rows += [f[:, j], f[:, k]]
+        cols += [f[:, k], f[:, j]]
+        vals += [cot, cot]
+    w = coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)).tocsr()
+    return (w - diags(np.asarray(w.sum(axis=1)).ravel())).tocsr()
+
+
+def _one_ring_area(vertices, faces, n):
+    a = triangle_areas(vertices, faces)
+    return np.bincount(faces.ravel(), np.repeat(a, 3), minlength=n)
+
+
+def contract_mesh(vertices, faces, max_iterations: int = 30, area_ratio: float = 1e-4,
+                  s_l: float = 2.0, wl0: float | None = None, wh0: float = 1.0,
+                  max_wl: float = 2048.0, max_wh: float = 1e4, stall: float = 0.9) -> ContractionResult:
+    """Implicit Laplacian mesh contraction (Au et al. 2008).
+
+    vertices: (n, 3) float, faces: (m, 3) int of a closed triangle surface. Each iteration
+    solves min |WL L V'|^2 + sum_i WH_i^2 |V'_i - V_i|^2 (normal equations, sparse LU), then
+    WL *= s_l and WH_i = wh0 * sqrt(A0_i / A_i) with A_i the one-ring area. Runs in
+    coordinates centred and scaled by the bounding-box diagonal, so the result is independent
+    of the unit. wl0 defaults to 1 / (10 sqrt(mean triangle area)) in those coordinates.
+    Stops when the total area falls below area_ratio times the initial area, or when an
+    iteration no longer reduces it below stall times the best so far (the collapsed curve then
+    only drifts); the iterate with the smallest area is returned.
+    """
+    v0 = np.asarray(vertices, float)
+    f = np.asarray(faces, np.int64)
+    n = len(v0)
+    centre = 0.5 * (v0.min(0) + v0.max(0))
+    scale = _diag(v0)
+    x = (v0 - centre) / scale
+    a_face0 = triangle_areas(x, f)
+    area0 = a_face0.sum()
+    ring0 = np.maximum(_one_ring_area(x, f, n), 1e-300)
+    wl = (1.0 / (10.0 * np.sqrt(area0 / len(f)))) if wl0 is None else float(wl0)
+    wl_max = wl * max_wl
+    wh = np.full(n, float(wh0))
+    history = []
+    best_x, best_ratio, best_it = x, 1.0, 0
+    it = 0
+    for it in range(1, max_iterations + 1):
+        lap = cotangent_laplacian(x, f)
+        a = (wl * wl) * (lap.T @ lap) + diags(wh * wh)
+        rhs = (wh * wh)[:, None] * x
+        try:
+            x_new = splu(a.tocsc()).solve(rhs)
+        except RuntimeError:  # singular system: keep the best iterate so far
+            break
+        if not np.isfinite(x_new).all():
+            break
+        x = x_new
+        ring = _one_ring_area(x, f, n)
+        ratio = float(triangle_areas(x, f).sum() / area0)
+        history.append(ratio)
+        stalled = ratio > stall * best_ratio
+        if ratio < best_ratio:
+            best_x, best_ratio, best_it = x, ratio, it
+        # once the area stops falling the collapsed curve only drifts (curve shortening):
+        # stop and keep the best iterate
+        if ratio < area_ratio or (stalled and it > 3):
+            break
+        wl = min(wl * s_l, wl_max)
+        wh = np.minimum(wh0 * np.sqrt(ring0 / np.maximum(ring, 1e-300)), max_wh)
+    return ContractionResult(best_x * scale + centre, best_it, best_ratio, history)
+    return ContractionResult(x * scale + centre, it, ratio, history)
+
+
+# ---------------------------------------------------------------------------- surgery
+def _surface_samples(vertices, faces):
+    """Points on the surface for distance queries: vertices, edge midpoints, face centroids."""
+    v = vertices
+    e = np.unique(np.sort(_edges(faces), axis=1), axis=0)
+    return np.vstack([v, 0.5 * (v[e[:, 0]] + v[e[:, 1]]), v[faces].mean(1)])
+
+
+def _cluster(x, size, order, min_count=4):
+    """Greedy ball clustering: seeds in `order`, each absorbs unassigned points within size[seed].
+
+    x: (n, 3) float, size: (n,) float. Seeds whose ball caught fewer than min_count points
+    (stragglers of the contraction) are dropped; every point then joins its nearest remaining
+    seed. Returns labels (n,) int.
+    """
+    tree = cKDTree(x)
+    free = np.ones(len(x), bool)
+    seeds, counts = [], []
+    for i in order:
+        if not free[i]:
+            continue
+        ball = np.asarray(tree.query_ball_point(x[i], size[i]), np.int64)
+        seeds.append(i)
+        counts.append(int(free[ball].sum()))
+        free[ball] = False
+    seeds = np.asarray(seeds, np.int64)
+    counts = np.asarray(counts)
+    if (counts >= min_count).sum() >= 2:
+        seeds = seeds[counts >= min_count]
+    _, lab = cKDTree(x[seeds]).query(x)
+    return lab
+
+
+def _group_mean(labels, values, k):
+    w = np.bincount(labels, minlength=k).astype(float)
+    return np.stack([np.bincount(labels, values[:, d], minlength=k) for d in range(values.shape[1])], 1) / np.maximum(w, 1)[:, None]
+
+
+class _Graph:
+    """Mutable skeleton graph used during clean-up (points, edges)."""
+
+    def __init__(self, points, edges):
+        self.points = np.asarray(points, float)
+        self.edges = np.unique(np.sort(np.asarray(edges, np.int64).reshape(-1, 2), axis=1), axis=0)
+        self.edges = self.edges[self.edges[:, 0] != self.edges[:, 1]]
+
+    def skeleton(self, radii=None):
+        r = np.ones(len(self.points)) if radii is None else radii
+        return Skeleton(self.points, r, self.edges)
+
+    def compact(self, keep_mask):
+        """Drop points not in keep_mask (and their edges), renumber."""
+        new = -np.ones(len(self.points), np.int64)
+        new[keep_mask] = np.arange(int(keep_mask.sum()))
+        e = new[self.edges]
+        self.points = self.points[keep_mask]
+        self.edges = e[(e >= 0).all(1)]
+        return new
+
+
+def _branch_length(points, chain):
+    return float(np.linalg.norm(np.diff(points[chain], axis=0), axis=1).sum())
+
+
+def _prune(g: _Graph, radius_fn, factor: float, protect=()):
+    """Remove terminal branches sticking out of the parent by < factor * their radius."""
+    protect = set(int(p) for p in protect)
+    for _ in range(100):
+        sk = g.skeleton()
+        deg = sk.degree
+        if len(sk.junctions) == 0:
+            return
+        cands = {}
+        for ch in sk.branches:
+            a, b = int(ch[0]), int(ch[-1])
+            if deg[a] == 1 and deg[b] >= 3:
+                a, b, ch = b, a, ch[::-1]
+            if not (deg[b] == 1 and deg[a] >= 3) or b in protect:
+                continue
+            length = _branch_length(g.points, ch)
+            r = radius_fn(g.points[ch])
+            excess = length - r[0]
+            r_tip = float(np.median(r[1:])) if len(ch) > 1 else float(r[0])
+            if excess < factor * max(r_tip, 1e-300):
+                score = excess / max(r_tip, 1e-300)
+                if a not in cands or score < cands[a][0]:
+                    cands[a] = (score, ch)
+        if not cands:
+            return
+        drop = np.zeros(len(g.points), bool)
+        for _, ch in cands.values():
+            drop[ch[1:]] = True
+        g.compact(~drop)
+        protect = protect  # indices of protected points shift: caller re-attaches caps later
+
+
+def _merge_junctions(g: _Graph, radius_fn, factor: float):
+    """Contract branches joining two junctions that are closer than factor * radius."""
+    for _ in range(100):
+        sk = g.skeleton()
+        deg = sk.degree
+        best = None
+        for ch in sk.branches:
+            a, b = int(ch[0]), int(ch[-1])
+            if a == b or deg[a] < 3 or deg[b] < 3:
+                continue
+            length = _branch_length(g.points, ch)
+            r = radius_fn(g.points[[a, b]])
+            if length < factor * float(r.max()) and (best is None or length < best[0]):
+                best = (length, ch)
+        if best is None:
+            return
+        ch = best[1]
+        a = int(ch[0])
+        g.points[a] = g.points[ch].mean(0)
+        rep = np.arange(len(g.points))
+        rep[ch] = a
+        g.edges = rep[g.edges]
+        g.edges = np.unique(np.sort(g.edges, axis=1), axis=0)
+        g.edges = g.edges[g.edges[:, 0] != g.edges[:, 1]]
+        keep = np.ones(len(g.points), bool)
+        keep[ch[1:]] = False
+        g.compact(keep)
+
+
+def _resample_chain(points, radii, spacing):
+    """Resample a polyline at about `spacing` local radii; ends kept. Returns (k, 3) points."""
+    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    rmid = 0.5 * (radii[1:] + radii[:-1])
+    rmid = np.maximum(rmid, 0.3 * np.median(radii) + 1e-300)
+    u = np.concatenate([[0.0], np.cumsum(seg / (spacing * rmid))])
+    n_seg = max(1, int(round(u[-1])))
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    target = np.interp(np.linspace(0, u[-1], n_seg + 1), u, s)
+    return np.stack([np.interp(target, s, points[:, d]) for d in range(3)], 1)
+
+
+def _smooth_chain(points, iterations=3, weight=0.5):
+    p = points.copy()
+    if len(p) < 3:
+        return p
+    for _ in range(iterations):
+        p[1:-1] = (1 - weight) * p[1:-1] + weight * 0.5 * (p[:-2] + p[2:])
+    return p
+
+
+def _center_points(p, tangents, samples, sample_w, tree, radii, movable):
+    """Move each movable point to the area-weighted centroid of the surface samples in its
+    cross-sectional slab (|(y - p).t| < 0.3 r, |y - p| < 1.6 r), within its normal plane."""
+    out = p.copy()
+    idx = np.flatnonzero(movable)
+    if len(idx) == 0:
+        return out
+    lists = tree.query_ball_point(p[idx], 1.6 * radii[idx])
+    counts = np.fromiter((len(l) for l in lists), np.int64, len(lists))
+    if counts.sum() == 0:
+        return out
+    owner = np.repeat(np.arange(len(idx)), counts)
+    nb = np.concatenate([np.asarray(l, np.int64) for l in lists])
+    t = tangents[idx][owner]
+    d = samples[nb] - p[idx][owner]
+    along = np.einsum("ij,ij->i", d, t)
+    sel = np.abs(along) < 0.3 * radii[idx][owner]
+    w = sample_w[nb] * sel
+    wsum = np.bincount(owner, w, minlength=len(idx))
+    proj = d - along[:, None] * t
+    shift = np.stack([np.bincount(owner, w * proj[:, k], minlength=len(idx)) for k in range(3)], 1)
+    ok = wsum > 0
+    shift[ok] /= wsum[ok, None]
+    shift[~ok] = 0
+    # never move by more than half a radius in one step
+    norm = np.linalg.norm(shift, axis=1)
+    lim = 0.5 * radii[idx]
+    shift *= np.minimum(1.0, lim / np.maximum(norm, 1e-300))[:, None]
+    out[idx] = p[idx] + shift
+    return out
+
+
+def _tree_edges(n, edges, weights, genus, keep_cycles):
+    """Minimum spanning tree of the cluster graph plus up to `genus` cycle-closing edges
+    (the non-tree edges whose cycle through the tree is longest)."""
+    g = coo_matrix((weights, tuple(edges.T)), shape=(n, n)).tocsr()
+    g = g.maximum(g.T)
+    mst = minimum_spanning_tree(g).tocoo()
+    tree = np.c_[mst.row, mst.col].astype(np.int64)
+    if genus <= 0 or not keep_cycles:
+        return tree
+    from scipy.sparse.csgraph import shortest_path
+    key = set(map(tuple, np.sort(tree, axis=1).tolist()))
+    extra = np.array([e for e in np.sort(edges, axis=1).tolist() if tuple(e) not in key], np.int64).reshape(-1, 2)
+    chosen = []
+    for _ in range(genus):
+        if len(extra) == 0:
+            break
+        tg = coo_matrix((np.linalg.norm(np.ones((len(tree), 1)), axis=1) * 0 + _tree_w(tree, edges, weights),
+                         tuple(tree.T)), shape=(n, n)).tocsr()
+        src = np.unique(extra[:, 0])
+        dist = shortest_path(tg, directed=False, indices=src)
+        row = np.searchsorted(src, extra[:, 0])
+        cyc = dist[row, extra[:, 1]]
+        k = int(np.argmax(np.where(np.isfinite(cyc), cyc, -1)))
+        chosen.append(extra[k])
+        tree = np.vstack([tree, extra[k]])
+        extra = np.delete(extra, k, axis=0)
+    return tree
+
+
+def _tree_w(tree, edges, weights):
+    lookup = {tuple(e): w for e, w in zip(np.sort(edges, axis=1).tolist(), weights)}
+    return np.array([lookup[tuple(e)] for e in np.sort(tree, axis=1).tolist()])
+
+
+def _medial(points, edges, samples, tree, iterations=10, free=None):
+    """Push points away from the nearest wall (ascent of the distance to the surface) towards
+    the centres of maximal inscribed spheres. Points with two neighbours move only in their
+    normal plane; `free` (n,) bool marks points that may move in 3D (junctions)."""
+    p = np.array(points, float)
+    deg = np.bincount(edges.ravel(), minlength=len(p))
+    free = (deg != 2) if free is None else free
+    step = 0.3
+    for _ in range(iterations):
+        d, j = tree.query(p)
+        u = (p - samples[j]) / np.maximum(d, 1e-300)[:, None]
+        t = _tangents(p, edges)
+        inplane = u - np.einsum("ij,ij->i", u, t)[:, None] * t
+        u = np.where(free[:, None], u, inplane)
+        p = p + step * d[:, None] * u
+        step *= 0.75
+    return p
+
+
+def _tangents(points, edges):
+    """(n, 3) unit tangent per point from its neighbours (degree 1 and 2 meaningful)."""
+    n = len(points)
+    d = points[edges[:, 1]] - points[edges[:, 0]]
+    d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-300)
+    # orient edge contributions consistently per point: a -> b counts +d at both ends
+    t = np.zeros((n, 3))
+    np.add.at(t, edges[:, 0], d)
+    np.add.at(t, edges[:, 1], d)
+    return t / np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-300)
+
+
+def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None = None,
+                            name: str = "skeleton", info: dict | None = None) -> Skeleton:
+    """Curve skeleton with radii of a triangle surface (closed, or open-ended: ends are capped).
+
+    vertices: (n, 3) float in any unit; faces: (m, 3) int. Returns a validated
+    :class:`~tubemesh.skeleton.Skeleton` in the same unit; radius = distance to the surface.
+    If info is a dict, it is filled with diagnostics (iterations, area ratio, caps, genus, ...).
+    """
+    o = options or ExtractionOptions()
+    v, f = clean_triangles(vertices, faces)
+    if len(f) < 20:
+        raise ExtractionError(f"the surface has only {len(f)} usable triangles; a vessel needs hundreds")
+    samples = _surface_samples(v, f)
+    stree = cKDTree(samples)
+    a_f = triangle_areas(v, f)
+    cent_samples = v[f].mean(1)
+    cent_tree = cKDTree(cent_samples)
+
+    def radius_fn(p):
+        return stree.query(np.atleast_2d(p))[0]
+
+    vc, fc, caps, cap_r = cap_boundary_loops(v, f)
+    genus = surface_genus(vc, fc)
+    con = contract_mesh(vc, fc, max_iterations=o.max_iterations, area_ratio=o.area_ratio, s_l=o.s_l)
+    x = con.points
+    rx = radius_fn(x)
+    # smooth the radius estimate over the mesh so stragglers get their neighbourhood's size
+    nv = len(vc)
+    ee = _edges(fc)
+    adj = coo_matrix((np.ones(len(ee)), tuple(ee.T)), shape=(nv, nv)).tocsr()
+    adj = adj.maximum(adj.T) + diags(np.ones(nv))
+    adj = diags(1.0 / np.asarray(adj.sum(1)).ravel()) @ adj
+    for _ in range(10):
+        rx = adj @ rx
+    rx = np.maximum(rx, 0.05 * np.median(rx))
+    lab = _cluster(x, o.cluster_size * rx, np.argsort(-rx, kind="stable"))
+    k = int(lab.max()) + 1
+    cx = _group_mean(lab, x, k)
+    ce = _group_mean(lab, vc, k)
+    he = np.sort(lab[_edges(fc)], axis=1)
+    he = np.unique(he[he[:, 0] != he[:, 1]], axis=0)
+    if len(he) == 0:
+        raise ExtractionError("the contracted surface fell into a single cluster; the surface is too small "
+                              "for its triangle size (refine it or lower TargetTriangles' decimation)")
+    w = np.linalg.norm(cx[he[:, 0]] - cx[he[:, 1]], axis=1) + 1e-12 * _diag(vc)
+    tree = _tree_edges(k, he, w, genus, o.keep_cycles)
+    g = _Graph(cx if o.embedding == "contracted" else ce, tree)
+    g.points = _medial(g.points, g.edges, samples, stree)
+    ncomp, _ = connected_components(coo_matrix((np.ones(len(g.edges)), tuple(g.edges.T)), shape=(k, k)), directed=False)
+    _prune(g, radius_fn, o.prune_length)
+    _merge_junctions(g, radius_fn, o.merge_length)
+    _prune(g, radius_fn, o.prune_length)
+
+    # open ends: the cap centres become the endpoints
+    cap_pts = vc[caps] if len(caps) else np.zeros((0, 3))
+    attached = 0
+    for c, rc in zip(cap_pts, cap_r):
+        sk = g.skeleton()
+        ends = sk.endpoints
+        if len(ends) == 0:
+            break
+        de = np.linalg.norm(g.points[ends] - c, axis=1)
+        j = int(np.argmin(de))
+        if de[j] > 3.0 * rc:
+            continue
+        chain = next(ch for ch in sk.branches if ends[j] in (ch[0], ch[-1]))
+        if chain[0] != ends[j]:
+            chain = chain[::-1]
+        near = np.linalg.norm(g.points[chain] - c, axis=1) < 0.75 * rc
+        near[-1] = False  # never drop the far end (junction or other endpoint)
+        ndrop = int(np.argmin(near)) if not near.all() else len(near) - 1
+        keep = np.ones(len(g.points), bool)
+        keep[chain[:ndrop]] = False
+        anchor = int(chain[ndrop])
+        new = g.compact(keep)
+        g.points = np.vstack([g.points, c])
+        g.edges = np.vstack([g.edges, [new[anchor], len(g.points) - 1]])
+        attached += 1
+    cap_set = set()
+    if len(cap_pts):
+        dc, ic = cKDTree(g.points).query(cap_pts)
+        cap_set = set(ic[dc < 1e-9 * _diag(vc)].tolist())
+
+    # smooth + resample every branch at spacing * radius
+    sk = g.skeleton()
+    deg = sk.degree
+    nodes = np.flatnonzero(deg != 2)
+    node_new = -np.ones(len(g.points), np.int64)
+    node_new[nodes] = np.arange(len(nodes))
+    pts = [g.points[nodes]]
+    edges = []
+    count = len(nodes)
+    for ch in sk.branches:
+        cpts = _smooth_chain(g.points[ch])
+        cpts[0], cpts[-1] = g.points[ch[0]], g.points[ch[-1]]
+        rs = _resample_chain(cpts, radius_fn(cpts), o.spacing)
+        inner = rs[1:-1]
+        ids = np.concatenate([[node_new[ch[0]]], count + np.arange(len(inner)), [node_new[ch[-1]]]])
+        if node_new[ch[0]] < 0:  # pure loop without nodes: keep its first point as a node
+            ids[0] = ids[-1] = count + len(inner)
+            inner = np.vstack([inner, rs[:1]])
+        pts.append(inner)
+        edges.append(np.c_[ids[:-1], ids[1:]])
+        count += len(inner)
+    p = np.vstack(pts)
+    e = np.vstack(edges)
+    e = np.unique(np.sort(e, axis=1), axis=0)
+    e = e[e[:, 0] != e[:, 1]]
+    cap_nodes = np.array([node_new[i] for i in cap_set], np.int64)
+
+    # re-centre in the cross-sections (away from junctions), then radii
+    degree = np.bincount(e.ravel(), minlength=len(p))
+    if o.center:
+        junc = np.flatnonzero(degree >= 3)
+        movable = degree <= 2
+        movable[cap_nodes] = False
+        for _ in range(3):
+            r = radius_fn(p)
+            if len(junc):
+                dj, ij = cKDTree(p[junc]).query(p)
+                movable_now = movable & (dj > 1.5 * r[junc][ij])
+            else:
+                movable_now = movable
+            p = _center_points(p, _tangents(p, e), cent_samples, a_f, cent_tree, r, movable_now)
+    radii = radius_fn(p)
+    # endpoints on a closed cap touch the wall: take the radius of the neighbour
+    ends = np.flatnonzero(degree == 1)
+    if len(ends):
+        nb = np.where(np.isin(e[:, 0], ends), e[:, 1], e[:, 0])
+        own = np.where(np.isin(e[:, 0], ends), e[:, 0], e[:, 1])
+        sel = np.isin(own, ends)
+        nb_r = np.zeros(len(p))
+        nb_r[own[sel]] = radii[nb[sel]]
+        fix = ends[radii[ends] < 0.8 * nb_r[ends]]
+        radii[fix] = nb_r[fix]
+    radii = np.maximum(radii, 1e-6 * _diag(v))
+    if info is not None:
+        info.update(iterations=con.iterations, area_ratio=con.area_ratio, area_history=con.history,
+                    caps=int(len(caps)), caps_attached=attached, genus=int(genus), clusters=k,
+                    triangles=int(len(f)), graph_components=int(ncomp))
+    return Skeleton(p, radii, e, name=name).validate()
