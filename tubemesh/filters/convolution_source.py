@@ -1,0 +1,226 @@
+"""ConvolutionSurfaceSource: skeleton polydata -> convolution iso-surface and sampled field.
+
+Input (port 0): skeleton vtkPolyData (polylines or 2-point lines) with a radius point array
+(``Radius``, ``radius``, ``radii``, ``MaximumInscribedSphereRadius`` or ``RadiusArrayName``).
+
+Output port 0: vtkPolyData, the triangulated iso-surface {f = IsoValue} contoured by
+vtkFlyingEdges3D from the sampled field, with point array ``Normals`` (outward unit normals,
+-grad f / |grad f| evaluated analytically at the contour points).
+Output port 1: vtkImageData, the sampled field, point array ``ConvolutionField``.
+Both carry field data ``IsoValue``, ``QuadratureOrder`` and ``BranchRadius`` so that downstream
+code can rebuild the same :class:`tubemesh.convolution.ConvolutionSurface` from the skeleton;
+from Python, ``GetSurface()`` returns the last one built.
+
+The grid covers the skeleton bounds grown by the largest kernel support radius plus two
+samples, so the contour is closed. Its points lie on the exact surface to within the
+contouring error (~ spacing^2 / radius); use ``ConvolutionSurface.project_to_surface`` for
+exact points.
+
+Usage with plain VTK::
+
+    src = ConvolutionSurfaceSource(); src.SetInputConnection(reader.GetOutputPort())
+    src.SetSampleSpacing(0.25); src.Update()
+    surface, field = src.GetOutputDataObject(0), src.GetOutputDataObject(1)
+"""
+from __future__ import annotations
+
+import numpy as np
+from vtkmodules.util.vtkAlgorithm import VTKPythonAlgorithmBase
+from vtkmodules.vtkCommonCore import vtkDoubleArray, vtkIntArray, vtkStringArray
+from vtkmodules.vtkCommonDataModel import vtkDataObject, vtkImageData, vtkPolyData
+from vtkmodules.vtkCommonExecutionModel import vtkStreamingDemandDrivenPipeline
+
+from ..convolution import RADIUS_CONVENTIONS, ConvolutionSurface
+from ..vtkio.arrays import points_of, to_vtk_array, to_vtk_points
+from ..vtkio.image import FIELD_NAME, contour_image, grid_for_bounds, grid_points, to_image_data
+from ..vtkio.skeleton_io import polydata_to_skeleton
+
+#: Largest sample grid (points) the source builds.
+MAX_SAMPLES = 50_000_000
+
+
+class ConvolutionSurfaceSource(VTKPythonAlgorithmBase):
+    """Skeleton polydata -> (iso-surface vtkPolyData, sampled field vtkImageData).
+
+    Properties:
+      IsoValue (float, default 0.1, range (0, 2)): iso value C of the radius-controlled field;
+        it also sets the kernel support (r / rho*(C)) and so the blending at junctions.
+      QuadratureOrder (int, default 10, >= 2): Clenshaw-Curtis intervals per segment.
+      SampleSpacing (float, default 0): grid spacing in the skeleton's length unit; 0 = auto,
+        a quarter of the smallest skeleton radius.
+      RadiusArrayName (str, default ""): radius point array; "" tries the usual names.
+      BranchRadius (str, default "own"): radius convention at junctions ('own' or 'linear').
+      ProjectPoints (bool, default False): move the contour points onto the exact surface
+        (Newton projection, ConvolutionSurface.project_to_surface); points that do not converge
+        keep their contoured position.
+    """
+
+    def __init__(self):
+        VTKPythonAlgorithmBase.__init__(self, nInputPorts=1, inputType="vtkPolyData", nOutputPorts=2)
+        self._iso = 0.1
+        self._order = 10
+        self._spacing = 0.0
+        self._radius_name = ""
+        self._branch = "own"
+        self._project = False
+        self._surface = None
+
+    # ------------------------------------------------------------ pipeline
+    def FillOutputPortInformation(self, port, info):
+        info.Set(vtkDataObject.DATA_TYPE_NAME(), "vtkPolyData" if port == 0 else "vtkImageData")
+        return 1
+
+    def _input_skeleton(self):
+        """Skeleton of the current input (upstream updated if needed)."""
+        alg = self.GetInputAlgorithm(0, 0)
+        port = self.GetInputConnection(0, 0).GetIndex()
+        alg.Update(port)
+        poly = alg.GetOutputDataObject(port)
+        if poly is None or poly.GetNumberOfPoints() == 0:
+            raise ValueError("ConvolutionSurfaceSource: the input has no skeleton points")
+        skeleton = polydata_to_skeleton(poly, self._radius_name or None)
+        skeleton.validate()
+        return skeleton
+
+    def _grid(self, skeleton, cs):
+        return self.sample_grid(skeleton, cs)
+
+    def sample_grid(self, skeleton, surface=None):
+        """(origin (3,), spacing (3,), dims (3,)) of the grid the source samples for skeleton.
+
+        Raises tubemesh.vtkio.image.GridTooLargeError above MAX_SAMPLES points.
+        """
+        cs = surface or ConvolutionSurface(skeleton, iso=self._iso, quadrature_order=self._order,
+                                           branch_radius=self._branch)
+        h = self._spacing if self._spacing > 0 else 0.25 * float(skeleton.radii.min())
+        b = np.array([skeleton.points.min(0), skeleton.points.max(0)])
+        pad = float(cs.seg_lam_max.max()) + 2.0 * h
+        return grid_for_bounds(b, h, pad=pad, max_points=MAX_SAMPLES)
+
+    def RequestInformation(self, request, inInfo, outInfo):
+        # The image port needs its WHOLE_EXTENT before any downstream request; the extent
+        # depends on the skeleton, so the input is brought up to date here.
+        if self.GetNumberOfInputConnections(0) == 0:
+            return 1
+        skeleton = self._input_skeleton()
+        cs = ConvolutionSurface(skeleton, iso=self._iso, quadrature_order=self._order,
+                                branch_radius=self._branch)
+        origin, spacing, dims = self._grid(skeleton, cs)
+        info = outInfo.GetInformationObject(1)
+        info.Set(vtkStreamingDemandDrivenPipeline.WHOLE_EXTENT(),
+                 (0, int(dims[0]) - 1, 0, int(dims[1]) - 1, 0, int(dims[2]) - 1), 6)
+        info.Set(vtkDataObject.ORIGIN(), tuple(float(v) for v in origin), 3)
+        info.Set(vtkDataObject.SPACING(), tuple(float(v) for v in spacing), 3)
+        return 1
+
+    def RequestData(self, request, inInfo, outInfo):
+        poly = vtkPolyData.GetData(inInfo[0], 0)
+        if poly is None or poly.GetNumberOfPoints() == 0:
+            raise ValueError("ConvolutionSurfaceSource: the input has no skeleton points")
+        skeleton = polydata_to_skeleton(poly, self._radius_name or None)
+        skeleton.validate()
+        cs = ConvolutionSurface(skeleton, iso=self._iso, quadrature_order=self._order,
+                                branch_radius=self._branch)
+        self._surface = cs
+        origin, spacing, dims = self._grid(skeleton, cs)
+        f = cs.value(grid_points(origin, spacing, dims))
+        image = to_image_data(f, origin, spacing, dims, name=FIELD_NAME)
+        surf = contour_image(image, self._iso, FIELD_NAME)
+        if surf.GetNumberOfPoints():
+            p = points_of(surf)
+            if self._project:
+                pr = cs.project_to_surface(p, strict=False)
+                p = np.where(pr.converged[:, None], pr.points, p)
+                surf.SetPoints(to_vtk_points(p))
+            g = cs.gradient(p)
+            n = -g / np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-300)
+            normals = to_vtk_array(n, "Normals")
+            surf.GetPointData().SetNormals(normals)
+        for d in (surf, image):
+            self._tag(d)
+        out0 = vtkPolyData.GetData(outInfo, 0)
+        out0.ShallowCopy(surf)
+        out1 = vtkImageData.GetData(outInfo, 1)
+        out1.ShallowCopy(image)
+        return 1
+
+    def _tag(self, data):
+        fd = data.GetFieldData()
+        iso = vtkDoubleArray()
+        iso.SetName("IsoValue")
+        iso.InsertNextValue(self._iso)
+        order = vtkIntArray()
+        order.SetName("QuadratureOrder")
+        order.InsertNextValue(self._order)
+        branch = vtkStringArray()
+        branch.SetName("BranchRadius")
+        branch.InsertNextValue(self._branch)
+        for a in (iso, order, branch):
+            fd.AddArray(a)
+
+    def GetSurface(self) -> ConvolutionSurface | None:
+        """The ConvolutionSurface of the last update (None before the first)."""
+        return self._surface
+
+    # ----------------------------------------------------------- properties
+    def SetIsoValue(self, value):
+        value = float(value)
+        if not 0.0 < value < 2.0:
+            raise ValueError(f"IsoValue must lie in (0, 2), got {value}")
+        if value != self._iso:
+            self._iso = value
+            self.Modified()
+
+    def GetIsoValue(self):
+        return self._iso
+
+    def SetQuadratureOrder(self, order):
+        order = int(order)
+        if order < 2:
+            raise ValueError(f"QuadratureOrder must be >= 2, got {order}")
+        if order != self._order:
+            self._order = order
+            self.Modified()
+
+    def GetQuadratureOrder(self):
+        return self._order
+
+    def SetSampleSpacing(self, spacing):
+        spacing = float(spacing)
+        if not spacing >= 0.0 or not np.isfinite(spacing):
+            raise ValueError(f"SampleSpacing must be >= 0 (0 = auto), got {spacing}")
+        if spacing != self._spacing:
+            self._spacing = spacing
+            self.Modified()
+
+    def GetSampleSpacing(self):
+        return self._spacing
+
+    def SetRadiusArrayName(self, name):
+        name = "" if name is None else str(name)
+        if name != self._radius_name:
+            self._radius_name = name
+            self.Modified()
+
+    def GetRadiusArrayName(self):
+        return self._radius_name
+
+    def SetBranchRadius(self, convention):
+        convention = str(convention)
+        if convention not in RADIUS_CONVENTIONS:
+            raise ValueError(f"BranchRadius must be one of {RADIUS_CONVENTIONS}, got {convention!r}")
+        if convention != self._branch:
+            self._branch = convention
+            self.Modified()
+
+    def GetBranchRadius(self):
+        return self._branch
+
+    def SetProjectPoints(self, flag):
+        flag = bool(flag)
+        if flag != self._project:
+            self._project = flag
+            self.Modified()
+
+    def GetProjectPoints(self):
+        return self._project
