@@ -1,0 +1,63 @@
+"""`tubemesh quality MESH.vtu [--json] [--strict]`: element quality of a hex mesh file.
+
+Prints min / p5 / median / max of scaled_jacobian, min_det_j, jacobian_ratio and skewness
+(definitions in tubemesh.quality) and the number of invalid elements (min det J <= 0 at Gauss
+points or nodes). Exit codes: 0 ok, 1 with --strict if any element is invalid, 2 bad input
+(missing file, not an unstructured grid, non-hex cells).
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from . import InputError, Progress, add_common, emit
+
+
+def register(subparsers):
+    p = subparsers.add_parser(
+        "quality", help="element quality of a hex / Lagrange-hex mesh (.vtu or legacy .vtk)",
+        description=__doc__.split("\n\n", 1)[1])
+    p.add_argument("mesh", metavar="MESH.vtu", help="VTK unstructured grid of hexahedra (.vtu, .vtk)")
+    p.add_argument("--strict", action="store_true", help="exit 1 if any element is invalid")
+    add_common(p)
+    p.set_defaults(func=run)
+    return p
+
+
+def _finite(x):
+    return x if isinstance(x, float) and math.isfinite(x) else (None if isinstance(x, float) else x)
+
+
+def run(args) -> int:
+    path = Path(args.mesh)
+    if not path.is_file():
+        raise InputError(f"no such mesh file: {path}")
+    progress = Progress(args.quiet)
+    from ..hexmesh import MeshError              # vtk is imported only when the command runs
+    from ..quality import METRICS, element_quality, quality_report
+    from ..vtkio.arrays import points_of
+    from ..vtkio.hexmesh import grid_hex_cells, read_vtu
+    with progress.stage("read"):
+        try:
+            grid = read_vtu(path)
+            cells, p = grid_hex_cells(grid)
+        except (MeshError, ValueError, OSError) as exc:
+            raise InputError(f"{path.name}: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}")
+    with progress.stage("quality"):
+        q = element_quality(points_of(grid), cells, p)
+    rep = quality_report(q)
+    summary = {"mesh": str(path), **rep, "seconds": progress.seconds}
+    if args.json:
+        summary = {k: ({m: _finite(v) for m, v in val.items()} if isinstance(val, dict) and k != "seconds" else val)
+                   for k, val in summary.items()}   # strict JSON: -inf -> null
+        emit(summary, True)
+    else:
+        print(f"mesh: {path}  elements: {rep['elements']}  order: {rep['order']}  invalid: {rep['invalid']}")
+        print(f"{'metric':<16}{'min':>12}{'p5':>12}{'median':>12}{'max':>12}")
+        for m in METRICS:
+            s = rep[m]
+            print(f"{m:<16}" + "".join(f"{s[k]:>12.6g}" for k in ("min", "p5", "median", "max")))
+    if args.strict and rep["invalid"]:
+        progress.message(f"{rep['invalid']} invalid element(s) (--strict)")
+        return 1
+    return 0
