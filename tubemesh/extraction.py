@@ -61,7 +61,7 @@ class ExtractionOptions:
     spacing: float = 1.0
     prune_length: float = 1.0
     merge_length: float = 0.5
-    cluster_size: float = 0.5
+    cluster_size: float = 1.5
     max_iterations: int = 30
     area_ratio: float = 1e-4
     s_l: float = 2.0
@@ -494,22 +494,36 @@ def _tree_w(tree, edges, weights):
     return np.array([lookup[tuple(e)] for e in np.sort(tree, axis=1).tolist()])
 
 
-def _medial(points, edges, samples, tree, iterations=10, free=None):
+def _medial(points, edges, samples, tree, iterations=12, free=None, fixed=None):
     """Push points away from the nearest wall (ascent of the distance to the surface) towards
     the centres of maximal inscribed spheres. Points with two neighbours move only in their
-    normal plane; `free` (n,) bool marks points that may move in 3D (junctions)."""
+    normal plane; `free` (n,) bool marks points that may move in 3D (default: junctions and
+    endpoints); `fixed` points do not move. The step is tied to the branch radius (upper
+    quartile of the distances along the branch), so points stuck on a wall still move."""
     p = np.array(points, float)
-    deg = np.bincount(edges.ravel(), minlength=len(p))
+    n = len(p)
+    deg = np.bincount(edges.ravel(), minlength=n)
     free = (deg != 2) if free is None else free
-    step = 0.3
+    fixed = np.zeros(n, bool) if fixed is None else fixed
+    d0 = tree.query(p)[0]
+    r_ref = d0.copy()
+    try:
+        chains = Skeleton(p, np.ones(n), edges).branches
+    except Exception:  # noqa: BLE001 - graph without branches: fall back to point distances
+        chains = []
+    for ch in chains:
+        q = np.percentile(d0[ch], 75)
+        r_ref[ch] = np.maximum(r_ref[ch], q)
+    step = 0.25
     for _ in range(iterations):
         d, j = tree.query(p)
         u = (p - samples[j]) / np.maximum(d, 1e-300)[:, None]
         t = _tangents(p, edges)
         inplane = u - np.einsum("ij,ij->i", u, t)[:, None] * t
         u = np.where(free[:, None], u, inplane)
-        p = p + step * d[:, None] * u
-        step *= 0.75
+        h = step * np.maximum(d, 0.5 * r_ref)
+        p = np.where(fixed[:, None], p, p + h[:, None] * u)
+        step *= 0.8
     return p
 
 
@@ -578,6 +592,21 @@ def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None =
     _merge_junctions(g, radius_fn, o.merge_length)
     _prune(g, radius_fn, o.prune_length)
 
+    # junctions: the contracted vertex nearby with the largest inscribed sphere (the cluster
+    # mean of a half-contracted bifurcation can sit on the carina)
+    sk = g.skeleton()
+    if len(sk.junctions):
+        xtree = cKDTree(x)
+        d_raw = radius_fn(x)
+        for jn in sk.junctions:
+            pj = g.points[jn]
+            nb_r = radius_fn(g.points[sk.neighbours[jn]]).max()
+            reach = max(float(radius_fn(pj)[0]), float(nb_r))
+            cand = np.asarray(xtree.query_ball_point(pj, reach), np.int64)
+            if len(cand):
+                score = d_raw[cand] - 0.5 * np.linalg.norm(x[cand] - pj, axis=1)
+                g.points[jn] = x[cand[np.argmax(score)]]
+
     # open ends: the cap centres become the endpoints
     cap_pts = vc[caps] if len(caps) else np.zeros((0, 3))
     attached = 0
@@ -637,6 +666,10 @@ def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None =
 
     # re-centre in the cross-sections (away from junctions), then radii
     degree = np.bincount(e.ravel(), minlength=len(p))
+    fixed = np.zeros(len(p), bool)
+    fixed[cap_nodes] = True
+    fixed[degree >= 3] = True
+    p = _medial(p, e, samples, stree, iterations=15, fixed=fixed)
     if o.center:
         junc = np.flatnonzero(degree >= 3)
         movable = degree <= 2
