@@ -142,6 +142,104 @@ if _SkeletonReader is not None:
     AVAILABLE["Tubemesh Skeleton Reader"] = "TubemeshSkeletonReader"
 
 
+# ========================================================================= Convolution Surface
+_Convolution = _base("Convolution Surface", "convolution_source", "ConvolutionSurfaceSource")
+if _Convolution is not None:
+
+    @smproxy.filter(name="TubemeshConvolutionSurface", label="Convolution Surface")
+    @_proxy_doc("Smooth vessel surface of a skeleton: iso-surface of a radius-controlled convolution field.",
+                """Skeleton polydata (lines + radius point array) -> output 0 Surface: the
+                triangulated iso-surface {f = IsoValue} with outward Normals; output 1 Field:
+                the sampled field (vtkImageData, point array ConvolutionField). On a long
+                straight segment the surface sits at the skeleton radius for any IsoValue.""")
+    @smproperty.xml('<OutputPort name="Surface" index="0" />')
+    @smproperty.xml('<OutputPort name="Field" index="1" />')
+    @smproperty.input(name="Input", port_index=0)
+    @smdomain.datatype(dataTypes=["vtkPolyData"], composite_data_supported=False)
+    @smhint.xml(MENU)
+    class TubemeshConvolutionSurface(_Convolution):
+        """ParaView proxy of tubemesh.filters.convolution_source.ConvolutionSurfaceSource."""
+
+        @smproperty.doublevector(name="IsoValue", default_values=0.1)
+        @smdomain.doublerange(min=0.01, max=1.9)
+        @_documented
+        def SetIsoValue(self, value):
+            """Iso value C of the radius-controlled field, in the open interval (0, 2); default
+            0.1. It sets the kernel support (radius / rho*(C)): small C blends branches less at
+            junctions (closer to the skeleton radii), large C gives rounder junctions."""
+            return _Convolution.SetIsoValue(self, value)
+
+        @smproperty.intvector(name="QuadratureOrder", default_values=10)
+        @smdomain.intrange(min=2, max=40)
+        @_documented
+        def SetQuadratureOrder(self, order):
+            """Clenshaw-Curtis intervals per skeleton segment for the convolution integral;
+            >= 2, default 10 (more = smoother field on long segments, slower)."""
+            return _Convolution.SetQuadratureOrder(self, order)
+
+        @smproperty.doublevector(name="SampleSpacing", default_values=0.0)
+        @smdomain.doublerange(min=0.0)
+        @_documented
+        def SetSampleSpacing(self, spacing):
+            """Spacing of the sampled field grid, in the skeleton's length unit; >= 0, default 0
+            = auto (a quarter of the smallest skeleton radius). Contouring error ~ spacing^2 /
+            radius; the grid is capped at 50 million samples."""
+            return _Convolution.SetSampleSpacing(self, spacing)
+
+        @smproperty.stringvector(name="RadiusArrayName", default_values="", panel_visibility="advanced")
+        @_documented
+        def SetRadiusArrayName(self, name):
+            """Radius point array of the input. Empty (default): try Radius, radius, radii,
+            Radii, MaximumInscribedSphereRadius."""
+            return _Convolution.SetRadiusArrayName(self, name)
+
+        @smproperty.stringvector(name="BranchRadius", default_values="own", panel_visibility="advanced")
+        @smdomain.xml('<StringListDomain name="list"><String value="own" /><String value="linear" /></StringListDomain>')
+        @_documented
+        def SetBranchRadius(self, convention):
+            """Radius of a branch segment at its junction end: 'own' (default; the branch's own
+            radius, closest to segmented geometry) or 'linear' (the junction point's radius)."""
+            return _Convolution.SetBranchRadius(self, convention)
+
+    AVAILABLE["Convolution Surface"] = "TubemeshConvolutionSurface"
+
+
+# ============================================================================ Quality Metrics
+_Quality = _base("Quality Metrics", "quality_metrics", "QualityMetrics")
+if _Quality is not None:
+
+    @smproxy.filter(name="TubemeshQualityMetrics", label="Quality Metrics")
+    @_proxy_doc("Scaled Jacobian, det J, Jacobian ratio, validity and skewness of (Lagrange) hexes.",
+                """Hexahedral or Lagrange-hexahedral unstructured grid -> output 0 Mesh: the grid
+                with cell arrays ScaledJacobian, MinDetJ, JacobianRatio, Valid and
+                EquiangularSkewness, evaluated on the curved map (vtkMeshQuality returns NaN
+                for Lagrange cells); output 1 Histogram: a table per metric (M_BinCenter,
+                M_Count; show it in a Bar Chart View).""")
+    @smproperty.xml('<OutputPort name="Mesh" index="0" />')
+    @smproperty.xml('<OutputPort name="Histogram" index="1" />')
+    @smproperty.input(name="Input", port_index=0)
+    @smdomain.datatype(dataTypes=["vtkUnstructuredGrid"], composite_data_supported=False)
+    @smhint.xml(MENU)
+    class TubemeshQualityMetrics(_Quality):
+        """ParaView proxy of tubemesh.filters.quality_metrics.QualityMetrics."""
+
+        @smproperty.intvector(name="NumberOfBins", default_values=20)
+        @smdomain.intrange(min=1, max=200)
+        @_documented
+        def SetNumberOfBins(self, n):
+            """Histogram bins per metric over that metric's finite data range; >= 1,
+            default 20."""
+            return _Quality.SetNumberOfBins(self, n)
+
+    AVAILABLE["Quality Metrics"] = "TubemeshQualityMetrics"
+
+
+# ===================================================== filters whose proxies are still to come
+_SkeletonFromSurface = _base("Skeleton From Surface", "skeleton_from_surface", "SkeletonFromSurface")
+_BlockStructure = _base("Block Structure", "block_structure", "BlockStructure")
+_HexMesher = _base("High Order Hex Mesher", "hex_mesher", "HighOrderHexMesher")
+
+
 # ============================================================================== bookkeeping
 if SKIPPED:
     try:

@@ -1,0 +1,44 @@
+"""The tubemesh filters chained in the real pvpython through the plugin, on bundled data."""
+import pytest
+
+from tests.plugin.pvrun import run
+
+pytestmark = pytest.mark.paraview
+
+
+def test_reader_to_convolution_surface(tmp_path):
+    res, _, seconds = run('''
+        import numpy as np
+        from paraview import servermanager as sm
+        from vtkmodules.numpy_interface import dataset_adapter as dsa
+        r = TubemeshSkeletonReader(FileName=DATA + "/bifurcation_demo.csv")
+        c = ConvolutionSurface(Input=r, SampleSpacing=0.25)
+        c.UpdatePipeline()
+        out = {"ports": [c.SMProxy.GetOutputPortName(i) for i in range(2)],
+               "defaults": [c.IsoValue, c.QuadratureOrder, c.BranchRadius[0]]}
+        s = sm.Fetch(c, idx=0)
+        f = sm.Fetch(c, idx=1)
+        # closed surface: no boundary or non-manifold edges
+        fe = FeatureEdges(Input=OutputPort(c, 0), BoundaryEdges=1, NonManifoldEdges=1,
+                          FeatureEdges=0, ManifoldEdges=0)
+        fe.UpdatePipeline()
+        p = dsa.WrapDataObject(s).Points
+        # distance of surface points to the common-carotid axis (x = y = 0) on its straight part
+        mid = (p[:, 2] > 6) & (p[:, 2] < 20)
+        rho = np.hypot(p[mid, 0], p[mid, 1])
+        field = dsa.WrapDataObject(f).PointData["ConvolutionField"]
+        out.update(surface_points=s.GetNumberOfPoints(), boundary_edges=fe.GetDataInformation().GetNumberOfCells(),
+                   rho=[float(rho.min()), float(rho.max())], dims=list(f.GetDimensions()),
+                   field_max=float(np.max(field)), normals=s.GetPointData().GetArray("Normals") is not None,
+                   spacing=list(f.GetSpacing()))
+        report(**out)
+    ''', tmp_path)
+    assert res["ports"] == ["Surface", "Field"]
+    assert res["defaults"] == [0.1, 10, "own"]
+    assert res["surface_points"] > 3000 and res["normals"]
+    assert res["boundary_edges"] == 0
+    # common carotid radius 3.5 mm: the contour sits on it to within the contouring error
+    assert 3.4 < res["rho"][0] <= res["rho"][1] < 3.6, res["rho"]
+    assert res["spacing"] == [0.25, 0.25, 0.25] and min(res["dims"]) > 20
+    assert res["field_max"] > 0.1
+    assert seconds < 20

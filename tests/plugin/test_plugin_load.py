@@ -1,0 +1,106 @@
+"""The ParaView plugin loads in the real pvpython (Debian 5.11) and its reader works."""
+import shutil
+import sys
+
+import pytest
+
+from tests.plugin.pvrun import PLUGIN, ROOT, run
+
+pytestmark = pytest.mark.paraview
+
+ALL_LABELS = {"Tubemesh Skeleton Reader", "Skeleton From Surface", "Convolution Surface",
+              "Block Structure", "High Order Hex Mesher", "Quality Metrics"}
+
+
+def test_plugin_loads_and_reads_demo_skeletons(tmp_path):
+    res, proc, seconds = run('''
+        from tubemesh.skeleton import read_csv, write_swc, write_json
+        sk = read_csv(DATA + "/aorta_demo.csv")
+        write_swc(sk, "a.swc"); write_json(sk, "a.json")
+        out = {"available": sorted(tubemesh_plugin.AVAILABLE), "skipped": tubemesh_plugin.SKIPPED}
+        for ext in ("csv", "swc", "json"):
+            path = DATA + "/aorta_demo.csv" if ext == "csv" else "a." + ext
+            r = TubemeshSkeletonReader(FileName=path)
+            r.UpdatePipeline()
+            di = r.GetDataInformation()
+            out[ext] = [di.GetNumberOfPoints(), di.GetNumberOfCells(),
+                        list(r.PointData["Radius"].GetRange())]
+        # the reader is registered for .swc and .json (ParaView's CSV reader keeps .csv)
+        out["open_swc"] = OpenDataFile("a.swc").GetXMLName()
+        out["props"] = r.ListProperties()
+        out["doc"] = r.GetProperty("MergeTolerance").GetDocumentation().GetDescription()
+        out["vtk_file"] = sys.modules["vtkmodules"].__file__
+        report(**out)
+    ''', tmp_path)
+    for ext in ("csv", "swc", "json"):
+        assert res[ext] == [32, 31, [3.75, 14.0]], ext
+    assert res["open_swc"] == "TubemeshSkeletonReader"
+    assert {"FileName", "RadiusArray", "MergeTolerance", "Validate"} <= set(res["props"])
+    assert "Range [0, 1], default 0.01" in res["doc"]
+    assert res["vtk_file"].startswith("/usr/lib/python3/dist-packages/"), "pip vtk leaked into pvpython"
+    assert "Tubemesh Skeleton Reader" in res["available"]
+    # every filter either loaded or was skipped with a reason: none silently lost
+    assert set(res["available"]) | set(res["skipped"]) == ALL_LABELS
+    assert seconds < 20
+
+
+def test_reader_error_reaches_the_user(tmp_path):
+    (tmp_path / "nan.swc").write_text("1 0 0 0 0 1 -1\n2 0 0 0 nan 1 1\n3 0 0 0 2 1 2\n")
+    res, proc, _ = run('''
+        r = TubemeshSkeletonReader(FileName="nan.swc")
+        r.UpdatePipeline()
+        report(points=r.GetDataInformation().GetNumberOfPoints())
+    ''', tmp_path)
+    assert res["points"] == 0
+    assert "skeleton point 1 has a non-finite coordinate" in proc.stderr
+
+
+def test_sitecustomize_workaround_is_needed_and_works(tmp_path):
+    """Without plugin/ on PYTHONPATH ParaView 5.11 on Python 3.11 cannot load any .py plugin."""
+    script = f'''
+        from paraview.simple import *
+        import inspect, json
+        try:
+            LoadPlugin({str(PLUGIN)!r}, remote=False, ns=globals())
+            ok = True
+        except RuntimeError:
+            ok = False
+        import paraview
+        print("RESULT " + json.dumps({{"ok": ok, "patched": hasattr(inspect, "getargspec"),
+               "version": [paraview.servermanager.vtkSMProxyManager.GetVersionMajor(),
+                           paraview.servermanager.vtkSMProxyManager.GetVersionMinor()]}}))
+    '''
+    without, _, _ = run(script, tmp_path, prelude=False, pythonpath=[str(ROOT)])
+    with_, _, _ = run(script, tmp_path, prelude=False, pythonpath=[str(ROOT), str(ROOT / "plugin")])
+    assert with_["ok"] and with_["patched"]
+    if tuple(without["version"]) < (5, 12) and sys.version_info >= (3, 11):
+        assert without == {**with_, "ok": False, "patched": False}
+
+
+def test_plugin_alone_says_how_to_fix(tmp_path):
+    """A copy of the plugin without the checkout next to it fails with the fix in the message."""
+    alone = tmp_path / "elsewhere"
+    alone.mkdir()
+    shutil.copy(PLUGIN, alone / "tubemesh_plugin.py")
+    res, proc, _ = run(f'''
+        from paraview.simple import *
+        import json
+        try:
+            LoadPlugin({str(alone / "tubemesh_plugin.py")!r}, remote=False, ns=globals())
+            ok = True
+        except RuntimeError:
+            ok = False
+        print("RESULT " + json.dumps({{"ok": ok}}))
+    ''', tmp_path, prelude=False, pythonpath=[str(ROOT / "plugin")])
+    assert res == {"ok": False}
+    assert "cannot import tubemesh" in proc.stderr
+    assert "PYTHONPATH=/path/to/tubemesh:/path/to/tubemesh/plugin" in proc.stderr
+
+
+def test_plugin_finds_checkout_next_to_itself(tmp_path):
+    """Only plugin/ on PYTHONPATH (what the GUI instructions give): the shim adds plugin/..."""
+    res, _, _ = run('''
+        import tubemesh
+        report(where=tubemesh.__file__)
+    ''', tmp_path, pythonpath=[str(ROOT / "plugin")])
+    assert res["where"] == str(ROOT / "tubemesh" / "__init__.py")
