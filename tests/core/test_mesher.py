@@ -1,0 +1,176 @@
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from tubemesh.hexmesh import HexMesh
+from tubemesh.mesher import MeshingError, mesh_blocks, project_in_plane
+from tubemesh.mesher.numbering import edge_counts
+from tubemesh.surface import SphereSurface
+
+from .blockfixtures import cube_block, straight_tube, torus_tube
+from .meshcheck import boundary_samples, jacobian_dets, torus_distance, volume
+
+
+def _merged_count(points, scale):
+    pairs = cKDTree(points).query_pairs(1e-9 * scale, output_type="ndarray")
+    if len(pairs) == 0:
+        return len(points)
+    # union of coincident points
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(points),) * 2)
+    return connected_components(g, directed=False)[0]
+
+
+def test_golden_count_straight_tube_table1a():
+    bs, surf = straight_tube(25)
+    assert bs.n_blocks == 125
+    mesh = mesh_blocks(bs, surf, order=2, elements=1)
+    assert isinstance(mesh, HexMesh)
+    mesh.validate()
+    assert (mesh.n_cells, mesh.n_points) == (125, 1275)
+    assert _merged_count(mesh.points, 50.0) == 1275
+
+
+@pytest.mark.parametrize("n", [1, 2, 4])
+@pytest.mark.parametrize("p", [1, 2, 3, 4])
+@pytest.mark.parametrize("grading", [0.0, 0.5])
+@pytest.mark.parametrize("fixture", ["straight", "torus"])
+def test_counts_conformity_validity(fixture, n, p, grading):
+    if fixture == "straight":
+        bs, surf = straight_tube(3)
+    else:
+        bs, surf, _ = torus_tube(3)
+    mesh = mesh_blocks(bs, surf, order=p, elements=n, grading=grading).validate()
+    assert mesh.n_cells == bs.n_blocks * n ** 3
+    assert mesh.cells.shape == (mesh.n_cells, (p + 1) ** 3)
+    # node count = count after merging coincident points (no duplicates, nothing missing)
+    assert _merged_count(mesh.points, 10.0) == mesh.n_points
+    # expected count for the 5-block section: (n p + 1)^2 nodes per block-face grid, shared
+    ne = n * p
+    per_section = 8 + 12 * (ne - 1) + 5 * (ne - 1) ** 2
+    assert mesh.n_points == per_section * (3 * ne + 1)
+    detJ = jacobian_dets(mesh)
+    assert detJ.min() > 0, f"min det J {detJ.min()}"
+    # all wall nodes on the surface
+    wall = np.unique(mesh.boundary_faces[mesh.boundary_ids == 0])
+    f, g = surf.value_and_gradient(mesh.points[wall])
+    assert np.abs(f / np.linalg.norm(g, axis=1)).max() < 1e-10
+    # boundary tags: n^2 quads per tagged block face, each once
+    assert np.bincount(mesh.boundary_ids).tolist() == [12 * n * n, 5 * n * n, 5 * n * n]
+    key = np.sort(mesh.boundary_faces, axis=1)
+    assert len(np.unique(key, axis=0)) == len(key)
+
+
+def test_boundary_faces_are_exactly_the_unshared_element_faces_and_outward():
+    bs, surf, _ = torus_tube(2)
+    p, n = 2, 2
+    mesh = mesh_blocks(bs, surf, order=p, elements=n)
+    # element faces from corners
+    C = mesh.corner_cells()
+    F = np.array([[0, 4, 7, 3], [1, 2, 6, 5], [0, 1, 5, 4], [3, 7, 6, 2], [0, 3, 2, 1], [4, 5, 6, 7]])
+    ef = np.sort(C[:, F].reshape(-1, 4), axis=1)
+    u, c = np.unique(ef, axis=0, return_counts=True)
+    outer = u[c == 1]
+    corners = mesh.boundary_faces[:, [0, p, (p + 1) ** 2 - 1, (p + 1) * p]]
+    bk = np.unique(np.sort(corners, axis=1), axis=0)
+    assert len(bk) == len(mesh.boundary_faces) == len(outer)
+    assert (bk == outer).all()
+    # outward: normal i x j points away from the element centre
+    P = mesh.points
+    q = mesh.boundary_faces
+    du = P[q[:, 1]] - P[q[:, 0]]
+    dv = P[q[:, p + 1]] - P[q[:, 0]]
+    nrm = np.cross(du, dv)
+    # element containing each quad: centre of all cells sharing its first node
+    centre = P.mean(0)
+    cells_of = {}
+    cen = P[mesh.cells].mean(1)
+    node2cell = np.full(mesh.n_points, -1)
+    node2cell[mesh.cells[:, (p + 1) ** 3 // 2]] = np.arange(mesh.n_cells)
+    # use the mid node of the quad and the nearest element centre
+    mid = P[q[:, (p + 1) ** 2 // 2]]
+    _, nearest = cKDTree(cen).query(mid)
+    assert (np.einsum("ij,ij->i", nrm, mid - cen[nearest]) > 0).all()
+    del centre, cells_of, node2cell
+
+
+@pytest.mark.parametrize("p", [1, 2, 3, 4])
+def test_geometric_convergence_torus_section(p):
+    """Volume and wall distance sampled between nodes fall like h^(p+1) (h = 1 / n)."""
+    major, minor = 4.0, 1.0
+    bs, surf, exact = torus_tube(1, major, minor, angle=np.pi / 6)
+    ns = [2, 4, 8]
+    verr, derr = [], []
+    for n in ns:
+        mesh = mesh_blocks(bs, surf, order=p, elements=n, geometry_order=max(2 * p, 6))
+        verr.append(abs(volume(mesh) - exact) / exact)
+        derr.append(torus_distance(boundary_samples(mesh, (0,), 3), major, minor).max())
+    h = 1.0 / np.array(ns)
+    rv = np.polyfit(np.log(h), np.log(verr), 1)[0]
+    rd = np.polyfit(np.log(h), np.log(derr), 1)[0]
+    assert rd >= p + 0.5, (derr, rd)
+    assert rv >= p + 0.5, (verr, rv)
+    assert derr[-1] < [1e-2, 1e-4, 1e-5, 1e-6][p - 1]
+
+
+def test_per_direction_counts():
+    bs, surf = straight_tube(2)
+    mesh = mesh_blocks(bs, surf, order=2, elements=(3, 2, 4))
+    # each block: 3 radial x 2 circ x 4 axial outer; centre 2 x 2 x 4
+    assert mesh.n_cells == 2 * (4 * 3 * 2 * 4 + 2 * 2 * 4)
+    assert jacobian_dets(mesh).min() > 0
+    assert _merged_count(mesh.points, 10.0) == mesh.n_points
+    # without axis kinds: non-radial classes take the circumferential count
+    bs.info.pop("block_axis_kind")
+    edges, be = bs.edge_topology
+    n = edge_counts(edges, be, bs.wall_vertex, (3, 2, 4))
+    assert sorted(np.unique(n).tolist()) == [2, 3]
+
+
+def test_cube_mixed_counts_numbering():
+    bs = cube_block()
+    mesh = mesh_blocks(bs, SphereSurface(10.0), order=3, elements=2)
+    assert mesh.n_points == 7 ** 3 and mesh.n_cells == 8
+    assert _merged_count(mesh.points, 1.0) == 7 ** 3
+    assert volume(mesh) == pytest.approx(1.0, rel=1e-13)
+
+
+def test_cap_edges_stay_in_cap_plane():
+    bs, surf, _ = torus_tube(2)
+    mesh = mesh_blocks(bs, surf, order=4, elements=2, geometry_order=6)
+    # inlet is the plane y = 0
+    inlet = np.unique(mesh.boundary_faces[mesh.boundary_ids == 1])
+    assert np.abs(mesh.points[inlet, 1]).max() < 1e-13
+    # outlet plane x = 0 (phi = pi/2)
+    outlet = np.unique(mesh.boundary_faces[mesh.boundary_ids == 2])
+    assert np.abs(mesh.points[outlet, 0]).max() < 1e-12
+
+
+def test_project_in_plane():
+    s = SphereSurface(1.0)
+    x = np.array([[0.3, 0.2, 0.1], [2.0, 0.5, -0.4]])
+    n = np.array([[0, 0, 1.0], [0, 0, 1.0]])
+    y, ok, res = project_in_plane(s, x, n, 1e-13)
+    assert ok.all()
+    np.testing.assert_allclose(y[:, 2], x[:, 2], atol=0)
+    np.testing.assert_allclose(np.linalg.norm(y, axis=1), 1.0, atol=1e-12)
+
+
+def test_projection_failure_names_block():
+    bs, _ = straight_tube(2)
+
+    class Flat(SphereSurface):
+        def value_and_gradient(self, points):
+            f, g = super().value_and_gradient(points)
+            return f, 0.0 * g                                  # gradient vanishes: cannot converge
+    with pytest.raises(MeshingError, match=r"block \d+ \(skeleton point \d+\)"):
+        mesh_blocks(bs, Flat(2.0), order=2)
+
+
+def test_progress_and_timings():
+    bs, surf = straight_tube(2)
+    seen, t = [], {}
+    mesh_blocks(bs, surf, order=2, progress=lambda s, f: seen.append((s, f)), timings=t)
+    assert seen[-1] == ("cells", 1.0)
+    assert set(t) == {"counts", "numbering", "geometry", "edges", "faces", "volume", "cells"}

@@ -1,0 +1,420 @@
+"""mesh_blocks: BlockStructure + ImplicitSurface -> conforming graded Lagrange HexMesh.
+
+Stages (paper Sec. 3.2-3.4), all vectorised over edges / faces / blocks:
+
+1. counts    element counts per class of parallel block edges, graded edge parameters (Sec. 3.2)
+2. numbering global node ids, topological (no coordinate merging), see numbering.py
+3. geometry  geometry-order G wall edges (inner nodes projected onto the surface; cap-boundary
+             edges projected inside their cap plane) and wall faces (start guess from the quad
+             transfinite map of their 4 curved edges, then projected) (Sec. 3.3)
+4. edges     mesh nodes on block edges: G-curves evaluated at the graded parameters and
+             projected (wall edges) or straight lines (others)
+5. faces     mesh nodes inside block faces: G-patches evaluated + projected (wall faces) or the
+             quad transfinite map of the face's 4 node rows (eq. 12), once per unique face
+6. volume    block interiors from the hex transfinite map of the 6 face grids (eq. 13)
+7. cells     element connectivity, cell data, tagged boundary quads
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..blocks.structure import CORNERS, EDGES, FACES
+from ..hexmesh import HexMesh, MeshError
+from ..surface import ProjectionError
+from .grading import check_grading, edge_parameters
+from .numbering import (AXIS_EDGES, EdgeLookup, edge_counts, edge_grid_ids, element_template,
+                        face_grid_ids, face_template, number_nodes)
+from .transfinite import eval_curve, eval_patch, quad_tfi, tfi_fill
+
+#: Relative surface tolerance: |f - iso| <= REL_TOL * L * median|grad f| (L = bounding-box
+#: diagonal of the block vertices), i.e. a distance of about REL_TOL * L.
+REL_TOL = 1e-12
+MAX_ITER = 40
+
+
+class MeshingError(MeshError):
+    """The mesher failed; the message names the block (and its skeleton point)."""
+
+
+def _block_name(bs, b) -> str:
+    sp = int(bs.block_point[b]) if bs.block_point is not None else -1
+    return f"block {int(b)} (skeleton point {sp})"
+
+
+def project_in_plane(surface, points, normals, tol, max_iter=MAX_ITER, max_step=None):
+    """Newton projection onto f = iso with each step restricted to a plane.
+
+    points: (n, 3); normals: (n, 3) unit plane normals (the step has no normal component, so a
+    point stays in the plane through its start position). Returns (x (n, 3), converged (n,) bool,
+    residual (n,) float).
+    """
+    x = np.array(points, float).reshape(-1, 3)
+    nrm = np.asarray(normals, float).reshape(-1, 3)
+    n = len(x)
+    residual = np.full(n, np.inf)
+    active = np.arange(n)
+    for it in range(max_iter + 1):
+        if active.size == 0:
+            break
+        f, g = surface.value_and_gradient(x[active])
+        F = f - surface.iso
+        residual[active] = np.abs(F)
+        done = np.abs(F) <= tol
+        active, F, g = active[~done], F[~done], g[~done]
+        if it == max_iter or active.size == 0:
+            break
+        na = nrm[active]
+        gt = g - np.einsum("ij,ij->i", g, na)[:, None] * na
+        g2 = np.einsum("ij,ij->i", gt, gt)
+        ok = g2 > 0
+        step = np.zeros_like(gt)
+        step[ok] = (F[ok] / g2[ok])[:, None] * gt[ok]
+        if max_step is not None:
+            length = np.linalg.norm(step, axis=1)
+            step *= np.minimum(1.0, max_step / np.maximum(length, 1e-300))[:, None]
+        x[active] -= step
+        active = active[ok]
+    return x, residual <= tol, residual
+
+
+class _Projector:
+    """Projects batches of points; unconstrained via surface.project_to_surface, cap points in
+    their plane; failures raise MeshingError naming a block."""
+
+    def __init__(self, surface, bs, tol, max_step):
+        self.surface, self.bs, self.tol, self.max_step = surface, bs, tol, max_step
+        self.points = 0
+
+    def __call__(self, X, normals, owner_block, what):
+        """X: (n, 3); normals: (n, 3), zero rows = unconstrained; owner_block: (n,) block ids."""
+        X = np.asarray(X, float).reshape(-1, 3)
+        out = X.copy()
+        if len(X) == 0:
+            return out
+        self.points += len(X)
+        con = np.einsum("ij,ij->i", normals, normals) > 0
+        free = np.flatnonzero(~con)
+        if free.size:
+            try:
+                pr = self.surface.project_to_surface(X[free], tol=self.tol, max_iter=MAX_ITER,
+                                                     max_step=self.max_step, strict=True)
+            except ProjectionError as err:
+                bad = free[np.asarray(err.indices, int)]
+                self._fail(X, bad, owner_block, what, str(err))
+            out[free] = pr.points
+        cidx = np.flatnonzero(con)
+        if cidx.size:
+            x, ok, res = project_in_plane(self.surface, X[cidx], normals[cidx], self.tol,
+                                          max_step=self.max_step)
+            if not ok.all():
+                bad = cidx[~ok]
+                self._fail(X, bad, owner_block, what, f"|f - C| = {res[~ok][0]:.3g} in the cap plane")
+            out[cidx] = x
+        if not np.isfinite(out).all():
+            bad = np.flatnonzero(~np.isfinite(out).all(1))
+            self._fail(X, bad, owner_block, what, "non-finite position")
+        return out
+
+    def _fail(self, X, bad, owner_block, what, detail):
+        b = int(owner_block[bad[0]])
+        raise MeshingError(
+            f"{len(bad)} {what} node(s) did not reach the surface; first in {_block_name(self.bs, b)} "
+            f"starting at {X[bad[0]].tolist()} ({detail}). Is the block structure too far from the "
+            f"surface there, or the geometry order too high for this block?")
+
+
+def _first_index(ids, n):
+    """(n,) position of the first occurrence of each value 0..n-1 in ids (flat), -1 if absent."""
+    out = np.full(n, -1, dtype=np.int64)
+    pos = np.arange(ids.size)[::-1]
+    out[ids.ravel()[::-1]] = pos
+    return out
+
+
+def _match_rows(a, b):
+    """For rows of b (m, k) int, index of the equal row in a (n, k) (rows unique), -1 if none."""
+    allr = np.concatenate([a, b])
+    _, inv = np.unique(allr, axis=0, return_inverse=True)
+    inv = inv.reshape(-1)
+    where = np.full(inv.max() + 1 if inv.size else 0, -1, dtype=np.int64)
+    where[inv[:len(a)]] = np.arange(len(a))
+    return where[inv[len(a):]]
+
+
+def _equal_arc_parameters(C, G, samples=16):
+    """(nc, G + 1) parameters of the order-G curves C (nc, G+1, 3) splitting them into G pieces of
+    equal arc length (arc length of a dense polyline of each curve)."""
+    M = samples * G + 1
+    t = np.linspace(0.0, 1.0, M)
+    X = eval_curve(C, t)                                            # (nc, M, 3)
+    seg = np.linalg.norm(np.diff(X, axis=1), axis=2)
+    cum = np.concatenate([np.zeros((len(C), 1)), np.cumsum(seg, axis=1)], axis=1)
+    cum /= np.maximum(cum[:, -1:], 1e-300)
+    target = np.linspace(0.0, 1.0, G + 1)
+    # batched inverse interpolation: rows shifted apart so one searchsorted serves all
+    shift = 2.0 * np.arange(len(C))[:, None]
+    flat = (cum + shift).ravel()
+    q = (target[None] + shift)
+    idx = np.clip(np.searchsorted(flat, q.ravel()).reshape(q.shape) - np.arange(len(C))[:, None] * M, 1, M - 1)
+    rows = np.arange(len(C))[:, None]
+    c0, c1 = cum[rows, idx - 1], cum[rows, idx]
+    w = (target[None] - c0) / np.maximum(c1 - c0, 1e-300)
+    out = t[idx - 1] + np.clip(w, 0.0, 1.0) * (t[idx] - t[idx - 1])
+    out[:, 0], out[:, -1] = 0.0, 1.0
+    return out
+
+
+def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.0,
+                grading_kind: str = "quadratic", geometry_order: int | None = None,
+                progress=None, timings: dict | None = None) -> HexMesh:
+    """Build the conforming order-p hex mesh of a block structure on an implicit surface.
+
+    blocks: BlockStructure (wall vertices on the surface, faces tagged 0 wall / 1 inlet / 1+k).
+    surface: ImplicitSurface (value_and_gradient, iso, project_to_surface).
+    order: element order p, 1..10.
+    elements: int n, or (radial, circumferential, axial) elements per block edge class.
+    grading: m in (-1, 1) on edges with exactly one wall vertex; positive m thins the layers at
+        the wall (grading.py documents the convention). grading_kind: "quadratic" | "cubic".
+    geometry_order: order G of the surface representation (default max(order, 4)).
+    progress: optional callable(stage: str, fraction: float) called after each stage.
+    timings: optional dict, filled with seconds per stage.
+    Returns HexMesh (cells (nc, (p+1)^3) tubemesh order, cell_data BlockId / BranchId,
+    boundary_faces (nq, (p+1)^2) outward, boundary_ids, boundary_names).
+    Raises MeshingError naming the block where a surface node cannot be placed.
+    """
+    p = int(order)
+    if not 1 <= p <= 10:
+        raise ValueError(f"order {order} is outside 1..10")
+    G = max(p, 4) if geometry_order is None else int(geometry_order)
+    if G < 1:
+        raise ValueError(f"geometry order {geometry_order} must be >= 1")
+    m, kind = check_grading(grading, grading_kind)
+    bs = blocks
+    T = {} if timings is None else timings
+    stages = ["counts", "numbering", "geometry", "edges", "faces", "volume", "cells"]
+    clock = [time.perf_counter()]
+
+    def done(name):
+        t = time.perf_counter()
+        T[name] = T.get(name, 0.0) + t - clock[0]
+        clock[0] = t
+        if progress is not None:
+            progress(name, (stages.index(name) + 1) / len(stages))
+
+    # ------------------------------------------------------------ 1. counts + parameters
+    edges, block_edge = bs.edge_topology
+    faces, block_face, owners = bs.face_topology
+    nv, nb, nE, nF = bs.n_vertices, bs.n_blocks, len(edges), len(faces)
+    V = np.asarray(bs.vertices, float)
+    wall_v = bs.wall_vertex
+    edge_n = edge_counts(edges, block_edge, wall_v, elements, bs.info.get("block_axis_kind"))
+    edge_N = edge_n * p + 1
+    Nmax = int(edge_N.max())
+    S = np.full((nE, Nmax), np.nan)                        # canonical-direction node parameters
+    nw = wall_v[edges]
+    graded = (nw.sum(1) == 1) & (m != 0.0)
+    to_end = graded & nw[:, 1]                             # wall vertex is the canonical end
+    for n_e in np.unique(edge_n):
+        base = edge_parameters(int(n_e), p, 0.0, kind)
+        sel = edge_n == n_e
+        S[sel, :len(base)] = base
+        gb = edge_parameters(int(n_e), p, m, kind)
+        S[sel & graded & ~to_end, :len(gb)] = gb
+        S[sel & to_end, :len(gb)] = 1.0 - gb[::-1]
+    done("counts")
+
+    # ------------------------------------------------------------ 2. numbering
+    num = number_nodes(bs, edge_n, p)
+    lookup = EdgeLookup(edges, nv)
+    edge_owner = _first_index(block_edge, nE) // 12
+    face_owner = owners[:, 0]
+    done("numbering")
+
+    # ------------------------------------------------------------ 3. high-order geometry
+    bf = np.asarray(bs.boundary_faces)
+    bid = np.asarray(bs.boundary_ids)
+    face_key = np.sort(faces, axis=1)
+    bface = _match_rows(face_key, np.sort(bf, axis=1))      # unique face of each boundary face
+    if (bface < 0).any():
+        raise MeshingError(f"boundary face {bf[bface < 0][0].tolist()} is not a block face")
+    face_tag = np.full(nF, -1, dtype=np.int64)
+    face_tag[bface] = bid
+    wall_faces = np.flatnonzero(face_tag == 0)
+    cap_faces = np.flatnonzero(face_tag > 0)
+
+    def face_sides(c):
+        return [(c[:, 0], c[:, 1]), (c[:, 1], c[:, 2]), (c[:, 2], c[:, 3]), (c[:, 3], c[:, 0])]
+
+    is_wall_edge = np.zeros(nE, bool)
+    for a, b in face_sides(faces[wall_faces]):
+        is_wall_edge[lookup(a, b)] = True
+    # plane normal of a cap face (from its diagonals), for its edges and vertices
+    edge_plane = np.zeros((nE, 3))
+    vert_plane = np.zeros((nv, 3))
+    if cap_faces.size:
+        c = faces[cap_faces]
+        nrm = np.cross(V[c[:, 2]] - V[c[:, 0]], V[c[:, 3]] - V[c[:, 1]])
+        nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+        for a, b in face_sides(c):
+            edge_plane[lookup(a, b)] = nrm
+        vert_plane[c.ravel()] = np.repeat(nrm, 4, axis=0)
+    edge_plane[~is_wall_edge] = 0.0
+    vert_plane[~wall_v] = 0.0
+
+    wall_edges = np.flatnonzero(is_wall_edge)
+    L = float(np.linalg.norm(np.ptp(V, axis=0))) or 1.0
+    if wall_v.any():
+        _, gw = surface.value_and_gradient(V[wall_v])
+        gscale = float(np.median(np.linalg.norm(gw, axis=1)))
+    else:
+        gscale = 1.0
+    tol = REL_TOL * L * (gscale if gscale > 0 else 1.0)
+    elen = np.linalg.norm(V[edges[:, 1]] - V[edges[:, 0]], axis=1)
+    max_step = 0.5 * float(np.median(elen[wall_edges])) if wall_edges.size else None
+    project = _Projector(surface, bs, tol, max_step)
+
+    points = np.empty((num.n_nodes, 3))
+    points[:nv] = V
+    wv = np.flatnonzero(wall_v)
+    vert_owner = _first_index(bs.blocks, nv) // 8
+    points[wv] = project(V[wv], vert_plane[wv], vert_owner[wv], "wall vertex")
+
+    # geometry-order wall edges (canonical direction), inner nodes projected
+    tG = np.linspace(0.0, 1.0, G + 1)
+    P0, P1 = points[edges[wall_edges, 0]], points[edges[wall_edges, 1]]
+    Ge = P0[:, None] + tG[None, :, None] * (P1 - P0)[:, None]           # (nW, G+1, 3)
+    if G > 1 and wall_edges.size:
+        inner = Ge[:, 1:-1].reshape(-1, 3)
+        rep = G - 1
+        Ge[:, 1:-1] = project(inner, np.repeat(edge_plane[wall_edges], rep, 0),
+                              np.repeat(edge_owner[wall_edges], rep), "geometry edge").reshape(-1, rep, 3)
+        # re-space the projected nodes evenly in arc length (the projection of a chord crowds
+        # them toward the ends: a poor parametrisation for the final mesh), then project again
+        tq = _equal_arc_parameters(Ge, G)
+        Ge[:, 1:-1] = project(eval_curve(Ge, tq[:, 1:-1]).reshape(-1, 3), np.repeat(edge_plane[wall_edges], rep, 0),
+                              np.repeat(edge_owner[wall_edges], rep), "geometry edge").reshape(-1, rep, 3)
+    wall_slot = np.full(nE, -1, dtype=np.int64)
+    wall_slot[wall_edges] = np.arange(len(wall_edges))
+
+    def g_edge(a, b):
+        e = wall_slot[lookup(a, b)]
+        if (e < 0).any():
+            raise MeshingError("a wall face has an edge that is not a wall edge")
+        x = Ge[e].copy()
+        rev = a > b
+        x[rev] = x[rev, ::-1]
+        return x
+
+    Gf = None
+    if wall_faces.size:
+        c = faces[wall_faces]
+        Gf = quad_tfi(g_edge(c[:, 0], c[:, 1]), g_edge(c[:, 3], c[:, 2]),
+                      g_edge(c[:, 0], c[:, 3]), g_edge(c[:, 1], c[:, 2]), tG, tG)   # (nWF, G+1, G+1, 3)
+        if G > 1:
+            rep = (G - 1) ** 2
+            inner = Gf[:, 1:-1, 1:-1].reshape(-1, 3)
+            Gf[:, 1:-1, 1:-1] = project(inner, np.zeros_like(inner), np.repeat(face_owner[wall_faces], rep),
+                                        "geometry face").reshape(len(wall_faces), G - 1, G - 1, 3)
+    done("geometry")
+
+    # ------------------------------------------------------------ 4. edge nodes
+    for N in np.unique(edge_N):
+        if N < 3:
+            continue
+        sel = np.flatnonzero(edge_N == N)
+        ids = edge_grid_ids(num, edges, sel)[:, 1:-1]
+        s = S[sel, 1:N - 1]
+        w = is_wall_edge[sel]
+        lin = sel[~w]
+        a, b = points[edges[lin, 0]], points[edges[lin, 1]]
+        points[ids[~w]] = a[:, None] + s[~w][..., None] * (b - a)[:, None]
+        if w.any():
+            we = sel[w]
+            X = eval_curve(Ge[wall_slot[we]], s[w]).reshape(-1, 3)
+            rep = N - 2
+            points[ids[w]] = project(X, np.repeat(edge_plane[we], rep, 0), np.repeat(edge_owner[we], rep),
+                                     "wall edge").reshape(-1, rep, 3)
+    done("edges")
+
+    # ------------------------------------------------------------ 5. face nodes
+    def oriented_param(a, b, N):
+        e = lookup(a, b)
+        s = S[e, :N].copy()
+        rev = a > b
+        s[rev] = 1.0 - s[rev, ::-1]
+        return s
+
+    wall_pos = np.full(nF, -1, dtype=np.int64)
+    wall_pos[wall_faces] = np.arange(len(wall_faces))
+    fshape, finv = np.unique(num.face_N, axis=0, return_inverse=True)
+    finv = finv.reshape(-1)
+    for g, (Nu, Nv) in enumerate(fshape):
+        if Nu < 3 or Nv < 3:
+            continue
+        sel = np.flatnonzero(finv == g)
+        c = faces[sel]
+        au = 0.5 * (oriented_param(c[:, 0], c[:, 1], Nu) + oriented_param(c[:, 3], c[:, 2], Nu))
+        av = 0.5 * (oriented_param(c[:, 0], c[:, 3], Nv) + oriented_param(c[:, 1], c[:, 2], Nv))
+        ids = face_grid_ids(num, lookup, edges, faces, sel)
+        w = wall_pos[sel] >= 0
+        if (~w).any():
+            X = tfi_fill(points[ids[~w]], [au[~w], av[~w]])
+            points[ids[~w, 1:-1, 1:-1]] = X[:, 1:-1, 1:-1]
+        if w.any():
+            X = eval_patch(Gf[wall_pos[sel[w]]], au[w, 1:-1], av[w, 1:-1]).reshape(-1, 3)
+            rep = (Nu - 2) * (Nv - 2)
+            points[ids[w, 1:-1, 1:-1]] = project(X, np.zeros_like(X), np.repeat(face_owner[sel[w]], rep),
+                                                 "wall face").reshape(-1, Nu - 2, Nv - 2, 3)
+    done("faces")
+
+    # ------------------------------------------------------------ 6. volume
+    for grp in num.groups:
+        N0, N1, N2 = grp.shape
+        if min(grp.shape) < 3:
+            continue
+        bg = grp.blocks
+        blk = bs.blocks[bg]
+        alphas = []
+        for ax, Na in enumerate(grp.shape):
+            acc = np.zeros((len(bg), Na))
+            for k in AXIS_EDGES[ax]:
+                acc += oriented_param(blk[:, EDGES[k, 0]], blk[:, EDGES[k, 1]], Na)
+            alphas.append(acc / 4.0)
+        X = tfi_fill(points[grp.ids], alphas)
+        points[grp.ids[:, 1:-1, 1:-1, 1:-1]] = X[:, 1:-1, 1:-1, 1:-1]
+    done("volume")
+
+    # ------------------------------------------------------------ 7. cells + boundary
+    n_el = np.prod((num.block_N - 1) // p, axis=1)
+    el_off = np.concatenate([[0], np.cumsum(n_el)[:-1]])
+    nc = int(n_el.sum())
+    cells = np.empty((nc, (p + 1) ** 3), dtype=np.int64)
+    block_id = np.repeat(np.arange(nb), n_el)
+    q_faces, q_ids = [], []
+    face_bid = face_tag[block_face]                           # (nb, 6) tag or -1
+    for grp in num.groups:
+        bg = grp.blocks
+        flat = grp.ids.reshape(len(bg), -1)
+        tpl = element_template(grp.shape, p)
+        rows = el_off[bg][:, None] + np.arange(len(tpl))[None]
+        cells[rows.ravel()] = flat[:, tpl].reshape(-1, tpl.shape[1])
+        for lf in range(6):
+            on = face_bid[bg, lf] >= 0
+            if not on.any():
+                continue
+            ft = face_template(grp.shape, lf, p)
+            q_faces.append(flat[on][:, ft].reshape(-1, ft.shape[1]))
+            q_ids.append(np.repeat(face_bid[bg[on], lf], len(ft)))
+    qf = np.concatenate(q_faces) if q_faces else np.empty((0, (p + 1) ** 2), np.int64)
+    qi = np.concatenate(q_ids) if q_ids else np.empty(0, np.int64)
+    order_q = np.argsort(qi, kind="stable")
+    branch = np.asarray(bs.block_branch)
+    mesh = HexMesh(points=points, cells=cells, order=p,
+                   cell_data={"BlockId": block_id.astype(np.int32),
+                              "BranchId": branch[block_id].astype(np.int32)},
+                   boundary_faces=qf[order_q], boundary_ids=qi[order_q],
+                   boundary_names=tuple(bs.boundary_names))
+    done("cells")
+    return mesh
