@@ -115,19 +115,19 @@ def jacobians(points, cells, order, xi) -> np.ndarray:
 
 
 def _frames(X, dN2):
-    """X (ne, n, 3); dN2 (3m, n) -> J_r, J_s, J_t each (m, ne, 3), one BLAS product."""
+    """X (ne, n, 3); dN2 (3m, n) -> J (3, m, 3, ne): J[a, q, x, e] = dX_x/dxi_a, one BLAS product."""
     ne, n, _ = X.shape
-    D = dN2 @ X.transpose(1, 0, 2).reshape(n, ne * 3)   # (3m, ne*3)
-    D = D.reshape(3, -1, ne, 3)
-    return D[0], D[1], D[2]
+    D = dN2 @ X.transpose(1, 2, 0).reshape(n, 3 * ne)   # (3m, 3 ne), contiguous along elements
+    return D.reshape(3, -1, 3, ne)
 
 
-def _det_and_scaled(Jr, Js, Jt):
-    det = np.einsum("qex,qex->qe", Jr, np.cross(Js, Jt))
-    scale = np.sqrt(np.einsum("qex,qex->qe", Jr, Jr) * np.einsum("qex,qex->qe", Js, Js)
-                    * np.einsum("qex,qex->qe", Jt, Jt))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        sj = np.where(scale > _TINY, det / np.where(scale > _TINY, scale, 1.0), 0.0)
+def _det_and_scaled(J):
+    """J (3, m, 3, ne) -> det J (m, ne) and det J / (|J_r| |J_s| |J_t|) (m, ne); 0 where degenerate."""
+    (rx, ry, rz), (sx, sy, sz), (tx, ty, tz) = (J[a].transpose(1, 0, 2) for a in range(3))
+    det = rx * (sy * tz - sz * ty) + ry * (sz * tx - sx * tz) + rz * (sx * ty - sy * tx)
+    scale = np.sqrt((rx * rx + ry * ry + rz * rz) * (sx * sx + sy * sy + sz * sz) * (tx * tx + ty * ty + tz * tz))
+    ok = scale > _TINY
+    sj = np.divide(det, scale, out=np.zeros_like(det), where=ok)
     return det, sj
 
 
@@ -140,22 +140,26 @@ def _slc(ndim, axis, s):
 def _skewness_block(X, p):
     """X (ne, (p+1)^3, 3) tubemesh order -> (ne,) equiangular skewness (module docstring)."""
     ne = len(X)
-    L = X.reshape(ne, p + 1, p + 1, p + 1, 3)            # axes (e, k, j, i, xyz)
+    L = np.ascontiguousarray(X.transpose(2, 0, 1)).reshape(3, ne, p + 1, p + 1, p + 1)  # (xyz, e, k, j, i)
     E = {}
-    for ax in (1, 2, 3):
+    for ax in (2, 3, 4):
         d = np.diff(L, axis=ax)
-        nrm = np.sqrt(np.einsum("...x,...x->...", d, d))[..., None]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            E[ax] = np.where(nrm > _TINY, d / np.where(nrm > _TINY, nrm, 1.0), np.nan)
+        nrm = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+        ok = nrm > _TINY
+        E[ax] = np.where(ok, d / np.where(ok, nrm, 1.0), np.nan)
+
+    def dot(u, v):
+        return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+
     cmax = np.full(ne, -np.inf)
     cmin = np.full(ne, np.inf)
     lo, hi = slice(None, -1), slice(1, None)
-    for a, b in ((3, 2), (3, 1), (2, 1)):                # lattice faces in planes (i,j) (i,k) (j,k)
+    for a, b in ((4, 3), (4, 2), (3, 2)):                # lattice faces in planes (i,j) (i,k) (j,k)
         Ea, Eb = E[a], E[b]                                # Ea: p along a; Eb: p along b
-        cs = (np.einsum("...x,...x->...", Ea[_slc(5, b, lo)], Eb[_slc(5, a, lo)]),    # corner (a, b)
-              -np.einsum("...x,...x->...", Ea[_slc(5, b, lo)], Eb[_slc(5, a, hi)]),   # corner (a+1, b)
-              np.einsum("...x,...x->...", Ea[_slc(5, b, hi)], Eb[_slc(5, a, hi)]),    # corner (a+1, b+1)
-              -np.einsum("...x,...x->...", Ea[_slc(5, b, hi)], Eb[_slc(5, a, lo)]))   # corner (a, b+1)
+        cs = (dot(Ea[_slc(5, b, lo)], Eb[_slc(5, a, lo)]),     # corner (a, b)
+              -dot(Ea[_slc(5, b, lo)], Eb[_slc(5, a, hi)]),    # corner (a+1, b)
+              dot(Ea[_slc(5, b, hi)], Eb[_slc(5, a, hi)]),     # corner (a+1, b+1)
+              -dot(Ea[_slc(5, b, hi)], Eb[_slc(5, a, lo)]))    # corner (a, b+1)
         for c in cs:
             c = np.where(np.isnan(c), 1.0, c).reshape(ne, -1)   # zero-length edge: angle 0
             cmax = np.maximum(cmax, c.max(1))
@@ -179,7 +183,7 @@ def element_quality(mesh_or_points, cells=None, order=None, chunk: int = CHUNK) 
     out = {k: np.empty(nc) for k in ("sj", "dmin", "dmax", "skew")}
     for s in range(0, nc, max(int(chunk), 1)):   # blocks of elements, not points
         X = points[cells[s:s + chunk]]
-        det, sj = _det_and_scaled(*_frames(X, dN2))      # (m, ne)
+        det, sj = _det_and_scaled(_frames(X, dN2))      # (m, ne)
         sj_rows = slice(mg, mg + mn + me) if p == 1 else slice(0, mg + mn)
         out["sj"][s:s + chunk] = sj[sj_rows].min(0)
         out["dmin"][s:s + chunk] = det[:mg + mn].min(0)
@@ -214,7 +218,7 @@ def element_volumes(mesh_or_points, cells=None, order=None, n_gauss: int = None)
     dN2 = dN.reshape(3 * len(xi), -1)
     vol = np.empty(len(cells))
     for s in range(0, len(cells), CHUNK):
-        det, _ = _det_and_scaled(*_frames(points[cells[s:s + CHUNK]], dN2))
+        det, _ = _det_and_scaled(_frames(points[cells[s:s + CHUNK]], dN2))
         vol[s:s + CHUNK] = wt @ det
     return vol
 

@@ -25,8 +25,13 @@ def stack(*meshes):
     return HexMesh(points=np.vstack(pts), cells=np.vstack(cells), order=meshes[0].order)
 
 
-def shear(a):
-    return lambda x: np.c_[x[:, 0] + a * x[:, 1], x[:, 1], x[:, 2]]
+def shear(a, moved=0, by=1):
+    """x_moved' = x_moved + a * x_by (default x' = x + a y)."""
+    def f(x):
+        y = x.copy()
+        y[:, moved] += a * x[:, by]
+        return y
+    return f
 
 
 @pytest.mark.parametrize("p", [1, 2, 3, 4])
@@ -54,9 +59,11 @@ def test_brick_scaled_rotated_translated(p):
 
 @pytest.mark.parametrize("p", [1, 2, 3])
 @pytest.mark.parametrize("a", [0.3, 1.0, 2.5])
-def test_sheared_hex(p, a):
-    """x' = x + a y: J_s = (a, 1, 0) -> SJ = 1/sqrt(1+a^2); face angles 90 -/+ atan(a)."""
-    q = element_quality(element(p, shear(a)))
+@pytest.mark.parametrize("moved,by", [(0, 1), (2, 0), (1, 2)])
+def test_sheared_hex(p, a, moved, by):
+    """x' = x + a y: J_s = (a, 1, 0) -> SJ = 1/sqrt(1+a^2); face angles 90 -/+ atan(a).
+    The same in the (x, z) and (y, z) planes."""
+    q = element_quality(element(p, shear(a, moved, by)))
     assert q.scaled_jacobian[0] == pytest.approx(1.0 / np.sqrt(1.0 + a * a), abs=1e-12)
     assert q.skewness[0] == pytest.approx(np.arctan(a) / (np.pi / 2), abs=1e-12)
     assert q.min_det_j[0] == pytest.approx(1.0, abs=1e-12) and q.jacobian_ratio[0] == pytest.approx(1.0)
