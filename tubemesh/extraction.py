@@ -293,7 +293,8 @@ def _surface_samples(vertices, faces):
 def _cluster(x, size, order, min_count=4):
     """Greedy ball clustering: seeds in `order`, each absorbs unassigned points within size[seed].
 
-    x: (n, 3) float, size: (n,) float. Seeds whose ball caught fewer than min_count points
+    x: (n, 3) float, size: (n,) float.
+    Seeds whose ball caught fewer than min_count points
     (stragglers of the contraction) are dropped; every point then joins its nearest remaining
     seed. Returns labels (n,) int.
     """
@@ -540,21 +541,25 @@ def _tangents(points, edges):
 
 
 def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None = None,
-                            name: str = "skeleton", info: dict | None = None) -> Skeleton:
+                            name: str = "skeleton", info: dict | None = None,
+                            distance_surface: tuple | None = None) -> Skeleton:
     """Curve skeleton with radii of a triangle surface (closed, or open-ended: ends are capped).
 
     vertices: (n, 3) float in any unit; faces: (m, 3) int. Returns a validated
     :class:`~tubemesh.skeleton.Skeleton` in the same unit; radius = distance to the surface.
     If info is a dict, it is filled with diagnostics (iterations, area ratio, caps, genus, ...).
+    distance_surface: optional (vertices, faces) of a finer version of the same surface (e.g.
+    before decimation) used for radii and centring; the contraction runs on (vertices, faces).
     """
     o = options or ExtractionOptions()
     v, f = clean_triangles(vertices, faces)
     if len(f) < 20:
         raise ExtractionError(f"the surface has only {len(f)} usable triangles; a vessel needs hundreds")
-    samples = _surface_samples(v, f)
+    vd, fd = (v, f) if distance_surface is None else clean_triangles(*distance_surface, largest_only=False)
+    samples = _surface_samples(vd, fd)
     stree = cKDTree(samples)
-    a_f = triangle_areas(v, f)
-    cent_samples = v[f].mean(1)
+    a_f = triangle_areas(vd, fd)
+    cent_samples = vd[fd].mean(1)
     cent_tree = cKDTree(cent_samples)
 
     def radius_fn(p):

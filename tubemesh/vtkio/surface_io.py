@@ -1,0 +1,217 @@
+"""Vessel surfaces and segmentation images -> triangles as numpy arrays.
+
+Surfaces: STL, VTP, legacy VTK, OBJ, PLY (via :func:`tubemesh.vtkio.skeleton_io.read_polydata`)
+and VTU / any dataset (its boundary surface). Images: MetaImage (.mha/.mhd), NIfTI (.nii,
+.nii.gz), NRRD (.nrrd/.nhdr), VTI, legacy structured points (.vtk). An image becomes a
+surface by iso-contouring (``vtkFlyingEdges3D`` at a threshold, e.g. 0 of a level set) or by
+extracting one label (``vtkDiscreteFlyingEdges3D``), followed by windowed-sinc smoothing.
+
+Everything returned to the core is numpy: vertices (n, 3) float, faces (m, 3) int64.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from vtkmodules.vtkCommonDataModel import vtkImageData, vtkPolyData
+from vtkmodules.vtkFiltersCore import (vtkCleanPolyData, vtkPolyDataConnectivityFilter, vtkQuadricDecimation,
+                                       vtkTriangleFilter, vtkWindowedSincPolyDataFilter)
+
+from .arrays import cells_of, points_of, to_cell_array, to_vtk_points
+from .skeleton_io import read_polydata
+
+IMAGE_SUFFIXES = (".mha", ".mhd", ".nii", ".nii.gz", ".nrrd", ".nhdr", ".vti")
+SURFACE_SUFFIXES = (".stl", ".vtp", ".vtk", ".obj", ".ply", ".vtu")
+
+
+def _suffix(path) -> str:
+    name = Path(path).name.lower()
+    return ".nii.gz" if name.endswith(".nii.gz") else Path(name).suffix
+
+
+def is_image_file(path) -> bool:
+    """True for image formats (legacy .vtk is checked for structured points)."""
+    s = _suffix(path)
+    if s in IMAGE_SUFFIXES:
+        return True
+    if s == ".vtk" and Path(path).exists():
+        with open(path, "rb") as fh:
+            head = fh.read(400).upper()
+        return b"STRUCTURED_POINTS" in head
+    return False
+
+
+# ------------------------------------------------------------------------------ surfaces
+def dataset_surface(data) -> vtkPolyData:
+    """Boundary surface of any vtkDataSet (polydata passes through), as triangles."""
+    if not isinstance(data, vtkPolyData):
+        from vtkmodules.vtkFiltersGeometry import vtkDataSetSurfaceFilter
+        f = vtkDataSetSurfaceFilter()
+        f.SetInputData(data)
+        f.Update()
+        data = f.GetOutput()
+    return triangulate(data)
+
+
+def triangulate(poly) -> vtkPolyData:
+    """Polygons -> clean triangles (merged points, no lines/vertices)."""
+    tri = vtkTriangleFilter()
+    tri.SetInputData(poly)
+    tri.PassLinesOff()
+    tri.PassVertsOff()
+    clean = vtkCleanPolyData()
+    clean.SetInputConnection(tri.GetOutputPort())
+    clean.PointMergingOn()
+    clean.Update()
+    return clean.GetOutput()
+
+
+def read_surface(path) -> vtkPolyData:
+    """Read a surface file (STL, VTP, VTK, OBJ, PLY) or the boundary of a VTU, as triangles."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no such file")
+    if _suffix(path) == ".vtu":
+        from vtkmodules.vtkIOXML import vtkXMLUnstructuredGridReader
+        r = vtkXMLUnstructuredGridReader()
+        r.SetFileName(str(path))
+        r.Update()
+        return dataset_surface(r.GetOutput())
+    return triangulate(read_polydata(path))
+
+
+def decimate(poly, target_triangles: int) -> vtkPolyData:
+    """Quadric decimation down to about target_triangles; surfaces with fewer than half that
+    many triangles are first subdivided (linear, x4) so that the contraction has enough
+    vertices. target_triangles <= 0 keeps the surface as it is."""
+    n = poly.GetNumberOfPolys()
+    if target_triangles <= 0:
+        return poly
+    if n < target_triangles // 2:
+        from vtkmodules.vtkFiltersModeling import vtkLinearSubdivisionFilter
+        sub = vtkLinearSubdivisionFilter()
+        sub.SetInputData(poly)
+        sub.SetNumberOfSubdivisions(max(1, int(np.ceil(np.log(target_triangles / n) / np.log(4)))))
+        sub.Update()
+        poly = triangulate(sub.GetOutput())
+        n = poly.GetNumberOfPolys()
+    if n <= target_triangles:
+        return poly
+    d = vtkQuadricDecimation()
+    d.SetInputData(poly)
+    d.SetTargetReduction(1.0 - target_triangles / n)
+    d.VolumePreservationOn()
+    d.Update()
+    return triangulate(d.GetOutput())
+
+
+def largest_region(poly) -> vtkPolyData:
+    """The largest connected piece of a surface."""
+    c = vtkPolyDataConnectivityFilter()
+    c.SetInputData(poly)
+    c.SetExtractionModeToLargestRegion()
+    c.Update()
+    return triangulate(c.GetOutput())
+
+
+def polydata_to_triangles(poly) -> tuple:
+    """vtkPolyData (any polygons) -> (vertices (n, 3) float, faces (m, 3) int64)."""
+    if poly.GetNumberOfPolys() == 0 and poly.GetNumberOfStrips() == 0:
+        raise ValueError("the surface has no polygons (is it a centerline? it has "
+                         f"{poly.GetNumberOfLines()} line cells)")
+    tri = triangulate(poly)
+    _, conn = cells_of(tri.GetPolys())
+    return points_of(tri), conn.reshape(-1, 3).astype(np.int64)
+
+
+def triangles_to_polydata(vertices, faces) -> vtkPolyData:
+    """(n, 3) vertices + (m, 3) faces -> vtkPolyData with triangle cells."""
+    poly = vtkPolyData()
+    poly.SetPoints(to_vtk_points(np.asarray(vertices, float)))
+    f = np.asarray(faces, np.int64)
+    poly.SetPolys(to_cell_array(f.ravel(), np.arange(0, 3 * len(f) + 1, 3)))
+    return poly
+
+
+# -------------------------------------------------------------------------------- images
+def read_image(path) -> vtkImageData:
+    """Read MHA/MHD, NIfTI, NRRD, VTI or legacy structured points into vtkImageData."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no such file")
+    s = _suffix(path)
+    if s in (".mha", ".mhd"):
+        from vtkmodules.vtkIOImage import vtkMetaImageReader as R
+    elif s in (".nii", ".nii.gz"):
+        from vtkmodules.vtkIOImage import vtkNIFTIImageReader as R
+    elif s in (".nrrd", ".nhdr"):
+        from vtkmodules.vtkIOImage import vtkNrrdReader as R
+    elif s == ".vti":
+        from vtkmodules.vtkIOXML import vtkXMLImageDataReader as R
+    elif s == ".vtk":
+        from vtkmodules.vtkIOLegacy import vtkStructuredPointsReader as R
+    else:
+        raise ValueError(f"{path}: unknown image format '{s}' (use .mha, .mhd, .nii, .nii.gz, .nrrd, .vti)")
+    r = R()
+    r.SetFileName(str(path))
+    r.Update()
+    img = r.GetOutput()
+    if img is None or img.GetNumberOfPoints() == 0 or img.GetPointData().GetScalars() is None:
+        raise ValueError(f"{path}: no image scalars could be read")
+    return img
+
+
+def image_to_surface(image, threshold: float | None = None, label: int | None = None,
+                     smoothing_iterations: int = 20, pass_band: float = 0.05) -> vtkPolyData:
+    """Segmentation image -> smoothed triangle surface.
+
+    label: extract the boundary of voxels equal to label (vtkDiscreteFlyingEdges3D).
+    threshold: iso-surface at that value (vtkFlyingEdges3D), e.g. 0 for a level set
+    (inside < 0) or 0.5 for a 0/1 mask. With neither, 0.5 is used for integer images whose
+    values are {0, 1}, 0 otherwise. The largest connected piece is kept.
+    """
+    scalars = image.GetPointData().GetScalars()
+    if scalars is None:
+        raise ValueError("the image has no point scalars")
+    lo, hi = scalars.GetRange()
+    if label is not None and label >= 0:
+        from vtkmodules.vtkFiltersGeneral import vtkDiscreteFlyingEdges3D
+        fe = vtkDiscreteFlyingEdges3D()
+        fe.SetValue(0, float(label))
+    else:
+        from vtkmodules.vtkFiltersCore import vtkFlyingEdges3D
+        if threshold is None:
+            threshold = 0.5 if (lo >= 0 and hi <= 1) else 0.0
+        if not lo < threshold < hi:
+            raise ValueError(f"threshold {threshold:g} is outside the image range [{lo:g}, {hi:g}]; "
+                             "set Threshold (or --threshold) to the inside/outside boundary value")
+        fe = vtkFlyingEdges3D()
+        fe.SetValue(0, float(threshold))
+        fe.ComputeNormalsOff()
+        fe.ComputeGradientsOff()
+        fe.ComputeScalarsOff()
+    fe.SetInputData(image)
+    fe.Update()
+    surf = fe.GetOutput()
+    if surf.GetNumberOfPolys() == 0:
+        raise ValueError("the contour of the image is empty (wrong threshold or label?)")
+    surf = largest_region(surf)
+    if smoothing_iterations > 0:
+        sm = vtkWindowedSincPolyDataFilter()
+        sm.SetInputData(surf)
+        sm.SetNumberOfIterations(int(smoothing_iterations))
+        sm.SetPassBand(pass_band)
+        sm.BoundarySmoothingOff()
+        sm.FeatureEdgeSmoothingOff()
+        sm.NonManifoldSmoothingOn()
+        sm.NormalizeCoordinatesOn()
+        sm.Update()
+        surf = sm.GetOutput()
+    return triangulate(surf)
+
+
+def load_triangles(path, target_triangles: int = 10000, threshold=None, label=None) -> tuple:
+    """Any surface or image file -> (vertices (n, 3), faces (m, 3)), decimated to about
+    target_triangles triangles (0: keep all)."""
+    poly = image_to_surface(read_image(path), threshold, label) if is_image_file(path) else read_surface(path)
+    return polydata_to_triangles(decimate(poly, target_triangles))
