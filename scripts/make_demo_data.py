@@ -41,9 +41,9 @@ def _chain(start, count):
 def aorta_demo() -> Skeleton:
     """Aortic arch with three branches (mm): 23 trunk points + 3 x 3 branch points."""
     pts, rad, edges = [], [], []
-    # ascending aorta: 4 segments of 12 mm up +z, slight forward tilt (y)
+    # ascending aorta: 4 segments of 12 mm straight up +z
     t = np.linspace(0.0, 1.0, 5)
-    asc = np.c_[np.zeros(5), -6.0 * (1 - t), 48.0 * t]
+    asc = np.c_[np.zeros(5), np.zeros(5), 48.0 * t]
     pts += list(asc)
     rad += list(np.linspace(14.0, 12.5, 5))
     # arch: semicircle of radius 35 mm about (35, 0, 48) in the x-z plane, drifting 10 mm in y
@@ -65,7 +65,8 @@ def aorta_demo() -> Skeleton:
         direction = np.array([0.0, 0.0, 1.0]) + 0.35 * radial
         direction /= np.linalg.norm(direction)
         start = len(pts)
-        s = np.linspace(0.0, length, 4)[1:]
+        # first point 16 mm out (~1.35 aortic radii, clear of the aortic wall), then 12 mm steps
+        s = 16.0 + np.arange(3) * (length - 16.0) / 2.0
         pts += list(pts[j] + s[:, None] * direction)
         rad += list(np.linspace(r0, r1, 3))
         edges += [[j, start], [start, start + 1], [start + 1, start + 2]]

@@ -28,10 +28,18 @@ def test_demo_skeleton(name, n_points, junctions, endpoints, rmin, rmax):
     assert (s["points"], s["junctions"], s["endpoints"], s["components"], s["cycles"]) == (
         n_points, junctions, endpoints, 1, 0)
     assert s["radius_range"] == [rmin, rmax]
-    seg = np.linalg.norm(np.diff(sk.points[sk.edges], axis=1)[:, 0], axis=1)
-    # segments between 0.5 and 2 local radii long: coarse enough for blocks, fine enough for shape
-    r_seg = sk.radii[sk.edges].min(1)
-    assert (seg > 0.4 * r_seg).all() and (seg < 3.5 * r_seg).all(), (seg / r_seg).round(2)
+    e = sk.edges
+    seg = np.linalg.norm(sk.points[e[:, 0]] - sk.points[e[:, 1]], axis=1)
+    at_junction = (sk.degree[e] >= 3).any(1)
+    # a branch's first point sits outside its parent vessel (> 1.2 junction radii out) ...
+    r_junction = sk.radii[e].max(1)
+    smaller_side = sk.radii[e].min(1) < 0.9 * r_junction
+    first = at_junction & smaller_side
+    assert first.sum() == junctions * (1 if name == "aorta_demo" else 2)
+    assert (seg[first] > 1.2 * r_junction[first]).all(), (seg[first] / r_junction[first]).round(2)
+    # ... and all other segments are 0.5 to 3.5 local radii long (coarse blocks, enough shape)
+    ratio = seg[~first] / sk.radii[e[~first]].min(1)
+    assert (ratio > 0.5).all() and (ratio < 3.5).all(), ratio.round(2)
 
 
 def test_demo_path_errors():
