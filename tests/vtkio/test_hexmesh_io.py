@@ -239,3 +239,11 @@ def test_meshio_reads_legacy_51(tmp_path):
         assert block.type == "VTK_LAGRANGE_HEXAHEDRON" and block.data.shape == (2, 27)
         assert np.abs(m.points[block.data] - mesh.points[mesh.cells][:, vtk_lagrange_hex_permutation(2)]).max() < tol
         assert np.array_equal(m.cell_data["BlockId"][0], [0, 1])
+
+
+def test_anisotropic_orders_are_refused():
+    grid = hexmesh_to_vtk(lattice_mesh(2, (2, 1, 1)))
+    deg = grid.GetCellData().GetHigherOrderDegrees()
+    deg.SetTuple3(1, 2, 2, 1)
+    with pytest.raises(MeshError, match=r"cell 1 has orders \(2, 2, 1\) by direction"):
+        vtk_to_hexmesh(grid)
