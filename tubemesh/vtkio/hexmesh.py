@@ -208,7 +208,7 @@ def grid_hex_cells(grid) -> tuple:
         aniso = lag & ((d[:, 0] != d[:, 1]) | (d[:, 0] != d[:, 2]))
         if aniso.any():
             c = int(np.flatnonzero(aniso)[0])
-            raise MeshError(f"cell {c} has orders {tuple(d[c])} by direction; only equal orders are supported")
+            raise MeshError(f"cell {c} has orders {tuple(int(v) for v in d[c])} by direction; only equal orders are supported")
         p_all = np.where(lag, d[:, 0], p_all)
     badn = (p_all + 1) ** 3 != npts
     badn |= (types == VTK_HEXAHEDRON) & (npts != 8)
