@@ -515,16 +515,19 @@ def _medial(points, edges, samples, tree, iterations=12, free=None, fixed=None):
     for ch in chains:
         q = np.percentile(d0[ch], 75)
         r_ref[ch] = np.maximum(r_ref[ch], q)
-    step = 0.25
+    step = np.full(n, 0.25)
+    d, j = tree.query(p)
     for _ in range(iterations):
-        d, j = tree.query(p)
         u = (p - samples[j]) / np.maximum(d, 1e-300)[:, None]
         t = _tangents(p, edges)
         inplane = u - np.einsum("ij,ij->i", u, t)[:, None] * t
         u = np.where(free[:, None], u, inplane)
         h = step * np.maximum(d, 0.5 * r_ref)
-        p = np.where(fixed[:, None], p, p + h[:, None] * u)
-        step *= 0.8
+        cand = np.where(fixed[:, None], p, p + h[:, None] * u)
+        d_new, j_new = tree.query(cand)
+        ok = d_new > d  # monotone ascent: accept only moves that enlarge the inscribed sphere
+        p[ok], d[ok], j[ok] = cand[ok], d_new[ok], j_new[ok]
+        step = np.where(ok, step, 0.5 * step)
     return p
 
 

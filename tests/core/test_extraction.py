@@ -1,0 +1,101 @@
+"""Skeleton extraction core (numpy/scipy only): synthetic tubes with known axes and radii."""
+import numpy as np
+import pytest
+
+from tubemesh.extraction import (ExtractionError, boundary_loops, cap_boundary_loops, clean_triangles,
+                                 contract_mesh, cotangent_laplacian, skeleton_from_triangles, surface_genus)
+
+
+def tube(length=20.0, radius=1.0, n_around=24, n_along=80, capped=True, bend=0.0):
+    """Triangulated cylinder along z (optionally bent in x by bend * z^2), capped or open."""
+    th = np.linspace(0, 2 * np.pi, n_around, endpoint=False)
+    z = np.linspace(0, length, n_along + 1)
+    T, Z = np.meshgrid(th, z)
+    pts = np.c_[radius * np.cos(T).ravel() + bend * Z.ravel() ** 2, radius * np.sin(T).ravel(), Z.ravel()]
+    i, j = np.meshgrid(np.arange(n_along), np.arange(n_around), indexing="ij")
+    a = i * n_around + j
+    b = i * n_around + (j + 1) % n_around
+    c = a + n_around
+    d = b + n_around
+    faces = np.vstack([np.c_[a.ravel(), b.ravel(), d.ravel()], np.c_[a.ravel(), d.ravel(), c.ravel()]])
+    if capped:
+        pts, faces, _, _ = cap_boundary_loops(pts, faces)
+    return pts, faces
+
+
+def test_boundary_loops_and_caps_of_open_tube():
+    v, f = tube(capped=False)
+    he, lab = boundary_loops(f)
+    assert len(he) == 48 and lab.max() == 1
+    v2, f2, centres, rad = cap_boundary_loops(v, f)
+    assert len(centres) == 2 and np.allclose(rad, 1.0, rtol=0.02)
+    assert np.allclose(sorted(v2[centres][:, 2]), [0, 20], atol=1e-9)
+    assert len(boundary_loops(f2)[0]) == 0
+    assert surface_genus(v2, f2) == 0
+
+
+def test_clean_merges_duplicates_and_drops_degenerate():
+    v, f = tube(n_along=10)
+    v_dup = np.vstack([v, v[:5]])
+    f_bad = np.vstack([f, [[0, 0, 1]], [[len(v), 1, 2]], f[:3]])
+    v2, f2 = clean_triangles(v_dup, f_bad)
+    assert len(v2) == len(v)
+    # [0,0,1] is degenerate; [dup(0),1,2] becomes the new face [0,1,2]; the repeated faces go
+    assert len(f2) == len(f) + 1
+    assert np.isfinite(v2).all()
+
+
+def test_cotangent_laplacian_degenerate_is_finite():
+    v = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0], [1, 1e-30, 0]], float)
+    f = np.array([[0, 1, 3], [1, 2, 3], [0, 2, 1]])
+    lap = cotangent_laplacian(v, f)
+    assert np.isfinite(lap.data).all()
+    assert np.allclose(np.asarray(lap.sum(axis=1)).ravel(), 0)
+
+
+def test_contraction_collapses_tube_to_axis():
+    v, f = tube()
+    res = contract_mesh(v, f)
+    assert res.area_ratio < 0.1
+    mid = (v[:, 2] > 3) & (v[:, 2] < 17)
+    radial = np.linalg.norm(res.points[mid, :2], axis=1)
+    assert np.median(radial) < 0.15  # collapsed from radius 1 onto the axis
+
+
+@pytest.mark.parametrize("scale", [1.0, 1e-3, 10.0])
+def test_straight_tube_skeleton_scale_invariant(scale):
+    v, f = tube()
+    sk = skeleton_from_triangles(v * scale, f)
+    assert len(sk.junctions) == 0 and len(sk.endpoints) == 2 and sk.n_components == 1
+    off_axis = np.linalg.norm(sk.points[:, :2], axis=1) / scale
+    assert off_axis.max() < 0.1
+    inner = (sk.points[:, 2] / scale > 2) & (sk.points[:, 2] / scale < 18)
+    assert np.allclose(sk.radii[inner] / scale, 1.0, rtol=0.05)
+    # spacing ~ one radius
+    seg = np.linalg.norm(np.diff(sk.points[np.argsort(sk.points[:, 2])], axis=0), axis=1) / scale
+    assert 0.6 < np.median(seg) < 1.5
+
+
+def test_open_tube_endpoints_at_cap_centres():
+    v, f = tube(capped=False)
+    sk = skeleton_from_triangles(v, f)
+    ends = np.sort(sk.points[sk.endpoints][:, 2])
+    assert np.allclose(ends, [0.0, 20.0], atol=1e-6)
+    assert np.all(np.linalg.norm(sk.points[sk.endpoints][:, :2], axis=1) < 1e-6)
+    assert np.allclose(sk.radii[sk.endpoints], 1.0, rtol=0.05)
+
+
+def test_bent_tube_stays_on_axis():
+    v, f = tube(bend=0.02, capped=False)
+    sk = skeleton_from_triangles(v, f)
+    assert len(sk.junctions) == 0 and len(sk.endpoints) == 2
+    axis_x = 0.02 * sk.points[:, 2] ** 2
+    dist = np.hypot(sk.points[:, 0] - axis_x, sk.points[:, 1])
+    assert dist.mean() < 0.1 and dist.max() < 0.25
+
+
+def test_too_small_surface_raises():
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float)
+    f = np.array([[0, 1, 2], [0, 1, 3], [1, 2, 3], [0, 2, 3]])
+    with pytest.raises(ExtractionError, match="triangles"):
+        skeleton_from_triangles(v, f)
