@@ -47,13 +47,16 @@ def project_in_plane(surface, points, normals, tol, max_iter=MAX_ITER, max_step=
     """Newton projection onto f = iso with each step restricted to a plane.
 
     points: (n, 3); normals: (n, 3) unit plane normals (the step has no normal component, so a
-    point stays in the plane through its start position). Returns (x (n, 3), converged (n,) bool,
+    point stays in the plane through its start position). max_step: None, scalar or (n,) length
+    clamp per step. Returns (x (n, 3), converged (n,) bool,
     residual (n,) float).
     """
     x = np.array(points, float).reshape(-1, 3)
     nrm = np.asarray(normals, float).reshape(-1, 3)
     n = len(x)
     residual = np.full(n, np.inf)
+    if max_step is not None:
+        max_step = np.broadcast_to(np.asarray(max_step, float), (n,))
     active = np.arange(n)
     for it in range(max_iter + 1):
         if active.size == 0:
@@ -73,7 +76,7 @@ def project_in_plane(surface, points, normals, tol, max_iter=MAX_ITER, max_step=
         step[ok] = (F[ok] / g2[ok])[:, None] * gt[ok]
         if max_step is not None:
             length = np.linalg.norm(step, axis=1)
-            step *= np.minimum(1.0, max_step / np.maximum(length, 1e-300))[:, None]
+            step *= np.minimum(1.0, max_step[active] / np.maximum(length, 1e-300))[:, None]
         x[active] -= step
         active = active[ok]
     return x, residual <= tol, residual
@@ -83,12 +86,15 @@ class _Projector:
     """Projects batches of points; unconstrained via surface.project_to_surface, cap points in
     their plane; failures raise MeshingError naming a block."""
 
-    def __init__(self, surface, bs, tol, max_step):
-        self.surface, self.bs, self.tol, self.max_step = surface, bs, tol, max_step
+    def __init__(self, surface, bs, tol):
+        self.surface, self.bs, self.tol = surface, bs, tol
         self.points = 0
+        self.fallbacks = 0
 
-    def __call__(self, X, normals, owner_block, what):
-        """X: (n, 3); normals: (n, 3), zero rows = unconstrained; owner_block: (n,) block ids."""
+    def __call__(self, X, normals, owner_block, what, max_step=None, free_ok=None):
+        """X: (n, 3); normals: (n, 3), zero rows = unconstrained; owner_block: (n,) block ids;
+        max_step: None, scalar or (n,) step clamp of the constrained points; free_ok: None or
+        (n,) bool, constrained points that may fall back to the unconstrained projection."""
         X = np.asarray(X, float).reshape(-1, 3)
         out = X.copy()
         if len(X) == 0:
@@ -98,19 +104,29 @@ class _Projector:
         free = np.flatnonzero(~con)
         if free.size:
             try:
-                pr = self.surface.project_to_surface(X[free], tol=self.tol, max_iter=MAX_ITER,
-                                                     max_step=self.max_step, strict=True)
+                # the surface's own step safeguard (e.g. ConvolutionSurface: half the local radius)
+                pr = self.surface.project_to_surface(X[free], tol=self.tol, max_iter=MAX_ITER, strict=True)
             except ProjectionError as err:
                 bad = free[np.asarray(err.indices, int)]
                 self._fail(X, bad, owner_block, what, str(err))
             out[free] = pr.points
         cidx = np.flatnonzero(con)
         if cidx.size:
-            x, ok, res = project_in_plane(self.surface, X[cidx], normals[cidx], self.tol,
-                                          max_step=self.max_step)
+            ms = None if max_step is None else np.broadcast_to(np.asarray(max_step, float), (len(X),))[cidx]
+            x, ok, res = project_in_plane(self.surface, X[cidx], normals[cidx], self.tol, max_step=ms)
+            if free_ok is not None and not ok.all():
+                # the plane is nearly tangent to the surface there, or leads out of the field:
+                # project those points without the plane (allowed only where free_ok)
+                sub = np.flatnonzero(~ok & np.asarray(free_ok, bool)[cidx])
+                if sub.size:
+                    pr = self.surface.project_to_surface(X[cidx[sub]], tol=self.tol, max_iter=MAX_ITER,
+                                                         strict=False)
+                    g = sub[pr.converged]
+                    x[g], ok[g], res[g] = pr.points[pr.converged], True, pr.residual[pr.converged]
+                    self.fallbacks += int(g.size)
             if not ok.all():
                 bad = cidx[~ok]
-                self._fail(X, bad, owner_block, what, f"|f - C| = {res[~ok][0]:.3g} in the cap plane")
+                self._fail(X, bad, owner_block, what, f"|f - C| = {res[~ok][0]:.3g}, projected within a plane")
             out[cidx] = x
         if not np.isfinite(out).all():
             bad = np.flatnonzero(~np.isfinite(out).all(1))
@@ -143,27 +159,58 @@ def _match_rows(a, b):
     return where[inv[len(a):]]
 
 
-def _equal_arc_parameters(C, G, samples=16):
-    """(nc, G + 1) parameters of the order-G curves C (nc, G+1, 3) splitting them into G pieces of
-    equal arc length (arc length of a dense polyline of each curve)."""
-    M = samples * G + 1
-    t = np.linspace(0.0, 1.0, M)
-    X = eval_curve(C, t)                                            # (nc, M, 3)
+def _arc_inverse(X, target):
+    """Batched inverse of the normalised arc length of polylines.
+
+    X: (nc, M, 3) polyline vertices; target: (k,) values in [0, 1]. Returns idx (nc, k) int in
+    1..M-1 and w (nc, k) in [0, 1]: the point at arc fraction target lies on segment idx - 1 -> idx
+    at fraction w.
+    """
+    nc, M = X.shape[:2]
     seg = np.linalg.norm(np.diff(X, axis=1), axis=2)
-    cum = np.concatenate([np.zeros((len(C), 1)), np.cumsum(seg, axis=1)], axis=1)
+    cum = np.concatenate([np.zeros((nc, 1)), np.cumsum(seg, axis=1)], axis=1)
     cum /= np.maximum(cum[:, -1:], 1e-300)
-    target = np.linspace(0.0, 1.0, G + 1)
-    # batched inverse interpolation: rows shifted apart so one searchsorted serves all
-    shift = 2.0 * np.arange(len(C))[:, None]
-    flat = (cum + shift).ravel()
-    q = (target[None] + shift)
-    idx = np.clip(np.searchsorted(flat, q.ravel()).reshape(q.shape) - np.arange(len(C))[:, None] * M, 1, M - 1)
-    rows = np.arange(len(C))[:, None]
+    # rows shifted apart so one searchsorted serves all
+    shift = 2.0 * np.arange(nc)[:, None]
+    q = target[None] + shift
+    idx = np.searchsorted((cum + shift).ravel(), q.ravel()).reshape(q.shape) - np.arange(nc)[:, None] * M
+    idx = np.clip(idx, 1, M - 1)
+    rows = np.arange(nc)[:, None]
     c0, c1 = cum[rows, idx - 1], cum[rows, idx]
-    w = (target[None] - c0) / np.maximum(c1 - c0, 1e-300)
-    out = t[idx - 1] + np.clip(w, 0.0, 1.0) * (t[idx] - t[idx - 1])
-    out[:, 0], out[:, -1] = 0.0, 1.0
-    return out
+    w = np.clip((target[None] - c0) / np.maximum(c1 - c0, 1e-300), 0.0, 1.0)
+    return idx, w
+
+
+def _geometry_edges(P0, P1, G, project, plane, owner, step, levels, free_ok):
+    """(nW, G+1, 3) geometry-order wall edges from end points P0, P1 (nW, 3) on the surface.
+
+    The edge is refined by bisection `levels` times (each new midpoint projected from the
+    midpoint of its already projected neighbours, so every start point is close to the surface
+    even on a strongly curved tube), then G + 1 nodes are placed at equal arc length along the
+    fine polyline and projected. plane: (nW, 3) constraint normals; owner: (nW,) blocks;
+    step: (nW,) step clamp; free_ok: (nW,) bool, may fall back to unconstrained projection.
+    """
+    nW = len(P0)
+    X = np.stack([P0, P1], 1)
+    for lev in range(levels):
+        k = X.shape[1] - 1
+        mid = 0.5 * (X[:, :-1] + X[:, 1:]).reshape(-1, 3)
+        mid = project(mid, np.repeat(plane, k, 0), np.repeat(owner, k), "geometry edge",
+                      np.repeat(step / 2 ** lev, k), np.repeat(free_ok, k)).reshape(nW, k, 3)
+        Y = np.empty((nW, 2 * k + 1, 3))
+        Y[:, 0::2] = X
+        Y[:, 1::2] = mid
+        X = Y
+    idx, w = _arc_inverse(X, np.linspace(0.0, 1.0, G + 1))
+    rows = np.arange(nW)[:, None]
+    Ge = (1 - w)[..., None] * X[rows, idx - 1] + w[..., None] * X[rows, idx]
+    Ge[:, 0], Ge[:, -1] = P0, P1
+    if G > 1:
+        rep = G - 1
+        Ge[:, 1:-1] = project(Ge[:, 1:-1].reshape(-1, 3), np.repeat(plane, rep, 0), np.repeat(owner, rep),
+                              "geometry edge", np.repeat(step / 2 ** levels, rep),
+                              np.repeat(free_ok, rep)).reshape(nW, rep, 3)
+    return Ge
 
 
 def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.0,
@@ -252,6 +299,7 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
         is_wall_edge[lookup(a, b)] = True
     # plane normal of a cap face (from its diagonals), for its edges and vertices
     edge_plane = np.zeros((nE, 3))
+    is_cap_edge = np.zeros(nE, bool)
     vert_plane = np.zeros((nv, 3))
     if cap_faces.size:
         c = faces[cap_faces]
@@ -259,6 +307,7 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
         nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
         for a, b in face_sides(c):
             edge_plane[lookup(a, b)] = nrm
+            is_cap_edge[lookup(a, b)] = True
         vert_plane[c.ravel()] = np.repeat(nrm, 4, axis=0)
     edge_plane[~is_wall_edge] = 0.0
     vert_plane[~wall_v] = 0.0
@@ -272,8 +321,25 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
         gscale = 1.0
     tol = REL_TOL * L * (gscale if gscale > 0 else 1.0)
     elen = np.linalg.norm(V[edges[:, 1]] - V[edges[:, 0]], axis=1)
-    max_step = 0.5 * float(np.median(elen[wall_edges])) if wall_edges.size else None
-    project = _Projector(surface, bs, tol, max_step)
+    project = _Projector(surface, bs, tol)
+    if wall_edges.size:
+        # wall edges that are not on a cap: project within the plane through the chord and the
+        # mean surface normal of its end points, so the curve cannot drift sideways (on a
+        # cylinder or torus this is the cross-section / the plane of the arc)
+        _, gv = surface.value_and_gradient(V[edges[wall_edges].ravel()])
+        gv = gv / np.maximum(np.linalg.norm(gv, axis=1, keepdims=True), 1e-300)
+        nm = gv[0::2] + gv[1::2]
+        chord = V[edges[wall_edges, 1]] - V[edges[wall_edges, 0]]
+        pn = np.cross(chord, nm)
+        ln = np.linalg.norm(pn, axis=1)
+        ok = ln > 1e-6 * np.linalg.norm(chord, axis=1) * np.maximum(np.linalg.norm(nm, axis=1), 1e-300)
+        pn[ok] /= ln[ok, None]
+        pn[~ok] = 0.0
+        free = np.einsum("ij,ij->i", edge_plane[wall_edges], edge_plane[wall_edges]) == 0
+        edge_plane[wall_edges[free]] = pn[free]
+    edge_free_ok = np.zeros(nE, bool)                      # not a cap edge: may drop its plane
+    edge_free_ok[wall_edges] = ~is_cap_edge[wall_edges]
+    edge_step = 0.25 * elen
 
     points = np.empty((num.n_nodes, 3))
     points[:nv] = V
@@ -283,18 +349,10 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
 
     # geometry-order wall edges (canonical direction), inner nodes projected
     tG = np.linspace(0.0, 1.0, G + 1)
-    P0, P1 = points[edges[wall_edges, 0]], points[edges[wall_edges, 1]]
-    Ge = P0[:, None] + tG[None, :, None] * (P1 - P0)[:, None]           # (nW, G+1, 3)
-    if G > 1 and wall_edges.size:
-        inner = Ge[:, 1:-1].reshape(-1, 3)
-        rep = G - 1
-        Ge[:, 1:-1] = project(inner, np.repeat(edge_plane[wall_edges], rep, 0),
-                              np.repeat(edge_owner[wall_edges], rep), "geometry edge").reshape(-1, rep, 3)
-        # re-space the projected nodes evenly in arc length (the projection of a chord crowds
-        # them toward the ends: a poor parametrisation for the final mesh), then project again
-        tq = _equal_arc_parameters(Ge, G)
-        Ge[:, 1:-1] = project(eval_curve(Ge, tq[:, 1:-1]).reshape(-1, 3), np.repeat(edge_plane[wall_edges], rep, 0),
-                              np.repeat(edge_owner[wall_edges], rep), "geometry edge").reshape(-1, rep, 3)
+    levels = int(np.ceil(np.log2(4 * G)))
+    Ge = _geometry_edges(points[edges[wall_edges, 0]], points[edges[wall_edges, 1]], G, project,
+                         edge_plane[wall_edges], edge_owner[wall_edges], edge_step[wall_edges], levels,
+                         edge_free_ok[wall_edges])
     wall_slot = np.full(nE, -1, dtype=np.int64)
     wall_slot[wall_edges] = np.arange(len(wall_edges))
 
@@ -335,7 +393,8 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
             X = eval_curve(Ge[wall_slot[we]], s[w]).reshape(-1, 3)
             rep = N - 2
             points[ids[w]] = project(X, np.repeat(edge_plane[we], rep, 0), np.repeat(edge_owner[we], rep),
-                                     "wall edge").reshape(-1, rep, 3)
+                                     "wall edge", np.repeat(edge_step[we], rep),
+                                     np.repeat(edge_free_ok[we], rep)).reshape(-1, rep, 3)
     done("edges")
 
     # ------------------------------------------------------------ 5. face nodes
