@@ -234,8 +234,84 @@ if _Quality is not None:
     AVAILABLE["Quality Metrics"] = "TubemeshQualityMetrics"
 
 
-# ===================================================== filters whose proxies are still to come
+# ======================================================================= Skeleton From Surface
 _SkeletonFromSurface = _base("Skeleton From Surface", "skeleton_from_surface", "SkeletonFromSurface")
+if _SkeletonFromSurface is not None:
+
+    @smproxy.filter(name="TubemeshSkeletonFromSurface", label="Skeleton From Surface")
+    @_proxy_doc("Skeleton (centerline with radii) of a vessel surface or segmentation image.",
+                """Closed or open vessel surface (polydata), any dataset (its surface is used) or a
+                segmentation / level-set image -> skeleton polydata: one line per skeleton edge,
+                point arrays Radius and Degree, by mesh contraction. A centerline that already
+                has a radius array (e.g. VMTK MaximumInscribedSphereRadius) passes through.""")
+    @smproperty.input(name="Input", port_index=0)
+    @smdomain.datatype(dataTypes=["vtkPolyData", "vtkImageData", "vtkDataSet"], composite_data_supported=False)
+    @smhint.xml(MENU)
+    class TubemeshSkeletonFromSurface(_SkeletonFromSurface):
+        """ParaView proxy of tubemesh.filters.skeleton_from_surface.SkeletonFromSurface.
+
+        ParaView has no 'None' for a number: the core's Threshold=None (automatic) is the
+        AutomaticThreshold check box here; Threshold is used only when it is off."""
+
+        def __init__(self):
+            _SkeletonFromSurface.__init__(self)
+            self._pv_threshold = 0.0
+            self._pv_auto = True
+
+        @smproperty.intvector(name="TargetTriangles", default_values=10000)
+        @smdomain.intrange(min=0, max=200000)
+        @_documented
+        def SetTargetTriangles(self, n):
+            """Surfaces with more triangles are decimated to about this many before the
+            contraction (radii still come from the full surface); >= 0, 0 = never decimate;
+            default 10000."""
+            return _SkeletonFromSurface.SetTargetTriangles(self, n)
+
+        @smproperty.doublevector(name="Spacing", default_values=1.0)
+        @smdomain.doublerange(min=0.1, max=5.0)
+        @_documented
+        def SetSpacing(self, s):
+            """Distance between consecutive skeleton points, in local vessel radii; > 0,
+            default 1.0 (coarser = fewer, longer blocks)."""
+            return _SkeletonFromSurface.SetSpacing(self, s)
+
+        @smproperty.doublevector(name="PruneLength", default_values=1.0)
+        @smdomain.doublerange(min=0.0, max=10.0)
+        @_documented
+        def SetPruneLength(self, s):
+            """Terminal branches that stick out of their parent vessel by less than this many
+            local radii are removed as contraction artefacts; >= 0, default 1.0."""
+            return _SkeletonFromSurface.SetPruneLength(self, s)
+
+        @smproperty.intvector(name="AutomaticThreshold", default_values=1)
+        @smdomain.xml('<BooleanDomain name="bool"/>')
+        @_documented
+        def SetAutomaticThreshold(self, flag):
+            """Images only: pick the iso-value automatically (default on); off = use
+            Threshold."""
+            self._pv_auto = bool(flag)
+            return _SkeletonFromSurface.SetThreshold(self, None if self._pv_auto else self._pv_threshold)
+
+        @smproperty.doublevector(name="Threshold", default_values=0.0)
+        @_documented
+        def SetThreshold(self, t):
+            """Images only: iso-value of the vessel boundary (e.g. 0 for a level set), used
+            when AutomaticThreshold is off; default 0."""
+            self._pv_threshold = float(t)
+            return _SkeletonFromSurface.SetThreshold(self, None if self._pv_auto else self._pv_threshold)
+
+        @smproperty.intvector(name="Label", default_values=-1)
+        @smdomain.intrange(min=-1, max=255)
+        @_documented
+        def SetLabel(self, label):
+            """Label images only: extract the region with this label; -1 (default) = use the
+            threshold instead."""
+            return _SkeletonFromSurface.SetLabel(self, label)
+
+    AVAILABLE["Skeleton From Surface"] = "TubemeshSkeletonFromSurface"
+
+
+# ===================================================== filters whose proxies are still to come
 _BlockStructure = _base("Block Structure", "block_structure", "BlockStructure")
 _HexMesher = _base("High Order Hex Mesher", "hex_mesher", "HighOrderHexMesher")
 

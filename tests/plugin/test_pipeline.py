@@ -42,3 +42,22 @@ def test_reader_to_convolution_surface(tmp_path):
     assert res["spacing"] == [0.25, 0.25, 0.25] and min(res["dims"]) > 20
     assert res["field_max"] > 0.1
     assert seconds < 20
+
+
+def test_skeleton_from_convolution_surface(tmp_path):
+    """Reader -> Convolution Surface -> Skeleton From Surface recovers the Y's topology."""
+    res, _, seconds = run('''
+        from paraview import servermanager as sm
+        from tubemesh.vtkio.skeleton_io import polydata_to_skeleton
+        r = TubemeshSkeletonReader(FileName=DATA + "/bifurcation_demo.csv")
+        c = ConvolutionSurface(Input=r)
+        s = SkeletonFromSurface(Input=OutputPort(c, 0))
+        s.UpdatePipeline()
+        sk = polydata_to_skeleton(sm.Fetch(s))
+        report(summary=sk.summary())
+    ''', tmp_path)
+    s = res["summary"]
+    assert (s["junctions"], s["endpoints"], s["components"], s["cycles"]) == (1, 3, 1, 0)
+    # radii between the smallest daughter (2.1 mm) and the common carotid (3.5 mm), give or take
+    assert 1.5 < s["radius_range"][0] and s["radius_range"][1] < 3.8, s["radius_range"]
+    assert seconds < 20

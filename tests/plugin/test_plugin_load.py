@@ -104,3 +104,40 @@ def test_plugin_finds_checkout_next_to_itself(tmp_path):
         report(where=tubemesh.__file__)
     ''', tmp_path, pythonpath=[str(ROOT / "plugin")])
     assert res["where"] == str(ROOT / "tubemesh" / "__init__.py")
+
+
+def test_proxy_defaults_match_the_filters(tmp_path):
+    """Every documented default in the plugin equals the filter's own default (Get<Name>())."""
+    res, _, _ = run('''
+        # ParaView-only properties that map onto a core None (see the plugin's docstrings)
+        translated = {("Skeleton From Surface", "Threshold"), ("Skeleton From Surface", "AutomaticThreshold")}
+        reader = TubemeshSkeletonReader(FileName=DATA + "/aorta_demo.csv")
+        out, checked = {}, 0
+        for label, name in tubemesh_plugin.AVAILABLE.items():
+            proxy = reader if name == "TubemeshSkeletonReader" else globals()[label.replace(" ", "")](Input=reader)
+            cls = getattr(tubemesh_plugin, name)
+            cls = getattr(cls, "_pv_original_func", cls)
+            base = cls.__mro__[1]()
+            for prop in proxy.ListProperties():
+                if prop in ("Input", "FileName", "ReloadPythonModule") or (label, prop) in translated:
+                    continue
+                getter = getattr(base, "Get" + prop, None)
+                value = proxy.GetPropertyValue(prop)
+                if hasattr(value, "__len__") and not isinstance(value, str):
+                    value = list(value)
+                    value = value[0] if len(value) == 1 else value
+                if getter is None:
+                    out[f"{label}.{prop}"] = ["no getter", value]
+                    continue
+                want = getter()
+                if isinstance(want, tuple):
+                    want = list(want)
+                if isinstance(want, bool):
+                    want = int(want)
+                checked += 1
+                if value != want:
+                    out[f"{label}.{prop}"] = [value, want]
+        report(mismatch=out, checked=checked)
+    ''', tmp_path)
+    assert res["mismatch"] == {}
+    assert res["checked"] >= 10
