@@ -1,0 +1,137 @@
+"""SkeletonFromSurface on real vessel cases: topology, distance to VMTK's centerline, radii."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from tests.conftest import case_path
+from tubemesh.filters.skeleton_from_surface import SkeletonFromSurface, extract_skeleton
+from tubemesh.vtkio.skeleton_io import polydata_to_skeleton, read_skeleton
+from tubemesh.vtkio.surface_io import read_image, read_surface
+
+
+def dense(ref, n=20):
+    """Points and radii sampled densely along a reference skeleton's edges."""
+    t = np.linspace(0, 1, n)[:, None, None]
+    a, b = ref.edges[:, 0], ref.edges[:, 1]
+    pts = (ref.points[a][None] * (1 - t) + ref.points[b][None] * t).reshape(-1, 3)
+    rad = (ref.radii[a][None] * (1 - t[..., 0]) + ref.radii[b][None] * t[..., 0]).reshape(-1)
+    return pts, rad
+
+
+def compare(sk, ref):
+    """(mean distance / local radius, mean relative radius error) of sk's points to ref."""
+    pts, rad = dense(ref)
+    d, i = cKDTree(pts).query(sk.points)
+    return float(np.mean(d / rad[i])), float(np.mean(np.abs(sk.radii - rad[i]) / rad[i]))
+
+
+def run_filter(data, **props):
+    f = SkeletonFromSurface()
+    for k, v in props.items():
+        getattr(f, "Set" + k)(v)
+    f.SetInputDataObject(data)
+    f.Update()
+    out = f.GetOutputDataObject(0)
+    assert out.GetPointData().GetArray("Radius") is not None
+    return polydata_to_skeleton(out), f.info
+
+
+@pytest.fixture(scope="module")
+def iliac():
+    surf = read_surface(case_path("iliac_bifurcation_vmtk", "aorta-surface.vtp"))
+    ref = read_skeleton(case_path("iliac_bifurcation_vmtk", "aorta-centerline.vtp"))
+    return surf, ref
+
+
+def test_iliac_surface_matches_vmtk(iliac):
+    surf, ref = iliac
+    sk, info = run_filter(surf)
+    assert len(sk.junctions) == 1 and len(sk.endpoints) == 3 and sk.n_cycles == 0
+    dist, rad_err = compare(sk, ref)
+    assert dist < 0.10, dist
+    assert rad_err < 0.15, rad_err
+
+
+def test_iliac_scale_invariance(iliac):
+    surf, _ = iliac
+    from tubemesh.vtkio.surface_io import polydata_to_triangles, triangles_to_polydata
+    v, f = polydata_to_triangles(surf)
+    base = extract_skeleton(surf)
+    for s in (10.0, 1e-3):
+        sk = extract_skeleton(triangles_to_polydata(v * s, f))
+        assert len(sk.junctions) == len(base.junctions) and len(sk.endpoints) == len(base.endpoints)
+        d, _ = cKDTree(base.points * s).query(sk.points)
+        r = np.median(base.radii) * s
+        assert np.mean(d) < 0.05 * r
+        assert abs(np.median(sk.radii) / r - 1) < 0.02
+
+
+def test_iliac_open_ends_are_capped_and_endpoints_at_caps():
+    surf = read_surface(case_path("iliac_bifurcation_vmtk", "aorta-surface-open-ends.stl"))
+    sk, info = run_filter(surf)
+    assert info["caps"] == 3 and info["caps_attached"] == 3
+    assert len(sk.junctions) == 1 and len(sk.endpoints) == 3
+
+
+@pytest.mark.slow
+def test_iliac_levelset_image_same_topology():
+    img = read_image(case_path("iliac_bifurcation_vmtk", "aorta-final-levelset.mha"))
+    sk, _ = run_filter(img, Threshold=0.0)
+    assert len(sk.junctions) == 1 and len(sk.endpoints) == 3
+    # the image frame is offset from the surfaces; the radii must still agree with VMTK's
+    ref = read_skeleton(case_path("iliac_bifurcation_vmtk", "aorta-centerline.vtp"))
+    assert abs(np.max(sk.radii) / np.max(ref.radii) - 1) < 0.15
+
+
+@pytest.mark.parametrize("name", ["artery.stl", "bifurcation.stl"])
+def test_carotid_open_surfaces(name):
+    surf = read_surface(case_path("carotid_bifurcation_gmsh", name))
+    sk, info = run_filter(surf)
+    assert info["caps"] == 3
+    assert len(sk.junctions) == 1 and len(sk.endpoints) == 3
+
+
+def test_coronary_tree_has_inlet_and_six_outlets():
+    surf = read_surface(case_path("coronary_left_dfemtoolz", "m1_fluid.stl"))
+    sk, _ = run_filter(surf)
+    assert len(sk.endpoints) == 7
+    assert sk.n_components == 1 and sk.n_cycles == 0
+
+
+@pytest.mark.xfail(reason="SynthAorta arch: the contraction of the coarse quad-based boundary loses side "
+                          "branches or junctions (see report); expected 3 junctions / 5 endpoints", strict=False)
+def test_synthaorta_boundary_surface():
+    surf = read_surface(case_path("synthaorta", "aorta_001_reference_ref4.vtu"))
+    ref = read_skeleton(case_path("synthaorta", "aorta_001_skeleton.vtp"))
+    sk, _ = run_filter(surf)
+    assert len(sk.junctions) == 3 and len(sk.endpoints) == 5
+    dist, _ = compare(sk, ref)
+    assert dist < 0.10
+
+
+def test_centerline_passes_through(iliac):
+    from tubemesh.vtkio.skeleton_io import read_polydata
+    poly = read_polydata(case_path("iliac_bifurcation_vmtk", "aorta-centerline.vtp"))
+    sk, _ = run_filter(poly)
+    ref = iliac[1]
+    assert len(sk.junctions) == len(ref.junctions) == 1 and len(sk.endpoints) == 3
+    assert np.isclose(sk.radii.max(), ref.radii.max()) and np.isclose(sk.radii.min(), ref.radii.min())
+
+
+def test_cli_skeleton(tmp_path):
+    out = tmp_path / "sk.vtp"
+    src = case_path("carotid_bifurcation_gmsh", "bifurcation.stl")
+    r = subprocess.run([sys.executable, "-m", "tubemesh", "skeleton", str(src), "-o", str(out), "--json", "-q"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    summary = json.loads(r.stdout)
+    assert summary["junctions"] == 1 and summary["endpoints"] == 3 and summary["kind"] == "surface"
+    sk = read_skeleton(out)
+    assert sk.n_points == summary["points"]
+    bad = subprocess.run([sys.executable, "-m", "tubemesh", "skeleton", str(tmp_path / "none.stl"), "-o", str(out)],
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "no such file" in bad.stderr

@@ -1,0 +1,68 @@
+"""Surfaces and segmentation images -> numpy triangles."""
+import numpy as np
+import pytest
+
+from tests.conftest import case_path
+from tubemesh.extraction import boundary_loops
+from tubemesh.vtkio.surface_io import (decimate, image_to_surface, is_image_file, load_triangles, polydata_to_triangles,
+                                       read_image, read_surface, triangles_to_polydata)
+
+
+def test_sphere_image_to_surface_radius():
+    from vtkmodules.vtkImagingCore import vtkImageShiftScale  # noqa: F401  (vtk present)
+    from vtkmodules.vtkCommonDataModel import vtkImageData
+    from tubemesh.vtkio.arrays import to_vtk_array
+    n = 40
+    img = vtkImageData()
+    img.SetDimensions(n, n, n)
+    img.SetSpacing(0.5, 0.5, 0.5)
+    img.SetOrigin(-10, -10, -10)
+    g = np.mgrid[0:n, 0:n, 0:n].astype(float) * 0.5 - 10
+    lev = np.sqrt(g[0] ** 2 + g[1] ** 2 + g[2] ** 2) - 6.0  # level set, inside < 0
+    img.GetPointData().SetScalars(to_vtk_array(lev.transpose(2, 1, 0).ravel(), "levelset"))
+    v, f = polydata_to_triangles(image_to_surface(img, threshold=0.0))
+    r = np.linalg.norm(v, axis=1)
+    assert abs(np.mean(r) - 6.0) < 0.1 and r.std() < 0.1
+    assert len(boundary_loops(f)[0]) == 0
+    mask = (lev < 0).astype(np.uint8)
+    img.GetPointData().SetScalars(to_vtk_array(mask.transpose(2, 1, 0).ravel(), "mask"))
+    v2, _ = polydata_to_triangles(image_to_surface(img, label=1))
+    assert abs(np.mean(np.linalg.norm(v2, axis=1)) - 6.0) < 0.4
+    with pytest.raises(ValueError, match="outside the image range"):
+        image_to_surface(img, threshold=5.0)
+
+
+def test_triangles_roundtrip_and_decimate():
+    from vtkmodules.vtkFiltersSources import vtkSphereSource
+    s = vtkSphereSource()
+    s.SetThetaResolution(80)
+    s.SetPhiResolution(80)
+    s.Update()
+    v, f = polydata_to_triangles(s.GetOutput())
+    poly = triangles_to_polydata(v, f)
+    assert poly.GetNumberOfPolys() == len(f)
+    small = decimate(poly, 1000)
+    assert 800 <= small.GetNumberOfPolys() <= 1100
+    big = decimate(triangles_to_polydata(*polydata_to_triangles(small)), 10000)  # subdivided first
+    assert big.GetNumberOfPolys() >= 4000
+
+
+def test_read_case_surfaces():
+    v, f = load_triangles(case_path("carotid_bifurcation_gmsh", "artery.stl"), target_triangles=0)
+    assert len(f) == 11594 and v.max() < 0.1  # metres
+    _, lab = boundary_loops(f)
+    assert lab.max() + 1 == 3  # three open ends
+    v, f = load_triangles(case_path("iliac_bifurcation_vmtk", "aorta-surface.vtp"), target_triangles=5000)
+    assert 4500 <= len(f) <= 5100 and len(boundary_loops(f)[0]) == 0
+
+
+def test_read_vtu_boundary_and_image_kinds():
+    vtu = case_path("synthaorta", "aorta_001_reference_ref1.vtu")
+    surf = read_surface(vtu)
+    v, f = polydata_to_triangles(surf)
+    assert len(boundary_loops(f)[0]) == 0 and len(f) > 100
+    mha = case_path("iliac_bifurcation_vmtk", "aorta-final-levelset.mha")
+    assert is_image_file(mha) and not is_image_file(vtu)
+    img = read_image(mha)
+    assert img.GetDimensions() == (157, 393, 34)
+    assert is_image_file("x.nii.gz") and is_image_file("x.nrrd") and is_image_file("x.vti")
