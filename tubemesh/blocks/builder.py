@@ -24,6 +24,8 @@ from ..skeleton import Skeleton, SkeletonError
 from ..surface import ImplicitSurface, ProjectionError
 from .junction import SQUARE, JunctionGeometry, face_frame, orient_cube
 from .structure import FACES, BlockStructure, BlockStructureError
+from .smoothing import laplacian_smooth, optimise_vertices
+from .topology import split_small_angles
 
 _UNIT = SQUARE / np.sqrt(2.0)          # (4, 2) unit diagonals
 _MIRROR_I = np.array([1, 0, 3, 2, 5, 4, 7, 6])
@@ -50,6 +52,10 @@ class _Builder:
         for k, (a, b) in enumerate(skeleton.edges):
             self.edge_id[(a, b)] = self.edge_id[(b, a)] = k
         self.geo = JunctionGeometry()
+        self.tangent_window = 0.75
+        self.glued = set()        # (junction, neighbour) whose branch is a shared cube face
+        self.glue_faces = {}      # (junction, neighbour) -> (8,) inner + outer face corners, ccw about n
+        self.junction_interior = []  # vertex ids inside junction cubes (may be smoothed)
 
     # -------------------------------------------------------------- helpers
     def add_vertices(self, pts) -> np.ndarray:
@@ -83,15 +89,21 @@ class _Builder:
     def branch_polyline(self, chain):
         return self.sk.points[chain]
 
-    def junction_sizes(self):
+    def junction_sizes(self, glued_pairs=()):
+        """Cube size per junction: its radius, limited so that cubes of neighbouring junctions
+        do not overlap (0.42 d) or, for glued pairs, meet halfway (0.6 d)."""
         sk = self.sk
+        size = {int(j): float(sk.radii[j]) for j in sk.junctions}
+        glued = {frozenset(p) for p in glued_pairs}
         J = sk.junctions
-        size = sk.radii[J].copy()
-        if len(J) > 1:
-            from scipy.spatial import cKDTree
-            d, _ = cKDTree(sk.points[J]).query(sk.points[J], k=2)
-            size = np.minimum(size, 0.42 * d[:, 1])
-        return dict(zip(J.tolist(), size.tolist()))
+        for a in range(len(J)):
+            for b in range(a + 1, len(J)):
+                ja, jb = int(J[a]), int(J[b])
+                d = float(np.linalg.norm(sk.points[ja] - sk.points[jb]))
+                f = 0.6 if frozenset((ja, jb)) in glued else 0.42
+                size[ja] = min(size[ja], f * d)
+                size[jb] = min(size[jb], f * d)
+        return size
 
     def kept_points(self, chain, size):
         """Indices into chain of the points that get a cross-section (ends excluded if junctions)."""
@@ -168,6 +180,7 @@ class _Builder:
         R, faces = orient_cube(dirs, weights)
         corners = np.array([[sx, sy, sz] for sz in (-1, 1) for sy in (-1, 1) for sx in (-1, 1)], float)
         inner = self.add_vertices(X + g.inner * size * corners @ R.T)
+        self.junction_interior.append(inner)
         outer = self.add_vertices(X + g.corner * size * _unit(corners) @ R.T)
         cidx = {tuple(c.astype(int)): k for k, c in enumerate(corners)}
         # inner cube (canonical corner order)
@@ -178,6 +191,9 @@ class _Builder:
             u, v, n = face_frame(f)
             ids = [cidx[tuple((n + SQUARE[k, 0] * u + SQUARE[k, 1] * v).astype(int))] for k in range(4)]
             c, o = inner[ids], outer[ids]
+            if f in port_of_face and (x, self.first_points[x][port_of_face[f]]) in self.glued:
+                self.glue_faces[(x, self.first_points[x][port_of_face[f]])] = np.r_[c, o]
+                continue
             if f not in port_of_face:
                 self.add_block(np.r_[c, o], x, kind=(1, 1, 0))
                 continue
@@ -193,6 +209,7 @@ class _Builder:
             d = _UNIT[:, :1] * uw + _UNIT[:, 1:] * vw
             m = self.add_vertices(X + size * (g.mid_depth * nm + np.sqrt(2) * g.mid_half * dm))
             q = self.add_vertices(X + size * (g.port_depth * nw + np.sqrt(2) * g.port_half * d))
+            self.junction_interior.extend([m, q])
             self.add_block(np.r_[c, m], x, kind=(1, 1, 2))
             self.add_block(np.r_[m, q], x, kind=(1, 1, 2))
             for k in range(4):
@@ -201,7 +218,59 @@ class _Builder:
             nb = self.first_points[x][b]
             self.port[(x, nb)] = (np.r_[q, o], uw, vw, nw)
 
+    def glue_and_compact(self, glue):
+        """Identify the shared faces of glued junction cubes and drop unused vertices.
+
+        Returns (vertices (nv, 3), blocks (nb, 8)); section/cap/junction ids are remapped.
+        """
+        V = np.concatenate(self.verts)
+        alias = np.arange(len(V))
+        for c in glue:
+            fa = self.glue_faces[(int(c[0]), int(c[1]))]
+            fb = self.glue_faces[(int(c[-1]), int(c[-2]))]
+            rev = np.r_[fb[:4][[0, 3, 2, 1]], fb[4:][[0, 3, 2, 1]]]   # ccw about a's normal
+            cost = [np.linalg.norm(V[fa] - V[np.r_[np.roll(rev[:4], -m), np.roll(rev[4:], -m)]], axis=1).sum() for m in range(4)]
+            m = int(np.argmin(cost))
+            fb2 = np.r_[np.roll(rev[:4], -m), np.roll(rev[4:], -m)]
+            V[fa] = 0.5 * (V[fa] + V[fb2])
+            alias[fb2] = fa
+        blocks = alias[np.asarray(self.blocks)]
+        used = np.zeros(len(V), bool)
+        used[blocks.ravel()] = True
+        renum = -np.ones(len(V), np.int64)
+        renum[used] = np.arange(used.sum())
+        remap = lambda ids: renum[alias[np.asarray(ids)]]
+        self.caps = [(remap(sec), p, nrm, org) for sec, p, nrm, org in self.caps]
+        self.junction_interior = [remap(ids) for ids in self.junction_interior]
+        return V[used], renum[blocks]
+
     # -------------------------------------------------------------- branches
+    def smoothed_tangents(self, chain, keep, jstart, jend, loop):
+        """(len(keep), 3) section normals: the chord direction over +-h of arc length around each
+        kept point, h = tangent_window * radius, so that kinks of a noisy skeleton average out
+        (a plain bisector at sparse points: h reaches the neighbours). Junction ends are the
+        cube centres; a loop wraps around."""
+        sk = self.sk
+        P = sk.points[chain]
+        if loop:
+            P = np.r_[P[:-1], P[:-1], P[:-1]]
+            offset = len(chain) - 1
+        else:
+            offset = 0
+        s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))]
+        sk_s = s[np.asarray(keep) + offset]
+        h = self.tangent_window * sk.radii[chain[keep]]
+        lo, hi = sk_s - h, sk_s + h
+        if not loop:
+            lo, hi = np.maximum(lo, 0.0), np.minimum(hi, s[-1])
+        a = np.c_[[np.interp(lo, s, P[:, i]) for i in range(3)]].T
+        b = np.c_[[np.interp(hi, s, P[:, i]) for i in range(3)]].T
+        t = b - a
+        bad = np.linalg.norm(t, axis=1) < 1e-12
+        if bad.any():
+            raise BlockStructureError(f"branch through skeleton points {chain[[0, -1]].tolist()} has no direction")
+        return _unit(t)
+
     def build_branch(self, bid, chain, keep):
         sk = self.sk
         P, R = sk.points, sk.radii
@@ -216,8 +285,8 @@ class _Builder:
         nxt = seq[1:] + [end] if jend else seq[1:] + [None]
         if loop:
             prev[0], nxt[-1] = seq[-1], seq[0]
-        normals = []
-        for p, a, b in zip(seq, prev, nxt):
+        normals = self.smoothed_tangents(chain, keep, jstart, jend, loop)
+        for p, a, b in ([] if normals is not None else zip(seq, prev, nxt)):
             tin = _unit(P[p] - P[a]) if a is not None else None
             tout = _unit(P[b] - P[p]) if b is not None else None
             if tin is None:
@@ -227,7 +296,6 @@ class _Builder:
             else:
                 nrm = tin + tout
                 normals.append(_unit(nrm) if np.linalg.norm(nrm) > 1e-6 else tin)
-        normals = np.asarray(normals).reshape(-1, 3)
         # start frame
         if jstart:
             sec0, u0, v0, n0 = self.port[(start, int(chain[1]))]
@@ -322,8 +390,10 @@ def _project_plane(surface, x, normal, origin, tol=1e-10, max_iter=50, max_step=
 
 
 def build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = None, *,
-                          core_ratio: float = 0.55, min_spacing: float = 0.0, separation: float = 1.05,
-                          inlet: int | None = None, project: bool = True, validate: bool = True) -> BlockStructure:
+                          core_ratio: float = 0.55, min_spacing: float = 0.5, separation: float = 1.05,
+                          inlet: int | None = None, project: bool = True, validate: bool = True,
+                          smooth_iterations: int = 20, min_angle: float = 60.0,
+                          optimise: bool = True) -> BlockStructure:
     """Coarse conforming hex blocks of a skeleton.
 
     skeleton: validated Skeleton (junctions of 3..6 branches, cycles allowed).
@@ -335,12 +405,19 @@ def build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = 
     separation: near a junction, a branch point gets a cross-section only once its disc is
         clear of the other branches: distance >= separation * (r_i + r_j).
     inlet: skeleton endpoint that is the inlet (default: the endpoint with the largest radius).
+    min_angle: degrees; branch pairs leaving a junction at a smaller angle get their junction
+        moved to where their tubes separate (see topology.split_small_angles).
+    block_point / block_segment refer to the input skeleton.
     """
     skeleton.validate()
     if skeleton.n_components > 1:
         raise BlockStructureError(
             f"the skeleton has {skeleton.n_components} disconnected parts; mesh each of "
             "skeleton.components() separately")
+    user = skeleton
+    origin = np.arange(user.n_points)
+    if min_angle > 0 and len(user.junctions):
+        skeleton, origin = split_small_angles(user, min_angle, separation)
     B = _Builder(skeleton, core_ratio, min_spacing, separation)
     sk = skeleton
     branches = sk.branches
@@ -359,8 +436,16 @@ def build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = 
             if c[-1] == j and c[0] != j:
                 lst.append(c)
         B.branches_at[int(j)] = lst
-    sizes = B.junction_sizes()
+    sizes = {int(j): float(sk.radii[j]) for j in sk.junctions}
     keeps = [B.kept_points(c, sizes) for c in oriented]
+    glue = [c for c, k in zip(oriented, keeps)
+            if len(k) == 0 and sk.degree[c[0]] >= 3 and sk.degree[c[-1]] >= 3 and c[0] != c[-1]]
+    sizes = B.junction_sizes([(int(c[0]), int(c[-1])) for c in glue])
+    keeps = [B.kept_points(c, sizes) for c in oriented]
+    glue = [c for c, k in zip(oriented, keeps)
+            if len(k) == 0 and sk.degree[c[0]] >= 3 and sk.degree[c[-1]] >= 3 and c[0] != c[-1]]
+    for c in glue:
+        B.glued |= {(int(c[0]), int(c[1])), (int(c[-1]), int(c[-2]))}
     # junction cubes, with target directions towards the first kept point of each branch
     B.first_points = {}
     for j in sk.junctions:
@@ -380,9 +465,9 @@ def build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = 
         B.first_points[j] = firsts
         B.build_junction(j, sizes[j], np.asarray(targets))
     for bid, (c, k) in enumerate(zip(oriented, keeps)):
-        B.build_branch(bid, c, k)
-    V = np.concatenate(B.verts)
-    blocks = np.asarray(B.blocks)
+        if (int(c[0]), int(c[1])) not in B.glued:
+            B.build_branch(bid, c, k)
+    V, blocks = B.glue_and_compact(glue)
     kinds = np.asarray(B.bkind, np.int8)
     # orientation from the construction geometry (before any projection)
     tmp = BlockStructure(V, blocks, np.zeros((0, 4), int), np.zeros(0, int), ("wall",),
@@ -395,11 +480,14 @@ def build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = 
     faces, _, owners = bs.face_topology
     bfaces = faces[owners[:, 1] < 0]
     ends = sk.endpoints
+    if inlet is not None:
+        hit = np.flatnonzero(origin[ends] == inlet)
+        inlet = int(ends[hit[0]]) if len(hit) else -2
     if inlet is None:
         inlet_pt = int(ends[np.argmax(sk.radii[ends])]) if len(ends) else -1
     else:
         if inlet not in set(ends.tolist()):
-            raise BlockStructureError(f"inlet skeleton point {inlet} is not an endpoint (endpoints: {ends.tolist()})")
+            raise BlockStructureError(f"the inlet must be a skeleton endpoint (endpoints: {origin[ends].tolist()})")
         inlet_pt = int(inlet)
     outlets = [int(e) for e in ends if e != inlet_pt]
     names = ["wall"] + (["inlet"] if inlet_pt >= 0 else []) + [f"outlet_{k + 1}" for k in range(len(outlets))]
@@ -411,13 +499,23 @@ def build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = 
     fc = vert_cap[bfaces]
     is_cap = (fc >= 0).all(1) & (fc == fc[:, :1]).all(1)
     ids[is_cap] = fc[is_cap, 0]
-    endpoint_of_boundary = np.array([-1] + ([inlet_pt] if inlet_pt >= 0 else []) + outlets)
-    bs = BlockStructure(V, blocks, bfaces, ids, tuple(names), np.asarray(B.bpoint), np.asarray(B.bsegment),
+    endpoint_of_boundary = np.r_[-1, origin[np.asarray(([inlet_pt] if inlet_pt >= 0 else []) + outlets, np.int64)]]
+    user_edge = {tuple(sorted(e)): k for k, e in enumerate(user.edges.tolist())}
+    seg = np.asarray(B.bsegment)
+    seg_pairs = np.sort(origin[sk.edges], axis=1)
+    seg_user = np.array([user_edge.get(tuple(p), -1) for p in seg_pairs.tolist()] + [-1])
+    bs = BlockStructure(V, blocks, bfaces, ids, tuple(names), origin[np.asarray(B.bpoint)], seg_user[seg],
                         np.asarray(B.bbranch), endpoint_of_boundary,
                         info={"block_axis_kind": kinds, "junction_size": sizes,
                               "kept_points": [c[k].tolist() for c, k in zip(oriented, keeps)]})
     if project and surface is not None:
         _project_wall(bs, B, surface)
+    if smooth_iterations and B.junction_interior:
+        movable = np.zeros(len(V), bool)
+        movable[np.concatenate(B.junction_interior)] = True
+        laplacian_smooth(bs, movable & ~bs.wall_vertex, smooth_iterations)
+    if optimise:
+        bs.info["optimisation"] = optimise_vertices(bs, ~bs.wall_vertex)
     if validate:
         _check(bs)
     return bs
