@@ -37,7 +37,7 @@ def run_filter(data, **props):
     f.Update()
     out = f.GetOutputDataObject(0)
     assert out.GetPointData().GetArray("Radius") is not None
-    return polydata_to_skeleton(out), f.info
+    return polydata_to_skeleton(out, merge_tol=0.0), f.info  # one 2-point line per edge: no merging
 
 
 @pytest.fixture(scope="module")
