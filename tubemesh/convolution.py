@@ -71,7 +71,6 @@ so the cost per point depends only on nearby segments. Points are processed in c
 """
 from __future__ import annotations
 
-import os
 import warnings
 from concurrent.futures import ThreadPoolExecutor
 
@@ -156,23 +155,29 @@ class ConvolutionSurface(ImplicitSurface):
         (benchmarks/surface_vs_authors.py).
     quadrature_order: n, Clenshaw-Curtis rule with n + 1 nodes per (point, segment) pair.
     branch_radius: 'own' (default) or 'linear', see :func:`segment_radii`.
-    n_threads: worker threads for large point sets (default min(4, cpu count)).
-    chunk_size: points per chunk (bounds the memory of one evaluation).
+    n_threads: worker threads over chunks of a large point set (numpy releases the GIL in its
+        loops). Default 1: on the 2-core test machine, shared with other jobs, 2 threads were
+        not reliably faster (benchmarks/bench_convolution.py prints both).
+    chunk_size: points per chunk (bounds memory; chunks are the unit of threading).
+    pair_block: (point, segment) pairs per quadrature block (keeps the work arrays in cache).
+    cell_size: edge of the culling grid cells (default a quarter of the median support radius).
     """
 
     def __init__(self, skeleton: Skeleton, iso: float = 0.1, quadrature_order: int = 10,
-                 branch_radius: str = "own", n_threads: int | None = None, chunk_size: int = 8192,
-                 cell_size: float | None = None):
+                 branch_radius: str = "own", n_threads: int = 1, chunk_size: int = 16384,
+                 cell_size: float | None = None, pair_block: int = 8192):
         self.skeleton = skeleton
         self.iso = float(iso)
         self.rho = rho_star(self.iso)
         self.quadrature_order = int(quadrature_order)
         self.branch_radius = branch_radius
-        self.n_threads = int(n_threads) if n_threads else max(1, min(4, os.cpu_count() or 1))
+        self.n_threads = max(1, int(n_threads or 1))
         self.chunk_size = int(chunk_size)
+        self.pair_block = int(pair_block)
         t, w = clenshaw_curtis(self.quadrature_order)
         self._t = t
         self._W = np.ascontiguousarray(np.c_[w, w * t])  # (nq, 2): sums of Q and of t Q
+        self._T3 = np.ascontiguousarray(np.stack([t * t, t, np.ones_like(t)]))  # (3, nq)
         self._w = w
         e = skeleton.edges
         if len(e) == 0:
@@ -212,6 +217,11 @@ class ConvolutionSurface(ImplicitSurface):
         self.seg_lam_max = lam.max(axis=1)
         self.seg_A = self.seg_dlam ** 2 - self.seg_length ** 2  # leading coefficient of P(s)
         self.seg_degenerate = self.seg_A >= -1e-12 * self.seg_length ** 2
+        self._any_degenerate = bool(self.seg_degenerate.any())
+        self.seg_c0 = self.seg_lam0 ** 2
+        self.seg_c1 = 2.0 * self.seg_lam0 * self.seg_dlam
+        with np.errstate(divide="ignore"):
+            self.seg_m2A = np.where(self.seg_degenerate, 0.0, -0.5 / self.seg_A)  # argmax of P
         if self.seg_degenerate.any():
             k = int(self.seg_edge[np.flatnonzero(self.seg_degenerate)[0]])
             warnings.warn(
@@ -228,7 +238,7 @@ class ConvolutionSurface(ImplicitSurface):
         hi = np.maximum(a, a + e) + lam[:, None]
         origin = lo.min(axis=0)
         extent = hi.max(axis=0) - origin
-        h = float(cell_size) if cell_size else float(np.median(lam))
+        h = float(cell_size) if cell_size else 0.25 * float(np.median(lam))
         h = max(h, float((np.prod(extent) / 4e6) ** (1.0 / 3.0)))  # at most ~4M cells
         dims = np.maximum(np.ceil(extent / h).astype(np.int64), 1)
         ilo = np.clip(np.floor((lo - origin) / h).astype(np.int64), 0, dims - 1)
@@ -274,73 +284,95 @@ class ConvolutionSurface(ImplicitSurface):
     def _pairs(self, x, pi, si, prune=True):
         """Contributions of (point, segment) pairs.
 
-        x: (n, 3) points; pi, si: (k,) int pair indices. Returns (pi', f (k',), g (k', 3)), pairs
-        with an empty support interval dropped when prune.
+        x: (n, 3) points; pi, si: (k,) int pair indices. Returns (pi' (k',), f (k',), g (k', 3));
+        when prune, pairs whose support interval is empty are dropped first.
         """
-        a, e = self.seg_a[si], self.seg_e[si]
-        w = x[pi] - a
+        w = x[pi]
+        w -= self.seg_a[si]                  # x - a
+        e = self.seg_e[si]
+        B = np.einsum("ij,ij->i", w, e)
+        B *= 2.0
+        B += self.seg_c1[si]                 # 2 (lam0 dlam + (x - a).e)
+        Cc = self.seg_c0[si]
+        Cc -= np.einsum("ij,ij->i", w, w)    # lam0^2 - |x - a|^2
         A = self.seg_A[si]
-        lam0 = self.seg_lam0[si]
-        dlam = self.seg_dlam[si]
-        we = np.einsum("ij,ij->i", w, e)
-        B = 2.0 * (lam0 * dlam + we)
-        Cc = lam0 * lam0 - np.einsum("ij,ij->i", w, w)
-        # support interval {P(s) = A s^2 + B s + Cc >= 0} cap [0, 1]
-        disc = B * B - 4.0 * A * Cc
-        sq = np.sqrt(np.maximum(disc, 0.0))
-        q = -0.5 * (B + np.copysign(sq, B))
+        has_degen = self._any_degenerate
+        if prune:
+            # P is concave: the support interval is non-empty iff P > 0 at its maximiser in [0, 1]
+            sm = B * self.seg_m2A[si]
+            np.clip(sm, 0.0, 1.0, out=sm)
+            Pmax = A * sm
+            Pmax += B
+            Pmax *= sm
+            Pmax += Cc
+            ok = Pmax > 0.0
+            if has_degen:
+                ok |= self.seg_degenerate[si]
+            keep = np.flatnonzero(ok)
+            pi, si, w, e, A, B, Cc = pi[keep], si[keep], w[keep], e[keep], A[keep], B[keep], Cc[keep]
+        # support interval {P(s) = A s^2 + B s + Cc >= 0} cap [0, 1] from the roots of P
+        disc = B * B
+        disc -= 4.0 * A * Cc
+        ok = disc > 0.0
+        np.maximum(disc, 0.0, out=disc)
+        sq = np.sqrt(disc, out=disc)
+        q = np.copysign(sq, B)
+        q += B
+        q *= -0.5
         with np.errstate(divide="ignore", invalid="ignore"):
             r1 = q / A
             r2 = Cc / q
-        s0 = np.maximum(np.minimum(r1, r2), 0.0)
-        s1 = np.minimum(np.maximum(r1, r2), 1.0)
-        ok = (disc > 0.0) & (s1 > s0)
-        degen = self.seg_degenerate[si]
-        if degen.any():
-            s0 = np.where(degen, 0.0, s0)
-            s1 = np.where(degen, 1.0, s1)
-            ok = ok | degen
-        if prune:
-            keep = np.flatnonzero(ok)
-            pi, w, e, A, B, Cc, lam0, dlam, s0, s1, degen, si = (
-                v[keep] for v in (pi, w, e, A, B, Cc, lam0, dlam, s0, s1, degen, si))
-        else:
-            s0 = np.where(ok, s0, 0.0)
-            s1 = np.where(ok, s1, 0.0)
-        half = 0.5 * (s1 - s0)
-        mid = 0.5 * (s1 + s0)
-        # P and lambda as polynomials in the CC variable t: s = mid + half t
-        Pm = (A * mid + B) * mid + Cc
-        P1 = (2.0 * A * mid + B) * half
-        P2c = A * half * half
-        t = self._t
-        P = np.multiply.outer(P2c, t)
-        P += P1[:, None]
-        P *= t
-        P += Pm[:, None]
-        if degen.any():
-            np.maximum(P, 0.0, out=P)
-        lam = np.multiply.outer(dlam * half, t)
-        lam += (lam0 + dlam * mid)[:, None]
-        np.reciprocal(lam, out=lam)          # 1/lambda
-        Q = lam * lam                        # 1/lambda^2
-        np.multiply(Q, Q, out=Q)             # 1/lambda^4
-        np.multiply(Q, lam, out=Q)           # 1/lambda^5
-        np.multiply(lam, lam, out=lam)       # 1/lambda^2
-        np.multiply(Q, lam, out=Q)           # 1/lambda^7
-        np.multiply(P, P, out=lam)           # P^2
-        np.multiply(Q, lam, out=Q)           # P^2 / lambda^7
-        S = Q @ self._W                      # (k, 2): sum w Q, sum w t Q
-        np.multiply(Q, P, out=Q)             # P^3 / lambda^7
-        F0 = Q @ self._w
+        s0 = np.fmin(r1, r2)
+        s1 = np.fmax(r1, r2)
+        np.maximum(s0, 0.0, out=s0)
+        np.minimum(s1, 1.0, out=s1)
+        ok &= s1 > s0
+        if has_degen:
+            degen = self.seg_degenerate[si]
+            s0[degen] = 0.0
+            s1[degen] = 1.0
+            ok |= degen
+        s0[~ok] = 0.0
+        s1[~ok] = 0.0
+        half = s1 - s0
+        half *= 0.5
+        mid = s1
+        mid += s0
+        mid *= 0.5
+        # P(s) and lambda(s) at the CC nodes s = mid + half t, as matrix products with [t^2, t, 1]
+        k = len(pi)
+        c = np.empty((k, 3))
+        c[:, 0] = A * half * half
+        c[:, 1] = (2.0 * A * mid + B) * half
+        c[:, 2] = (A * mid + B) * mid + Cc
+        v = c @ self._T3                     # P at the nodes, (k, nq)
+        dlam = self.seg_dlam[si]
+        c[:, 0] = dlam * half
+        c[:, 1] = self.seg_lam0[si] + dlam * mid
+        u = c[:, :2] @ self._T3[1:]          # lambda at the nodes
+        np.reciprocal(u, out=u)              # u = 1/lambda
+        z = u * u
+        v *= z                               # v = P / lambda^2 = 1 - q^2
+        if has_degen:
+            np.maximum(v, 0.0, out=v)
+        np.multiply(v, u, out=z)             # z = v u
+        u *= z
+        u *= z                               # Q = v^2 u^3 = P^2 / lambda^7
+        S = u @ self._W                      # (k, 2): sum w Q, sum w t Q
+        z *= v
+        z *= v                               # v^3 u = P^3 / lambda^7
+        F0 = z @ self._w
         Lh = self.seg_length[si] * half
         f = _KF * Lh * F0
-        G0 = S[:, 0]
-        G1 = mid * G0 + half * S[:, 1]       # sum w s Q
-        g = (_KG * Lh)[:, None] * (G0[:, None] * w - G1[:, None] * e)
-        return pi, f, g
+        G1 = half * S[:, 1]
+        G1 += mid * S[:, 0]                  # sum w s Q
+        Lh *= _KG
+        w *= (Lh * S[:, 0])[:, None]
+        w -= (Lh * G1)[:, None] * e
+        return pi, f, w
 
     def _evaluate(self, x, naive):
+        """f, grad f of one chunk of points; the pairs are processed in blocks of pair_block."""
         n = len(x)
         if naive:
             m = len(self.seg_a)
@@ -348,17 +380,24 @@ class ConvolutionSurface(ImplicitSurface):
             si = np.tile(np.arange(m), n)
         else:
             pi, si = self.candidate_pairs(x)
-        pi, fp, gp = self._pairs(x, pi, si, prune=not naive)
-        f = np.bincount(pi, fp, minlength=n)
-        g = np.empty((n, 3))
-        for c in range(3):
-            g[:, c] = np.bincount(pi, gp[:, c], minlength=n)
+        f = np.zeros(n)
+        g = np.zeros((n, 3))
+        block = self.pair_block
+        for b in range(0, len(pi), block):  # pairs are sorted by point
+            pb, fb, gb = self._pairs(x, pi[b:b + block], si[b:b + block], prune=not naive)
+            if len(pb) == 0:
+                continue
+            lo, hi = pb[0], pb[-1] + 1
+            pb = pb - lo
+            f[lo:hi] += np.bincount(pb, fb, minlength=hi - lo)
+            for c in range(3):
+                g[lo:hi, c] += np.bincount(pb, gb[:, c], minlength=hi - lo)
         return f, g
 
     def _run(self, points, naive):
         x = np.ascontiguousarray(np.asarray(points, dtype=float).reshape(-1, 3))
         n = len(x)
-        chunk = max(1, self.chunk_size // (len(self.seg_a) if naive else 1))
+        chunk = max(1, self.chunk_size // (max(1, len(self.seg_a) // 4) if naive else 1))
         if n <= chunk:
             return self._evaluate(x, naive)
         starts = range(0, n, chunk)
