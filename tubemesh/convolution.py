@@ -425,6 +425,8 @@ class ConvolutionSurface(ImplicitSurface):
         """
         x = np.ascontiguousarray(np.asarray(points, float).reshape(-1, 3))
         n = len(x)
+        if n == 0:
+            return np.zeros(0, np.int64), np.zeros(0), np.zeros(0), np.zeros(0)
         seg = np.full(n, -1, dtype=np.int64)
         par = np.zeros(n)
         dist = np.full(n, np.inf)
@@ -472,8 +474,9 @@ class ConvolutionSurface(ImplicitSurface):
         n = len(x)
         iters = np.zeros(n, dtype=np.int64)
         residual = np.full(n, np.inf)
+        r_loc = self.closest_segment(x)[3]
         if max_step is None:
-            max_step = 0.5 * self.closest_segment(x)[3]
+            max_step = 0.5 * r_loc
         max_step = np.broadcast_to(np.asarray(max_step, float), (n,))
         active = np.arange(n)
         for it in range(max_iter + 1):
@@ -488,17 +491,25 @@ class ConvolutionSurface(ImplicitSurface):
             if it == max_iter or active.size == 0:
                 break
             g2 = np.einsum("ij,ij->i", g, g)
-            ok = g2 > 0
+            # a Newton step longer than 1000 radii means no usable gradient (outside every
+            # support, or on an axis where it vanishes by symmetry)
+            ok = F * F < g2 * (1e3 * r_loc[active]) ** 2
             step = np.zeros_like(g)
             step[ok] = (F[ok] / g2[ok])[:, None] * g[ok]
             length = np.linalg.norm(step, axis=1)
             step *= np.minimum(1.0, max_step[active] / np.maximum(length, 1e-300))[:, None]
             xa = xa - step
-            if not ok.all():  # outside every support: restart from the capsule surface
-                out = np.flatnonzero(~ok)
+            if not ok.all():  # no gradient (outside every support, or on an axis): restart
+                out = np.flatnonzero(~ok)  # from the skeleton radius around the closest segment
                 seg, s, d, r = self.closest_segment(xa[out])
                 c = self.seg_a[seg] + s[:, None] * self.seg_e[seg]
                 v = xa[out] - c
+                axis = d <= 1e-12 * r
+                if axis.any():  # any direction perpendicular to the segment
+                    t = self.seg_e[seg[axis]]
+                    k = np.argmin(np.abs(t), axis=1)
+                    v[axis] = np.cross(t, np.eye(3)[k])
+                    d[axis] = np.linalg.norm(v[axis], axis=1)
                 xa[out] = c + (r / np.maximum(d, 1e-300))[:, None] * v
             x[active] = xa
             iters[active] += 1

@@ -255,3 +255,17 @@ def test_degenerate_segment_warns_and_stays_finite():
         cs = ConvolutionSurface(sk, iso=0.1)
     f, g = cs.value_and_gradient(np.array([[0.5, 0, 0.8], [0.1, 0, 0.1]]))
     assert np.all(np.isfinite(f)) and np.all(np.isfinite(g)) and f[0] > 0
+
+
+def test_projection_from_axis_far_away_and_empty_input():
+    cs = ConvolutionSurface(straight_tube(6, 12.0, 1.0), iso=0.1)
+    pr = cs.project_to_surface([[0.0, 0.0, 6.0], [30.0, 0.0, 6.0], [0.0, 0.0, 6.0 + 1e-9]], max_iter=10)
+    np.testing.assert_allclose(np.hypot(pr.points[:, 0], pr.points[:, 1]), 1.0, rtol=1e-9)
+    np.testing.assert_allclose(pr.points[:, 2], 6.0, atol=1e-6)
+    assert pr.iterations.max() <= 3
+    empty = cs.project_to_surface(np.zeros((0, 3)))
+    assert empty.points.shape == (0, 3) and empty.converged.shape == (0,)
+    f, g = cs.value_and_gradient(np.zeros((0, 3)))
+    assert f.shape == (0,) and g.shape == (0, 3)
+    edge, s, d, r = cs.closest_edge([[0.5, 0.0, 5.0]])
+    assert edge[0] == 2 and s[0] == pytest.approx(0.5) and d[0] == pytest.approx(0.5) and r[0] == 1.0
