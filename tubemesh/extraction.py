@@ -31,7 +31,7 @@ from scipy.spatial import cKDTree
 
 from .skeleton import Skeleton, SkeletonError
 
-__all__ = ["ExtractionError", "ExtractionOptions", "ContractionResult", "clean_triangles",
+__all__ = ["inside_closed_surface", "ExtractionError", "ExtractionOptions", "ContractionResult", "clean_triangles",
            "boundary_loops", "cap_boundary_loops", "cotangent_laplacian", "contract_mesh",
            "skeleton_from_triangles", "surface_genus", "triangle_areas"]
 
@@ -192,6 +192,44 @@ def surface_genus(vertices, faces) -> int:
     n_e = len(np.unique(np.sort(_edges(f), axis=1), axis=0))
     chi = n_v - n_e + len(f)
     return max(0, (2 - chi) // 2)
+
+
+def inside_closed_surface(points, vertices, faces, chunk: int = 4_000_000) -> np.ndarray:
+    """(k,) bool: is each point inside the closed triangle surface? Orientation-free: parity of
+    the crossings of rays along +x, +y and +z (majority vote), with a bounding-box pre-filter.
+
+    points (k, 3), vertices (n, 3), faces (m, 3).
+    """
+    p = np.atleast_2d(np.asarray(points, float))
+    tri = vertices[faces]  # (m, 3, 3)
+    lo, hi = tri.min(1), tri.max(1)
+    votes = np.zeros(len(p), np.int64)
+    step = max(1, chunk // max(len(faces), 1))
+    for axis in range(3):
+        a1, a2 = (axis + 1) % 3, (axis + 2) % 3
+        for s0 in range(0, len(p), step):
+            q = p[s0:s0 + step]
+            mask = ((lo[None, :, a1] <= q[:, None, a1]) & (hi[None, :, a1] >= q[:, None, a1])
+                    & (lo[None, :, a2] <= q[:, None, a2]) & (hi[None, :, a2] >= q[:, None, a2])
+                    & (hi[None, :, axis] >= q[:, None, axis]))
+            k, m = np.nonzero(mask)
+            if len(k) == 0:
+                continue
+            # 2D barycentric test in the plane orthogonal to the ray, then the crossing side
+            t = tri[m]
+            y = q[k][:, [a1, a2]]
+            a, b, c = t[:, 0][:, [a1, a2]], t[:, 1][:, [a1, a2]], t[:, 2][:, [a1, a2]]
+            det = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1])
+            ok = np.abs(det) > 1e-300
+            det = np.where(ok, det, 1.0)
+            l1 = ((y[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * (y[:, 1] - a[:, 1])) / det
+            l2 = ((b[:, 0] - a[:, 0]) * (y[:, 1] - a[:, 1]) - (y[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1])) / det
+            l0 = 1 - l1 - l2
+            hit = ok & (l0 >= 0) & (l1 >= 0) & (l2 >= 0)
+            xa = l0 * t[:, 0, axis] + l1 * t[:, 1, axis] + l2 * t[:, 2, axis]
+            hit &= xa > q[k, axis]
+            votes[s0:s0 + step] += np.bincount(k[hit], minlength=len(q)) % 2
+    return votes >= 2
 
 
 # ------------------------------------------------------------------------- contraction
@@ -495,12 +533,14 @@ def _tree_w(tree, edges, weights):
     return np.array([lookup[tuple(e)] for e in np.sort(tree, axis=1).tolist()])
 
 
-def _medial(points, edges, samples, tree, iterations=12, free=None, fixed=None):
+def _medial(points, edges, samples, tree, iterations=12, free=None, fixed=None, inside=None):
     """Push points away from the nearest wall (ascent of the distance to the surface) towards
     the centres of maximal inscribed spheres. Points with two neighbours move only in their
     normal plane; `free` (n,) bool marks points that may move in 3D (default: junctions and
     endpoints); `fixed` points do not move. The step is tied to the branch radius (upper
-    quartile of the distances along the branch), so points stuck on a wall still move."""
+    quartile of the distances along the branch), so points stuck on a wall still move.
+    inside: optional callable points -> bool; points found outside are first moved through
+    their nearest wall, and no move may leave the surface."""
     p = np.array(points, float)
     n = len(p)
     deg = np.bincount(edges.ravel(), minlength=n)
@@ -515,8 +555,17 @@ def _medial(points, edges, samples, tree, iterations=12, free=None, fixed=None):
     for ch in chains:
         q = np.percentile(d0[ch], 75)
         r_ref[ch] = np.maximum(r_ref[ch], q)
-    step = np.full(n, 0.25)
     d, j = tree.query(p)
+    if inside is not None:
+        out = ~inside(p) & ~fixed
+        for _ in range(3):
+            if not out.any():
+                break
+            u = (samples[j[out]] - p[out]) / np.maximum(d[out], 1e-300)[:, None]
+            p[out] = samples[j[out]] + u * 0.25 * r_ref[out, None]
+            d[out], j[out] = tree.query(p[out])
+            out[out] = ~inside(p[out])
+    step = np.full(n, 0.25)
     for _ in range(iterations):
         u = (p - samples[j]) / np.maximum(d, 1e-300)[:, None]
         t = _tangents(p, edges)
@@ -526,6 +575,8 @@ def _medial(points, edges, samples, tree, iterations=12, free=None, fixed=None):
         cand = np.where(fixed[:, None], p, p + h[:, None] * u)
         d_new, j_new = tree.query(cand)
         ok = d_new > d  # monotone ascent: accept only moves that enlarge the inscribed sphere
+        if inside is not None and ok.any():
+            ok[ok] = inside(cand[ok])
         p[ok], d[ok], j[ok] = cand[ok], d_new[ok], j_new[ok]
         step = np.where(ok, step, 0.5 * step)
     return p
@@ -594,7 +645,10 @@ def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None =
     w = np.linalg.norm(cx[he[:, 0]] - cx[he[:, 1]], axis=1) + 1e-12 * _diag(vc)
     tree = _tree_edges(k, he, w, genus, o.keep_cycles)
     g = _Graph(cx if o.embedding == "contracted" else ce, tree)
-    g.points = _medial(g.points, g.edges, samples, stree)
+    def inside(pts):
+        return inside_closed_surface(pts, vc, fc)
+
+    g.points = _medial(g.points, g.edges, samples, stree, inside=inside)
     ncomp, _ = connected_components(coo_matrix((np.ones(len(g.edges)), tuple(g.edges.T)), shape=(k, k)), directed=False)
     _prune(g, radius_fn, o.prune_length)
     _merge_junctions(g, radius_fn, o.merge_length)
@@ -611,6 +665,8 @@ def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None =
             nb_r = radius_fn(g.points[sk.neighbours[jn]]).max()
             reach = max(float(radius_fn(pj)[0]), float(nb_r))
             cand = np.asarray(xtree.query_ball_point(pj, reach), np.int64)
+            if len(cand):
+                cand = cand[inside(x[cand])]
             if len(cand):
                 score = d_raw[cand] - 0.5 * np.linalg.norm(x[cand] - pj, axis=1)
                 g.points[jn] = x[cand[np.argmax(score)]]
@@ -677,7 +733,7 @@ def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None =
     fixed = np.zeros(len(p), bool)
     fixed[cap_nodes] = True
     fixed[degree >= 3] = True
-    p = _medial(p, e, samples, stree, iterations=15, fixed=fixed)
+    p = _medial(p, e, samples, stree, iterations=15, fixed=fixed, inside=inside)
     if o.center:
         junc = np.flatnonzero(degree >= 3)
         movable = degree <= 2
