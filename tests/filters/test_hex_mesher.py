@@ -1,0 +1,53 @@
+import numpy as np
+import pytest
+
+from tubemesh.filters.hex_mesher import HighOrderHexMesher
+from tubemesh.quality import element_quality, element_volumes
+from tubemesh.skeleton import straight_tube
+from tubemesh.vtkio.arrays import from_vtk_array, points_of
+from tubemesh.vtkio.hexmesh import cell_types_of, vtk_to_hexmesh
+from tubemesh.vtkio.skeleton_io import skeleton_to_polydata
+
+
+@pytest.fixture(scope="module")
+def tube_poly():
+    return skeleton_to_polydata(straight_tube(6, 12.0, 1.0))
+
+
+@pytest.mark.parametrize("p,n,m", [(1, 1, 0.0), (2, 2, 0.5), (3, 1, 0.0)])
+def test_mesher_filter_outputs(tube_poly, p, n, m):
+    f = HighOrderHexMesher()
+    f.SetInputData(tube_poly)
+    f.SetOrder(p)
+    f.SetElementsPerBlock(n)
+    f.SetGrading(m)
+    f.Update()
+    grid, bnd = f.GetOutputDataObject(0), f.GetOutputDataObject(1)
+    mesh = f.mesh
+    assert grid.GetNumberOfCells() == f.blocks.n_blocks * n ** 3 == mesh.n_cells
+    assert grid.GetNumberOfPoints() == mesh.n_points
+    assert set(cell_types_of(grid).tolist()) == ({12} if p == 1 else {72})
+    np.testing.assert_array_equal(from_vtk_array(grid.GetCellData().GetArray("BlockId")), mesh.cell_data["BlockId"])
+    ids = from_vtk_array(bnd.GetCellData().GetArray("BoundaryId"))
+    assert sorted(set(ids.tolist())) == [0, 1, 2]
+    assert (ids == 1).sum() == (ids == 2).sum() == 5 * n * n
+    # the VTK grid maps back to the same mesh, all elements valid
+    back = vtk_to_hexmesh(grid)
+    np.testing.assert_array_equal(points_of(grid), mesh.points)
+    assert element_volumes(back).sum() == pytest.approx(element_volumes(mesh).sum(), rel=1e-12)
+    assert element_quality(mesh).valid.all()
+    secs = grid.GetFieldData().GetArray("StageSeconds")
+    assert secs.GetNumberOfComponents() == len(f.seconds) and "blocks" in f.seconds
+
+
+def test_mesher_filter_rejects_bad_properties():
+    f = HighOrderHexMesher()
+    for setter, value in [("SetOrder", 0), ("SetGrading", 1.0), ("SetGradingKind", "linear"),
+                          ("SetElementsPerBlock", 0), ("SetIsoValue", 2.5)]:
+        with pytest.raises(ValueError):
+            getattr(f, setter)(value)
+    f.SetElementsPerBlock(2, 3, 4)
+    assert f.GetElementsPerBlock() == (2, 3, 4)
+    mt = f.GetMTime()
+    f.SetOrder(2)                      # unchanged: no Modified()
+    assert f.GetMTime() == mt

@@ -1,0 +1,176 @@
+"""HighOrderHexMesher: skeleton polydata -> graded conforming Lagrange hex mesh + boundary.
+
+Pipeline (core in :mod:`tubemesh.pipeline` / :mod:`tubemesh.mesher`): convolution surface of the
+skeleton (iso value IsoValue) -> block structure (tubemesh.blocks) -> mesh_blocks.
+
+Input (port 0): skeleton vtkPolyData (polylines or 2-point lines) with a radius point array
+(``Radius``, ``radius``, ``radii``, ``MaximumInscribedSphereRadius`` or ``RadiusArrayName``).
+
+Output port 0: vtkUnstructuredGrid of VTK_LAGRANGE_HEXAHEDRON (72) cells in VTK node order
+(VTK_HEXAHEDRON at order 1), cell data BlockId, BranchId, HigherOrderDegrees.
+Output port 1: vtkUnstructuredGrid of the boundary quads (VTK_LAGRANGE_QUADRILATERAL, VTK_QUAD
+at order 1), cell data BoundaryId (0 wall, 1 inlet, 1 + k outlet k), point data MeshNodeId,
+field data BoundaryNames. Both outputs carry field data StageSeconds (seconds per stage,
+component names = stage names).
+
+Usage with plain VTK::
+
+    f = HighOrderHexMesher(); f.SetInputConnection(reader.GetOutputPort())
+    f.SetOrder(3); f.SetElementsPerBlock(2); f.SetGrading(0.5); f.Update()
+    mesh, boundary = f.GetOutputDataObject(0), f.GetOutputDataObject(1)
+"""
+from __future__ import annotations
+
+import time
+
+from vtkmodules.util.vtkAlgorithm import VTKPythonAlgorithmBase
+from vtkmodules.vtkCommonCore import vtkDoubleArray
+from vtkmodules.vtkCommonDataModel import vtkDataObject, vtkPolyData, vtkUnstructuredGrid
+
+from ..vtkio.hexmesh import boundary_to_vtk, hexmesh_to_vtk
+from ..vtkio.skeleton_io import polydata_to_skeleton
+
+GRADING_KINDS = ("quadratic", "cubic")
+
+
+class HighOrderHexMesher(VTKPythonAlgorithmBase):
+    """Skeleton polydata -> (Lagrange hex mesh, boundary quads).
+
+    Properties:
+      Order (int, default 2, 1..10): element order p (Gmsh export supports 1..9).
+      ElementsPerBlock (int or 3 ints (radial, circumferential, axial), default 1, >= 1).
+      Grading (float, default 0, in (-1, 1)): grading m on block edges running to the wall;
+        positive m gives thinner layers at the wall (see tubemesh.mesher.grading).
+      GradingKind (str, default "quadratic"): "quadratic" (eq. 10) or "cubic" (eq. 11).
+      GeometryOrder (int, default 0 = max(Order, 4)): order of the surface representation.
+      IsoValue (float, default 0.1, in (0, 2)): iso value of the convolution surface.
+      RadiusArrayName (str, default ""): radius point array; "" tries the usual names.
+    After Update(), ``mesh`` (HexMesh), ``blocks`` (BlockStructure), ``surface`` and
+    ``seconds`` (dict) hold the last result.
+    """
+
+    def __init__(self):
+        VTKPythonAlgorithmBase.__init__(self, nInputPorts=1, inputType="vtkPolyData", nOutputPorts=2,
+                                        outputType="vtkUnstructuredGrid")
+        self._order, self._elements, self._grading, self._kind = 2, 1, 0.0, "quadratic"
+        self._geometry_order, self._iso, self._radius_name = 0, 0.1, ""
+        self.mesh = self.blocks = self.surface = None
+        self.seconds = {}
+
+    def SetInputData(self, data):
+        """Convenience for plain VTK: same as SetInputDataObject(0, data)."""
+        self.SetInputDataObject(0, data)
+
+    # ------------------------------------------------------------ properties
+    def _set(self, attr, value):
+        if getattr(self, attr) != value:
+            setattr(self, attr, value)
+            self.Modified()
+
+    def SetOrder(self, p):
+        p = int(p)
+        if not 1 <= p <= 10:
+            raise ValueError(f"Order must be in 1..10, got {p}")
+        self._set("_order", p)
+
+    def GetOrder(self):
+        return self._order
+
+    def SetElementsPerBlock(self, *n):
+        n = n[0] if len(n) == 1 else tuple(n)
+        if isinstance(n, (tuple, list)):
+            n = tuple(int(x) for x in n)
+            if len(n) != 3 or min(n) < 1:
+                raise ValueError(f"ElementsPerBlock must be >= 1 or 3 values >= 1, got {n}")
+            if len(set(n)) == 1:
+                n = n[0]
+        else:
+            n = int(n)
+            if n < 1:
+                raise ValueError(f"ElementsPerBlock must be >= 1, got {n}")
+        self._set("_elements", n)
+
+    def GetElementsPerBlock(self):
+        return self._elements
+
+    def SetGrading(self, m):
+        m = float(m)
+        if not -1.0 < m < 1.0:
+            raise ValueError(f"Grading must be in (-1, 1), got {m}")
+        self._set("_grading", m)
+
+    def GetGrading(self):
+        return self._grading
+
+    def SetGradingKind(self, kind):
+        if isinstance(kind, int):
+            kind = GRADING_KINDS[kind]
+        kind = str(kind).lower()
+        if kind not in GRADING_KINDS:
+            raise ValueError(f"GradingKind must be one of {GRADING_KINDS}, got {kind!r}")
+        self._set("_kind", kind)
+
+    def GetGradingKind(self):
+        return self._kind
+
+    def SetGeometryOrder(self, g):
+        g = int(g)
+        if g < 0:
+            raise ValueError(f"GeometryOrder must be >= 0 (0 = automatic), got {g}")
+        self._set("_geometry_order", g)
+
+    def GetGeometryOrder(self):
+        return self._geometry_order
+
+    def SetIsoValue(self, c):
+        c = float(c)
+        if not 0.0 < c < 2.0:
+            raise ValueError(f"IsoValue must be in (0, 2), got {c}")
+        self._set("_iso", c)
+
+    def GetIsoValue(self):
+        return self._iso
+
+    def SetRadiusArrayName(self, name):
+        self._set("_radius_name", str(name or ""))
+
+    def GetRadiusArrayName(self):
+        return self._radius_name
+
+    # ------------------------------------------------------------ pipeline
+    def FillOutputPortInformation(self, port, info):
+        info.Set(vtkDataObject.DATA_TYPE_NAME(), "vtkUnstructuredGrid")
+        return 1
+
+    def RequestData(self, request, inInfo, outInfo):
+        from .. import pipeline
+        from ..mesher import mesh_blocks
+        poly = vtkPolyData.GetData(inInfo[0], 0)
+        skeleton = polydata_to_skeleton(poly, self._radius_name or None)
+        seconds = {}
+        t = time.perf_counter()
+        surface = pipeline.convolution_surface(skeleton, self._iso)
+        seconds["surface"] = time.perf_counter() - t
+        t = time.perf_counter()
+        blocks = pipeline.block_structure(skeleton, surface, iso=self._iso)
+        seconds["blocks"] = time.perf_counter() - t
+        stages = {}
+        mesh = mesh_blocks(blocks, surface, order=self._order, elements=self._elements,
+                           grading=self._grading, grading_kind=self._kind,
+                           geometry_order=self._geometry_order or None, timings=stages)
+        seconds.update({f"mesh_{k}": v for k, v in stages.items()})
+        t = time.perf_counter()
+        grid, bnd = hexmesh_to_vtk(mesh), boundary_to_vtk(mesh)
+        seconds["vtk"] = time.perf_counter() - t
+        self.mesh, self.blocks, self.surface, self.seconds = mesh, blocks, surface, seconds
+        for port, data in ((0, grid), (1, bnd)):
+            out = vtkUnstructuredGrid.GetData(outInfo, port)
+            out.ShallowCopy(data)
+            arr = vtkDoubleArray()
+            arr.SetName("StageSeconds")
+            arr.SetNumberOfComponents(len(seconds))
+            for c, name in enumerate(seconds):
+                arr.SetComponentName(c, name)
+            arr.InsertNextTuple(list(seconds.values()))
+            out.GetFieldData().AddArray(arr)
+        return 1
