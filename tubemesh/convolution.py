@@ -56,22 +56,33 @@ n >= 6. The clip bounds depend on x, but the integrands vanish there, so the gra
 exact integral is the integral of the gradient; the CC gradient agrees with finite differences
 of the CC value to the quadrature error.
 
-A segment whose scale changes faster than its length (|lambda1 - lambda0| >= L, i.e. the
-quadratic P is not concave) has no single support interval; for such segments the whole
-[0, 1] is integrated with P clamped at 0 (accurate to the quadrature order only; a warning is
-issued).
+A segment whose scale changes faster than its length (|lambda1 - lambda0| >= L) has a convex P;
+its support balls are then nested, so {P >= 0} cap [0, 1] is still one interval, ending at the
+larger end: [root_hi, 1] when lambda grows, [0, root_lo] when it shrinks.
+
+Edges whose radius changes by more than a factor 1.2 are split (internally, geometrically in r)
+into sub-segments with a ratio <= 1.2: lambda stays linear on each piece, so the field is the
+same, but lambda^-7 is resolved to ~1e-10 relative at the default order 10 (measured: order 8
+gives 4e-8, order 10 1.5e-10, order 12 4e-13 at ratio 1.2; ratio 1.05 at order 10: 6e-14).
 
 Cost
 ----
-A uniform grid of cells holds, per cell, the segments whose support capsule (segment swept by
-a ball of radius max(lambda0, lambda1)) can reach the cell. A point's candidate segments are
-those of its cell; pairs whose support interval is empty are dropped before the quadrature,
-so the cost per point depends only on nearby segments. Points are processed in chunks
-(bounded memory), optionally on several threads (numpy releases the GIL).
+A uniform grid of cells (edge: a quarter of the median support radius, at most ~4M cells)
+holds, per cell, the segments whose support capsule (segment swept by a ball of radius
+max(lambda0, lambda1)) can reach the cell. A point's candidate segments are those of its cell;
+pairs whose support interval is empty are dropped (P is concave: test P at its maximiser)
+before the quadrature, so the cost per point depends only on nearby segments. Per pair the
+quadrature needs scalars only: P(s) and lambda(s) at the nodes come from one small matrix
+product each, and the sums sum w P^3/lambda^7, sum w P^2/lambda^7 and sum w s P^2/lambda^7
+give f and grad f = -105/8 L h (G0 (x - a) - G1 (b - a)). Points are processed in chunks and
+pairs in cache-sized blocks (bounded memory), optionally on several threads.
+
+SynthAorta case 1 (27 segments, 10^5 points near the wall, benchmarks/bench_convolution.py):
+about 1-1.8 M points/s for f + grad f on one core of the (shared) test machine, 7-9x the
+all-segments evaluation; the ideal ratio there is 27 / 2.5 supporting segments per point = 11x.
 """
 from __future__ import annotations
 
-import warnings
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -215,19 +226,16 @@ class ConvolutionSurface(ImplicitSurface):
         self.seg_lam0 = np.ascontiguousarray(lam[:, 0])
         self.seg_dlam = np.ascontiguousarray(lam[:, 1] - lam[:, 0])
         self.seg_lam_max = lam.max(axis=1)
-        self.seg_A = self.seg_dlam ** 2 - self.seg_length ** 2  # leading coefficient of P(s)
-        self.seg_degenerate = self.seg_A >= -1e-12 * self.seg_length ** 2
+        L2 = self.seg_length ** 2
+        A = self.seg_dlam ** 2 - L2  # leading coefficient of P(s)
+        # |dlambda| >= L: the support balls are nested and P is convex (A = 0 is moved to a
+        # relative 1e-14 > 0, a negligible change of P, so that both roots exist)
+        self.seg_degenerate = A >= -1e-14 * L2
+        self.seg_A = np.where(self.seg_degenerate, np.maximum(A, 1e-14 * L2), A)
         self._any_degenerate = bool(self.seg_degenerate.any())
         self.seg_c0 = self.seg_lam0 ** 2
         self.seg_c1 = 2.0 * self.seg_lam0 * self.seg_dlam
-        with np.errstate(divide="ignore"):
-            self.seg_m2A = np.where(self.seg_degenerate, 0.0, -0.5 / self.seg_A)  # argmax of P
-        if self.seg_degenerate.any():
-            k = int(self.seg_edge[np.flatnonzero(self.seg_degenerate)[0]])
-            warnings.warn(
-                f"skeleton edge {k} {e[k].tolist()}: its radius changes by more than rho* times its "
-                f"length; its field is integrated with reduced accuracy (refine the skeleton there)",
-                RuntimeWarning, stacklevel=2)
+        self.seg_m2A = np.where(self.seg_degenerate, 0.0, -0.5 / np.where(self.seg_degenerate, -1.0, self.seg_A))
         self._build_grid(cell_size)
 
     # ------------------------------------------------------------------ grid
@@ -305,9 +313,10 @@ class ConvolutionSurface(ImplicitSurface):
             Pmax += B
             Pmax *= sm
             Pmax += Cc
+            if has_degen:  # convex P: its maximum on [0, 1] is at an end
+                degen = self.seg_degenerate[si]
+                Pmax[degen] = np.maximum(Cc[degen], (A + B + Cc)[degen])
             ok = Pmax > 0.0
-            if has_degen:
-                ok |= self.seg_degenerate[si]
             keep = np.flatnonzero(ok)
             pi, si, w, e, A, B, Cc = pi[keep], si[keep], w[keep], e[keep], A[keep], B[keep], Cc[keep]
         # support interval {P(s) = A s^2 + B s + Cc >= 0} cap [0, 1] from the roots of P
@@ -326,12 +335,17 @@ class ConvolutionSurface(ImplicitSurface):
         s1 = np.fmax(r1, r2)
         np.maximum(s0, 0.0, out=s0)
         np.minimum(s1, 1.0, out=s1)
-        ok &= s1 > s0
         if has_degen:
-            degen = self.seg_degenerate[si]
-            s0[degen] = 0.0
-            s1[degen] = 1.0
-            ok |= degen
+            # nested balls: {P >= 0} cap [0, 1] = [max(root_hi, 0), 1] if lambda grows, else
+            # [0, min(root_lo, 1)]; all of [0, 1] if P has no real root
+            d = np.flatnonzero(self.seg_degenerate[si])
+            grow = self.seg_dlam[si[d]] > 0.0
+            lo_d, hi_d = np.fmin(r1[d], r2[d]), np.fmax(r1[d], r2[d])
+            real = ok[d]
+            s0[d] = np.where(grow & real, np.maximum(hi_d, 0.0), 0.0)
+            s1[d] = np.where(~grow & real, np.minimum(lo_d, 1.0), 1.0)
+            ok[d] = True
+        ok &= s1 > s0
         s0[~ok] = 0.0
         s1[~ok] = 0.0
         half = s1 - s0
@@ -353,8 +367,6 @@ class ConvolutionSurface(ImplicitSurface):
         np.reciprocal(u, out=u)              # u = 1/lambda
         z = u * u
         v *= z                               # v = P / lambda^2 = 1 - q^2
-        if has_degen:
-            np.maximum(v, 0.0, out=v)
         np.multiply(v, u, out=z)             # z = v u
         u *= z
         u *= z                               # Q = v^2 u^3 = P^2 / lambda^7

@@ -249,12 +249,50 @@ def test_segment_radius_conventions():
         segment_radii(sk, "junction")
 
 
-def test_degenerate_segment_warns_and_stays_finite():
-    sk = Skeleton([[0, 0, 0], [0, 0, 1.0]], [0.1, 2.0], [[0, 1]])
-    with pytest.warns(RuntimeWarning, match="edge 0"):
-        cs = ConvolutionSurface(sk, iso=0.1)
-    f, g = cs.value_and_gradient(np.array([[0.5, 0, 0.8], [0.1, 0, 0.1]]))
-    assert np.all(np.isfinite(f)) and np.all(np.isfinite(g)) and f[0] > 0
+def reference_field(skeleton, x, iso, convention="own", n=20001):
+    """Independent brute-force eq. 5-9: trapezoidal rule on n points per edge, no clipping."""
+    lam = segment_radii(skeleton, convention) / rho_star(iso)
+    s = np.linspace(0.0, 1.0, n)
+    f = np.zeros(len(x))
+    for (i, j), (l0, l1) in zip(skeleton.edges, lam):
+        a, b = skeleton.points[i], skeleton.points[j]
+        gamma = a + s[:, None] * (b - a)
+        ls = l0 + s * (l1 - l0)
+        q2 = ((x[:, None, :] - gamma[None]) ** 2).sum(-1) / ls ** 2
+        k = 35 / 16 * np.clip(1 - q2, 0, None) ** 3
+        f += np.trapz(k * np.linalg.norm(b - a) / ls, s, axis=1) if hasattr(np, "trapz") else \
+            np.trapezoid(k * np.linalg.norm(b - a) / ls, s, axis=1)
+    return f
+
+
+def test_field_matches_brute_force_integration_on_a_junction():
+    sk = star_junction([[0, 0, 1], [1, 0, -0.3], [-0.5, 0.8, -0.4]], lengths=4.0,
+                       radii=[1.5, 1.2, 0.6, 0.8], points_per_branch=2)
+    rng = np.random.default_rng(7)
+    x = rng.normal(size=(60, 3)) * 1.5
+    for conv in ("own", "linear"):
+        for iso in (0.1, 1.0):
+            f = ConvolutionSurface(sk, iso=iso, branch_radius=conv).value(x)
+            ref = reference_field(sk, x, iso, conv)
+            assert (f > 0).sum() > 20
+            np.testing.assert_allclose(f, ref, rtol=0, atol=1e-7)
+
+
+def test_degenerate_segment_radius_faster_than_length_is_exact():
+    """|lambda1 - lambda0| >= L: nested support balls, still one interval; matches brute force."""
+    sk = Skeleton([[0, 0, 0], [0, 0, 1.0], [0, 0, 2.0]], [0.1, 2.0, 0.3], [[0, 1], [1, 2]])
+    cs = ConvolutionSurface(sk, iso=0.1, branch_radius="linear")
+    assert cs.seg_degenerate.any()
+    rng = np.random.default_rng(8)
+    x = rng.normal(size=(50, 3)) * [1.5, 1.5, 1.5] + [0, 0, 1.0]
+    f, g = cs.value_and_gradient(x)
+    assert (f > 0).sum() > 25
+    np.testing.assert_allclose(f, reference_field(sk, x, 0.1, "linear", n=40001), rtol=0, atol=1e-7)
+    np.testing.assert_allclose(cs.naive_value_and_gradient(x)[0], f, rtol=0, atol=1e-13)
+    m = f > 1e-3
+    gfd = _central_difference(cs, x[m], 1e-6)
+    rel = np.linalg.norm(g[m] - gfd, axis=1) / np.linalg.norm(g[m], axis=1)
+    assert rel.max() < 1e-6
 
 
 def test_projection_from_axis_far_away_and_empty_input():
