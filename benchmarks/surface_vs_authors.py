@@ -9,6 +9,23 @@ radii). Prints mean / median / p95 / max per (iso, branch_radius) and case, and 
 (+ = the authors' wall is outside our surface).
 
     python benchmarks/surface_vs_authors.py [--iso 0.01 0.1 1] [--cases 1 2 3]
+
+Measured (2026-12-14, ref4 meshes, 2603-2604 wall nodes per case), |distance| / r:
+
+    iso  branch radius  mean         median       p95            max
+    0.01 own            3.1-3.2 %    1.5-1.6 %    11.0-11.9 %    16-20 %
+    0.05 own            2.9 %        1.3-1.5 %    10.4-11.0 %    16-20 %
+    0.1  own            2.8 %        1.1-1.4 %    10.2-10.5 %    16-20 %   <- default
+    0.3  own            3.1-3.6 %    1.1-2.1 %    10.6-11.7 %    20-31 %
+    1    own            11.8-12.9 %  4.5-4.9 %    43-52 %        114-126 %
+    0.1  linear         8.2-8.7 %    1.3-1.8 %    42-45 %        67-93 %
+    1    linear         24-26 %      5.7-6.3 %    102-114 %      189-217 %
+
+The signed mean is negative everywhere (our surface bulges outside the authors' wall at the
+junctions). Cases 1-3, iso 0.1, own: nodes more than 3 junction radii from a junction: mean 0.9-1.0 %,
+p95 3.7-4.5 %; within 1-2 junction radii: mean 4.3-4.5 %, p95 12-14 %, max 16-20 %. At an endpoint plane our
+surface has radius 0.90-0.92 r (the field of a half-line is half that of a line); the authors'
+wall nodes there sit at a median 0.93 r, so they do not extend the skeleton either.
 """
 from __future__ import annotations
 
@@ -93,6 +110,23 @@ def main(argv=None):
                 print(f"| {iso:g} | {conv} | {c} | {100 * rel.mean():.2f} % | {100 * np.median(rel):.2f} % | "
                       f"{100 * np.percentile(rel, 95):.2f} % | {100 * rel.max():.1f} % | "
                       f"{100 * (sign * dist)[ok].mean():+.2f} % | {int((~ok).sum())} |")
+    print()
+    iso = 0.1 if 0.1 in args.iso else args.iso[0]
+    print(f"Distance by how far the node is from the nearest junction (in junction radii), iso {iso:g}, own:")
+    print("| case | band | nodes | mean | p95 | max |")
+    print("|---|---|---|---|---|---|")
+    for c, sk, x, r in data:
+        cs = ConvolutionSurface(sk, iso=iso, branch_radius="own")
+        pr = cs.project_to_surface(x, max_iter=60, strict=False)
+        dist = np.linalg.norm(pr.points - x, axis=1) / r
+        J = sk.junctions
+        dj = np.linalg.norm(x[:, None] - sk.points[J][None], axis=2) / sk.radii[J][None]
+        dj = dj.min(axis=1)
+        for lo, hi in [(0, 1), (1, 2), (2, 3), (3, np.inf)]:
+            m = (dj >= lo) & (dj < hi) & pr.converged
+            if m.any():
+                print(f"| {c} | [{lo}, {hi}) | {m.sum()} | {100 * dist[m].mean():.2f} % | "
+                      f"{100 * np.percentile(dist[m], 95):.2f} % | {100 * dist[m].max():.1f} % |")
     return 0
 
 
