@@ -47,11 +47,14 @@ class ExtractionOptions:
     spacing:        distance between consecutive output skeleton points, in local radii.
     prune_length:   terminal branches that stick out of their parent vessel by less than
                     prune_length local radii are removed as contraction artefacts.
+    prune_mode:     "ball" (the tip's inscribed sphere vs the junction's sphere) or "length"
+                    (branch length minus the junction radius).
     merge_length:   junctions closer than merge_length times their radius are merged.
     cluster_size:   radius of the clusters of contracted vertices, in local radii.
     max_iterations: contraction iterations at most.
     area_ratio:     contraction stops once area / initial area falls below this.
     s_l:            growth factor of the contraction weight per iteration.
+    wl0_factor:     initial contraction weight, times 1 / (10 sqrt(mean triangle area)).
     keep_cycles:    keep genus-many cycles (True) or always return a tree (False).
     center:         re-centre the resampled points in their local cross-sections.
     embedding:      "contracted" (cluster mean of the contracted vertices) or "original"
@@ -68,6 +71,8 @@ class ExtractionOptions:
     keep_cycles: bool = True
     center: bool = True
     embedding: str = "contracted"
+    prune_mode: str = "ball"
+    wl0_factor: float = 1.0
 
 
 @dataclass
@@ -266,14 +271,15 @@ def _one_ring_area(vertices, faces, n):
 
 def contract_mesh(vertices, faces, max_iterations: int = 30, area_ratio: float = 1e-4,
                   s_l: float = 2.0, wl0: float | None = None, wh0: float = 1.0,
-                  max_wl: float = 2048.0, max_wh: float = 1e4, stall: float = 0.9) -> ContractionResult:
+                  max_wl: float = 2048.0, max_wh: float = 1e4, stall: float = 0.9,
+                  wl0_factor: float = 1.0) -> ContractionResult:
     """Implicit Laplacian mesh contraction (Au et al. 2008).
 
     vertices: (n, 3) float, faces: (m, 3) int of a closed triangle surface. Each iteration
     solves min |WL L V'|^2 + sum_i WH_i^2 |V'_i - V_i|^2 (normal equations, sparse LU), then
     WL *= s_l and WH_i = wh0 * sqrt(A0_i / A_i) with A_i the one-ring area. Runs in
     coordinates centred and scaled by the bounding-box diagonal, so the result is independent
-    of the unit. wl0 defaults to 1 / (10 sqrt(mean triangle area)) in those coordinates.
+    of the unit. wl0 defaults to wl0_factor / (10 sqrt(mean triangle area)) in those coordinates.
     Stops when the total area falls below area_ratio times the initial area, or when an
     iteration no longer reduces it below stall times the best so far (the collapsed curve then
     only drifts); the iterate with the smallest area is returned.
@@ -287,7 +293,7 @@ def contract_mesh(vertices, faces, max_iterations: int = 30, area_ratio: float =
     a_face0 = triangle_areas(x, f)
     area0 = a_face0.sum()
     ring0 = np.maximum(_one_ring_area(x, f, n), 1e-300)
-    wl = (1.0 / (10.0 * np.sqrt(area0 / len(f)))) if wl0 is None else float(wl0)
+    wl = (wl0_factor / (10.0 * np.sqrt(area0 / len(f)))) if wl0 is None else float(wl0)
     wl_max = wl * max_wl
     wh = np.full(n, float(wh0))
     history = []
@@ -385,14 +391,18 @@ def _branch_length(points, chain):
     return float(np.linalg.norm(np.diff(points[chain], axis=0), axis=1).sum())
 
 
-def _prune(g: _Graph, radius_fn, factor: float, protect=()):
-    """Remove terminal branches sticking out of the parent by < factor * their radius."""
+def _prune(g: _Graph, radius_fn, factor: float, protect=(), mode="ball"):
+    """Remove terminal branches sticking out of the parent by < factor * their radius.
+
+    mode "ball": the tip's inscribed sphere sticks out of the union of the other points' spheres
+    by less than factor tip radii; mode "length": branch length minus the junction radius."""
     protect = set(int(p) for p in protect)
     for _ in range(100):
         sk = g.skeleton()
         deg = sk.degree
         if len(sk.junctions) == 0:
             return
+        all_r = radius_fn(g.points)
         cands = {}
         for ch in sk.branches:
             a, b = int(ch[0]), int(ch[-1])
@@ -400,10 +410,17 @@ def _prune(g: _Graph, radius_fn, factor: float, protect=()):
                 a, b, ch = b, a, ch[::-1]
             if not (deg[b] == 1 and deg[a] >= 3) or b in protect:
                 continue
-            length = _branch_length(g.points, ch)
             r = radius_fn(g.points[ch])
-            excess = length - r[0]
             r_tip = float(np.median(r[1:])) if len(ch) > 1 else float(r[0])
+            if mode == "ball":
+                # how far the tip's inscribed sphere sticks out of the union of the spheres of
+                # the rest of the skeleton (a spurious stub lies inside its parent vessel)
+                others = np.ones(len(g.points), bool)
+                others[ch[1:]] = False
+                q = g.points[others]
+                excess = float(np.min(np.linalg.norm(q - g.points[ch[-1]], axis=1) + r_tip - all_r[others]))
+            else:
+                excess = _branch_length(g.points, ch) - r[0]
             if excess < factor * max(r_tip, 1e-300):
                 score = excess / max(r_tip, 1e-300)
                 if a not in cands or score < cands[a][0]:
@@ -594,6 +611,26 @@ def _tangents(points, edges):
     return t / np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-300)
 
 
+def _place_junctions(g, x, d_raw, radius_fn, inside):
+    """Move each junction to the contracted vertex nearby with the largest inscribed sphere
+    (inside the surface): the cluster mean of a half-contracted bifurcation can sit on the
+    carina or in the thinner branch."""
+    sk = g.skeleton()
+    if len(sk.junctions) == 0:
+        return
+    xtree = cKDTree(x)
+    for jn in sk.junctions:
+        pj = g.points[jn]
+        nb_r = radius_fn(g.points[sk.neighbours[jn]]).max()
+        reach = 2.0 * max(float(radius_fn(pj)[0]), float(nb_r))
+        cand = np.asarray(xtree.query_ball_point(pj, reach), np.int64)
+        if len(cand):
+            cand = cand[inside(x[cand])]
+        if len(cand):
+            score = d_raw[cand] - 0.5 * np.linalg.norm(x[cand] - pj, axis=1)
+            g.points[jn] = x[cand[np.argmax(score)]]
+
+
 def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None = None,
                             name: str = "skeleton", info: dict | None = None,
                             distance_surface: tuple | None = None) -> Skeleton:
@@ -621,7 +658,8 @@ def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None =
 
     vc, fc, caps, cap_r = cap_boundary_loops(v, f)
     genus = surface_genus(vc, fc)
-    con = contract_mesh(vc, fc, max_iterations=o.max_iterations, area_ratio=o.area_ratio, s_l=o.s_l)
+    con = contract_mesh(vc, fc, max_iterations=o.max_iterations, area_ratio=o.area_ratio, s_l=o.s_l,
+                        wl0_factor=o.wl0_factor)
     x = con.points
     rx = radius_fn(x)
     # smooth the radius estimate over the mesh so stragglers get their neighbourhood's size
@@ -650,26 +688,13 @@ def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None =
 
     g.points = _medial(g.points, g.edges, samples, stree, inside=inside)
     ncomp, _ = connected_components(coo_matrix((np.ones(len(g.edges)), tuple(g.edges.T)), shape=(k, k)), directed=False)
-    _prune(g, radius_fn, o.prune_length)
+    d_raw = radius_fn(x)
+    _place_junctions(g, x, d_raw, radius_fn, inside)
+    _prune(g, radius_fn, o.prune_length, mode=o.prune_mode)
     _merge_junctions(g, radius_fn, o.merge_length)
-    _prune(g, radius_fn, o.prune_length)
+    _prune(g, radius_fn, o.prune_length, mode=o.prune_mode)
+    _place_junctions(g, x, d_raw, radius_fn, inside)
 
-    # junctions: the contracted vertex nearby with the largest inscribed sphere (the cluster
-    # mean of a half-contracted bifurcation can sit on the carina)
-    sk = g.skeleton()
-    if len(sk.junctions):
-        xtree = cKDTree(x)
-        d_raw = radius_fn(x)
-        for jn in sk.junctions:
-            pj = g.points[jn]
-            nb_r = radius_fn(g.points[sk.neighbours[jn]]).max()
-            reach = max(float(radius_fn(pj)[0]), float(nb_r))
-            cand = np.asarray(xtree.query_ball_point(pj, reach), np.int64)
-            if len(cand):
-                cand = cand[inside(x[cand])]
-            if len(cand):
-                score = d_raw[cand] - 0.5 * np.linalg.norm(x[cand] - pj, axis=1)
-                g.points[jn] = x[cand[np.argmax(score)]]
 
     # open ends: the cap centres become the endpoints
     cap_pts = vc[caps] if len(caps) else np.zeros((0, 3))
