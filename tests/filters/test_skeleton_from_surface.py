@@ -102,15 +102,15 @@ def test_coronary_tree_has_inlet_and_six_outlets():
     assert sk.n_components == 1 and sk.n_cycles == 0
 
 
-@pytest.mark.xfail(reason="SynthAorta arch: the contraction of the coarse quad-based boundary loses side "
-                          "branches or junctions (see report); expected 3 junctions / 5 endpoints", strict=False)
-def test_synthaorta_boundary_surface():
-    surf = read_surface(case_path("synthaorta", "aorta_001_reference_ref4.vtu"))
-    ref = read_skeleton(case_path("synthaorta", "aorta_001_skeleton.vtp"))
+@pytest.mark.parametrize("case", ["001", "002", "003"])
+def test_synthaorta_boundary_surface(case):
+    surf = read_surface(case_path("synthaorta", f"aorta_{case}_reference_ref4.vtu"))
+    ref = read_skeleton(case_path("synthaorta", f"aorta_{case}_skeleton.vtp"))
     sk, _ = run_filter(surf)
-    assert len(sk.junctions) == 3 and len(sk.endpoints) == 5
-    dist, _ = compare(sk, ref)
-    assert dist < 0.10
+    assert len(sk.junctions) == 3 and len(sk.endpoints) == 5 and sk.n_cycles == 0
+    dist, rad_err = compare(sk, ref)
+    assert dist < 0.10, dist
+    assert rad_err < 0.20, rad_err
 
 
 def test_centerline_passes_through(iliac):
