@@ -80,7 +80,7 @@ def bifurcation_demo() -> Skeleton:
     rad = list(np.full(6, 3.5))
     edges = [[i, i + 1] for i in range(5)]
     j = 5
-    for angle, r0, r1 in ((-25.0, 2.8, 2.625), (30.0, 2.3, 2.125)):
+    for angle, r0, r1 in ((-35.0, 2.8, 2.625), (40.0, 2.3, 2.125)):
         a = np.deg2rad(angle)
         direction = np.array([np.sin(a), 0.0, np.cos(a)])
         s = np.arange(1, 5) * 6.5
