@@ -307,3 +307,21 @@ def test_projection_from_axis_far_away_and_empty_input():
     assert f.shape == (0,) and g.shape == (0, 3)
     edge, s, d, r = cs.closest_edge([[0.5, 0.0, 5.0]])
     assert edge[0] == 2 and s[0] == pytest.approx(0.5) and d[0] == pytest.approx(0.5) and r[0] == 1.0
+
+
+def test_split_edges_keep_edge_parameters_and_field():
+    """An edge with radius 1 -> 2 is split into sub-segments (ratio <= 1.2): same edge mapping, and
+    the field equals that of the skeleton refined by hand at the same split points."""
+    sk = straight_tube(1, 10.0, (1.0, 2.0))
+    cs = ConvolutionSurface(sk, iso=0.1)
+    assert len(cs.seg_a) == 4 and np.all(cs.seg_edge == 0)
+    assert np.all(cs.seg_radii[:, 1] / cs.seg_radii[:, 0] <= 1.2 + 1e-12)
+    edge, s, d, r = cs.closest_edge([[0.3, 0.0, 7.0]])
+    assert edge[0] == 0 and s[0] == pytest.approx(0.7) and d[0] == pytest.approx(0.3) and r[0] == pytest.approx(1.7)
+    z = np.r_[cs.seg_s[:, 0], 1.0] * 10.0
+    by_hand = Skeleton(np.c_[np.zeros((5, 2)), z], 1.0 + z / 10.0, [[0, 1], [1, 2], [2, 3], [3, 4]])
+    x = np.random.default_rng(9).normal(size=(500, 3)) * [1.5, 1.5, 4] + [0, 0, 5]
+    f, g = cs.value_and_gradient(x)
+    f2, g2 = ConvolutionSurface(by_hand, iso=0.1, branch_radius="linear").value_and_gradient(x)
+    np.testing.assert_allclose(f, f2, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(g, g2, rtol=0, atol=1e-13)
