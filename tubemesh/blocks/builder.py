@@ -25,7 +25,7 @@ from ..surface import ImplicitSurface, ProjectionError
 from .junction import SQUARE, JunctionGeometry, face_frame, orient_cube
 from .structure import FACES, BlockStructure, BlockStructureError
 from .smoothing import laplacian_smooth, optimise_vertices
-from .topology import split_small_angles
+from .topology import split_small_angles, subdivide_junction_edges
 
 _UNIT = SQUARE / np.sqrt(2.0)          # (4, 2) unit diagonals
 _MIRROR_I = np.array([1, 0, 3, 2, 5, 4, 7, 6])
@@ -38,7 +38,7 @@ def _unit(v):
 
 
 class _Builder:
-    def __init__(self, skeleton: Skeleton, core_ratio, min_spacing, separation):
+    def __init__(self, skeleton: Skeleton, core_ratio, min_spacing, separation, fillet_spacing=1.0):
         self.sk = skeleton
         self.core = core_ratio
         self.min_spacing = min_spacing
@@ -47,12 +47,15 @@ class _Builder:
         self.blocks = []          # list of (8,) int
         self.bpoint, self.bsegment, self.bbranch, self.bkind = [], [], [], []
         self.caps = []            # (section ids (8,), endpoint point id, plane normal, plane point)
+        self.sections = []        # (section ids (8,), plane normal, centre) of every cross-section
+        self.constrain_port_corners = False
         self.port = {}            # (junction point, neighbour point) -> (section (8,), u, v, n)
         self.edge_id = {}
         for k, (a, b) in enumerate(skeleton.edges):
             self.edge_id[(a, b)] = self.edge_id[(b, a)] = k
         self.geo = JunctionGeometry()
         self.tangent_window = 0.75
+        self.fillet_spacing = fillet_spacing
         self.glued = set()        # (junction, neighbour) whose branch is a shared cube face
         self.glue_faces = {}      # (junction, neighbour) -> (8,) inner + outer face corners, ccw about n
         self.junction_interior = []  # vertex ids inside junction cubes (may be smoothed)
@@ -241,6 +244,8 @@ class _Builder:
         renum[used] = np.arange(used.sum())
         remap = lambda ids: renum[alias[np.asarray(ids)]]
         self.caps = [(remap(sec), p, nrm, org) for sec, p, nrm, org in self.caps]
+        self.sections = [(remap(sec), nrm, org) for sec, nrm, org in self.sections]
+        self.port = {k: (remap(sec), u, v, n) for k, (sec, u, v, n) in self.port.items()}
         self.junction_interior = [remap(ids) for ids in self.junction_interior]
         return V[used], renum[blocks]
 
@@ -271,53 +276,68 @@ class _Builder:
             raise BlockStructureError(f"branch through skeleton points {chain[[0, -1]].tolist()} has no direction")
         return _unit(t)
 
+    def _fillet_sections(self, port_key, pos, rad, nrm, reverse):
+        """Sections between a junction port and the first kept section (paper Fig. 9).
+
+        The gap from the port to the first cross-section crosses the blend of the branch into the
+        junction; sections every `fillet_spacing` radii keep the wall of each block gently curved.
+        Returns (positions (k, 3), radii (k,), normals (k, 3)) ordered from the port outwards
+        (reversed for the end of a branch).
+        """
+        sec, u, v, n = self.port[port_key]
+        V = np.concatenate(self.verts)
+        c0 = V[sec[:4]].mean(0)
+        r0 = np.linalg.norm(V[sec[4:]] - c0, axis=1).mean() / 1.2
+        n0 = n if not reverse else -n
+        gap = np.linalg.norm(pos - c0)
+        k = int(np.floor(gap / (self.fillet_spacing * rad))) - 1
+        if k <= 0:
+            return np.zeros((0, 3)), np.zeros(0), np.zeros((0, 3))
+        t = np.arange(1, k + 1) / (k + 1)
+        if reverse:
+            t = t[::-1]
+        P = c0 + t[:, None] * (pos - c0)
+        Rr = r0 + t * (rad - r0)
+        N = _unit((1 - t)[:, None] * n0 + t[:, None] * nrm)
+        return P, Rr, N
+
     def build_branch(self, bid, chain, keep):
         sk = self.sk
-        P, R = sk.points, sk.radii
         start, end = int(chain[0]), int(chain[-1])
         loop = start == end and sk.degree[start] == 2
-        pts = chain[keep]
-        jstart = sk.degree[start] >= 3
-        jend = sk.degree[end] >= 3
-        # neighbours for plane normals: junction centres at junction ends
-        seq = list(pts)
-        prev = [start] + seq[:-1] if jstart else [None] + seq[:-1]
-        nxt = seq[1:] + [end] if jend else seq[1:] + [None]
-        if loop:
-            prev[0], nxt[-1] = seq[-1], seq[0]
-        normals = self.smoothed_tangents(chain, keep, jstart, jend, loop)
-        for p, a, b in ([] if normals is not None else zip(seq, prev, nxt)):
-            tin = _unit(P[p] - P[a]) if a is not None else None
-            tout = _unit(P[b] - P[p]) if b is not None else None
-            if tin is None:
-                normals.append(tout)
-            elif tout is None:
-                normals.append(tin)
-            else:
-                nrm = tin + tout
-                normals.append(_unit(nrm) if np.linalg.norm(nrm) > 1e-6 else tin)
-        # start frame
+        jstart, jend = sk.degree[start] >= 3, sk.degree[end] >= 3
+        seq = chain[keep]
+        pos, rad, pid = sk.points[seq], sk.radii[seq], seq.copy()
+        where = np.asarray(keep, float)                   # position along the chain (for segment ids)
+        nrm = self.smoothed_tangents(chain, keep, jstart, jend, loop)
+        if jstart and len(seq) and self.fillet_spacing > 0:
+            fp, fr, fn = self._fillet_sections((start, int(chain[1])), pos[0], rad[0], nrm[0], False)
+            pos, rad, nrm = np.r_[fp, pos], np.r_[fr, rad], np.r_[fn, nrm]
+            pid = np.r_[np.full(len(fr), seq[0]), pid]
+            where = np.r_[np.linspace(0, where[0], len(fr) + 2)[1:-1], where]
+        if jend and len(seq) and self.fillet_spacing > 0:
+            fp, fr, fn = self._fillet_sections((end, int(chain[-2])), pos[-1], rad[-1], nrm[-1], True)
+            pos, rad, nrm = np.r_[pos, fp], np.r_[rad, fr], np.r_[nrm, fn]
+            pid = np.r_[pid, np.full(len(fr), seq[-1])]
+            where = np.r_[where, np.linspace(where[-1], len(chain) - 1, len(fr) + 2)[1:-1]]
+        # start frame: the port's, else any direction normal to the first section
         if jstart:
             sec0, u0, v0, n0 = self.port[(start, int(chain[1]))]
         else:
-            n0 = normals[0]
+            sec0, n0 = None, nrm[0]
             a = np.eye(3)[np.argmin(np.abs(n0))]
             u0 = _unit(a - (a @ n0) * n0)
-            v0 = np.cross(n0, u0)
-            sec0 = None
-        us = []
-        u = u0
-        for nrm in normals:
-            u = u - (u @ nrm) * nrm
-            if np.linalg.norm(u) < 1e-8:
-                u = us[-1] if us else u0
-            u = _unit(u)
+        us, u = [], u0
+        for nv in nrm:  # parallel transport (minimal twist)
+            u = u - (u @ nv) * nv
+            u = _unit(u) if np.linalg.norm(u) > 1e-8 else (us[-1] if us else u0)
             us.append(u)
         us = np.asarray(us).reshape(-1, 3)
-        # twist to close on the end port / loop start
-        walk = ([start] if jstart else []) + seq + ([end] if jend else []) + ([seq[0]] if loop else [])
-        arc = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(P[walk], axis=0), axis=1))]
-        frac = (arc / max(arc[-1], 1e-300))[1 if jstart else 0:][:len(seq)]
+        # twist left where the branch meets the next port or closes its loop: mod 90 deg, spread
+        walk = np.r_[sk.points[[start]] if jstart else np.zeros((0, 3)), pos,
+                     sk.points[[end]] if jend else np.zeros((0, 3)), pos[:1] if loop else np.zeros((0, 3))]
+        arc = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(walk, axis=0), axis=1))]
+        frac = (arc / max(arc[-1], 1e-300))[1 if jstart else 0:][:len(pos)]
         shift, resid, end_sec = 0, 0.0, None
         if jend or loop:
             if jend:
@@ -325,37 +345,37 @@ class _Builder:
                 t_end, target_u = -ne, ve          # frame (v_e, u_e) is ccw about -n_e
                 end_sec = np.r_[sec_e[:4][[0, 3, 2, 1]], sec_e[4:][[0, 3, 2, 1]]]
             else:
-                t_end, target_u = normals[0], us[0]
+                t_end, target_u = nrm[0], us[0]
             last_u = us[-1] if len(us) else u0
             tu = _unit(last_u - (last_u @ t_end) * t_end)
             theta = np.arctan2(np.cross(tu, target_u) @ t_end, tu @ target_u)
             shift = int(np.round(theta / (np.pi / 2)))
             resid = theta - shift * np.pi / 2
         sections = []
-        for i, p in enumerate(seq):
-            nrm = normals[i]
+        for i in range(len(pos)):
             ang = resid * frac[i]
-            uu = np.cos(ang) * us[i] + np.sin(ang) * np.cross(nrm, us[i])
-            vv = np.cross(nrm, uu)
-            sec = self.section(P[p], uu, vv, R[p])
+            uu = np.cos(ang) * us[i] + np.sin(ang) * np.cross(nrm[i], us[i])
+            sec = self.section(pos[i], uu, np.cross(nrm[i], uu), rad[i])
             sections.append(sec)
-            if sk.degree[p] == 1:
-                self.caps.append((sec, int(p), nrm, P[p]))
+            self.sections.append((sec, nrm[i], pos[i]))
+            if sk.degree[pid[i]] == 1:
+                self.caps.append((sec, int(pid[i]), nrm[i], pos[i]))
         if loop:
             end_sec = sections[0]
         if end_sec is not None:
-            # roll so that end vertex k matches section vertex k; shift m quarter turns
             end_sec = np.r_[np.roll(end_sec[:4], shift), np.roll(end_sec[4:], shift)]
-        chainsecs = ([sec0] if sec0 is not None else []) + sections + ([end_sec] if end_sec is not None else [])
-        chainpts = ([start] if sec0 is not None else []) + seq + ([end] if end_sec is not None else [])
-        if len(chainsecs) < 2:
+        secs = ([sec0] if sec0 is not None else []) + sections + ([end_sec] if end_sec is not None else [])
+        at = np.r_[[0.0] if sec0 is not None else [], where, [len(chain) - 1.0] if end_sec is not None else []]
+        owner = np.r_[[start] if sec0 is not None else [], pid, [end] if end_sec is not None else []].astype(int)
+        if len(secs) < 2:
             raise BlockStructureError(
                 f"branch {bid} from skeleton point {start} to {end} has no room for a cross-section: "
                 "its points lie inside the junction cube (shorten the junction radius or add points)")
-        for i in range(len(chainsecs) - 1):
-            a, b = chainpts[i], chainpts[i + 1]
-            seg = self.edge_id.get((a, b), -1)
-            self.connect(chainsecs[i], chainsecs[i + 1], int(b if sk.degree[b] < 3 else a), seg, bid)
+        for i in range(len(secs) - 1):
+            k = int(np.clip(np.floor(0.5 * (at[i] + at[i + 1])), 0, len(chain) - 2))
+            seg = self.edge_id.get((int(chain[k]), int(chain[k + 1])), -1)
+            b_owner = owner[i + 1] if sk.degree[owner[i + 1]] < 3 else owner[i]
+            self.connect(secs[i], secs[i + 1], int(b_owner), seg, bid)
 
 
 def _rotation_between(a, b):
@@ -385,7 +405,7 @@ def _project_plane(surface, x, normal, origin, tol=1e-10, max_iter=50, max_step=
             L = np.linalg.norm(step, axis=1)
             step *= np.minimum(1, max_step / np.maximum(L, 1e-300))[:, None]
         x[~done] -= step[~done]
-    x -= np.einsum("ij,ij->i", x - origin, normal)[:, None] * normal
+    x -= np.einsum("ij,ij->i", x - np.broadcast_to(origin, x.shape), normal)[:, None] * normal
     return x, done
 
 
@@ -393,7 +413,7 @@ def build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = 
                           core_ratio: float = 0.55, min_spacing: float = 0.5, separation: float = 1.05,
                           inlet: int | None = None, project: bool = True, validate: bool = True,
                           smooth_iterations: int = 20, min_angle: float = 60.0,
-                          optimise: bool = True) -> BlockStructure:
+                          optimise: bool = True, fillet_spacing: float = 0.0, junction_spacing: float = 0.5) -> BlockStructure:
     """Coarse conforming hex blocks of a skeleton.
 
     skeleton: validated Skeleton (junctions of 3..6 branches, cycles allowed).
@@ -418,7 +438,10 @@ def build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = 
     origin = np.arange(user.n_points)
     if min_angle > 0 and len(user.junctions):
         skeleton, origin = split_small_angles(user, min_angle, separation)
-    B = _Builder(skeleton, core_ratio, min_spacing, separation)
+    if junction_spacing > 0 and len(skeleton.junctions):
+        skeleton, o2 = subdivide_junction_edges(skeleton, junction_spacing)
+        origin = origin[o2]
+    B = _Builder(skeleton, core_ratio, min_spacing, separation, fillet_spacing)
     sk = skeleton
     branches = sk.branches
     # orient branches so that they start at a junction when they touch one
@@ -522,25 +545,46 @@ def build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = 
 
 
 def _project_wall(bs: BlockStructure, B: _Builder, surface: ImplicitSurface):
+    """Wall vertices onto the surface. Cross-section rings (caps included) move within their
+    section plane; an outer corner of a junction port moves within the plane normal to the sum
+    of the directions of the ports that share it, so that it lands on the wall around the branch
+    root and not up the branch; the other cube corners follow the gradient."""
     V = bs.vertices
-    wall = bs.wall_vertex.copy()
+    wall = bs.wall_vertex
+    nrm = np.zeros((len(V), 3))
+    org = np.zeros((len(V), 3))
+    for sec, n, c in B.sections:
+        nrm[sec[4:]] = n
+        org[sec[4:]] = c
+    if B.constrain_port_corners:
+        for sec, u, v, n in B.port.values():
+            nrm[sec[4:]] += n
+    plain = wall & (np.linalg.norm(nrm, axis=1) < 1e-9)
+    con = np.flatnonzero(wall & ~plain)
+    n_con = _unit(nrm[con])
+    o_con = np.where(np.linalg.norm(org[con], axis=1, keepdims=True) > 0, org[con], V[con])
+    # a port corner's plane passes through its start position
+    corner = np.linalg.norm(org[con], axis=1) == 0
+    o_con[corner] = V[con[corner]]
     scale = float(np.median(B.sk.radii))
-    for sec, p, nrm, org in B.caps:
-        ring = sec[4:]
-        x, ok = _project_plane(surface, V[ring], np.broadcast_to(nrm, (4, 3)).copy(), org, max_step=0.5 * B.sk.radii[p])
-        if not ok.all():
-            raise BlockStructureError(f"the cap at skeleton endpoint {p} does not meet the surface in its plane")
-        V[ring] = x
-        wall[ring] = False
-    idx = np.flatnonzero(wall)
-    try:
-        pr = surface.project_to_surface(V[idx], max_step=0.5 * scale, max_iter=60)
-    except ProjectionError as exc:
-        v = idx[exc.indices[0]]
+    x, ok = _project_plane(surface, V[con], n_con, o_con, max_step=0.5 * scale, max_iter=80)
+    if not ok.all():
+        v = con[np.flatnonzero(~ok)[0]]
         b = np.flatnonzero((bs.blocks == v).any(1))[0]
         raise BlockStructureError(
-            f"block vertex near skeleton point {bs.block_point[b]} could not be projected onto the surface: {exc}") from None
-    V[idx] = pr.points
+            f"a cross-section near skeleton point {bs.block_point[b]} does not meet the surface in its plane "
+            "(is the radius there far from the vessel's?)")
+    V[con] = x
+    idx = np.flatnonzero(plain)
+    if idx.size:
+        try:
+            pr = surface.project_to_surface(V[idx], max_step=0.5 * scale, max_iter=60)
+        except ProjectionError as exc:
+            v = idx[exc.indices[0]]
+            b = np.flatnonzero((bs.blocks == v).any(1))[0]
+            raise BlockStructureError(
+                f"block vertex near skeleton point {bs.block_point[b]} could not be projected onto the surface: {exc}") from None
+        V[idx] = pr.points
 
 
 def _check(bs: BlockStructure):

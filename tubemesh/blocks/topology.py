@@ -110,3 +110,39 @@ def split_small_angles(skeleton: Skeleton, min_angle: float = 60.0, separation: 
         sk = Skeleton(pts[keep], rad[keep], e, name=skeleton.name)
         origin = org[keep]
     return sk, origin
+
+
+def subdivide_junction_edges(skeleton: Skeleton, spacing: float = 0.5):
+    """Split every edge at a junction into pieces of at most spacing * (branch radius).
+
+    Sparse skeletons (SynthAorta: one point 1.3 junction radii out) otherwise leave no room to
+    place the first cross-section of a branch where it just clears the junction; the inserted
+    points carry the branch's own radius (the convolution surface's convention at junctions).
+    Returns (skeleton, origin) as split_small_angles, inserted points mapping to the branch point.
+    """
+    sk = skeleton
+    deg = sk.degree
+    pts, rad, origin = [sk.points], [sk.radii], [np.arange(sk.n_points)]
+    edges = []
+    n = sk.n_points
+    for a, b in sk.edges.tolist():
+        ja, jb = deg[a] >= 3, deg[b] >= 3
+        if ja == jb:
+            edges.append((a, b))
+            continue
+        j, q = (a, b) if ja else (b, a)
+        L = float(np.linalg.norm(sk.points[q] - sk.points[j]))
+        k = int(np.ceil(L / (spacing * sk.radii[q]))) - 1
+        if k <= 0:
+            edges.append((a, b))
+            continue
+        t = np.arange(1, k + 1)[:, None] / (k + 1)
+        pts.append(sk.points[j] + t * (sk.points[q] - sk.points[j]))
+        rad.append(np.full(k, sk.radii[q]))
+        origin.append(np.full(k, q))
+        chain = [j] + list(range(n, n + k)) + [q]
+        edges.extend(zip(chain[:-1], chain[1:]))
+        n += k
+    if n == sk.n_points:
+        return sk, np.arange(sk.n_points)
+    return Skeleton(np.concatenate(pts), np.concatenate(rad), np.asarray(edges), name=sk.name), np.concatenate(origin)
