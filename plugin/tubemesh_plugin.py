@@ -313,7 +313,84 @@ if _SkeletonFromSurface is not None:
 
 # ===================================================== filters whose proxies are still to come
 _BlockStructure = _base("Block Structure", "block_structure", "BlockStructure")
+
+
+# ======================================================================= High Order Hex Mesher
 _HexMesher = _base("High Order Hex Mesher", "hex_mesher", "HighOrderHexMesher")
+if _HexMesher is not None:
+
+    @smproxy.filter(name="TubemeshHighOrderHexMesher", label="High Order Hex Mesher")
+    @_proxy_doc("Structured, graded, order-p Lagrange hex mesh of a vessel skeleton.",
+                """Skeleton polydata (lines + radius point array) -> output 0 Mesh: a conforming
+                vtkUnstructuredGrid of VTK_LAGRANGE_HEXAHEDRON cells (VTK_HEXAHEDRON at Order 1)
+                with cell data BlockId, BranchId, HigherOrderDegrees; output 1 Boundary: the
+                boundary quads with BoundaryId (0 wall, 1 inlet, 1 + k outlet k). Builds the
+                convolution surface and the block structure itself. Show the mesh with
+                Nonlinear Subdivision Level >= 2 to see the curved elements.""")
+    @smproperty.xml('<OutputPort name="Mesh" index="0" />')
+    @smproperty.xml('<OutputPort name="Boundary" index="1" />')
+    @smproperty.input(name="Input", port_index=0)
+    @smdomain.datatype(dataTypes=["vtkPolyData"], composite_data_supported=False)
+    @smhint.xml(MENU)
+    class TubemeshHighOrderHexMesher(_HexMesher):
+        """ParaView proxy of tubemesh.filters.hex_mesher.HighOrderHexMesher."""
+
+        @smproperty.intvector(name="Order", default_values=2)
+        @smdomain.intrange(min=1, max=10)
+        @_documented
+        def SetOrder(self, p):
+            """Element order p, 1..10 (Gmsh export supports 1..9); default 2. Each element has
+            (p + 1)^3 nodes."""
+            return _HexMesher.SetOrder(self, p)
+
+        @smproperty.intvector(name="ElementsPerBlock", default_values=[1, 1, 1])
+        @smdomain.intrange(min=1, max=32)
+        @_documented
+        def SetElementsPerBlock(self, radial, circumferential, axial):
+            """Elements per block edge: radial (towards the wall), circumferential, axial
+            (along the vessel); each >= 1, default 1 1 1."""
+            return _HexMesher.SetElementsPerBlock(self, radial, circumferential, axial)
+
+        @smproperty.doublevector(name="Grading", default_values=0.0)
+        @smdomain.doublerange(min=-0.95, max=0.95)
+        @_documented
+        def SetGrading(self, m):
+            """Grading m of the radial element layers, in (-1, 1); default 0 (uniform).
+            Positive m makes the layers thinner at the wall (boundary layers), negative
+            thicker. Needs ElementsPerBlock radial >= 2 (or Order >= 2) to show."""
+            return _HexMesher.SetGrading(self, m)
+
+        @smproperty.stringvector(name="GradingKind", default_values="quadratic")
+        @smdomain.xml('<StringListDomain name="list"><String value="quadratic" /><String value="cubic" /></StringListDomain>')
+        @_documented
+        def SetGradingKind(self, kind):
+            """Grading function: 'quadratic' (default, paper eq. 10) or 'cubic' (eq. 11)."""
+            return _HexMesher.SetGradingKind(self, kind)
+
+        @smproperty.intvector(name="GeometryOrder", default_values=0, panel_visibility="advanced")
+        @smdomain.intrange(min=0, max=10)
+        @_documented
+        def SetGeometryOrder(self, g):
+            """Order of the wall-surface representation the mesh nodes are placed on; 0
+            (default) = max(Order, 4)."""
+            return _HexMesher.SetGeometryOrder(self, g)
+
+        @smproperty.doublevector(name="IsoValue", default_values=0.1)
+        @smdomain.doublerange(min=0.01, max=1.9)
+        @_documented
+        def SetIsoValue(self, c):
+            """Iso value C of the convolution surface the wall is placed on, in (0, 2);
+            default 0.1 (as Convolution Surface's IsoValue)."""
+            return _HexMesher.SetIsoValue(self, c)
+
+        @smproperty.stringvector(name="RadiusArrayName", default_values="", panel_visibility="advanced")
+        @_documented
+        def SetRadiusArrayName(self, name):
+            """Radius point array of the input skeleton. Empty (default): try Radius, radius,
+            radii, Radii, MaximumInscribedSphereRadius."""
+            return _HexMesher.SetRadiusArrayName(self, name)
+
+    AVAILABLE["High Order Hex Mesher"] = "TubemeshHighOrderHexMesher"
 
 
 # ============================================================================== bookkeeping

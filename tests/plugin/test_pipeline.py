@@ -61,3 +61,47 @@ def test_skeleton_from_convolution_surface(tmp_path):
     # radii between the smallest daughter (2.1 mm) and the common carotid (3.5 mm), give or take
     assert 1.5 < s["radius_range"][0] and s["radius_range"][1] < 3.8, s["radius_range"]
     assert seconds < 20
+
+
+@pytest.mark.parametrize("case,outlets", [("bifurcation_demo", 2), ("aorta_demo", 4)])
+def test_mesher_and_quality_match_the_core(tmp_path, case, outlets):
+    """Reader -> High Order Hex Mesher (p = 3) -> Quality Metrics in pvpython gives the same mesh
+    as the core in this (pip-VTK-free) process: type-72 cells, same counts, all valid."""
+    from tubemesh.data import demo_path
+    from tubemesh.pipeline import mesh_skeleton
+    from tubemesh.skeleton import read_csv
+    mesh, *_ = mesh_skeleton(read_csv(demo_path(case)), order=3)
+
+    res, _, seconds = run(f'''
+        import numpy as np
+        from paraview import servermanager as sm
+        from vtkmodules.util.numpy_support import vtk_to_numpy as np_of
+        r = TubemeshSkeletonReader(FileName=DATA + "/{case}.csv")
+        m = HighOrderHexMesher(Input=r, Order=3)
+        q = QualityMetrics(Input=OutputPort(m, 0))
+        q.UpdatePipeline()
+        g = sm.Fetch(q, idx=0)
+        b = sm.Fetch(m, idx=1)
+        h = sm.Fetch(q, idx=1)
+        report(ports=[m.SMProxy.GetOutputPortName(i) for i in range(2)],
+               cells=g.GetNumberOfCells(), points=g.GetNumberOfPoints(),
+               types=np.unique(np_of(g.GetCellTypesArray())).tolist(),
+               boundary=b.GetNumberOfCells(),
+               boundary_ids=np.unique(np_of(b.GetCellData().GetArray("BoundaryId"))).tolist(),
+               valid=int(np_of(g.GetCellData().GetArray("Valid")).sum()),
+               invalid=int(np_of(g.GetFieldData().GetArray("InvalidElements"))[0]),
+               sj=[float(v) for v in q.CellData["ScaledJacobian"].GetRange()],
+               hist=int(np_of(h.GetColumnByName("ScaledJacobian_Count")).sum()),
+               stages=[g.GetFieldData().GetArray("StageSeconds").GetComponentName(i)
+                       for i in range(g.GetFieldData().GetArray("StageSeconds").GetNumberOfComponents())])
+    ''', tmp_path)
+    assert res["ports"] == ["Mesh", "Boundary"]
+    assert res["types"] == [72]
+    assert res["cells"] == len(mesh.cells) and res["points"] == len(mesh.points)
+    assert res["boundary"] == len(mesh.boundary_faces)
+    assert res["boundary_ids"] == list(range(outlets + 2))  # wall, inlet, outlets
+    assert res["valid"] == res["cells"] and res["invalid"] == 0
+    assert 0.0 < res["sj"][0] <= res["sj"][1] <= 1.0 + 1e-9
+    assert res["hist"] == res["cells"]
+    assert "surface" in res["stages"]
+    assert seconds < 20

@@ -134,6 +134,8 @@ def test_proxy_defaults_match_the_filters(tmp_path):
                     want = list(want)
                 if isinstance(want, bool):
                     want = int(want)
+                if isinstance(value, list) and isinstance(want, int) and value == [want] * len(value):
+                    want = value  # e.g. ElementsPerBlock 1 1 1 == 1
                 checked += 1
                 if value != want:
                     out[f"{label}.{prop}"] = [value, want]
