@@ -4,6 +4,7 @@ from scipy.spatial import cKDTree
 
 from tubemesh.hexmesh import HexMesh
 from tubemesh.mesher import MeshingError, mesh_blocks, project_in_plane
+from tubemesh.mesher.core import project_along_rays
 from tubemesh.mesher.numbering import edge_counts
 from tubemesh.surface import SphereSurface
 
@@ -174,3 +175,27 @@ def test_progress_and_timings():
     mesh_blocks(bs, surf, order=2, progress=lambda s, f: seen.append((s, f)), timings=t)
     assert seen[-1] == ("cells", 1.0)
     assert set(t) == {"counts", "numbering", "geometry", "edges", "faces", "volume", "cells"}
+
+
+def test_project_along_rays_first_crossing():
+    s = SphereSurface(2.0)
+    o = np.zeros((3, 3))
+    p = np.array([[0.8, 0, 0], [0, 3.0, 0], [1.0, 1.0, 1.0]])
+    x, ok, res = project_along_rays(s, o, p, 1e-12)
+    assert ok.all()
+    np.testing.assert_allclose(np.linalg.norm(x, axis=1), 2.0, rtol=1e-12)
+    np.testing.assert_allclose(x / np.linalg.norm(x, axis=1, keepdims=True), p / np.linalg.norm(p, axis=1, keepdims=True), atol=1e-12)
+
+
+def test_project_in_plane_backtracks_instead_of_oscillating():
+    # |x|^4-type field with a strongly varying gradient: undamped Newton in the plane would
+    # overshoot; the damped iteration converges
+    class Quartic(SphereSurface):
+        def value_and_gradient(self, points):
+            d = np.asarray(points, float).reshape(-1, 3)
+            r2 = np.einsum("ij,ij->i", d, d)
+            return 1.0 - r2 ** 4, -8.0 * r2[:, None] ** 3 * d
+    x0 = np.array([[0.05, 0.02, 0.0], [3.0, -2.0, 0.0]])
+    y, ok, _ = project_in_plane(Quartic(), x0, np.array([[0, 0, 1.0]] * 2), 1e-12, max_iter=60)
+    assert ok.all()
+    np.testing.assert_allclose(np.linalg.norm(y, axis=1), 1.0, rtol=1e-10)

@@ -44,42 +44,87 @@ def _block_name(bs, b) -> str:
 
 
 def project_in_plane(surface, points, normals, tol, max_iter=MAX_ITER, max_step=None):
-    """Newton projection onto f = iso with each step restricted to a plane.
+    """Damped Newton projection onto f = iso with each step restricted to a plane.
 
     points: (n, 3); normals: (n, 3) unit plane normals (the step has no normal component, so a
     point stays in the plane through its start position). max_step: None, scalar or (n,) length
-    clamp per step. Returns (x (n, 3), converged (n,) bool,
-    residual (n,) float).
+    clamp per step. A step that does not reduce |f - iso| is halved (backtracking, from the last
+    accepted point), so a point cannot oscillate across a ridge of the field.
+    Returns (x (n, 3), converged (n,) bool, residual (n,) float).
     """
-    x = np.array(points, float).reshape(-1, 3)
+    x = np.array(points, float).reshape(-1, 3)            # last accepted positions
     nrm = np.asarray(normals, float).reshape(-1, 3)
     n = len(x)
-    residual = np.full(n, np.inf)
+    residual = np.full(n, np.inf)                          # |F| at the accepted positions
+    step = np.zeros((n, 3))                                # full step from the accepted position
+    lam = np.ones(n)
     if max_step is not None:
         max_step = np.broadcast_to(np.asarray(max_step, float), (n,))
+    trial = x.copy()
     active = np.arange(n)
-    for it in range(max_iter + 1):
+    for it in range(2 * max_iter + 1):
         if active.size == 0:
             break
-        f, g = surface.value_and_gradient(x[active])
+        f, g = surface.value_and_gradient(trial[active])
         F = f - surface.iso
-        residual[active] = np.abs(F)
-        done = np.abs(F) <= tol
-        active, F, g = active[~done], F[~done], g[~done]
-        if it == max_iter or active.size == 0:
+        aF = np.abs(F)
+        accept = (aF < residual[active]) | (lam[active] < 1e-3)
+        acc = active[accept]
+        x[acc] = trial[acc]
+        residual[acc] = aF[accept]
+        done = accept & (aF <= tol)
+        # rejected trials: halve the step from the accepted point
+        rej = active[~accept]
+        lam[rej] *= 0.5
+        trial[rej] = x[rej] - lam[rej, None] * step[rej]
+        # accepted trials: new Newton step
+        new = accept & ~done
+        idx = active[new]
+        if it >= 2 * max_iter:
             break
-        na = nrm[active]
-        gt = g - np.einsum("ij,ij->i", g, na)[:, None] * na
+        na = nrm[idx]
+        gi = g[new]
+        gt = gi - np.einsum("ij,ij->i", gi, na)[:, None] * na
         g2 = np.einsum("ij,ij->i", gt, gt)
         ok = g2 > 0
-        step = np.zeros_like(gt)
-        step[ok] = (F[ok] / g2[ok])[:, None] * gt[ok]
+        st = np.zeros_like(gt)
+        st[ok] = (F[new][ok] / g2[ok])[:, None] * gt[ok]
         if max_step is not None:
-            length = np.linalg.norm(step, axis=1)
-            step *= np.minimum(1.0, max_step[active] / np.maximum(length, 1e-300))[:, None]
-        x[active] -= step
-        active = active[ok]
+            length = np.linalg.norm(st, axis=1)
+            st *= np.minimum(1.0, max_step[idx] / np.maximum(length, 1e-300))[:, None]
+        step[idx], lam[idx] = st, 1.0
+        trial[idx] = x[idx] - st
+        keep = np.ones(active.size, bool)
+        keep[np.flatnonzero(done)] = False
+        keep[np.flatnonzero(new)[~ok]] = False              # zero in-plane gradient: give up
+        active = active[keep]
     return x, residual <= tol, residual
+
+
+def project_along_rays(surface, origins, points, tol, n_scan=48, n_bisect=60):
+    """Move each point along the ray from its origin through it to the first crossing of f = iso.
+
+    origins: (n, 3) inside the domain (e.g. the centre of a cap), points: (n, 3) starts. The ray
+    origin + t (point - origin) is scanned for t in (0, 3] and the first sign change bisected.
+    Returns (x (n, 3), converged (n,) bool, residual (n,) float).
+    """
+    o = np.asarray(origins, float).reshape(-1, 3)
+    d = np.asarray(points, float).reshape(-1, 3) - o
+    n = len(o)
+    t = np.linspace(0.0, 3.0, n_scan + 1)
+    F = surface.value(o[:, None] + t[None, :, None] * d[:, None]) - surface.iso     # (n, n_scan+1)
+    F = F.reshape(n, -1)
+    cross = (F[:, :-1] > 0) & (F[:, 1:] <= 0)
+    has = cross.any(1)
+    k = np.argmax(cross, axis=1)
+    lo, hi = t[k], t[np.minimum(k + 1, n_scan)]
+    for _ in range(n_bisect):
+        mid = 0.5 * (lo + hi)
+        inside = surface.value(o + mid[:, None] * d) - surface.iso > 0
+        lo, hi = np.where(inside, mid, lo), np.where(inside, hi, mid)
+    x = o + (0.5 * (lo + hi))[:, None] * d
+    res = np.abs(surface.value(x) - surface.iso)
+    return x, has & (res <= tol), res
 
 
 class _Projector:
@@ -91,10 +136,12 @@ class _Projector:
         self.points = 0
         self.fallbacks = 0
 
-    def __call__(self, X, normals, owner_block, what, max_step=None, free_ok=None):
+    def __call__(self, X, normals, owner_block, what, max_step=None, free_ok=None, centre=None):
         """X: (n, 3); normals: (n, 3), zero rows = unconstrained; owner_block: (n,) block ids;
         max_step: None, scalar or (n,) step clamp of the constrained points; free_ok: None or
-        (n,) bool, constrained points that may fall back to the unconstrained projection."""
+        (n,) bool, constrained points that may fall back to the unconstrained projection;
+        centre: None or (n, 3), finite rows: constrained points that may fall back to the ray
+        from that centre (cap points: the ray stays in the cap plane)."""
         X = np.asarray(X, float).reshape(-1, 3)
         out = X.copy()
         if len(X) == 0:
@@ -123,6 +170,14 @@ class _Projector:
                                                          strict=False)
                     g = sub[pr.converged]
                     x[g], ok[g], res[g] = pr.points[pr.converged], True, pr.residual[pr.converged]
+                    self.fallbacks += int(g.size)
+            if centre is not None and not ok.all():
+                cen = np.asarray(centre, float)[cidx]
+                sub = np.flatnonzero(~ok & np.isfinite(cen).all(1))
+                if sub.size:
+                    y, good, r = project_along_rays(self.surface, cen[sub], X[cidx[sub]], self.tol)
+                    g = sub[good]
+                    x[g], ok[g], res[g] = y[good], True, r[good]
                     self.fallbacks += int(g.size)
             if not ok.all():
                 bad = cidx[~ok]
@@ -181,14 +236,15 @@ def _arc_inverse(X, target):
     return idx, w
 
 
-def _geometry_edges(P0, P1, G, project, plane, owner, step, levels, free_ok):
+def _geometry_edges(P0, P1, G, project, plane, owner, step, levels, free_ok, centre):
     """(nW, G+1, 3) geometry-order wall edges from end points P0, P1 (nW, 3) on the surface.
 
     The edge is refined by bisection `levels` times (each new midpoint projected from the
     midpoint of its already projected neighbours, so every start point is close to the surface
     even on a strongly curved tube), then G + 1 nodes are placed at equal arc length along the
     fine polyline and projected. plane: (nW, 3) constraint normals; owner: (nW,) blocks;
-    step: (nW,) step clamp; free_ok: (nW,) bool, may fall back to unconstrained projection.
+    step: (nW,) step clamp; free_ok: (nW,) bool, may fall back to unconstrained projection;
+    centre: (nW, 3) cap centre (NaN: none) for the ray fallback.
     """
     nW = len(P0)
     X = np.stack([P0, P1], 1)
@@ -196,7 +252,8 @@ def _geometry_edges(P0, P1, G, project, plane, owner, step, levels, free_ok):
         k = X.shape[1] - 1
         mid = 0.5 * (X[:, :-1] + X[:, 1:]).reshape(-1, 3)
         mid = project(mid, np.repeat(plane, k, 0), np.repeat(owner, k), "geometry edge",
-                      np.repeat(step / 2 ** lev, k), np.repeat(free_ok, k)).reshape(nW, k, 3)
+                      np.repeat(step / 2 ** lev, k), np.repeat(free_ok, k),
+                      np.repeat(centre, k, 0)).reshape(nW, k, 3)
         Y = np.empty((nW, 2 * k + 1, 3))
         Y[:, 0::2] = X
         Y[:, 1::2] = mid
@@ -209,7 +266,7 @@ def _geometry_edges(P0, P1, G, project, plane, owner, step, levels, free_ok):
         rep = G - 1
         Ge[:, 1:-1] = project(Ge[:, 1:-1].reshape(-1, 3), np.repeat(plane, rep, 0), np.repeat(owner, rep),
                               "geometry edge", np.repeat(step / 2 ** levels, rep),
-                              np.repeat(free_ok, rep)).reshape(nW, rep, 3)
+                              np.repeat(free_ok, rep), np.repeat(centre, rep, 0)).reshape(nW, rep, 3)
     return Ge
 
 
@@ -301,6 +358,8 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
     edge_plane = np.zeros((nE, 3))
     is_cap_edge = np.zeros(nE, bool)
     vert_plane = np.zeros((nv, 3))
+    edge_centre = np.full((nE, 3), np.nan)
+    vert_centre = np.full((nv, 3), np.nan)
     if cap_faces.size:
         c = faces[cap_faces]
         nrm = np.cross(V[c[:, 2]] - V[c[:, 0]], V[c[:, 3]] - V[c[:, 1]])
@@ -309,6 +368,16 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
             edge_plane[lookup(a, b)] = nrm
             is_cap_edge[lookup(a, b)] = True
         vert_plane[c.ravel()] = np.repeat(nrm, 4, axis=0)
+        # centre of each cap (mean of its vertices), for the ray fallback of cap points
+        tags = face_tag[cap_faces]
+        cen = np.zeros((tags.max() + 1, 3))
+        cnt = np.zeros(tags.max() + 1)
+        np.add.at(cen, np.repeat(tags, 4), V[c.ravel()])
+        np.add.at(cnt, np.repeat(tags, 4), 1.0)
+        cen /= np.maximum(cnt, 1.0)[:, None]
+        for a, b in face_sides(c):
+            edge_centre[lookup(a, b)] = cen[tags]
+        vert_centre[c.ravel()] = np.repeat(cen[tags], 4, axis=0)
     edge_plane[~is_wall_edge] = 0.0
     vert_plane[~wall_v] = 0.0
 
@@ -345,14 +414,14 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
     points[:nv] = V
     wv = np.flatnonzero(wall_v)
     vert_owner = _first_index(bs.blocks, nv) // 8
-    points[wv] = project(V[wv], vert_plane[wv], vert_owner[wv], "wall vertex")
+    points[wv] = project(V[wv], vert_plane[wv], vert_owner[wv], "wall vertex", centre=vert_centre[wv])
 
     # geometry-order wall edges (canonical direction), inner nodes projected
     tG = np.linspace(0.0, 1.0, G + 1)
     levels = int(np.ceil(np.log2(4 * G)))
     Ge = _geometry_edges(points[edges[wall_edges, 0]], points[edges[wall_edges, 1]], G, project,
                          edge_plane[wall_edges], edge_owner[wall_edges], edge_step[wall_edges], levels,
-                         edge_free_ok[wall_edges])
+                         edge_free_ok[wall_edges], edge_centre[wall_edges])
     wall_slot = np.full(nE, -1, dtype=np.int64)
     wall_slot[wall_edges] = np.arange(len(wall_edges))
 
@@ -394,7 +463,8 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
             rep = N - 2
             points[ids[w]] = project(X, np.repeat(edge_plane[we], rep, 0), np.repeat(edge_owner[we], rep),
                                      "wall edge", np.repeat(edge_step[we], rep),
-                                     np.repeat(edge_free_ok[we], rep)).reshape(-1, rep, 3)
+                                     np.repeat(edge_free_ok[we], rep),
+                                     np.repeat(edge_centre[we], rep, 0)).reshape(-1, rep, 3)
     done("edges")
 
     # ------------------------------------------------------------ 5. face nodes
