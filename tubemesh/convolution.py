@@ -98,6 +98,7 @@ RADIUS_CONVENTIONS = ("own", "linear")
 _KF = 35.0 / 16.0   # kernel constant of f
 _MAX_RATIO = 1.2    # largest scale ratio lambda_max / lambda_min within one sub-segment
 _KG = -105.0 / 8.0  # d/d(x) of 35/16 (1 - q^2)^3 = -105/8 (1 - q^2)^2 (x - Gamma) / lambda^2
+_ONES3 = np.ones(3)
 
 
 def rho_star(iso: float) -> float:
@@ -295,14 +296,15 @@ class ConvolutionSurface(ImplicitSurface):
         x: (n, 3) points; pi, si: (k,) int pair indices. Returns (pi' (k',), f (k',), g (k', 3));
         when prune, pairs whose support interval is empty are dropped first.
         """
-        w = x[pi]
-        w -= self.seg_a[si]                  # x - a
-        e = self.seg_e[si]
-        B = np.einsum("ij,ij->i", w, e)
+        # (np.take is much faster than fancy indexing for row gathers; (u * v) @ 1 than einsum)
+        w = np.take(x, pi, axis=0)
+        w -= np.take(self.seg_a, si, axis=0)  # x - a
+        e = np.take(self.seg_e, si, axis=0)
+        B = (w * e) @ _ONES3
         B *= 2.0
         B += self.seg_c1[si]                 # 2 (lam0 dlam + (x - a).e)
         Cc = self.seg_c0[si]
-        Cc -= np.einsum("ij,ij->i", w, w)    # lam0^2 - |x - a|^2
+        Cc -= (w * w) @ _ONES3               # lam0^2 - |x - a|^2
         A = self.seg_A[si]
         has_degen = self._any_degenerate
         if prune:
@@ -318,7 +320,8 @@ class ConvolutionSurface(ImplicitSurface):
                 Pmax[degen] = np.maximum(Cc[degen], (A + B + Cc)[degen])
             ok = Pmax > 0.0
             keep = np.flatnonzero(ok)
-            pi, si, w, e, A, B, Cc = pi[keep], si[keep], w[keep], e[keep], A[keep], B[keep], Cc[keep]
+            pi, si, A, B, Cc = pi[keep], si[keep], A[keep], B[keep], Cc[keep]
+            w, e = np.take(w, keep, axis=0), np.take(e, keep, axis=0)
         # support interval {P(s) = A s^2 + B s + Cc >= 0} cap [0, 1] from the roots of P
         disc = B * B
         disc -= 4.0 * A * Cc
@@ -451,9 +454,9 @@ class ConvolutionSurface(ImplicitSurface):
                      for i in range(0, missing.size, step)]
             pi = np.concatenate([pi] + [p[0] for p in parts])
             si = np.concatenate([si] + [p[1] for p in parts])
-        e = self.seg_e[si]
-        w = x[pi] - self.seg_a[si]
-        s = np.clip(np.einsum("ij,ij->i", w, e) / (self.seg_length[si] ** 2), 0.0, 1.0)
+        e = np.take(self.seg_e, si, axis=0)
+        w = np.take(x, pi, axis=0) - np.take(self.seg_a, si, axis=0)
+        s = np.clip(((w * e) @ _ONES3) / (self.seg_length[si] ** 2), 0.0, 1.0)
         d = np.linalg.norm(w - s[:, None] * e, axis=1)
         order = np.lexsort((d, pi))
         first = order[np.r_[True, pi[order][1:] != pi[order][:-1]]]
