@@ -8,6 +8,8 @@ from tubemesh.mesher.core import project_along_rays
 from tubemesh.mesher.numbering import edge_counts
 from tubemesh.surface import SphereSurface
 
+from tubemesh.quality import element_quality
+
 from .blockfixtures import cube_block, straight_tube, torus_tube
 from .meshcheck import boundary_samples, jacobian_dets, torus_distance, volume
 
@@ -53,6 +55,8 @@ def test_counts_conformity_validity(fixture, n, p, grading):
     assert mesh.n_points == per_section * (3 * ne + 1)
     detJ = jacobian_dets(mesh)
     assert detJ.min() > 0, f"min det J {detJ.min()}"
+    q = element_quality(mesh)
+    assert q.valid.all() and q.scaled_jacobian.min() > 0.3, q.scaled_jacobian.min()
     # all wall nodes on the surface
     wall = np.unique(mesh.boundary_faces[mesh.boundary_ids == 0])
     f, g = surf.value_and_gradient(mesh.points[wall])
@@ -199,3 +203,39 @@ def test_project_in_plane_backtracks_instead_of_oscillating():
     y, ok, _ = project_in_plane(Quartic(), x0, np.array([[0, 0, 1.0]] * 2), 1e-12, max_iter=60)
     assert ok.all()
     np.testing.assert_allclose(np.linalg.norm(y, axis=1), 1.0, rtol=1e-10)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", [1, 2])
+def test_synthaorta_mesh_properties(case):
+    """Real block structures: counts, conformity, wall nodes on the surface, boundary tags."""
+    from tests.conftest import case_path
+    from tubemesh import pipeline
+    from tubemesh.vtkio.skeleton_io import read_skeleton
+    sk = read_skeleton(case_path("synthaorta", f"aorta_{case:03d}_skeleton.vtp"))
+    surf = pipeline.convolution_surface(sk)
+    bs = pipeline.block_structure(sk, surf)
+    n, p = 2, 2
+    mesh = mesh_blocks(bs, surf, order=p, elements=n, grading=0.5).validate()
+    assert mesh.n_cells == bs.n_blocks * n ** 3
+    scale = float(np.ptp(mesh.points, axis=0).max())
+    assert _merged_count(mesh.points, scale) == mesh.n_points
+    wall = np.unique(mesh.boundary_faces[mesh.boundary_ids == 0])
+    f, g = surf.value_and_gradient(mesh.points[wall])
+    assert np.abs((f - surf.iso) / np.linalg.norm(g, axis=1)).max() < 1e-10 * scale
+    ids = np.bincount(mesh.boundary_ids, minlength=len(mesh.boundary_names))
+    assert ids[1] == 5 * n * n                                  # one inlet (a 5-block cap)
+    assert len(mesh.boundary_names) - 2 == len(sk.endpoints) - 1  # outlets = endpoints - 1
+    assert (ids[2:] == 5 * n * n).all()
+    key = np.sort(mesh.boundary_faces, axis=1)
+    assert len(np.unique(key, axis=0)) == len(key)
+    # every boundary quad is a face of exactly one element
+    C = mesh.corner_cells()
+    F = np.array([[0, 4, 7, 3], [1, 2, 6, 5], [0, 1, 5, 4], [3, 7, 6, 2], [0, 3, 2, 1], [4, 5, 6, 7]])
+    u, c = np.unique(np.sort(C[:, F].reshape(-1, 4), axis=1), axis=0, return_counts=True)
+    corners = mesh.boundary_faces[:, [0, p, (p + 1) ** 2 - 1, (p + 1) * p]]
+    assert (np.unique(np.sort(corners, axis=1), axis=0) == u[c == 1]).all()
+    # elements of blocks away from junctions are valid (junction port blocks: see the report)
+    q = element_quality(mesh)
+    seg = bs.block_segment[mesh.cell_data["BlockId"]] >= 0
+    assert q.valid[seg].mean() > 0.99
