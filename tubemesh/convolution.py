@@ -78,8 +78,9 @@ give f and grad f = -105/8 L h (G0 (x - a) - G1 (b - a)). Points are processed i
 pairs in cache-sized blocks (bounded memory), optionally on several threads.
 
 SynthAorta case 1 (27 segments, 10^5 points near the wall, benchmarks/bench_convolution.py):
-about 1-1.8 M points/s for f + grad f on one core of the (shared) test machine, 7-9x the
-all-segments evaluation; the ideal ratio there is 27 / 2.5 supporting segments per point = 11x.
+1.2-2.4 M points/s for f + grad f on one core of the (shared, loaded) test machine, 6.6-9.3x
+the all-segments evaluation; the ideal ratio there is 27 / 2.48 supporting segments per point
+= 10.9x. With every edge split into 4 (117 segments) the ratio is 8-14x (ideal 14.4x).
 """
 from __future__ import annotations
 
@@ -479,11 +480,14 @@ class ConvolutionSurface(ImplicitSurface):
         """Algorithm 1 (Newton steps x <- x - (f - C) grad f / |grad f|^2), safeguarded.
 
         Same contract as :meth:`ImplicitSurface.project_to_surface`, with two safeguards the
-        compact kernel needs: a point outside every kernel support (f = 0, no gradient) is first
-        moved radially to the skeleton radius around its closest segment (counted as one
-        iteration), and each step is clamped to max_step, which may be a scalar or (n,) array
-        and defaults to half the local skeleton radius (the field is flat near the support
-        boundary, so an unclamped step can jump through the axis).
+        compact kernel needs: a point without a usable gradient (outside every kernel support
+        where f = 0, or on an axis where grad f vanishes by symmetry; detected as a Newton step
+        longer than 1000 local radii) is moved radially to the skeleton radius around its
+        closest segment instead (counted as one iteration); and each step is clamped to
+        max_step, a scalar or (n,) array, by default half the local skeleton radius (the field is
+        flat near the support boundary, so an unclamped step can jump through the axis).
+        Measured: <= 8 steps to |f - C| <= 1e-10 from 0.5-1.5 r on tubes (iso 0.01-1), <= 5 for
+        the authors' SynthAorta wall nodes (iso 0.1).
         """
         x = np.array(points, dtype=float).reshape(-1, 3)
         n = len(x)
