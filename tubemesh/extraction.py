@@ -55,6 +55,9 @@ class ExtractionOptions:
     area_ratio:     contraction stops once area / initial area falls below this.
     s_l:            growth factor of the contraction weight per iteration.
     wl0_factor:     initial contraction weight, times 1 / (10 sqrt(mean triangle area)).
+    junction_ball:  branch points closer to a junction than junction_ball times its radius are
+                    replaced by a straight segment before resampling.
+    max_turn:       points where the skeleton turns by more than this many degrees are smoothed.
     keep_cycles:    keep genus-many cycles (True) or always return a tree (False).
     center:         re-centre the resampled points in their local cross-sections.
     embedding:      "contracted" (cluster mean of the contracted vertices) or "original"
@@ -73,6 +76,8 @@ class ExtractionOptions:
     embedding: str = "contracted"
     prune_mode: str = "ball"
     wl0_factor: float = 1.0
+    junction_ball: float = 1.0
+    max_turn: float = 40.0
 
 
 @dataclass
@@ -599,6 +604,33 @@ def _medial(points, edges, samples, tree, iterations=12, free=None, fixed=None, 
     return p
 
 
+def _unkink(points, edges, fixed=None, max_turn=40.0, iterations=10):
+    """Smooth points with two neighbours where the polyline turns by more than max_turn
+    degrees (zig-zags left by the contraction near junctions). fixed points never move."""
+    p = np.array(points, float)
+    n = len(p)
+    deg = np.bincount(edges.ravel(), minlength=n)
+    mid = np.flatnonzero((deg == 2) & (np.zeros(n, bool) if fixed is None else ~fixed))
+    if len(mid) == 0:
+        return p
+    src = np.concatenate([edges[:, 0], edges[:, 1]])
+    dst = np.concatenate([edges[:, 1], edges[:, 0]])
+    order = np.argsort(src, kind="stable")
+    src, dst = src[order], dst[order]
+    start = np.searchsorted(src, mid)
+    a, b = dst[start], dst[start + 1]
+    cos_max = np.cos(np.radians(max_turn))
+    for _ in range(iterations):
+        u = p[mid] - p[a]
+        w = p[b] - p[mid]
+        c = np.einsum("ij,ij->i", u, w) / np.maximum(np.linalg.norm(u, axis=1) * np.linalg.norm(w, axis=1), 1e-300)
+        bad = c < cos_max
+        if not bad.any():
+            break
+        p[mid[bad]] = 0.5 * p[mid[bad]] + 0.25 * (p[a[bad]] + p[b[bad]])
+    return p
+
+
 def _tangents(points, edges):
     """(n, 3) unit tangent per point from its neighbours (degree 1 and 2 meaningful)."""
     n = len(points)
@@ -735,9 +767,18 @@ def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None =
     pts = [g.points[nodes]]
     edges = []
     count = len(nodes)
+    r_nodes = radius_fn(g.points)
     for ch in sk.branches:
-        cpts = _smooth_chain(g.points[ch])
-        cpts[0], cpts[-1] = g.points[ch[0]], g.points[ch[-1]]
+        # inside a junction's inscribed sphere the contracted curve is ill-defined: go straight
+        # from the junction to the first point outside its sphere
+        keep = np.ones(len(ch), bool)
+        for end, sl in ((ch[0], slice(1, len(ch) - 1)), (ch[-1], slice(1, len(ch) - 1))):
+            if deg[end] >= 3:
+                dist = np.linalg.norm(g.points[ch[sl]] - g.points[end], axis=1)
+                keep[sl] &= dist > o.junction_ball * r_nodes[end]
+        ch_pts = g.points[ch[keep]]
+        cpts = _smooth_chain(ch_pts)
+        cpts[0], cpts[-1] = ch_pts[0], ch_pts[-1]
         rs = _resample_chain(cpts, radius_fn(cpts), o.spacing)
         inner = rs[1:-1]
         ids = np.concatenate([[node_new[ch[0]]], count + np.arange(len(inner)), [node_new[ch[-1]]]])
@@ -771,6 +812,7 @@ def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None =
             else:
                 movable_now = movable
             p = _center_points(p, _tangents(p, e), cent_samples, a_f, cent_tree, r, movable_now)
+    p = _unkink(p, e, fixed=fixed, max_turn=o.max_turn)
     radii = radius_fn(p)
     # endpoints on a closed cap touch the wall: take the radius of the neighbour
     ends = np.flatnonzero(degree == 1)
