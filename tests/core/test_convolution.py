@@ -260,8 +260,8 @@ def reference_field(skeleton, x, iso, convention="own", n=20001):
         ls = l0 + s * (l1 - l0)
         q2 = ((x[:, None, :] - gamma[None]) ** 2).sum(-1) / ls ** 2
         k = 35 / 16 * np.clip(1 - q2, 0, None) ** 3
-        f += np.trapz(k * np.linalg.norm(b - a) / ls, s, axis=1) if hasattr(np, "trapz") else \
-            np.trapezoid(k * np.linalg.norm(b - a) / ls, s, axis=1)
+        trapezoid = getattr(np, "trapezoid", None) or np.trapz  # numpy >= 2 / 1.24
+        f += trapezoid(k * np.linalg.norm(b - a) / ls, s, axis=1)
     return f
 
 
