@@ -145,6 +145,9 @@ class _Builder:
                     out.append(k)
             if deg[-1] == 1 and out[-1] != n - 1 and (n - 1) in keep:
                 out[-1] = n - 1
+            # an endpoint is always kept: drop the kept point just before it if it crowds it
+            if len(out) > 2 and deg[out[-1]] == 1 and s[out[-1]] - s[out[-2]] < self.min_spacing * R[out[-1]]:
+                del out[-2]
             keep = np.asarray(out)
         return keep
 
@@ -301,6 +304,43 @@ class _Builder:
         N = _unit((1 - t)[:, None] * n0 + t[:, None] * nrm)
         return P, Rr, N
 
+    @staticmethod
+    def _untangle_sections(pos, rad, nrm, pid, where, start_cap, end_cap, margin=1.05):
+        """Drop cross-sections whose plane cuts the neighbouring section's disc.
+
+        Two consecutive sections A, B are apart if A's ring lies behind B's plane and B's ring in
+        front of A's. A kinked skeleton end (a hook within a radius, common in extracted
+        centerlines) is trimmed: the cap moves to the last section before the hook.
+        Returns the kept (pos, rad, nrm, pid, where) and {section index: endpoint} for caps.
+        """
+        cap_pt = {}
+        if start_cap:
+            cap_pt[0] = int(pid[0])
+        if end_cap:
+            cap_pt[len(pos) - 1] = int(pid[-1])
+        keep = list(range(len(pos)))
+        while len(keep) > 1:
+            k = np.asarray(keep)
+            a, b = k[:-1], k[1:]
+            sin = np.sqrt(np.clip(1 - np.einsum("ij,ij->i", nrm[a], nrm[b]) ** 2, 0, 1))
+            gap_b = np.einsum("ij,ij->i", pos[b] - pos[a], nrm[b])     # A's centre behind B's plane
+            gap_a = np.einsum("ij,ij->i", pos[b] - pos[a], nrm[a])
+            bad = (gap_b <= margin * rad[a] * sin) | (gap_a <= margin * rad[b] * sin)
+            if not bad.any():
+                break
+            i = int(np.flatnonzero(bad)[0])
+            if i == len(a) - 1 and end_cap:      # hook at the end: the previous section is the cap
+                cap_pt[int(a[i])] = cap_pt.pop(int(b[i]))
+                keep.remove(int(b[i]))
+            elif i == 0 and start_cap:
+                cap_pt[int(b[i])] = cap_pt.pop(int(a[i]))
+                keep.remove(int(a[i]))
+            else:
+                keep.remove(int(b[i]) if i < len(a) - 1 or not end_cap else int(a[i]))
+        k = np.asarray(keep)
+        caps = {int(np.flatnonzero(k == i)[0]): p for i, p in cap_pt.items() if i in keep}
+        return pos[k], rad[k], nrm[k], pid[k], where[k], caps
+
     def build_branch(self, bid, chain, keep):
         sk = self.sk
         start, end = int(chain[0]), int(chain[-1])
@@ -320,6 +360,8 @@ class _Builder:
             pos, rad, nrm = np.r_[pos, fp], np.r_[rad, fr], np.r_[nrm, fn]
             pid = np.r_[pid, np.full(len(fr), seq[-1])]
             where = np.r_[where, np.linspace(where[-1], len(chain) - 1, len(fr) + 2)[1:-1]]
+        pos, rad, nrm, pid, where, caps = self._untangle_sections(pos, rad, nrm, pid, where,
+                                                                  sk.degree[start] == 1, sk.degree[end] == 1 and not loop)
         # start frame: the port's, else any direction normal to the first section
         if jstart:
             sec0, u0, v0, n0 = self.port[(start, int(chain[1]))]
@@ -358,8 +400,8 @@ class _Builder:
             sec = self.section(pos[i], uu, np.cross(nrm[i], uu), rad[i])
             sections.append(sec)
             self.sections.append((sec, nrm[i], pos[i]))
-            if sk.degree[pid[i]] == 1:
-                self.caps.append((sec, int(pid[i]), nrm[i], pos[i]))
+            if i in caps:
+                self.caps.append((sec, int(caps[i]), nrm[i], pos[i]))
         if loop:
             end_sec = sections[0]
         if end_sec is not None:
@@ -537,8 +579,12 @@ def build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = 
         movable = np.zeros(len(V), bool)
         movable[np.concatenate(B.junction_interior)] = True
         laplacian_smooth(bs, movable & ~bs.wall_vertex, smooth_iterations)
-    if optimise:
-        bs.info["optimisation"] = optimise_vertices(bs, ~bs.wall_vertex)
+    if optimise and len(sk.junctions):
+        # only around junctions: plain cross-sections are already as good as they get
+        from scipy.spatial import cKDTree
+        d, j = cKDTree(sk.points[sk.junctions]).query(bs.vertices)
+        near = d <= 3.0 * sk.radii[sk.junctions][j]
+        bs.info["optimisation"] = optimise_vertices(bs, near & ~bs.wall_vertex)
     if validate:
         _check(bs)
     return bs
