@@ -604,9 +604,10 @@ def _medial(points, edges, samples, tree, iterations=12, free=None, fixed=None, 
     return p
 
 
-def _unkink(points, edges, fixed=None, max_turn=40.0, iterations=10):
+def _unkink(points, edges, fixed=None, max_turn=40.0, iterations=10, radius_fn=None):
     """Smooth points with two neighbours where the polyline turns by more than max_turn
-    degrees (zig-zags left by the contraction near junctions). fixed points never move."""
+    degrees (zig-zags left by the contraction near junctions) or, with radius_fn, whose
+    radius is below half their neighbours' (stuck on a wall). fixed points never move."""
     p = np.array(points, float)
     n = len(p)
     deg = np.bincount(edges.ravel(), minlength=n)
@@ -625,6 +626,9 @@ def _unkink(points, edges, fixed=None, max_turn=40.0, iterations=10):
         w = p[b] - p[mid]
         c = np.einsum("ij,ij->i", u, w) / np.maximum(np.linalg.norm(u, axis=1) * np.linalg.norm(w, axis=1), 1e-300)
         bad = c < cos_max
+        if radius_fn is not None:
+            r = radius_fn(p)
+            bad |= r[mid] < 0.5 * 0.5 * (r[a] + r[b])
         if not bad.any():
             break
         p[mid[bad]] = 0.5 * p[mid[bad]] + 0.25 * (p[a[bad]] + p[b[bad]])
@@ -812,7 +816,7 @@ def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None =
             else:
                 movable_now = movable
             p = _center_points(p, _tangents(p, e), cent_samples, a_f, cent_tree, r, movable_now)
-    p = _unkink(p, e, fixed=fixed, max_turn=o.max_turn)
+    p = _unkink(p, e, fixed=fixed, max_turn=o.max_turn, radius_fn=radius_fn)
     radii = radius_fn(p)
     # endpoints on a closed cap touch the wall: take the radius of the neighbour
     ends = np.flatnonzero(degree == 1)
