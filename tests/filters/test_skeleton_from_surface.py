@@ -135,3 +135,34 @@ def test_cli_skeleton(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "tubemesh", "skeleton", str(tmp_path / "none.stl"), "-o", str(out)],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "no such file" in bad.stderr
+
+
+def test_degenerate_triangles_and_duplicates_give_same_skeleton(iliac):
+    """Slivers, repeated faces and duplicated vertices must not produce NaNs or change topology."""
+    from tubemesh.extraction import skeleton_from_triangles
+    from tubemesh.vtkio.surface_io import polydata_to_triangles
+    v, f = polydata_to_triangles(iliac[0])
+    rng = np.random.default_rng(1)
+    # duplicate 200 vertices (faces referencing the copies), add zero-area and repeated faces
+    dup = rng.choice(len(v), 200, replace=False)
+    v2 = np.vstack([v, v[dup] + 1e-9])
+    f2 = f.copy()
+    remap = np.arange(len(v))
+    remap[dup] = len(v) + np.arange(200)
+    f2[: len(f) // 2] = remap[f2[: len(f) // 2]]
+    slivers = np.c_[f[:50, 0], f[:50, 1], f[:50, 0]]
+    f2 = np.vstack([f2, slivers, f[:30]])
+    sk = skeleton_from_triangles(v2, f2)
+    assert np.isfinite(sk.points).all() and np.isfinite(sk.radii).all()
+    assert len(sk.junctions) == 1 and len(sk.endpoints) == 3
+
+
+def test_end_to_end_iliac_mesh_is_valid(iliac):
+    """surface -> skeleton -> block structure -> order-2 mesh without inverted elements."""
+    pipeline = pytest.importorskip("tubemesh.pipeline")
+    quality = pytest.importorskip("tubemesh.quality")
+    sk = extract_skeleton(iliac[0])
+    mesh, blocks, _, _ = pipeline.mesh_skeleton(sk, order=2)
+    sj = quality.scaled_jacobian(mesh)
+    assert len(mesh.cells) > 50
+    assert sj.min() > 0.1, sj.min()
