@@ -1,0 +1,145 @@
+# ParaView Python state: the tubemesh pipeline on the bundled Y-bifurcation skeleton.
+#
+#   GUI:      File > Load State > state_files/bifurcation_demo.py   (ParaView started with
+#             PYTHONPATH=<checkout>:<checkout>/plugin, see README "In ParaView")
+#   pvpython: PYTHONPATH=<checkout>:<checkout>/plugin pvpython state_files/bifurcation_demo.py
+#   picture:  PYTHONPATH=<checkout>:<checkout>/plugin xvfb-run -a pvbatch state_files/render.py state_files/bifurcation_demo.py bifurcation.png
+#
+# Pipeline: Tubemesh Skeleton Reader -> Convolution Surface (translucent wall)
+#                                    -> Block Structure (coarse hex blocks)
+#                                    -> High Order Hex Mesher (order 3) -> Quality Metrics
+# Layout "tubemesh" with three linked views: block structure | curved mesh (nonlinear
+# subdivision 3) | mesh crinkle-clipped along the plane of the Y, coloured by scaled Jacobian.
+import os
+
+from paraview.simple import *
+
+# ------------------------------------------------------------------------- parameters
+CASE = "bifurcation_demo"            # tubemesh/data/<CASE>.csv
+ORDER = 3                            # element order of the mesh
+ELEMENTS = [2, 1, 1]                 # elements per block edge: radial, circumferential, axial
+GRADING = 0.4                        # radial grading m in (-1, 1); > 0 thins the wall layers
+ISO = 0.1                            # convolution iso value (surface and mesher)
+CLIP_ORIGIN = [0.0, 0.0, 30.0]       # plane of the Y (mm) for the quality view
+CLIP_NORMAL = [0.0, 1.0, 0.0]
+VIEW_DIRECTION = [0.0, 1.0, 0.0]     # camera looks along +y (anterior view), z up
+VIEW_UP = [0.0, 0.0, 1.0]
+
+
+def _tubemesh_root():
+    """The tubemesh checkout: $TUBEMESH_ROOT, this file's ../, or the importable package's ../."""
+    candidates = [os.environ.get("TUBEMESH_ROOT", "")]
+    try:
+        candidates.append(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    except NameError:  # run from the GUI's Load State, which may not set __file__
+        pass
+    try:
+        import tubemesh
+        candidates.append(os.path.dirname(os.path.dirname(os.path.abspath(tubemesh.__file__))))
+    except ImportError:
+        pass
+    for root in candidates:
+        if root and os.path.isfile(os.path.join(root, "plugin", "tubemesh_plugin.py")):
+            return root
+    raise RuntimeError("cannot find the tubemesh checkout: set TUBEMESH_ROOT=/path/to/tubemesh "
+                       "or start ParaView with PYTHONPATH=/path/to/tubemesh:/path/to/tubemesh/plugin")
+
+
+ROOT = _tubemesh_root()
+LoadPlugin(os.path.join(ROOT, "plugin", "tubemesh_plugin.py"), remote=False, ns=globals())
+DATA = os.path.join(ROOT, "tubemesh", "data")
+
+# --------------------------------------------------------------------------- pipeline
+skeleton = TubemeshSkeletonReader(registrationName=CASE + ".csv", FileName=os.path.join(DATA, CASE + ".csv"))
+surface = ConvolutionSurface(registrationName="ConvolutionSurface", Input=skeleton, IsoValue=ISO)
+blocks = BlockStructure(registrationName="BlockStructure", Input=skeleton)
+mesh = HighOrderHexMesher(registrationName="HighOrderHexMesher", Input=skeleton, Order=ORDER,
+                          ElementsPerBlock=ELEMENTS, Grading=GRADING, IsoValue=ISO)
+quality = QualityMetrics(registrationName="QualityMetrics", Input=OutputPort(mesh, 0))
+clip = Clip(registrationName="QualityClip", Input=OutputPort(quality, 0))
+clip.ClipType = "Plane"
+clip.ClipType.Origin = CLIP_ORIGIN
+clip.ClipType.Normal = CLIP_NORMAL
+clip.Crinkleclip = 1   # whole elements: the interior O-grid and its quality become visible
+clip.Invert = 0        # keep the far side: the camera looks at the cut
+
+# ------------------------------------------------------------------------------ views
+layout = CreateLayout("tubemesh")
+
+
+def _view(title):
+    view = CreateView("RenderView")
+    view.UseColorPaletteForBackground = 0
+    view.Background = [1.0, 1.0, 1.0]
+    view.OrientationAxesVisibility = 0
+    label = Text(registrationName="Title " + title, Text=title)
+    d = Show(label, view)
+    d.WindowLocation = "Upper Center"
+    d.FontSize = 14
+    d.Color = [0.1, 0.1, 0.1]
+    return view
+
+
+block_view = _view("Block structure")
+AssignViewToLayout(block_view, layout, 0)
+layout.SplitHorizontal(0, 1.0 / 3.0)
+mesh_view = _view("Curved mesh, order %d" % ORDER)
+AssignViewToLayout(mesh_view, layout, 2)
+layout.SplitHorizontal(2, 0.5)
+quality_view = _view("Scaled Jacobian")
+AssignViewToLayout(quality_view, layout, 6)
+
+# block structure inside the translucent convolution surface, skeleton on top
+d = Show(OutputPort(surface, 0), block_view)
+d.Representation = "Surface"
+d.ColorArrayName = ["POINTS", ""]
+d.AmbientColor = d.DiffuseColor = [0.75, 0.75, 0.8]
+d.Opacity = 0.25
+d = Show(OutputPort(blocks, 0), block_view)
+d.Representation = "Surface With Edges"
+d.ColorArrayName = ["POINTS", ""]
+d.AmbientColor = d.DiffuseColor = [0.95, 0.75, 0.45]
+d.EdgeColor = [0.25, 0.15, 0.05]
+d = Show(skeleton, block_view)
+d.ColorArrayName = ["POINTS", ""]
+d.AmbientColor = d.DiffuseColor = [0.8, 0.1, 0.1]
+d.LineWidth = 3.0
+
+# the curved mesh: nonlinear subdivision shows the order-p geometry, edges are element edges
+d = Show(OutputPort(mesh, 0), mesh_view)
+d.Representation = "Surface With Edges"
+d.ColorArrayName = ["POINTS", ""]
+d.AmbientColor = d.DiffuseColor = [0.85, 0.85, 0.9]
+d.EdgeColor = [0.1, 0.1, 0.35]
+d.NonlinearSubdivisionLevel = 3
+
+# quality: clipped mesh coloured by the scaled Jacobian of each curved element
+d = Show(clip, quality_view)
+d.Representation = "Surface With Edges"
+d.NonlinearSubdivisionLevel = 2
+ColorBy(d, ("CELLS", "ScaledJacobian"))
+lut = GetColorTransferFunction("ScaledJacobian")
+lut.ApplyPreset("Viridis (matplotlib)", True)
+lut.RescaleTransferFunction(0.0, 1.0)
+lut.AutomaticRescaleRangeMode = "Never"
+d.SetScalarBarVisibility(quality_view, True)
+bar = GetScalarBar(lut, quality_view)
+bar.Title = "scaled Jacobian"
+bar.ComponentTitle = ""
+bar.TitleColor = bar.LabelColor = [0.1, 0.1, 0.1]
+bar.WindowLocation = "Lower Right Corner"
+bar.ScalarBarLength = 0.3
+bar.TitleFontSize = bar.LabelFontSize = 12
+bar.RangeLabelFormat = "%-#.1f"
+bar.LabelFormat = "%-#.1f"
+
+# one camera for all three views
+for view in (block_view, mesh_view, quality_view):
+    view.CameraFocalPoint = [0.0, 0.0, 0.0]
+    view.CameraPosition = [-c for c in VIEW_DIRECTION]
+    view.CameraViewUp = VIEW_UP
+    view.ResetCamera(False)
+AddCameraLink(block_view, mesh_view, "tubemesh_camera_1")
+AddCameraLink(block_view, quality_view, "tubemesh_camera_2")
+SetActiveView(mesh_view)
+SetActiveSource(mesh)
