@@ -22,6 +22,7 @@ import numpy as np
 
 from ..blocks.structure import CORNERS, EDGES, FACES
 from ..hexmesh import HexMesh, MeshError
+from ..lagrange import equispaced_nodes, lagrange_basis
 from ..surface import ProjectionError
 from .grading import check_grading, edge_parameters
 from .numbering import (AXIS_EDGES, EdgeLookup, edge_counts, edge_grid_ids, element_template,
@@ -32,6 +33,9 @@ from .transfinite import eval_curve, eval_patch, quad_tfi, tfi_fill
 #: diagonal of the block vertices), i.e. a distance of about REL_TOL * L.
 REL_TOL = 1e-12
 MAX_ITER = 40
+#: cos of the largest turn of the surface normal along a wall edge for which the edge is a
+#: planar section (chord x mean normal); beyond it the projection is normal to the local tangent.
+GENTLE_TURN = 0.35
 
 
 class MeshingError(MeshError):
@@ -236,13 +240,27 @@ def _arc_inverse(X, target):
     return idx, w
 
 
+def _local_plane(cap_plane, tangent):
+    """(n, 3) constraint normals: the given plane (cap, or the planar section of a gently turning
+    edge) where nonzero, else the unit tangent (zero if none)."""
+    t = np.asarray(tangent, float)
+    ln = np.linalg.norm(t, axis=1, keepdims=True)
+    out = np.where(ln > 0, t / np.maximum(ln, 1e-300), 0.0)
+    cap = np.einsum("ij,ij->i", cap_plane, cap_plane) > 0
+    out[cap] = cap_plane[cap]
+    return out
+
+
 def _geometry_edges(P0, P1, G, project, plane, owner, step, levels, free_ok, centre):
     """(nW, G+1, 3) geometry-order wall edges from end points P0, P1 (nW, 3) on the surface.
 
     The edge is refined by bisection `levels` times (each new midpoint projected from the
     midpoint of its already projected neighbours, so every start point is close to the surface
     even on a strongly curved tube), then G + 1 nodes are placed at equal arc length along the
-    fine polyline and projected. plane: (nW, 3) constraint normals; owner: (nW,) blocks;
+    fine polyline and projected. Each projection is restricted to the plane normal to the local
+    tangent (the segment being split), so points cannot slide along the curve or jump across a
+    strongly turning edge; cap edges and gently turning edges use their fixed plane instead.
+    plane: (nW, 3) fixed plane normals (zero rows: use the local tangent); owner: (nW,) blocks;
     step: (nW,) step clamp; free_ok: (nW,) bool, may fall back to unconstrained projection;
     centre: (nW, 3) cap centre (NaN: none) for the ray fallback.
     """
@@ -251,7 +269,8 @@ def _geometry_edges(P0, P1, G, project, plane, owner, step, levels, free_ok, cen
     for lev in range(levels):
         k = X.shape[1] - 1
         mid = 0.5 * (X[:, :-1] + X[:, 1:]).reshape(-1, 3)
-        mid = project(mid, np.repeat(plane, k, 0), np.repeat(owner, k), "geometry edge",
+        mid = project(mid, _local_plane(np.repeat(plane, k, 0), (X[:, 1:] - X[:, :-1]).reshape(-1, 3)),
+                      np.repeat(owner, k), "geometry edge",
                       np.repeat(step / 2 ** lev, k), np.repeat(free_ok, k),
                       np.repeat(centre, k, 0)).reshape(nW, k, 3)
         Y = np.empty((nW, 2 * k + 1, 3))
@@ -264,7 +283,9 @@ def _geometry_edges(P0, P1, G, project, plane, owner, step, levels, free_ok, cen
     Ge[:, 0], Ge[:, -1] = P0, P1
     if G > 1:
         rep = G - 1
-        Ge[:, 1:-1] = project(Ge[:, 1:-1].reshape(-1, 3), np.repeat(plane, rep, 0), np.repeat(owner, rep),
+        tan = (X[rows, idx] - X[rows, idx - 1])[:, 1:-1].reshape(-1, 3)
+        Ge[:, 1:-1] = project(Ge[:, 1:-1].reshape(-1, 3), _local_plane(np.repeat(plane, rep, 0), tan),
+                              np.repeat(owner, rep),
                               "geometry edge", np.repeat(step / 2 ** levels, rep),
                               np.repeat(free_ok, rep), np.repeat(centre, rep, 0)).reshape(nW, rep, 3)
     return Ge
@@ -392,19 +413,22 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
     elen = np.linalg.norm(V[edges[:, 1]] - V[edges[:, 0]], axis=1)
     project = _Projector(surface, bs, tol)
     if wall_edges.size:
-        # wall edges that are not on a cap: project within the plane through the chord and the
-        # mean surface normal of its end points, so the curve cannot drift sideways (on a
-        # cylinder or torus this is the cross-section / the plane of the arc)
+        # wall edges that are not on a cap and turn gently (end normals within ~70 degrees):
+        # project within the fixed plane through the chord and the mean end normal, so all
+        # nodes lie on one smooth planar section of the surface (on a cylinder or torus the
+        # cross-section / the plane of the arc). Strongly turning edges (junction saddles) keep a
+        # zero plane here and are projected normal to their local tangent instead.
         _, gv = surface.value_and_gradient(V[edges[wall_edges].ravel()])
         gv = gv / np.maximum(np.linalg.norm(gv, axis=1, keepdims=True), 1e-300)
         nm = gv[0::2] + gv[1::2]
         chord = V[edges[wall_edges, 1]] - V[edges[wall_edges, 0]]
         pn = np.cross(chord, nm)
         ln = np.linalg.norm(pn, axis=1)
-        ok = ln > 1e-6 * np.linalg.norm(chord, axis=1) * np.maximum(np.linalg.norm(nm, axis=1), 1e-300)
+        ok = (ln > 1e-6 * np.linalg.norm(chord, axis=1) * np.maximum(np.linalg.norm(nm, axis=1), 1e-300)) \
+            & (np.einsum("ij,ij->i", gv[0::2], gv[1::2]) > GENTLE_TURN)
         pn[ok] /= ln[ok, None]
         pn[~ok] = 0.0
-        free = np.einsum("ij,ij->i", edge_plane[wall_edges], edge_plane[wall_edges]) == 0
+        free = ~is_cap_edge[wall_edges]
         edge_plane[wall_edges[free]] = pn[free]
     edge_free_ok = np.zeros(nE, bool)                      # not a cap edge: may drop its plane
     edge_free_ok[wall_edges] = ~is_cap_edge[wall_edges]
@@ -459,9 +483,13 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
         points[ids[~w]] = a[:, None] + s[~w][..., None] * (b - a)[:, None]
         if w.any():
             we = sel[w]
-            X = eval_curve(Ge[wall_slot[we]], s[w]).reshape(-1, 3)
+            C = Ge[wall_slot[we]]
+            X = eval_curve(C, s[w]).reshape(-1, 3)
+            _, dphi = lagrange_basis(equispaced_nodes(G), s[w].ravel(), derivative=True)
+            tan = np.einsum("bmg,bgx->bmx", dphi.reshape(s[w].shape + (G + 1,)), C).reshape(-1, 3)
             rep = N - 2
-            points[ids[w]] = project(X, np.repeat(edge_plane[we], rep, 0), np.repeat(edge_owner[we], rep),
+            points[ids[w]] = project(X, _local_plane(np.repeat(edge_plane[we], rep, 0), tan),
+                                     np.repeat(edge_owner[we], rep),
                                      "wall edge", np.repeat(edge_step[we], rep),
                                      np.repeat(edge_free_ok[we], rep),
                                      np.repeat(edge_centre[we], rep, 0)).reshape(-1, rep, 3)
