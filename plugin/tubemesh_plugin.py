@@ -311,8 +311,75 @@ if _SkeletonFromSurface is not None:
     AVAILABLE["Skeleton From Surface"] = "TubemeshSkeletonFromSurface"
 
 
-# ===================================================== filters whose proxies are still to come
+# ============================================================================= Block Structure
 _BlockStructure = _base("Block Structure", "block_structure", "BlockStructure")
+if _BlockStructure is not None:
+
+    @smproxy.filter(name="TubemeshBlockStructure", label="Block Structure")
+    @_proxy_doc("Coarse conforming hex block structure of a vessel skeleton.",
+                """Skeleton polydata (lines + radius point array) -> output 0 Blocks: linear hexes
+                (5 per cross-section: a core square and four wall blocks; junction cubes at
+                branchings), cell data BlockId, SkeletonPointId, SegmentId, BranchId,
+                ScaledJacobian; output 1 Boundary: the boundary quads with BoundaryId (0 wall,
+                1 inlet, 1 + k outlet k). The wall vertices lie on the convolution surface of
+                IsoValue. High Order Hex Mesher builds the same blocks itself.""")
+    @smproperty.xml('<OutputPort name="Blocks" index="0" />')
+    @smproperty.xml('<OutputPort name="Boundary" index="1" />')
+    @smproperty.input(name="Input", port_index=0)
+    @smdomain.datatype(dataTypes=["vtkPolyData"], composite_data_supported=False)
+    @smhint.xml(MENU)
+    class TubemeshBlockStructure(_BlockStructure):
+        """ParaView proxy of tubemesh.filters.block_structure.BlockStructure."""
+
+        @smproperty.doublevector(name="IsoValue", default_values=0.1)
+        @smdomain.doublerange(min=0.01, max=1.9)
+        @_documented
+        def SetIsoValue(self, v):
+            """Iso value C of the convolution surface the wall vertices are projected onto, in
+            (0, 2); default 0.1 (as Convolution Surface and High Order Hex Mesher)."""
+            return _BlockStructure.SetIsoValue(self, v)
+
+        @smproperty.doublevector(name="CoreRatio", default_values=0.55)
+        @smdomain.doublerange(min=0.1, max=0.9)
+        @_documented
+        def SetCoreRatio(self, v):
+            """Half-diagonal of the central square block of a cross-section, as a fraction of
+            the radius; [0.1, 0.9], default 0.55."""
+            return _BlockStructure.SetCoreRatio(self, v)
+
+        @smproperty.doublevector(name="MinSpacing", default_values=0.5)
+        @smdomain.doublerange(min=0.0, max=5.0)
+        @_documented
+        def SetMinSpacing(self, v):
+            """Skeleton points closer than MinSpacing radii (arc length) to the previous kept
+            point get no cross-section; >= 0 (0 keeps every point), default 0.5. Endpoints are
+            always kept."""
+            return _BlockStructure.SetMinSpacing(self, v)
+
+        @smproperty.doublevector(name="MinAngle", default_values=60.0)
+        @smdomain.doublerange(min=0.0, max=180.0)
+        @_documented
+        def SetMinAngle(self, v):
+            """Degrees; two branches leaving a junction at a smaller angle get their junction
+            moved to where their tubes separate; default 60."""
+            return _BlockStructure.SetMinAngle(self, v)
+
+        @smproperty.intvector(name="Inlet", default_values=-1)
+        @smdomain.intrange(min=-1, max=100000)
+        @_documented
+        def SetInlet(self, v):
+            """Skeleton point index of the endpoint that is the inlet (BoundaryId 1); -1
+            (default) = the endpoint with the largest radius."""
+            return _BlockStructure.SetInlet(self, v)
+
+        @smproperty.stringvector(name="RadiusArrayName", default_values="", panel_visibility="advanced")
+        @_documented
+        def SetRadiusArrayName(self, name):
+            """Radius point array of the input skeleton. Empty (default): try Radius, radius,
+            radii, Radii, MaximumInscribedSphereRadius."""
+            return _BlockStructure.SetRadiusArrayName(self, name)
+
+    AVAILABLE["Block Structure"] = "TubemeshBlockStructure"
 
 
 # ======================================================================= High Order Hex Mesher

@@ -105,3 +105,73 @@ def test_mesher_and_quality_match_the_core(tmp_path, case, outlets):
     assert res["hist"] == res["cells"]
     assert "surface" in res["stages"]
     assert seconds < 20
+
+
+def test_block_structure_matches_the_core_and_the_mesher(tmp_path):
+    """Block Structure in pvpython = the core's blocks; the mesher at p = 1, one element per
+    block, meshes exactly those blocks."""
+    from tubemesh.data import demo_path
+    from tubemesh.pipeline import block_structure
+    from tubemesh.skeleton import read_csv
+    bs = block_structure(read_csv(demo_path("aorta_demo")))
+
+    res, _, seconds = run('''
+        import numpy as np
+        from paraview import servermanager as sm
+        from vtkmodules.util.numpy_support import vtk_to_numpy as np_of
+        r = TubemeshSkeletonReader(FileName=DATA + "/aorta_demo.csv")
+        b = BlockStructure(Input=r)
+        m = HighOrderHexMesher(Input=r, Order=1, ElementsPerBlock=[1, 1, 1])
+        g, f, h = sm.Fetch(b, idx=0), sm.Fetch(b, idx=1), sm.Fetch(m, idx=0)
+        report(ports=[b.SMProxy.GetOutputPortName(i) for i in range(2)],
+               blocks=g.GetNumberOfCells(), vertices=g.GetNumberOfPoints(),
+               types=np.unique(np_of(g.GetCellTypesArray())).tolist(),
+               arrays=sorted(g.GetCellData().GetArrayName(i) for i in range(g.GetCellData().GetNumberOfArrays())),
+               faces=f.GetNumberOfCells(),
+               boundary_ids=np.unique(np_of(f.GetCellData().GetArray("BoundaryId"))).tolist(),
+               sj_min=float(np_of(g.GetCellData().GetArray("ScaledJacobian")).min()),
+               mesh_cells=h.GetNumberOfCells(), mesh_types=np.unique(np_of(h.GetCellTypesArray())).tolist())
+    ''', tmp_path)
+    assert res["ports"] == ["Blocks", "Boundary"]
+    assert res["blocks"] == bs.n_blocks and res["vertices"] == bs.n_vertices
+    assert res["faces"] == len(bs.boundary_faces)
+    assert res["types"] == [12] and res["mesh_types"] == [12]
+    assert {"BlockId", "BranchId", "ScaledJacobian"} <= set(res["arrays"])
+    assert res["boundary_ids"] == [0, 1, 2, 3, 4, 5]
+    assert res["sj_min"] > 0
+    assert res["mesh_cells"] == res["blocks"]
+    assert seconds < 20
+
+
+def test_five_filters_chain_to_a_valid_mesh(tmp_path):
+    """Skeleton From Surface -> Block Structure / High Order Hex Mesher -> Quality Metrics, on the
+    convolution surface of the bundled Y (the acceptance chain of the plugin issue)."""
+    res, _, seconds = run('''
+        import numpy as np
+        from paraview import servermanager as sm
+        from vtkmodules.util.numpy_support import vtk_to_numpy as np_of
+        from tubemesh.vtkio.skeleton_io import polydata_to_skeleton
+        r = TubemeshSkeletonReader(FileName=DATA + "/bifurcation_demo.csv")
+        c = ConvolutionSurface(Input=r, SampleSpacing=1.0)
+        s = SkeletonFromSurface(Input=OutputPort(c, 0), TargetTriangles=5000)
+        b = BlockStructure(Input=s)
+        m = HighOrderHexMesher(Input=s, Order=3)
+        q = QualityMetrics(Input=OutputPort(m, 0))
+        q.UpdatePipeline()
+        b.UpdatePipeline()
+        g = sm.Fetch(q, idx=0)
+        sk = polydata_to_skeleton(sm.Fetch(s))
+        report(skeleton=sk.summary(), blocks=b.GetDataInformation(0).GetNumberOfCells(),
+               cells=g.GetNumberOfCells(), types=np.unique(np_of(g.GetCellTypesArray())).tolist(),
+               nodes_per_cell=g.GetCell(0).GetNumberOfPoints(),
+               invalid=int(np_of(g.GetFieldData().GetArray("InvalidElements"))[0]),
+               sj_min=float(np_of(g.GetCellData().GetArray("ScaledJacobian")).min()),
+               boundary_ids=np.unique(np_of(sm.Fetch(m, idx=1).GetCellData().GetArray("BoundaryId"))).tolist())
+    ''', tmp_path)
+    s = res["skeleton"]
+    assert (s["junctions"], s["endpoints"], s["cycles"]) == (1, 3, 0)
+    assert res["types"] == [72] and res["nodes_per_cell"] == 64
+    assert res["cells"] == res["blocks"] > 50
+    assert res["invalid"] == 0 and res["sj_min"] > 0
+    assert res["boundary_ids"] == [0, 1, 2, 3]
+    assert seconds < 20
