@@ -579,12 +579,17 @@ def build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = 
         movable = np.zeros(len(V), bool)
         movable[np.concatenate(B.junction_interior)] = True
         laplacian_smooth(bs, movable & ~bs.wall_vertex, smooth_iterations)
-    if optimise and len(sk.junctions):
-        # only around junctions: plain cross-sections are already as good as they get
-        from scipy.spatial import cKDTree
-        d, j = cKDTree(sk.points[sk.junctions]).query(bs.vertices)
-        near = d <= 3.0 * sk.radii[sk.junctions][j]
-        bs.info["optimisation"] = optimise_vertices(bs, near & ~bs.wall_vertex)
+    if optimise:
+        # around junctions and poor blocks only: plain cross-sections are as good as they get
+        near = np.zeros(bs.n_vertices, bool)
+        if len(sk.junctions):
+            from scipy.spatial import cKDTree
+            d, j = cKDTree(sk.points[sk.junctions]).query(bs.vertices)
+            near = d <= 3.0 * sk.radii[sk.junctions][j]
+        poor = bs.corner_scaled_jacobian() < 0.35
+        near[bs.blocks[poor].ravel()] = True
+        if near.any():
+            bs.info["optimisation"] = optimise_vertices(bs, near & ~bs.wall_vertex)
     if validate:
         _check(bs)
     return bs

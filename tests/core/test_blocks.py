@@ -1,0 +1,124 @@
+"""Block structure: conformity, golden counts, validity on synthetic and real skeletons."""
+import glob
+
+import numpy as np
+import pytest
+
+from tests.conftest import case_path
+from tests.core.blockcases import CASES
+from tubemesh.blocks import BlockStructureError
+from tubemesh.blocks.builder import build_block_structure
+from tubemesh.blocks.smoothing import corner_quality
+from tubemesh.pipeline import block_structure, convolution_surface
+from tubemesh.skeleton import straight_tube
+from tubemesh.surface import CylinderSurface
+
+MIN_SJ = 0.2  # the issue's bar for the linear blocks (the authors' linear meshes reach 0.27-0.36)
+
+
+def check_conforming(bs):
+    bs.validate()
+    faces, _, owners = bs.face_topology
+    inner = owners[:, 1] >= 0
+    # every interior face has exactly two blocks, the boundary is exactly the one-block faces
+    assert inner.sum() + len(bs.boundary_faces) == len(faces)
+    # closed, consistently oriented boundary: each directed edge once, each edge twice
+    he = np.stack([bs.boundary_faces, np.roll(bs.boundary_faces, -1, axis=1)], -1).reshape(-1, 2)
+    assert len(np.unique(he, axis=0)) == len(he)
+    assert (np.unique(np.sort(he, axis=1), axis=0, return_counts=True)[1] == 2).all()
+    # outward: the divergence theorem gives the block volume from the boundary
+    V = bs.vertices
+    f = bs.boundary_faces
+    c = V[f].mean(1)
+    n = 0.5 * np.cross(V[f[:, 2]] - V[f[:, 0]], V[f[:, 3]] - V[f[:, 1]])
+    assert np.isclose(np.einsum("ij,ij->", c, n) / 3, bs.block_volumes().sum(), rtol=0.05)
+
+
+def test_plain_tube_has_125_blocks():
+    bs = build_block_structure(straight_tube(25), CylinderSurface(1.0))
+    check_conforming(bs)
+    assert bs.n_blocks == 125 and bs.n_vertices == 26 * 8
+    assert bs.summary()["boundary"] == {"wall": 100, "inlet": 5, "outlet_1": 5}
+    assert np.isclose(bs.corner_scaled_jacobian().min(), np.sqrt(0.5))
+    # wall vertices on the cylinder
+    r = np.hypot(*bs.vertices[bs.wall_vertex][:, :2].T)
+    assert np.allclose(r, 1.0, atol=1e-9)
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_synthetic_skeletons_give_valid_blocks(name):
+    sk = CASES[name]()
+    bs = block_structure(sk)
+    check_conforming(bs)
+    assert bs.corner_scaled_jacobian().min() >= MIN_SJ
+    ends = sk.endpoints
+    assert len(bs.boundary_names) == 1 + len(ends)
+    # the inlet is the endpoint with the largest radius; every cap has its 5 faces
+    assert bs.endpoint_of_boundary[1] == ends[np.argmax(sk.radii[ends])]
+    assert (np.bincount(bs.boundary_ids)[1:] == 5).all()
+    surf = convolution_surface(sk)
+    f = surf.value(bs.vertices[bs.wall_vertex])
+    assert np.abs(f - surf.iso).max() < 1e-8
+
+
+def test_deterministic():
+    sk = CASES["trifurcation"]()
+    a, b = block_structure(sk), block_structure(sk)
+    assert np.array_equal(a.blocks, b.blocks) and np.array_equal(a.vertices, b.vertices)
+
+
+def test_named_inlet():
+    sk = CASES["Y60"]()
+    bs = block_structure(sk, inlet=int(sk.endpoints[-1]))
+    assert bs.endpoint_of_boundary[1] == sk.endpoints[-1]
+    with pytest.raises(BlockStructureError, match="inlet must be a skeleton endpoint"):
+        block_structure(sk, inlet=0)
+
+
+def test_disconnected_skeleton_is_refused_with_advice():
+    from tubemesh.skeleton import Skeleton
+    a, b = straight_tube(4), straight_tube(3)
+    s = Skeleton(np.r_[a.points, b.points + 10], np.r_[a.radii, b.radii], np.r_[a.edges, b.edges + 5])
+    with pytest.raises(BlockStructureError, match="2 disconnected parts"):
+        block_structure(s)
+
+
+def test_corner_quality_gradient_matches_finite_differences():
+    bs = block_structure(CASES["Y90"]())
+    V = bs.vertices.copy()
+    rng = np.random.default_rng(0)
+    V += 0.05 * rng.standard_normal(V.shape)
+    blocks = bs.blocks[:20]
+    sj, g = corner_quality(V, blocks, gradient=True)
+    b, c, k, ax = 3, 5, 2, 1
+    from tubemesh.blocks.smoothing import _C
+    v = blocks[b, _C[c, k]]
+    h = 1e-6
+    Vp, Vm = V.copy(), V.copy()
+    Vp[v, ax] += h
+    Vm[v, ax] -= h
+    fd = (corner_quality(Vp, blocks)[b, c] - corner_quality(Vm, blocks)[b, c]) / (2 * h)
+    assert np.isclose(g[b, c, k, ax], fd, rtol=1e-5, atol=1e-8)
+
+
+def test_all_synthaorta_skeletons():
+    from tubemesh.vtkio.skeleton_io import read_skeleton
+    files = sorted(glob.glob(str(case_path("synthaorta") / "aorta_*_skeleton.vtp")))
+    worst = []
+    for f in files:
+        bs = block_structure(read_skeleton(f))
+        check_conforming(bs)
+        worst.append(bs.corner_scaled_jacobian().min())
+        assert bs.summary()["boundary"]["inlet"] == 5 and len(bs.boundary_names) == 6
+    assert min(worst) >= 0.15, sorted(worst)[:5]
+
+
+@pytest.mark.parametrize("path", [("iliac_bifurcation_vmtk", "aorta-centerline.vtp"),
+                                  ("coronary_centerline_dbihar", "227A_Centreline.vtk"),
+                                  ("coronary_centerline_dbihar", "721A_Centreline.vtk")])
+def test_real_centerlines(path):
+    from tubemesh.vtkio.skeleton_io import read_skeleton
+    sk = read_skeleton(case_path(*path))
+    bs = block_structure(sk)
+    check_conforming(bs)
+    assert bs.corner_scaled_jacobian().min() >= 0.1
