@@ -58,6 +58,11 @@ class ExtractionOptions:
     junction_ball:  branch points closer to a junction than junction_ball times its radius are
                     replaced by a straight segment before resampling.
     max_turn:       points where the skeleton turns by more than this many degrees are smoothed.
+    radius_weighted_tree: weight cluster-graph edges by length / inscribed radius ** power
+                    (True) or by length only (default: measured more robust on the case set;
+                    the weighted tree avoids carina bridges on some decimated surfaces but can
+                    merge junctions closer than a radius).
+    radius_weight_power: the power above.
     keep_cycles:    keep genus-many cycles (True) or always return a tree (False).
     center:         re-centre the resampled points in their local cross-sections.
     embedding:      "contracted" (cluster mean of the contracted vertices) or "original"
@@ -78,6 +83,8 @@ class ExtractionOptions:
     wl0_factor: float = 1.0
     junction_ball: float = 1.0
     max_turn: float = 40.0
+    radius_weighted_tree: bool = False
+    radius_weight_power: float = 0.5
 
 
 @dataclass
@@ -716,11 +723,22 @@ def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None =
     if len(he) == 0:
         raise ExtractionError("the contracted surface fell into a single cluster; the surface is too small "
                               "for its triangle size (refine it or lower TargetTriangles' decimation)")
-    w = np.linalg.norm(cx[he[:, 0]] - cx[he[:, 1]], axis=1) + 1e-12 * _diag(vc)
-    tree = _tree_edges(k, he, w, genus, o.keep_cycles)
-    g = _Graph(cx if o.embedding == "contracted" else ce, tree)
     def inside(pts):
         return inside_closed_surface(pts, vc, fc)
+
+    # edge weight: length over the inscribed radius along it, so the tree runs through the
+    # thick interior and not over bridges that half-contracted carinas leave between branches
+    length = np.linalg.norm(cx[he[:, 0]] - cx[he[:, 1]], axis=1) + 1e-12 * _diag(vc)
+    w = length
+    if o.radius_weighted_tree:
+        d_c = radius_fn(cx) * inside(cx)
+        mid = 0.5 * (cx[he[:, 0]] + cx[he[:, 1]])
+        d_m = radius_fn(mid) * inside(mid)
+        eff = np.minimum(np.minimum(d_c[he[:, 0]], d_c[he[:, 1]]), d_m)
+        floor = 0.02 * np.median(d_c[d_c > 0]) if (d_c > 0).any() else 1.0
+        w = length / np.maximum(eff, floor) ** o.radius_weight_power
+    tree = _tree_edges(k, he, w, genus, o.keep_cycles)
+    g = _Graph(cx if o.embedding == "contracted" else ce, tree)
 
     g.points = _medial(g.points, g.edges, samples, stree, inside=inside)
     ncomp, _ = connected_components(coo_matrix((np.ones(len(g.edges)), tuple(g.edges.T)), shape=(k, k)), directed=False)
