@@ -196,8 +196,10 @@ class _Projector:
         b = int(owner_block[bad[0]])
         raise MeshingError(
             f"{len(bad)} {what} node(s) did not reach the surface; first in {_block_name(self.bs, b)} "
-            f"starting at {X[bad[0]].tolist()} ({detail}). Is the block structure too far from the "
-            f"surface there, or the geometry order too high for this block?")
+            f"starting at {X[bad[0]].tolist()} ({detail}). Likely causes: the block is too coarse or "
+            f"too far from the surface there, or (cap points, projected within the cap plane) the "
+            f"surface does not cross the cap plane near that point, e.g. where the surfaces of two "
+            f"branches merge.")
 
 
 def _first_index(ids, n):
