@@ -100,3 +100,24 @@ def test_too_small_surface_raises():
     f = np.array([[0, 1, 2], [0, 1, 3], [1, 2, 3], [0, 2, 3]])
     with pytest.raises(ExtractionError, match="triangles"):
         skeleton_from_triangles(v, f)
+
+
+def test_torus_keeps_its_cycle():
+    R, r, nu, nv = 10.0, 2.0, 120, 24
+    u = np.linspace(0, 2 * np.pi, nu, endpoint=False)
+    w = np.linspace(0, 2 * np.pi, nv, endpoint=False)
+    U, W = np.meshgrid(u, w, indexing="ij")
+    pts = np.c_[((R + r * np.cos(W)) * np.cos(U)).ravel(), ((R + r * np.cos(W)) * np.sin(U)).ravel(),
+                (r * np.sin(W)).ravel()]
+    i, j = np.meshgrid(np.arange(nu), np.arange(nv), indexing="ij")
+    a = i * nv + j
+    b = ((i + 1) % nu) * nv + j
+    c = i * nv + (j + 1) % nv
+    d = ((i + 1) % nu) * nv + (j + 1) % nv
+    faces = np.vstack([np.c_[a.ravel(), b.ravel(), d.ravel()], np.c_[a.ravel(), d.ravel(), c.ravel()]])
+    assert surface_genus(pts, faces) == 1
+    sk = skeleton_from_triangles(pts, faces)
+    assert sk.n_cycles == 1 and len(sk.junctions) == 0 and len(sk.endpoints) == 0
+    ring = np.hypot(sk.points[:, 0], sk.points[:, 1])
+    assert np.abs(ring / R - 1).max() < 0.05
+    assert np.abs(sk.radii / r - 1).mean() < 0.15
