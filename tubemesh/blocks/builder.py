@@ -59,6 +59,7 @@ class _Builder:
         self.glued = set()        # (junction, neighbour) whose branch is a shared cube face
         self.glue_faces = {}      # (junction, neighbour) -> (8,) inner + outer face corners, ccw about n
         self.junction_interior = []  # vertex ids inside junction cubes (may be smoothed)
+        self.junction_corners = []   # outer cube corners (on the wall)
 
     # -------------------------------------------------------------- helpers
     def add_vertices(self, pts) -> np.ndarray:
@@ -188,6 +189,7 @@ class _Builder:
         inner = self.add_vertices(X + g.inner * size * corners @ R.T)
         self.junction_interior.append(inner)
         outer = self.add_vertices(X + g.corner * size * _unit(corners) @ R.T)
+        self.junction_corners.append(outer)
         cidx = {tuple(c.astype(int)): k for k, c in enumerate(corners)}
         # inner cube (canonical corner order)
         self.add_block(inner[[cidx[c] for c in [(-1, -1, -1), (1, -1, -1), (1, 1, -1), (-1, 1, -1),
@@ -250,6 +252,7 @@ class _Builder:
         self.sections = [(remap(sec), nrm, org) for sec, nrm, org in self.sections]
         self.port = {k: (remap(sec), u, v, n) for k, (sec, u, v, n) in self.port.items()}
         self.junction_interior = [remap(ids) for ids in self.junction_interior]
+        self.junction_corners = [remap(ids) for ids in self.junction_corners]
         return V[used], renum[blocks]
 
     # -------------------------------------------------------------- branches
@@ -455,7 +458,8 @@ def build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = 
                           core_ratio: float = 0.55, min_spacing: float = 0.5, separation: float = 1.05,
                           inlet: int | None = None, project: bool = True, validate: bool = True,
                           smooth_iterations: int = 20, min_angle: float = 60.0,
-                          optimise: bool = True, fillet_spacing: float = 0.0, junction_spacing: float = 0.5) -> BlockStructure:
+                          optimise: bool = True, fillet_spacing: float = 0.0, junction_spacing: float = 0.5,
+                          slide_corners: bool = False) -> BlockStructure:
     """Coarse conforming hex blocks of a skeleton.
 
     skeleton: validated Skeleton (junctions of 3..6 branches, cycles allowed).
@@ -469,6 +473,11 @@ def build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = 
     inlet: skeleton endpoint that is the inlet (default: the endpoint with the largest radius).
     min_angle: degrees; branch pairs leaving a junction at a smaller angle get their junction
         moved to where their tubes separate (see topology.split_small_angles).
+    optimise: move interior vertices near junctions and of poor blocks to raise the minimum
+        corner scaled Jacobian (soft-min L-BFGS); slide_corners also lets the junction cube
+        corners slide on the wall (slower, small gains).
+    junction_spacing: edges at junctions are split into pieces of this many branch radii so the
+        first cross-section can sit where the branch clears the junction.
     block_point / block_segment refer to the input skeleton.
     """
     skeleton.validate()
@@ -590,6 +599,8 @@ def build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = 
         near[bs.blocks[poor].ravel()] = True
         if near.any():
             bs.info["optimisation"] = optimise_vertices(bs, near & ~bs.wall_vertex)
+        if slide_corners and surface is not None and project and B.junction_corners:
+            _slide_corners(bs, B, surface, near & ~bs.wall_vertex)
     if validate:
         _check(bs)
     return bs
@@ -636,6 +647,34 @@ def _project_wall(bs: BlockStructure, B: _Builder, surface: ImplicitSurface):
             raise BlockStructureError(
                 f"block vertex near skeleton point {bs.block_point[b]} could not be projected onto the surface: {exc}") from None
         V[idx] = pr.points
+
+
+def _slide_corners(bs: BlockStructure, B: _Builder, surface: ImplicitSurface, interior: np.ndarray, rounds: int = 2):
+    """Let the junction cube corners slide on the wall to raise the block quality.
+
+    The corners and the interior vertices are optimised together (the corners leave the
+    surface), the corners are projected back, the interior re-optimised; a round is kept only
+    if it raised the minimum corner scaled Jacobian.
+    """
+    corners = np.unique(np.concatenate(B.junction_corners))
+    corners = corners[bs.wall_vertex[corners]]
+    movable = interior.copy()
+    movable[corners] = True
+    scale = float(np.median(B.sk.radii))
+    for _ in range(rounds):
+        before = bs.corner_scaled_jacobian().min()
+        saved = bs.vertices.copy()
+        optimise_vertices(bs, movable)
+        try:
+            bs.vertices[corners] = surface.project_to_surface(bs.vertices[corners], max_step=0.5 * scale, max_iter=60).points
+        except ProjectionError:
+            bs.vertices[:] = saved
+            return
+        optimise_vertices(bs, interior)
+        if bs.corner_scaled_jacobian().min() <= before + 1e-4:
+            bs.vertices[:] = saved
+            return
+    bs.info["corner_sliding_min_sj"] = float(bs.corner_scaled_jacobian().min())
 
 
 def _check(bs: BlockStructure):
