@@ -24,7 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.sparse import coo_matrix, csr_matrix, diags
+from scipy.sparse import coo_matrix, diags
 from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
 from scipy.sparse.linalg import splu
 from scipy.spatial import cKDTree
@@ -443,7 +443,6 @@ def _prune(g: _Graph, radius_fn, factor: float, protect=(), mode="ball"):
         for _, ch in cands.values():
             drop[ch[1:]] = True
         g.compact(~drop)
-        protect = protect  # indices of protected points shift: caller re-attaches caps later
 
 
 def _merge_junctions(g: _Graph, radius_fn, factor: float):
@@ -544,8 +543,7 @@ def _tree_edges(n, edges, weights, genus, keep_cycles):
     for _ in range(genus):
         if len(extra) == 0:
             break
-        tg = coo_matrix((np.linalg.norm(np.ones((len(tree), 1)), axis=1) * 0 + _tree_w(tree, edges, weights),
-                         tuple(tree.T)), shape=(n, n)).tocsr()
+        tg = coo_matrix((_tree_w(tree, edges, weights), tuple(tree.T)), shape=(n, n)).tocsr()
         src = np.unique(extra[:, 0])
         dist = shortest_path(tg, directed=False, indices=src)
         row = np.searchsorted(src, extra[:, 0])
@@ -654,6 +652,80 @@ def _tangents(points, edges):
     return t / np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-300)
 
 
+def _attach_caps(g: _Graph, cap_pts, cap_r, diag):
+    """Open ends: make each cap centre the endpoint of the nearest terminal branch (points of
+    that branch within 0.75 cap radii of the centre are dropped). Returns (number attached,
+    set of the cap points' indices in g)."""
+    attached = 0
+    for c, rc in zip(cap_pts, cap_r):
+        sk = g.skeleton()
+        ends = sk.endpoints
+        if len(ends) == 0:
+            break
+        de = np.linalg.norm(g.points[ends] - c, axis=1)
+        j = int(np.argmin(de))
+        if de[j] > 3.0 * rc:
+            continue
+        chain = next(ch for ch in sk.branches if ends[j] in (ch[0], ch[-1]))
+        if chain[0] != ends[j]:
+            chain = chain[::-1]
+        near = np.linalg.norm(g.points[chain] - c, axis=1) < 0.75 * rc
+        near[-1] = False  # never drop the far end (junction or other endpoint)
+        ndrop = int(np.argmin(near)) if not near.all() else len(near) - 1
+        keep = np.ones(len(g.points), bool)
+        keep[chain[:ndrop]] = False
+        anchor = int(chain[ndrop])
+        new = g.compact(keep)
+        g.points = np.vstack([g.points, c])
+        g.edges = np.vstack([g.edges, [new[anchor], len(g.points) - 1]])
+        attached += 1
+    cap_set = set()
+    if len(cap_pts):
+        dc, ic = cKDTree(g.points).query(cap_pts)
+        cap_set = set(ic[dc < 1e-9 * diag].tolist())
+    return attached, cap_set
+
+
+def _resample_graph(g: _Graph, cap_set, radius_fn, o: ExtractionOptions):
+    """Smooth and resample every branch at o.spacing local radii, junctions and endpoints kept.
+    Returns (points (n, 3), edges (m, 2), cap_nodes (k,) indices of the cap points)."""
+    sk = g.skeleton()
+    deg = sk.degree
+    nodes = np.flatnonzero(deg != 2)
+    node_new = -np.ones(len(g.points), np.int64)
+    node_new[nodes] = np.arange(len(nodes))
+    pts = [g.points[nodes]]
+    edges = []
+    count = len(nodes)
+    r_nodes = radius_fn(g.points)
+    for ch in sk.branches:
+        # inside a junction's inscribed sphere the contracted curve is ill-defined: go straight
+        # from the junction to the first point outside its sphere
+        keep = np.ones(len(ch), bool)
+        for end in (ch[0], ch[-1]):
+            if deg[end] >= 3:
+                dist = np.linalg.norm(g.points[ch[1:-1]] - g.points[end], axis=1)
+                keep[1:-1] &= dist > o.junction_ball * r_nodes[end]
+        ch_pts = g.points[ch[keep]]
+        cpts = _smooth_chain(ch_pts)
+        cpts[0], cpts[-1] = ch_pts[0], ch_pts[-1]
+        rs = _resample_chain(cpts, radius_fn(cpts), o.spacing)
+        inner = rs[1:-1]
+        ids = np.concatenate([[node_new[ch[0]]], count + np.arange(len(inner)), [node_new[ch[-1]]]])
+        if node_new[ch[0]] < 0:  # pure loop without nodes: keep its first point as a node
+            ids[0] = ids[-1] = count + len(inner)
+            inner = np.vstack([inner, rs[:1]])
+        pts.append(inner)
+        edges.append(np.c_[ids[:-1], ids[1:]])
+        count += len(inner)
+    p = np.vstack(pts)
+    e = np.vstack(edges)
+    e = np.unique(np.sort(e, axis=1), axis=0)
+    e = e[e[:, 0] != e[:, 1]]
+    cap_nodes = np.array(sorted(node_new[i] for i in cap_set), np.int64)
+    return p, e, cap_nodes
+
+
 def _place_junctions(g, x, d_raw, radius_fn, inside):
     """Move each junction to the contracted vertex nearby with the largest inscribed sphere
     (inside the surface): the cluster mean of a half-contracted bifurcation can sit on the
@@ -723,6 +795,7 @@ def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None =
     if len(he) == 0:
         raise ExtractionError("the contracted surface fell into a single cluster; the surface is too small "
                               "for its triangle size (refine it or lower TargetTriangles' decimation)")
+
     def inside(pts):
         return inside_closed_surface(pts, vc, fc)
 
@@ -749,72 +822,8 @@ def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None =
     _prune(g, radius_fn, o.prune_length, mode=o.prune_mode)
     _place_junctions(g, x, d_raw, radius_fn, inside)
 
-
-    # open ends: the cap centres become the endpoints
-    cap_pts = vc[caps] if len(caps) else np.zeros((0, 3))
-    attached = 0
-    for c, rc in zip(cap_pts, cap_r):
-        sk = g.skeleton()
-        ends = sk.endpoints
-        if len(ends) == 0:
-            break
-        de = np.linalg.norm(g.points[ends] - c, axis=1)
-        j = int(np.argmin(de))
-        if de[j] > 3.0 * rc:
-            continue
-        chain = next(ch for ch in sk.branches if ends[j] in (ch[0], ch[-1]))
-        if chain[0] != ends[j]:
-            chain = chain[::-1]
-        near = np.linalg.norm(g.points[chain] - c, axis=1) < 0.75 * rc
-        near[-1] = False  # never drop the far end (junction or other endpoint)
-        ndrop = int(np.argmin(near)) if not near.all() else len(near) - 1
-        keep = np.ones(len(g.points), bool)
-        keep[chain[:ndrop]] = False
-        anchor = int(chain[ndrop])
-        new = g.compact(keep)
-        g.points = np.vstack([g.points, c])
-        g.edges = np.vstack([g.edges, [new[anchor], len(g.points) - 1]])
-        attached += 1
-    cap_set = set()
-    if len(cap_pts):
-        dc, ic = cKDTree(g.points).query(cap_pts)
-        cap_set = set(ic[dc < 1e-9 * _diag(vc)].tolist())
-
-    # smooth + resample every branch at spacing * radius
-    sk = g.skeleton()
-    deg = sk.degree
-    nodes = np.flatnonzero(deg != 2)
-    node_new = -np.ones(len(g.points), np.int64)
-    node_new[nodes] = np.arange(len(nodes))
-    pts = [g.points[nodes]]
-    edges = []
-    count = len(nodes)
-    r_nodes = radius_fn(g.points)
-    for ch in sk.branches:
-        # inside a junction's inscribed sphere the contracted curve is ill-defined: go straight
-        # from the junction to the first point outside its sphere
-        keep = np.ones(len(ch), bool)
-        for end, sl in ((ch[0], slice(1, len(ch) - 1)), (ch[-1], slice(1, len(ch) - 1))):
-            if deg[end] >= 3:
-                dist = np.linalg.norm(g.points[ch[sl]] - g.points[end], axis=1)
-                keep[sl] &= dist > o.junction_ball * r_nodes[end]
-        ch_pts = g.points[ch[keep]]
-        cpts = _smooth_chain(ch_pts)
-        cpts[0], cpts[-1] = ch_pts[0], ch_pts[-1]
-        rs = _resample_chain(cpts, radius_fn(cpts), o.spacing)
-        inner = rs[1:-1]
-        ids = np.concatenate([[node_new[ch[0]]], count + np.arange(len(inner)), [node_new[ch[-1]]]])
-        if node_new[ch[0]] < 0:  # pure loop without nodes: keep its first point as a node
-            ids[0] = ids[-1] = count + len(inner)
-            inner = np.vstack([inner, rs[:1]])
-        pts.append(inner)
-        edges.append(np.c_[ids[:-1], ids[1:]])
-        count += len(inner)
-    p = np.vstack(pts)
-    e = np.vstack(edges)
-    e = np.unique(np.sort(e, axis=1), axis=0)
-    e = e[e[:, 0] != e[:, 1]]
-    cap_nodes = np.array([node_new[i] for i in cap_set], np.int64)
+    attached, cap_set = _attach_caps(g, vc[caps] if len(caps) else np.zeros((0, 3)), cap_r, _diag(vc))
+    p, e, cap_nodes = _resample_graph(g, cap_set, radius_fn, o)
 
     # re-centre in the cross-sections (away from junctions), then radii
     degree = np.bincount(e.ravel(), minlength=len(p))

@@ -9,7 +9,6 @@ from tubemesh.vtkio.surface_io import (decimate, image_to_surface, is_image_file
 
 
 def test_sphere_image_to_surface_radius():
-    from vtkmodules.vtkImagingCore import vtkImageShiftScale  # noqa: F401  (vtk present)
     from vtkmodules.vtkCommonDataModel import vtkImageData
     from tubemesh.vtkio.arrays import to_vtk_array
     n = 40
