@@ -1,0 +1,45 @@
+"""Helpers shared by the skeleton-based subcommands."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from . import InputError
+
+
+def add_skeleton_args(p):
+    p.add_argument("skeleton", help="skeleton file (.vtp/.vtk polylines with a radius array, .swc, .csv, .json)")
+    p.add_argument("--radius-array", default=None, help="name of the radius point array (default: Radius, "
+                   "radius, radii, MaximumInscribedSphereRadius)")
+    p.add_argument("--iso", type=float, default=0.1, help="iso value C of the convolution surface, in (0, 2); "
+                   "smaller blends less at junctions (default 0.1)")
+
+
+def add_block_args(p):
+    p.add_argument("--inlet", type=int, default=None, help="skeleton endpoint that is the inlet "
+                   "(default: the endpoint with the largest radius)")
+    p.add_argument("--min-spacing", type=float, default=0.5,
+                   help="minimum cross-section spacing along a branch, in radii (default 0.5)")
+    p.add_argument("--min-angle", type=float, default=60.0,
+                   help="branches closer than this angle (degrees) at a junction get a split junction (default 60)")
+
+
+def block_options(args) -> dict:
+    return {"inlet": args.inlet, "min_spacing": args.min_spacing, "min_angle": args.min_angle}
+
+
+def load_skeleton(args, progress):
+    from ..skeleton import SkeletonError
+    from ..vtkio.skeleton_io import read_skeleton
+    path = Path(args.skeleton)
+    if not path.exists():
+        raise InputError(f"{path}: no such file")
+    if not 0 < args.iso < 2:
+        raise InputError(f"--iso must be in (0, 2), got {args.iso}")
+    with progress.stage("read skeleton"):
+        try:
+            sk = read_skeleton(path, radius_array=args.radius_array).validate()
+        except SkeletonError as exc:
+            raise InputError(f"{path}: {exc}") from None
+    if sk.n_components > 1:
+        raise InputError(f"{path}: the skeleton has {sk.n_components} disconnected parts; split it and mesh each")
+    return sk

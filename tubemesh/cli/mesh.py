@@ -1,0 +1,80 @@
+"""`tubemesh mesh SKELETON -o OUT.vtu`: the graded high-order hex mesh of a skeleton."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from . import InputError, Progress, add_common, emit
+from ._common import add_block_args, add_skeleton_args, block_options, load_skeleton
+
+
+def register(subparsers):
+    p = subparsers.add_parser(
+        "mesh", help="graded conforming high-order hex mesh of a skeleton",
+        description="Skeleton -> convolution surface -> block structure -> Lagrange hex mesh. "
+                    "OUT.vtu gets VTK_LAGRANGE_HEXAHEDRON cells (BlockId, BranchId) and "
+                    "OUT_boundary.vtu the tagged boundary quads (wall, inlet, outlet_k); an OUT "
+                    "ending in .msh writes Gmsh MSH 4.1 with physical groups instead.",
+        epilog="example: tubemesh mesh aorta.vtp -o aorta.vtu --order 3 --elements 2 --grading 0.5")
+    add_skeleton_args(p)
+    add_block_args(p)
+    p.add_argument("-o", "--output", required=True, help="mesh file (.vtu, .vtk legacy 5.1, or .msh)")
+    p.add_argument("--order", type=int, default=2, help="element order p, 1..10 (default 2)")
+    p.add_argument("--elements", type=int, nargs="+", default=[1],
+                   help="elements per block edge: N, or radial circumferential axial (default 1)")
+    p.add_argument("--grading", type=float, default=0.0, help="wall grading m in (-1, 1); m > 0 thins the "
+                   "wall layers (default 0)")
+    p.add_argument("--grading-kind", choices=("quadratic", "cubic"), default="quadratic")
+    p.add_argument("--geometry-order", type=int, default=None, help="order of the surface representation "
+                   "(default max(order, 4))")
+    p.add_argument("--strict", action="store_true", help="exit 1 if any element is invalid")
+    add_common(p)
+    p.set_defaults(func=run)
+
+
+def run(args):
+    from .. import pipeline
+    from ..blocks import BlockStructureError
+    from ..mesher import mesh_blocks
+    from ..quality import element_quality
+    progress = Progress(args.quiet)
+    if not 1 <= args.order <= 10:
+        raise InputError(f"--order must be in 1..10, got {args.order}")
+    if len(args.elements) not in (1, 3) or min(args.elements) < 1:
+        raise InputError(f"--elements takes N or 3 counts >= 1, got {args.elements}")
+    if not -1 < args.grading < 1:
+        raise InputError(f"--grading must be in (-1, 1), got {args.grading}")
+    elements = args.elements[0] if len(args.elements) == 1 else tuple(args.elements)
+    sk = load_skeleton(args, progress)
+    with progress.stage("surface"):
+        surface = pipeline.convolution_surface(sk, args.iso)
+    with progress.stage("blocks"):
+        try:
+            bs = pipeline.block_structure(sk, surface, **block_options(args))
+        except BlockStructureError as exc:
+            raise InputError(str(exc)) from None
+    with progress.stage("mesh"):
+        mesh = mesh_blocks(bs, surface, order=args.order, elements=elements, grading=args.grading,
+                           grading_kind=args.grading_kind, geometry_order=args.geometry_order)
+    with progress.stage("quality"):
+        q = element_quality(mesh)
+    out = Path(args.output)
+    with progress.stage("write"):
+        write_mesh(mesh, out)
+    summary = {"output": str(out), "blocks": bs.n_blocks, "elements": mesh.n_cells, "nodes": mesh.n_points,
+               "order": mesh.order, "min_scaled_jacobian": float(q.scaled_jacobian.min()),
+               "invalid_elements": int(q.n_invalid), **mesh.summary(), "seconds": progress.seconds}
+    emit(summary, args.json)
+    if q.n_invalid:
+        progress.message(f"warning: {q.n_invalid} of {mesh.n_cells} elements are invalid (min det J <= 0)")
+    return 1 if (args.strict and q.n_invalid) else 0
+
+
+def write_mesh(mesh, out: Path):
+    """VTU/legacy VTK mesh + <stem>_boundary.vtu, or a Gmsh .msh with physical groups."""
+    if out.suffix.lower() == ".msh":
+        from ..gmsh_io import write_msh
+        write_msh(mesh, out)
+        return
+    from ..vtkio.hexmesh import boundary_to_vtk, write_vtu
+    write_vtu(mesh, out)
+    write_vtu(boundary_to_vtk(mesh), out.with_name(out.stem + "_boundary.vtu"))
