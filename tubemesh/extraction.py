@@ -31,7 +31,7 @@ from scipy.spatial import cKDTree
 
 from .skeleton import Skeleton, SkeletonError
 
-__all__ = ["inside_closed_surface", "ExtractionError", "ExtractionOptions", "ContractionResult", "clean_triangles",
+__all__ = ["InsideTest", "inside_closed_surface", "ExtractionError", "ExtractionOptions", "ContractionResult", "clean_triangles",
            "boundary_loops", "cap_boundary_loops", "cotangent_laplacian", "contract_mesh",
            "skeleton_from_triangles", "surface_genus", "triangle_areas"]
 
@@ -63,6 +63,9 @@ class ExtractionOptions:
                     the weighted tree avoids carina bridges on some decimated surfaces but can
                     merge junctions closer than a radius).
     radius_weight_power: the power above.
+    surgery:        "tree" (minimum spanning tree of the clusters of all contracted vertices) or
+                    "paths" (then re-routed along minimal paths of cost length / r^2 between the
+                    tree's endpoints, kept when the endpoint and junction counts are unchanged).
     keep_cycles:    keep genus-many cycles (True) or always return a tree (False).
     center:         re-centre the resampled points in their local cross-sections.
     embedding:      "contracted" (cluster mean of the contracted vertices) or "original"
@@ -85,6 +88,7 @@ class ExtractionOptions:
     max_turn: float = 40.0
     radius_weighted_tree: bool = False
     radius_weight_power: float = 0.5
+    surgery: str = "paths"
 
 
 @dataclass
@@ -211,30 +215,64 @@ def surface_genus(vertices, faces) -> int:
     return max(0, (2 - chi) // 2)
 
 
-def inside_closed_surface(points, vertices, faces, chunk: int = 4_000_000) -> np.ndarray:
-    """(k,) bool: is each point inside the closed triangle surface? Orientation-free: parity of
-    the crossings of rays along +x, +y and +z (majority vote), with a bounding-box pre-filter.
+def _expand_ranges(starts, counts):
+    """Concatenate arange(s, s + c) for each (s, c); returns (values, owner index)."""
+    owner = np.repeat(np.arange(len(counts)), counts)
+    offsets = np.arange(int(counts.sum())) - np.repeat(np.cumsum(counts) - counts, counts)
+    return np.repeat(starts, counts) + offsets, owner
 
-    points (k, 3), vertices (n, 3), faces (m, 3).
+
+class InsideTest:
+    """Point-in-closed-surface test, orientation-free: parity of the crossings of rays along
+    +x, +y and +z (majority vote). The triangles are binned once on a grid x grid raster of
+    the plane orthogonal to each ray, so each query point only meets its cell's triangles.
+
+    vertices (n, 3), faces (m, 3); call with points (k, 3) -> (k,) bool.
     """
-    p = np.atleast_2d(np.asarray(points, float))
-    tri = vertices[faces]  # (m, 3, 3)
-    lo, hi = tri.min(1), tri.max(1)
-    votes = np.zeros(len(p), np.int64)
-    step = max(1, chunk // max(len(faces), 1))
-    for axis in range(3):
-        a1, a2 = (axis + 1) % 3, (axis + 2) % 3
-        for s0 in range(0, len(p), step):
-            q = p[s0:s0 + step]
-            mask = ((lo[None, :, a1] <= q[:, None, a1]) & (hi[None, :, a1] >= q[:, None, a1])
-                    & (lo[None, :, a2] <= q[:, None, a2]) & (hi[None, :, a2] >= q[:, None, a2])
-                    & (hi[None, :, axis] >= q[:, None, axis]))
-            k, m = np.nonzero(mask)
-            if len(k) == 0:
+
+    def __init__(self, vertices, faces, grid: int = 48):
+        self.tri = np.asarray(vertices, float)[np.asarray(faces, np.int64)]  # (m, 3, 3)
+        self.lo, self.hi = self.tri.min(1), self.tri.max(1)
+        self.box_lo, self.box_hi = self.lo.min(0), self.hi.max(0)
+        self.size = np.maximum(self.box_hi - self.box_lo, 1e-300)
+        self.grid = grid
+        self.bins = []
+        for axis in range(3):
+            a1, a2 = (axis + 1) % 3, (axis + 2) % 3
+            i0, i1 = self._cell(self.lo[:, a1], a1), self._cell(self.hi[:, a1], a1)
+            j0, j1 = self._cell(self.lo[:, a2], a2), self._cell(self.hi[:, a2], a2)
+            ti, tri_of_i = _expand_ranges(i0, i1 - i0 + 1)
+            tj, row = _expand_ranges(j0[tri_of_i], (j1 - j0 + 1)[tri_of_i])
+            c_id = ti[row] * grid + tj
+            order = np.argsort(c_id, kind="stable")
+            bounds = np.searchsorted(c_id[order], np.arange(grid * grid + 1))
+            self.bins.append((tri_of_i[row][order], bounds))
+
+    def _cell(self, c, ax):
+        return np.clip(((c - self.box_lo[ax]) / self.size[ax] * self.grid).astype(np.int64), 0, self.grid - 1)
+
+    def __call__(self, points) -> np.ndarray:
+        p = np.atleast_2d(np.asarray(points, float))
+        tri, lo, hi = self.tri, self.lo, self.hi
+        votes = np.zeros(len(p), np.int64)
+        for axis in range(3):
+            a1, a2 = (axis + 1) % 3, (axis + 2) % 3
+            t_sorted, bounds = self.bins[axis]
+            pc = self._cell(p[:, a1], a1) * self.grid + self._cell(p[:, a2], a2)
+            in_box = ((p[:, a1] >= self.box_lo[a1]) & (p[:, a1] <= self.box_hi[a1])
+                      & (p[:, a2] >= self.box_lo[a2]) & (p[:, a2] <= self.box_hi[a2]))
+            cnt = np.where(in_box, bounds[pc + 1] - bounds[pc], 0)
+            idx, k = _expand_ranges(bounds[pc], cnt)
+            if len(idx) == 0:
                 continue
+            m = t_sorted[idx]
+            q = p[k]
+            keep = ((lo[m, a1] <= q[:, a1]) & (hi[m, a1] >= q[:, a1]) & (lo[m, a2] <= q[:, a2])
+                    & (hi[m, a2] >= q[:, a2]) & (hi[m, axis] >= q[:, axis]))
+            k, m, q = k[keep], m[keep], q[keep]
             # 2D barycentric test in the plane orthogonal to the ray, then the crossing side
             t = tri[m]
-            y = q[k][:, [a1, a2]]
+            y = q[:, [a1, a2]]
             a, b, c = t[:, 0][:, [a1, a2]], t[:, 1][:, [a1, a2]], t[:, 2][:, [a1, a2]]
             det = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1])
             ok = np.abs(det) > 1e-300
@@ -244,9 +282,14 @@ def inside_closed_surface(points, vertices, faces, chunk: int = 4_000_000) -> np
             l0 = 1 - l1 - l2
             hit = ok & (l0 >= 0) & (l1 >= 0) & (l2 >= 0)
             xa = l0 * t[:, 0, axis] + l1 * t[:, 1, axis] + l2 * t[:, 2, axis]
-            hit &= xa > q[k, axis]
-            votes[s0:s0 + step] += np.bincount(k[hit], minlength=len(q)) % 2
-    return votes >= 2
+            hit &= xa > q[:, axis]
+            votes += np.bincount(k[hit], minlength=len(p)) % 2
+        return votes >= 2
+
+
+def inside_closed_surface(points, vertices, faces) -> np.ndarray:
+    """(k,) bool: is each point inside the closed triangle surface (see :class:`InsideTest`)?"""
+    return InsideTest(vertices, faces)(points)
 
 
 # ------------------------------------------------------------------------- contraction
@@ -652,6 +695,90 @@ def _tangents(points, edges):
     return t / np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-300)
 
 
+def _tree_graph(ids, mesh_edges, x, vc, rx, o, genus, radius_fn, inside, samples, stree, d_raw):
+    """Cluster the contracted vertices ids (at o.cluster_size local radii), join clusters that
+    share one of mesh_edges, reduce to a tree (plus genus cycles), refine and prune.
+    Returns (_Graph, number of clusters)."""
+    xs = x[ids]
+    lab_s = _cluster(xs, o.cluster_size * rx[ids], np.argsort(-rx[ids], kind="stable"))
+    lab = -np.ones(len(x), np.int64)
+    lab[ids] = lab_s
+    k = int(lab_s.max()) + 1
+    cx = _group_mean(lab_s, xs, k)
+    ce = _group_mean(lab_s, vc[ids], k)
+    he = np.sort(lab[mesh_edges], axis=1)
+    he = he[(he >= 0).all(1) & (he[:, 0] != he[:, 1])]
+    he = np.unique(he, axis=0)
+    if len(he) == 0:
+        raise ExtractionError("the contracted surface fell into a single cluster; the surface is too small "
+                              "for its triangle size (refine it or lower TargetTriangles' decimation)")
+    # edge weight: length, optionally over the inscribed radius along it
+    length = np.linalg.norm(cx[he[:, 0]] - cx[he[:, 1]], axis=1) + 1e-12 * _diag(vc)
+    w = length
+    if o.radius_weighted_tree:
+        d_c = radius_fn(cx) * inside(cx)
+        mid = 0.5 * (cx[he[:, 0]] + cx[he[:, 1]])
+        d_m = radius_fn(mid) * inside(mid)
+        eff = np.minimum(np.minimum(d_c[he[:, 0]], d_c[he[:, 1]]), d_m)
+        floor = 0.02 * np.median(d_c[d_c > 0]) if (d_c > 0).any() else 1.0
+        w = length / np.maximum(eff, floor) ** o.radius_weight_power
+    tree = _tree_edges(k, he, w, genus, o.keep_cycles)
+    g = _Graph(cx if o.embedding == "contracted" else ce, tree)
+    g.points = _medial(g.points, g.edges, samples, stree, inside=inside)
+    _place_junctions(g, x, d_raw, radius_fn, inside)
+    _prune(g, radius_fn, o.prune_length, mode=o.prune_mode)
+    _merge_junctions(g, radius_fn, o.merge_length)
+    _prune(g, radius_fn, o.prune_length, mode=o.prune_mode)
+    _place_junctions(g, x, d_raw, radius_fn, inside)
+    return g, k
+
+
+def _path_graph(g, mesh_edges, x, vc, rx, o, genus, radius_fn, inside, samples, stree, d_raw):
+    """Re-route the skeleton along minimal paths (VMTK-like): from the thickest endpoint of g,
+    Dijkstra over the contracted mesh with cost length / r^2 (r = distance to the surface,
+    tiny outside), keep the union of the paths to the other endpoints and rebuild the tree
+    from it. Returns the new graph, or None if its endpoint or junction count differs from g's."""
+    from scipy.sparse.csgraph import dijkstra
+    sk = g.skeleton()
+    ends = sk.endpoints
+    if len(ends) < 2 or sk.n_cycles:
+        return None
+    r_in = d_raw * inside(x)
+    pos = r_in[r_in > 0]
+    if not len(pos):
+        return None
+    floor = 0.05 * np.median(pos)
+    a, b = mesh_edges[:, 0], mesh_edges[:, 1]
+    cost = np.linalg.norm(x[a] - x[b], axis=1) / np.maximum(np.minimum(r_in[a], r_in[b]), floor) ** 2
+    n = len(x)
+    graph = coo_matrix((cost + 1e-300, (a, b)), shape=(n, n)).tocsr()
+    graph = graph.maximum(graph.T)
+    _, end_v = cKDTree(x).query(g.points[ends])
+    root = int(end_v[np.argmax(radius_fn(g.points[ends]))])
+    _, pred = dijkstra(graph, indices=root, return_predecessors=True)
+    seen = np.zeros(n, bool)
+    seen[root] = True
+    pe = []
+    for t in np.unique(end_v):
+        cur = int(t)
+        while not seen[cur]:
+            prv = int(pred[cur])
+            if prv < 0:
+                return None  # unreachable endpoint
+            pe.append((prv, cur))
+            seen[cur] = True
+            cur = prv
+    if not pe:
+        return None
+    pe = np.asarray(pe, np.int64)
+    ids = np.flatnonzero(seen)
+    g2, _ = _tree_graph(ids, pe, x, vc, rx, o, 0, radius_fn, inside, samples, stree, d_raw)
+    sk2 = g2.skeleton()
+    if len(sk2.endpoints) != len(ends) or len(sk2.junctions) != len(sk.junctions):
+        return None
+    return g2
+
+
 def _attach_caps(g: _Graph, cap_pts, cap_r, diag):
     """Open ends: make each cap centre the endpoint of the nearest terminal branch (points of
     that branch within 0.75 cap radii of the centre are dropped). Returns (number attached,
@@ -786,41 +913,18 @@ def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None =
     for _ in range(10):
         rx = adj @ rx
     rx = np.maximum(rx, 0.05 * np.median(rx))
-    lab = _cluster(x, o.cluster_size * rx, np.argsort(-rx, kind="stable"))
-    k = int(lab.max()) + 1
-    cx = _group_mean(lab, x, k)
-    ce = _group_mean(lab, vc, k)
-    he = np.sort(lab[_edges(fc)], axis=1)
-    he = np.unique(he[he[:, 0] != he[:, 1]], axis=0)
-    if len(he) == 0:
-        raise ExtractionError("the contracted surface fell into a single cluster; the surface is too small "
-                              "for its triangle size (refine it or lower TargetTriangles' decimation)")
+    inside = InsideTest(vc, fc)
 
-    def inside(pts):
-        return inside_closed_surface(pts, vc, fc)
-
-    # edge weight: length over the inscribed radius along it, so the tree runs through the
-    # thick interior and not over bridges that half-contracted carinas leave between branches
-    length = np.linalg.norm(cx[he[:, 0]] - cx[he[:, 1]], axis=1) + 1e-12 * _diag(vc)
-    w = length
-    if o.radius_weighted_tree:
-        d_c = radius_fn(cx) * inside(cx)
-        mid = 0.5 * (cx[he[:, 0]] + cx[he[:, 1]])
-        d_m = radius_fn(mid) * inside(mid)
-        eff = np.minimum(np.minimum(d_c[he[:, 0]], d_c[he[:, 1]]), d_m)
-        floor = 0.02 * np.median(d_c[d_c > 0]) if (d_c > 0).any() else 1.0
-        w = length / np.maximum(eff, floor) ** o.radius_weight_power
-    tree = _tree_edges(k, he, w, genus, o.keep_cycles)
-    g = _Graph(cx if o.embedding == "contracted" else ce, tree)
-
-    g.points = _medial(g.points, g.edges, samples, stree, inside=inside)
-    ncomp, _ = connected_components(coo_matrix((np.ones(len(g.edges)), tuple(g.edges.T)), shape=(k, k)), directed=False)
     d_raw = radius_fn(x)
-    _place_junctions(g, x, d_raw, radius_fn, inside)
-    _prune(g, radius_fn, o.prune_length, mode=o.prune_mode)
-    _merge_junctions(g, radius_fn, o.merge_length)
-    _prune(g, radius_fn, o.prune_length, mode=o.prune_mode)
-    _place_junctions(g, x, d_raw, radius_fn, inside)
+    mesh_edges = np.unique(np.sort(_edges(fc), axis=1), axis=0)
+    g, k = _tree_graph(np.arange(len(x)), mesh_edges, x, vc, rx, o, genus, radius_fn, inside,
+                       samples, stree, d_raw)
+    surgery = "tree"
+    if o.surgery == "paths":
+        g2 = _path_graph(g, mesh_edges, x, vc, rx, o, genus, radius_fn, inside, samples, stree, d_raw)
+        if g2 is not None:
+            g, surgery = g2, "paths"
+    ncomp = g.skeleton().n_components
 
     attached, cap_set = _attach_caps(g, vc[caps] if len(caps) else np.zeros((0, 3)), cap_r, _diag(vc))
     p, e, cap_nodes = _resample_graph(g, cap_set, radius_fn, o)
@@ -859,5 +963,5 @@ def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None =
     if info is not None:
         info.update(iterations=con.iterations, area_ratio=con.area_ratio, area_history=con.history,
                     caps=int(len(caps)), caps_attached=attached, genus=int(genus), clusters=k,
-                    triangles=int(len(f)), graph_components=int(ncomp))
+                    triangles=int(len(f)), graph_components=int(ncomp), surgery=surgery)
     return Skeleton(p, radii, e, name=name).validate()

@@ -121,3 +121,18 @@ def test_torus_keeps_its_cycle():
     ring = np.hypot(sk.points[:, 0], sk.points[:, 1])
     assert np.abs(ring / R - 1).max() < 0.05
     assert np.abs(sk.radii / r - 1).mean() < 0.15
+
+
+def test_inside_closed_surface_tube():
+    from tubemesh.extraction import inside_closed_surface
+    v, f = tube()
+    rng = np.random.default_rng(3)
+    p = rng.uniform([-1.5, -1.5, -2], [1.5, 1.5, 22], (4000, 3))
+    rho = np.hypot(p[:, 0], p[:, 1])
+    ins = inside_closed_surface(p, v, f)
+    # the 24-gon's inscribed circle has radius cos(pi/24); leave a margin around the wall and caps
+    clear_in = (rho < 0.97) & (p[:, 2] > 0.02) & (p[:, 2] < 19.98)
+    clear_out = (rho > 1.01) | (p[:, 2] < -0.01) | (p[:, 2] > 20.01)
+    assert ins[clear_in].all() and not ins[clear_out].any()
+    # orientation does not matter
+    assert (inside_closed_surface(p, v, f[:, ::-1]) == ins).all()
