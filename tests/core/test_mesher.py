@@ -239,3 +239,18 @@ def test_synthaorta_mesh_properties(case):
     q = element_quality(mesh)
     seg = bs.block_segment[mesh.cell_data["BlockId"]] >= 0
     assert q.valid[seg].mean() > 0.99
+
+
+def test_diagnostics_straight_tube():
+    from tubemesh.mesher.diagnostics import curved_block_report, wall_face_alignment
+    bs, surf = straight_tube(2)
+    wall, c = wall_face_alignment(bs, surf)
+    assert len(wall) == 8
+    np.testing.assert_allclose(c, np.cos(np.pi / 4), atol=1e-12)   # chord face vs radial normal
+    r = curved_block_report(bs, surf, order=2, elements=2)
+    assert len(r["invalid"]) == 0 and r["scaled_jacobian"].min() > 0.5
+    np.testing.assert_allclose(r["wall_alignment"][[0, 5]], 1.0)           # centre blocks: no wall
+    assert r["wall_alignment"][1] == pytest.approx(np.cos(np.pi / 4))
+    sag = 1 - np.cos(np.pi / 4)                                              # arc sagitta, r = 1
+    short = np.linalg.norm(bs.vertices[4] - bs.vertices[0])                  # radial edge
+    assert r["wall_shift"][1] == pytest.approx(sag / short, rel=1e-6)
