@@ -4,9 +4,14 @@ Stages (paper Sec. 3.2-3.4), all vectorised over edges / faces / blocks:
 
 1. counts    element counts per class of parallel block edges, graded edge parameters (Sec. 3.2)
 2. numbering global node ids, topological (no coordinate merging), see numbering.py
-3. geometry  geometry-order G wall edges (inner nodes projected onto the surface; cap-boundary
-             edges projected inside their cap plane) and wall faces (start guess from the quad
-             transfinite map of their 4 curved edges, then projected) (Sec. 3.3)
+3. geometry  geometry-order G wall edges and wall faces (Sec. 3.3). An edge is refined by
+             bisection (each midpoint projected onto the surface), then its G + 1 nodes are
+             placed at equal arc length and projected. Projections of edge points stay in a
+             plane: the cap plane for cap-boundary edges, the planar section through the chord
+             and the mean end normal for gently turning edges, the plane normal to the local
+             tangent otherwise (with a free projection as fallback, and for cap points a ray
+             from the cap centre). Wall faces: start guess from the quad transfinite map (eq. 12)
+             of their 4 curved edges, then projected.
 4. edges     mesh nodes on block edges: G-curves evaluated at the graded parameters and
              projected (wall edges) or straight lines (others)
 5. faces     mesh nodes inside block faces: G-patches evaluated + projected (wall faces) or the
