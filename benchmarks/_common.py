@@ -1,0 +1,210 @@
+"""Shared helpers of the FE accuracy and peer benchmarks (poisson_convergence.py, vs_peers.py).
+
+Domains, meshing with a validity verdict (never raises), case paths, table printing and rate
+fits. numpy + tubemesh only; mfem / gmsh / matplotlib are imported by the scripts that need them.
+"""
+from __future__ import annotations
+
+import sys
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+CASES = ROOT.parent / "shared" / "cases"
+SYNTHAORTA = CASES / "synthaorta"
+AORTA1_SKELETON = SYNTHAORTA / "aorta_001_skeleton.vtp"
+ILIAC_CENTERLINE = CASES / "iliac_bifurcation_vmtk" / "aorta-centerline.vtp"
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+# Exact-solution cylinder: radius R, length L (3 skeleton segments, blocks about R long).
+CYL_R, CYL_L, CYL_SEGMENTS = 1.0, 3.0, 3
+# Curved tube: arc of a circle of radius TORUS_MAJOR in the xy plane, tube radius 1.
+TORUS_MAJOR, TORUS_ANGLE, TORUS_SEGMENTS = 3.0, 0.5 * np.pi, 6
+
+
+def have(module: str) -> bool:
+    """True when `module` is importable (mfem.ser, gmsh, matplotlib)."""
+    try:
+        __import__(module)
+        return True
+    except Exception:  # noqa: BLE001 - any import failure means "not available"
+        return False
+
+
+# ------------------------------------------------------------------ domains
+def arc_skeleton(major=TORUS_MAJOR, angle=TORUS_ANGLE, n_segments=TORUS_SEGMENTS, radius=1.0):
+    """Skeleton along a circular arc in the xy plane (centre origin, major radius `major`)."""
+    from tubemesh.skeleton import Skeleton
+    phi = np.linspace(0.0, angle, n_segments + 1)
+    pts = np.c_[major * np.cos(phi), major * np.sin(phi), np.zeros_like(phi)]
+    e = np.c_[np.arange(n_segments), np.arange(1, n_segments + 1)]
+    return Skeleton(pts, np.full(len(pts), float(radius)), e, name="arc")
+
+
+def skeleton_of(domain: str):
+    """Skeleton of a named domain, or None when its case file is absent.
+
+    cylinder: straight tube (mesh on the exact CylinderSurface); torus: arc; y90: the Y
+    bifurcation of tests/core/blockcases.py; aorta1: SynthAorta case 1; iliac: VMTK centerline.
+    """
+    from tubemesh.skeleton import straight_tube
+    if domain == "cylinder":
+        return straight_tube(CYL_SEGMENTS, CYL_L, CYL_R)
+    if domain == "torus":
+        return arc_skeleton()
+    if domain == "y90":
+        from tests.core.blockcases import y_bifurcation
+        return y_bifurcation(90)
+    path = {"aorta1": AORTA1_SKELETON, "iliac": ILIAC_CENTERLINE}.get(domain)
+    if path is None:
+        raise ValueError(f"unknown domain {domain!r}")
+    if not path.exists():
+        return None
+    from tubemesh.vtkio.skeleton_io import read_skeleton
+    return read_skeleton(str(path))
+
+
+@dataclass
+class MeshResult:
+    """Outcome of meshing one (domain, order, elements); mesh is None when meshing failed."""
+
+    domain: str
+    order: int
+    elements: int
+    mesh: object = None
+    n_invalid: int = -1
+    min_scaled_jacobian: float = float("nan")
+    volume: float = float("nan")
+    seconds: float = float("nan")
+    error: str = ""
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.mesh is not None and self.n_invalid == 0
+
+    @property
+    def status(self) -> str:
+        if self.mesh is None:
+            return f"FAILED ({self.error})"
+        return "valid" if self.n_invalid == 0 else f"INVALID ({self.n_invalid} elements)"
+
+
+class Mesher:
+    """Meshes a domain at (order, elements); block structure and surface built once per domain."""
+
+    def __init__(self, domain: str):
+        self.domain = domain
+        self.skeleton = skeleton_of(domain)
+        self._bs = self._surf = None
+        self.setup_error = ""
+        self.setup_seconds = 0.0
+
+    @property
+    def available(self) -> bool:
+        return self.skeleton is not None
+
+    def _setup(self):
+        if self._bs is not None or self.setup_error:
+            return
+        from tubemesh import pipeline
+        t = time.perf_counter()
+        try:
+            if self.domain == "cylinder":
+                from tubemesh.surface import CylinderSurface
+                self._surf = CylinderSurface(CYL_R)
+            else:
+                self._surf = pipeline.convolution_surface(self.skeleton)
+            self._bs = pipeline.block_structure(self.skeleton, self._surf)
+        except Exception as e:  # noqa: BLE001 - reported, never raised
+            self.setup_error = f"{type(e).__name__}: {e}"
+        self.setup_seconds = time.perf_counter() - t
+
+    @property
+    def surface(self):
+        self._setup()
+        return self._surf
+
+    @property
+    def blocks(self):
+        self._setup()
+        return self._bs
+
+    def mesh(self, order: int, elements: int) -> MeshResult:
+        """Mesh + validity (tubemesh.quality) + Gauss volume; exceptions become res.error."""
+        from tubemesh.mesher import mesh_blocks
+        from tubemesh.quality import element_quality, element_volumes
+        res = MeshResult(self.domain, int(order), int(elements))
+        self._setup()
+        if self.setup_error:
+            res.error = self.setup_error
+            return res
+        t = time.perf_counter()
+        try:
+            mesh = mesh_blocks(self._bs, self._surf, order=order, elements=elements)
+        except Exception as e:  # noqa: BLE001
+            res.error = f"{type(e).__name__}: {str(e)[:200]}"
+            return res
+        res.seconds = time.perf_counter() - t
+        q = element_quality(mesh)
+        res.mesh, res.n_invalid = mesh, q.n_invalid
+        res.min_scaled_jacobian = float(q.scaled_jacobian.min())
+        res.volume = float(element_volumes(mesh).sum())
+        return res
+
+
+# ------------------------------------------------------------------ analysis / output
+def fit_rate(x, y, last: int = 3) -> float:
+    """Slope of log y against log x over the last `last` finite positive points (NaN if < 2)."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    m = np.isfinite(x) & np.isfinite(y) & (x > 0) & (y > 0)
+    x, y = x[m][-last:], y[m][-last:]
+    if len(x) < 2 or np.ptp(np.log(x)) == 0:
+        return float("nan")
+    return float(np.polyfit(np.log(x), np.log(y), 1)[0])
+
+
+def loglog_at(x, y, x0: float) -> float:
+    """log-log interpolation of y(x) at x0 inside the sampled range (NaN outside)."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    m = np.isfinite(y) & (y > 0)
+    x, y = x[m], y[m]
+    if len(x) < 2 or not (x.min() <= x0 <= x.max()):
+        return float("nan")
+    o = np.argsort(x)
+    return float(np.exp(np.interp(np.log(x0), np.log(x[o]), np.log(y[o]))))
+
+
+def fmt(v, spec: str = ".3e") -> str:
+    if isinstance(v, str):
+        return v
+    if v is None or (isinstance(v, float) and not np.isfinite(v)):
+        return "-"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    return format(float(v), spec)
+
+
+def print_table(headers, rows, out=sys.stdout):
+    """Plain fixed-width table (also valid Markdown)."""
+    cells = [[fmt(c) for c in r] for r in rows]
+    w = [max(len(h), *(len(r[i]) for r in cells)) if cells else len(h) for i, h in enumerate(headers)]
+    line = lambda r: "| " + " | ".join(s.rjust(w[i]) for i, s in enumerate(r)) + " |"  # noqa: E731
+    print(line(headers), file=out)
+    print("|" + "|".join("-" * (x + 2) for x in w) + "|", file=out)
+    for r in cells:
+        print(line(r), file=out)
+    out.flush()
+
+
+def warn(msg: str):
+    print(f"[bench] {msg}", file=sys.stderr, flush=True)
+
+
+def short_traceback() -> str:
+    return traceback.format_exc(limit=2).strip().splitlines()[-1]
