@@ -12,7 +12,10 @@
 # subdivision 3) | mesh crinkle-clipped along the arch plane, coloured by scaled Jacobian.
 import os
 
+import paraview.simple
 from paraview.simple import *
+
+paraview.simple._DisableFirstRenderCameraReset()  # keep the camera set below (as traces do)
 
 # ------------------------------------------------------------------------- parameters
 CASE = "aorta_demo"                  # tubemesh/data/<CASE>.csv
@@ -133,12 +136,19 @@ bar.TitleFontSize = bar.LabelFontSize = 12
 bar.RangeLabelFormat = "%-#.1f"
 bar.LabelFormat = "%-#.1f"
 
-# one camera for all three views
+# one camera for all three views, computed from the data bounds (so that a .pvsm saved
+# without rendering stores the same camera): look along VIEW_DIRECTION at the bounding sphere
+surface.UpdatePipeline()
+b = surface.GetDataInformation().GetBounds()
+center = [0.5 * (b[0] + b[1]), 0.5 * (b[2] + b[3]), 0.5 * (b[4] + b[5])]
+radius = 0.5 * ((b[1] - b[0]) ** 2 + (b[3] - b[2]) ** 2 + (b[5] - b[4]) ** 2) ** 0.5
+distance = radius / 0.2588  # sin(15 deg): the bounding sphere fills the 30-degree view angle
 for view in (block_view, mesh_view, quality_view):
-    view.CameraFocalPoint = [0.0, 0.0, 0.0]
-    view.CameraPosition = [-c for c in VIEW_DIRECTION]
+    view.CameraFocalPoint = center
+    view.CameraPosition = [c - distance * d for c, d in zip(center, VIEW_DIRECTION)]
     view.CameraViewUp = VIEW_UP
-    view.ResetCamera(False)
+    view.CameraViewAngle = 30.0
+    view.CameraParallelScale = radius
 AddCameraLink(block_view, mesh_view, "tubemesh_camera_1")
 AddCameraLink(block_view, quality_view, "tubemesh_camera_2")
 SetActiveView(mesh_view)

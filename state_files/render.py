@@ -1,7 +1,9 @@
-"""Load a tubemesh state (.py state script or .pvsm) in pvbatch and save its layout as a PNG.
+"""Load tubemesh states (.py state scripts or .pvsm) in pvbatch and save their layouts as PNGs.
 
     PYTHONPATH=<checkout>:<checkout>/plugin xvfb-run -a -s "-screen 0 1920x1080x24" \
-        pvbatch state_files/render.py state_files/aorta_demo.pvsm aorta.png [1500x560]
+        pvbatch state_files/render.py [--size 1500x560] STATE PNG [STATE PNG ...]
+
+Each STATE is loaded into a fresh session (ResetSession) and its layout saved as PNG.
 
 A .pvsm is loaded after the plugin, with its data files looked up in tubemesh/data or
 $TUBEMESH_DATA (``LoadState(..., data_directory=...)``: a .pvsm stores absolute file names).
@@ -16,7 +18,7 @@ import sys
 import time
 
 from paraview.simple import (GetLayoutByName, GetLayouts, GetSources, GetViewsInLayout, LoadPlugin,
-                             LoadState, Render, SaveScreenshot)
+                             LoadState, Render, ResetSession, SaveScreenshot)
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.environ.get("TUBEMESH_ROOT") or os.path.dirname(HERE)
@@ -54,22 +56,31 @@ def view_fill(png, n_views):
     return [round(float(ink[:, c].mean()), 4) for c in cols]
 
 
-def main(argv):
-    if len(argv) < 3:
-        sys.stderr.write(__doc__)
-        return 2
-    state, png = argv[1], argv[2]
-    size = [int(v) for v in argv[3].split("x")] if len(argv) > 3 else [1500, 560]
+def render(state, png, size):
+    """Load one state into a fresh session, save its layout to png; returns the result dict."""
     t = time.time()
+    ResetSession()
     layout = load(os.path.abspath(state))
     views = GetViewsInLayout(layout)
     for v in views:
         Render(v)
     SaveScreenshot(png, layout, ImageResolution=size)
     files = sorted(str(p.FileName) for p in GetSources().values() if p.GetXMLName() == "TubemeshSkeletonReader")
-    result = {"state": os.path.basename(state), "png": png, "views": len(views), "files": files,
-              "seconds": round(time.time() - t, 2), "fill": view_fill(png, len(views))}
-    print("RESULT " + json.dumps(result), flush=True)
+    return {"state": os.path.basename(state), "png": png, "views": len(views), "files": files,
+            "seconds": round(time.time() - t, 2), "fill": view_fill(png, len(views))}
+
+
+def main(argv):
+    args = list(argv[1:])
+    size = [1500, 560]
+    if len(args) >= 2 and args[0] == "--size":
+        size = [int(v) for v in args[1].split("x")]
+        args = args[2:]
+    if not args or len(args) % 2:
+        sys.stderr.write(__doc__)
+        return 2
+    for state, png in zip(args[::2], args[1::2]):
+        print("RESULT " + json.dumps(render(state, png, size)), flush=True)
     return 0
 
 
