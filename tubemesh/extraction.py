@@ -870,7 +870,9 @@ def _place_junctions(g, x, d_raw, radius_fn, inside):
             cand = cand[inside(x[cand])]
         if len(cand):
             score = d_raw[cand] - 0.5 * np.linalg.norm(x[cand] - pj, axis=1)
-            g.points[jn] = x[cand[np.argmax(score)]]
+            best = int(np.argmax(score))
+            if score[best] > float(radius_fn(pj)[0]) or not inside(pj[None])[0]:
+                g.points[jn] = x[cand[best]]
 
 
 def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None = None,
