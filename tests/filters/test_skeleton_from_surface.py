@@ -82,9 +82,20 @@ def test_iliac_levelset_image_same_topology():
     img = read_image(case_path("iliac_bifurcation_vmtk", "aorta-final-levelset.mha"))
     sk, _ = run_filter(img, Threshold=0.0)
     assert len(sk.junctions) == 1 and len(sk.endpoints) == 3
-    # the image frame is offset from the surfaces; the radii must still agree with VMTK's
+    # as read by VTK the image frame is the surfaces' frame with x and y negated (LPS vs RAS)
+    # up to a small shift: fit the shift, then compare with VMTK's centerline
     ref = read_skeleton(case_path("iliac_bifurcation_vmtk", "aorta-centerline.vtp"))
-    assert abs(np.max(sk.radii) / np.max(ref.radii) - 1) < 0.15
+    pts, rad = dense(ref)
+    tree = cKDTree(pts)
+    p = sk.points * np.array([-1.0, -1.0, 1.0])
+    shift = np.zeros(3)
+    for _ in range(30):
+        _, i = tree.query(p + shift)
+        shift += (pts[i] - (p + shift)).mean(0)
+    d, i = tree.query(p + shift)
+    assert np.linalg.norm(shift) < 3.0
+    assert np.mean(d / rad[i]) < 0.10
+    assert np.mean(np.abs(sk.radii - rad[i]) / rad[i]) < 0.15
 
 
 @pytest.mark.parametrize("name", ["artery.stl", "bifurcation.stl"])
