@@ -13,6 +13,7 @@ pytestmark = pytest.mark.paraview
 STATES = ROOT / "state_files"
 
 
+@pytest.mark.slow  # ~12 s each on an idle machine (two pipelines + rendering), ~25 s under load
 @pytest.mark.parametrize("case", ["aorta_demo", "bifurcation_demo"])
 def test_state_script_and_pvsm_render(tmp_path, case):
     require("pvbatch", xvfb=True)
