@@ -66,6 +66,8 @@ class ExtractionOptions:
     surgery:        "tree" (minimum spanning tree of the clusters of all contracted vertices) or
                     "paths" (then re-routed along minimal paths of cost length / r^2 between the
                     tree's endpoints, kept when the endpoint and junction counts are unchanged).
+    extend_ends:    track endpoints of closed ends on until their inscribed sphere touches the
+                    end cap (contraction leaves them short of it).
     keep_cycles:    keep genus-many cycles (True) or always return a tree (False).
     center:         re-centre the resampled points in their local cross-sections.
     embedding:      "contracted" (cluster mean of the contracted vertices) or "original"
@@ -89,6 +91,7 @@ class ExtractionOptions:
     radius_weighted_tree: bool = False
     radius_weight_power: float = 0.5
     surgery: str = "paths"
+    extend_ends: bool = True
 
 
 @dataclass
@@ -779,6 +782,99 @@ def _path_graph(g, mesh_edges, x, vc, rx, o, genus, radius_fn, inside, samples, 
     return g2
 
 
+def _extend_ends(g: _Graph, cap_set, radius_fn, inside, samples, stree, max_steps=400):
+    """Closed ends: contraction leaves endpoints short of the (closed) vessel end. Track each
+    endpoint that is not an open-end cap centre further along its vessel (steps of half a
+    radius, re-centred in the normal plane) while the vessel goes on; like VMTK's centerlines
+    it stops where the inscribed sphere touches the end (the nearest wall point lies ahead).
+    Returns (number extended, cap point set)."""
+    sk = g.skeleton()
+    new_caps = set(cap_set)
+    count = 0
+    for end in sk.endpoints:
+        if int(end) in cap_set:
+            continue
+        chain = next(ch for ch in sk.branches if end in (ch[0], ch[-1]))
+        if chain[0] != end:
+            chain = chain[::-1]
+        if len(chain) < 2:
+            continue
+        p = g.points[end].copy()
+        r0 = float(radius_fn(p)[0])
+        # direction from a point about two radii back
+        back = chain[1:]
+        dist = np.linalg.norm(g.points[back] - p, axis=1)
+        k = int(np.argmax(dist >= 2 * r0)) if (dist >= 2 * r0).any() else len(back) - 1
+        t = p - g.points[back[k]]
+        if np.linalg.norm(t) == 0:
+            continue
+        t /= np.linalg.norm(t)
+        track = []
+        r_prev = r0
+        for _ in range(max_steps):
+            step = 0.5 * r_prev
+            q = p + step * t
+            if not inside(q[None])[0]:
+                break
+            # re-centre q in the plane normal to t (ascent of the distance to the surface)
+            d, j = stree.query(q)
+            h = 0.25 * d
+            for _ in range(8):
+                u = q - samples[j]
+                u -= np.dot(u, t) * t
+                nu = np.linalg.norm(u)
+                if nu == 0:
+                    break
+                cand = q + h * u / nu
+                d2, j2 = stree.query(cand)
+                if d2 > d and inside(cand[None])[0]:
+                    q, d, j = cand, d2, j2
+                else:
+                    h *= 0.5
+            # stop like VMTK where the inscribed sphere touches the end: the nearest wall point
+            # lies ahead, or the vessel suddenly narrows
+            ahead = np.dot(samples[j] - q, t) / max(d, 1e-300)
+            if ahead > 0.5 or d < 0.6 * r_prev:
+                break
+            t_new = q - p
+            t_new = 0.5 * t + 0.5 * t_new / max(np.linalg.norm(t_new), 1e-300)
+            t = t_new / max(np.linalg.norm(t_new), 1e-300)
+            track.append(q)
+            p, r_prev = q, d
+        if not track:
+            continue
+        pts = np.vstack(track)
+        base = len(g.points)
+        g.points = np.vstack([g.points, pts])
+        ids = np.concatenate([[end], base + np.arange(len(pts))])
+        g.edges = np.vstack([g.edges, np.c_[ids[:-1], ids[1:]]])
+        count += 1
+    return count, new_caps
+
+
+def _end_radii(p, e, radii, cap_nodes):
+    """Endpoints on a closed end: distance to the surface there is the distance to the cap.
+    Walking in from each such endpoint, points whose arclength from the end is below their
+    radius take the radius of the first point beyond (whose sphere no longer touches the cap).
+    Open-end cap centres (cap_nodes on an open surface) keep their rim distance."""
+    r = radii.copy()
+    sk = Skeleton(p, np.maximum(r, 1e-300), e)
+    open_caps = set(int(c) for c in cap_nodes)
+    deg = sk.degree
+    for ch in sk.branches:
+        for chain in (ch, ch[::-1]):
+            end = int(chain[0])
+            if deg[end] != 1 or end in open_caps and r[end] > 0.8 * r[chain[1]]:
+                continue
+            s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p[chain], axis=0), axis=1))])
+            ok = np.flatnonzero(s >= r[chain])
+            ok = ok[ok > 0]
+            if len(ok):
+                k = int(ok[0])
+                r[chain[:k]] = r[chain[k]]
+    return r
+
+
 def _attach_caps(g: _Graph, cap_pts, cap_r, diag):
     """Open ends: make each cap centre the endpoint of the nearest terminal branch (points of
     that branch within 0.75 cap radii of the centre are dropped). Returns (number attached,
@@ -929,6 +1025,9 @@ def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None =
     ncomp = g.skeleton().n_components
 
     attached, cap_set = _attach_caps(g, vc[caps] if len(caps) else np.zeros((0, 3)), cap_r, _diag(vc))
+    extended = 0
+    if o.extend_ends:
+        extended, cap_set = _extend_ends(g, cap_set, radius_fn, inside, samples, stree)
     p, e, cap_nodes = _resample_graph(g, cap_set, radius_fn, o)
 
     # re-centre in the cross-sections (away from junctions), then radii
@@ -951,19 +1050,13 @@ def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None =
             p = _center_points(p, _tangents(p, e), cent_samples, a_f, cent_tree, r, movable_now)
     p = _unkink(p, e, fixed=fixed, max_turn=o.max_turn, radius_fn=radius_fn)
     radii = radius_fn(p)
-    # endpoints on a closed cap touch the wall: take the radius of the neighbour
-    ends = np.flatnonzero(degree == 1)
-    if len(ends):
-        nb = np.where(np.isin(e[:, 0], ends), e[:, 1], e[:, 0])
-        own = np.where(np.isin(e[:, 0], ends), e[:, 0], e[:, 1])
-        sel = np.isin(own, ends)
-        nb_r = np.zeros(len(p))
-        nb_r[own[sel]] = radii[nb[sel]]
-        fix = ends[radii[ends] < 0.8 * nb_r[ends]]
-        radii[fix] = nb_r[fix]
+    # near a closed end the distance to the surface is the distance to the cap: keep the
+    # radius of the first point (from the end) whose sphere no longer touches the cap
+    radii = _end_radii(p, e, radii, cap_nodes)
     radii = np.maximum(radii, 1e-6 * _diag(v))
     if info is not None:
         info.update(iterations=con.iterations, area_ratio=con.area_ratio, area_history=con.history,
                     caps=int(len(caps)), caps_attached=attached, genus=int(genus), clusters=k,
-                    triangles=int(len(f)), graph_components=int(ncomp), surgery=surgery)
+                    triangles=int(len(f)), graph_components=int(ncomp), surgery=surgery,
+                    ends_extended=int(extended))
     return Skeleton(p, radii, e, name=name).validate()

@@ -111,6 +111,18 @@ def test_coronary_tree_has_inlet_and_six_outlets():
     sk, _ = run_filter(surf)
     assert len(sk.endpoints) == 7
     assert sk.n_components == 1 and sk.n_cycles == 0
+    # each of the inlet/outlet cap patches BC0..BC6 has its own endpoint about one cap radius
+    # inside (where the inscribed sphere touches the cap, as in VMTK)
+    from tubemesh.vtkio.surface_io import load_triangles
+    ends = sk.points[sk.endpoints]
+    nearest = []
+    for k in range(7):
+        v, _ = load_triangles(case_path("coronary_left_dfemtoolz", f"BC{k}.stl"), target_triangles=0)
+        c = v.mean(0)
+        d = np.linalg.norm(ends - c, axis=1) / np.linalg.norm(v - c, axis=1).max()
+        assert d.min() < 2.0, (k, d.min())
+        nearest.append(int(np.argmin(d)))
+    assert len(set(nearest)) == 7
 
 
 @pytest.mark.parametrize("case", ["001", "002", "003"])
