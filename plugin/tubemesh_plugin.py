@@ -147,6 +147,7 @@ _Convolution = _base("Convolution Surface", "convolution_source", "ConvolutionSu
 if _Convolution is not None:
 
     @smproxy.filter(name="TubemeshConvolutionSurface", label="Convolution Surface")
+    @smhint.xml(MENU)  # above the smproperty.input: hints below it go into the Input property
     @_proxy_doc("Smooth vessel surface of a skeleton: iso-surface of a radius-controlled convolution field.",
                 """Skeleton polydata (lines + radius point array) -> output 0 Surface: the
                 triangulated iso-surface {f = IsoValue} with outward Normals; output 1 Field:
@@ -156,7 +157,6 @@ if _Convolution is not None:
     @smproperty.xml('<OutputPort name="Field" index="1" />')
     @smproperty.input(name="Input", port_index=0)
     @smdomain.datatype(dataTypes=["vtkPolyData"], composite_data_supported=False)
-    @smhint.xml(MENU)
     class TubemeshConvolutionSurface(_Convolution):
         """ParaView proxy of tubemesh.filters.convolution_source.ConvolutionSurfaceSource."""
 
@@ -209,6 +209,7 @@ _Quality = _base("Quality Metrics", "quality_metrics", "QualityMetrics")
 if _Quality is not None:
 
     @smproxy.filter(name="TubemeshQualityMetrics", label="Quality Metrics")
+    @smhint.xml(MENU)  # above the smproperty.input: hints below it go into the Input property
     @_proxy_doc("Scaled Jacobian, det J, Jacobian ratio, validity and skewness of (Lagrange) hexes.",
                 """Hexahedral or Lagrange-hexahedral unstructured grid -> output 0 Mesh: the grid
                 with cell arrays ScaledJacobian, MinDetJ, JacobianRatio, Valid and
@@ -219,7 +220,6 @@ if _Quality is not None:
     @smproperty.xml('<OutputPort name="Histogram" index="1" />')
     @smproperty.input(name="Input", port_index=0)
     @smdomain.datatype(dataTypes=["vtkUnstructuredGrid"], composite_data_supported=False)
-    @smhint.xml(MENU)
     class TubemeshQualityMetrics(_Quality):
         """ParaView proxy of tubemesh.filters.quality_metrics.QualityMetrics."""
 
@@ -239,6 +239,7 @@ _SkeletonFromSurface = _base("Skeleton From Surface", "skeleton_from_surface", "
 if _SkeletonFromSurface is not None:
 
     @smproxy.filter(name="TubemeshSkeletonFromSurface", label="Skeleton From Surface")
+    @smhint.xml(MENU)  # above the smproperty.input: hints below it go into the Input property
     @_proxy_doc("Skeleton (centerline with radii) of a vessel surface or segmentation image.",
                 """Closed or open vessel surface (polydata), any dataset (its surface is used) or a
                 segmentation / level-set image -> skeleton polydata: one line per skeleton edge,
@@ -246,7 +247,6 @@ if _SkeletonFromSurface is not None:
                 has a radius array (e.g. VMTK MaximumInscribedSphereRadius) passes through.""")
     @smproperty.input(name="Input", port_index=0)
     @smdomain.datatype(dataTypes=["vtkPolyData", "vtkImageData", "vtkDataSet"], composite_data_supported=False)
-    @smhint.xml(MENU)
     class TubemeshSkeletonFromSurface(_SkeletonFromSurface):
         """ParaView proxy of tubemesh.filters.skeleton_from_surface.SkeletonFromSurface.
 
@@ -316,6 +316,7 @@ _BlockStructure = _base("Block Structure", "block_structure", "BlockStructure")
 if _BlockStructure is not None:
 
     @smproxy.filter(name="TubemeshBlockStructure", label="Block Structure")
+    @smhint.xml(MENU)  # above the smproperty.input: hints below it go into the Input property
     @_proxy_doc("Coarse conforming hex block structure of a vessel skeleton.",
                 """Skeleton polydata (lines + radius point array) -> output 0 Blocks: linear hexes
                 (5 per cross-section: a core square and four wall blocks; junction cubes at
@@ -327,7 +328,6 @@ if _BlockStructure is not None:
     @smproperty.xml('<OutputPort name="Boundary" index="1" />')
     @smproperty.input(name="Input", port_index=0)
     @smdomain.datatype(dataTypes=["vtkPolyData"], composite_data_supported=False)
-    @smhint.xml(MENU)
     class TubemeshBlockStructure(_BlockStructure):
         """ParaView proxy of tubemesh.filters.block_structure.BlockStructure."""
 
@@ -387,6 +387,7 @@ _HexMesher = _base("High Order Hex Mesher", "hex_mesher", "HighOrderHexMesher")
 if _HexMesher is not None:
 
     @smproxy.filter(name="TubemeshHighOrderHexMesher", label="High Order Hex Mesher")
+    @smhint.xml(MENU)  # above the smproperty.input: hints below it go into the Input property
     @_proxy_doc("Structured, graded, order-p Lagrange hex mesh of a vessel skeleton.",
                 """Skeleton polydata (lines + radius point array) -> output 0 Mesh: a conforming
                 vtkUnstructuredGrid of VTK_LAGRANGE_HEXAHEDRON cells (VTK_HEXAHEDRON at Order 1)
@@ -398,7 +399,6 @@ if _HexMesher is not None:
     @smproperty.xml('<OutputPort name="Boundary" index="1" />')
     @smproperty.input(name="Input", port_index=0)
     @smdomain.datatype(dataTypes=["vtkPolyData"], composite_data_supported=False)
-    @smhint.xml(MENU)
     class TubemeshHighOrderHexMesher(_HexMesher):
         """ParaView proxy of tubemesh.filters.hex_mesher.HighOrderHexMesher."""
 

@@ -143,3 +143,49 @@ def test_proxy_defaults_match_the_filters(tmp_path):
     ''', tmp_path)
     assert res["mismatch"] == {}
     assert res["checked"] >= 10
+
+
+def test_filters_are_in_the_tubemesh_menu(tmp_path):
+    res, _, _ = run('''
+        pxm = servermanager.ProxyManager().SMProxyManager
+        out = {}
+        for label, name in tubemesh_plugin.AVAILABLE.items():
+            group = "sources" if name == "TubemeshSkeletonReader" else "filters"
+            proto = pxm.GetPrototypeProxy(group, name)
+            hints = proto.GetHints()
+            menu = hints.FindNestedElementByName("ShowInMenu") if hints else None
+            reader = hints.FindNestedElementByName("ReaderFactory") if hints else None
+            out[label] = [proto.GetXMLLabel(), menu.GetAttribute("category") if menu else None,
+                          reader.GetAttribute("extensions") if reader else None,
+                          bool(proto.GetDocumentation().GetDescription())]
+        report(**out)
+    ''', tmp_path)
+    res.pop("seconds")
+    assert res.pop("Tubemesh Skeleton Reader") == ["Tubemesh Skeleton Reader", None, "swc csv json", True]
+    assert len(res) == 5
+    for label, (xml_label, category, _, documented) in res.items():
+        assert (xml_label, category, documented) == (label, "tubemesh", True), label
+
+
+def test_gui_autoloads_the_plugin(tmp_path):
+    """The ParaView GUI (paraview --script, under xvfb) loads the plugin from PV_PLUGIN_PATH."""
+    import json
+    import subprocess
+    from tests.plugin.pvrun import pv_env, require
+    require("paraview", xvfb=True)
+    wanted = [("sources", "TubemeshSkeletonReader")] + [
+        ("filters", "Tubemesh" + label.replace(" ", "")) for label in sorted(ALL_LABELS - {"Tubemesh Skeleton Reader"})]
+    out = tmp_path / "gui.json"
+    script = tmp_path / "gui.py"
+    script.write_text(
+        "import json\nfrom paraview import servermanager as sm\n"
+        "pxm = sm.ProxyManager().SMProxyManager\n"
+        f"found = [n for g, n in {wanted!r} if pxm.GetPrototypeProxy(g, n) is not None]\n"
+        f"open({str(out)!r}, 'w').write(json.dumps(found))\n")
+    env = pv_env()
+    env["PV_PLUGIN_PATH"] = str(ROOT / "plugin")
+    proc = subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 1600x1200x24", "paraview",
+                           f"--script={script}", "--exit"], capture_output=True, text=True,
+                          timeout=120, cwd=tmp_path, env=env)
+    assert proc.returncode == 0 and out.exists(), proc.stderr[-3000:]
+    assert json.loads(out.read_text()) == [n for _, n in wanted]
