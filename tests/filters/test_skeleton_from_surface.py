@@ -189,3 +189,13 @@ def test_end_to_end_iliac_mesh_is_valid(iliac):
     sj = quality.scaled_jacobian(mesh)
     assert len(mesh.cells) > 50
     assert sj.min() > 0.1, sj.min()
+
+
+def test_binary_mask_label_and_ct_threshold_message():
+    mask = read_image(case_path("iliac_bifurcation_vmtk", "aorta-binary-mask.mha"))
+    sk, info = run_filter(mask, Label=1)
+    assert len(sk.junctions) == 1 and len(sk.endpoints) == 3
+    assert 6.5 < sk.radii.max() < 8.5  # VMTK's largest inscribed radius is 7.58 mm
+    ct = read_image(case_path("iliac_bifurcation_vmtk", "aorta.mha"))  # raw CT: needs a threshold
+    with pytest.raises(ValueError, match="outside the image range"):
+        extract_skeleton(ct, threshold=-5000.0)
