@@ -158,6 +158,27 @@ class Mesher:
         return res
 
 
+def write_vtu_for_mfem(mesh, path):
+    """VTU of a HexMesh that MFEM reads: tubemesh's grid, raw appended data without compression.
+
+    MFEM 4.10's VTU reader fails ("Error uncompressing") on some zlib-compressed files that
+    tubemesh.vtkio.hexmesh.write_vtu writes (VTK's default 32 KiB blocks; e.g. the order-3
+    cylinder at n = 4); uncompressed files always read.
+    """
+    from vtkmodules.vtkIOXML import vtkXMLUnstructuredGridWriter
+    from tubemesh.vtkio.hexmesh import hexmesh_to_vtk
+    w = vtkXMLUnstructuredGridWriter()
+    w.SetInputData(hexmesh_to_vtk(mesh))
+    w.SetFileName(str(path))
+    w.SetCompressorTypeToNone()
+    w.SetHeaderTypeToUInt64()
+    w.SetDataModeToAppended()
+    w.EncodeAppendedDataOff()
+    if w.Write() != 1:
+        raise OSError(f"could not write {path}")
+    return path
+
+
 # ------------------------------------------------------------------ analysis / output
 def fit_rate(x, y, last: int = 3) -> float:
     """Slope of log y against log x over the last `last` finite positive points (NaN if < 2)."""

@@ -43,7 +43,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import (CYL_L, CYL_R, Mesher, fit_rate, fmt, have, loglog_at, print_table,  # noqa: E402
-                     warn)
+                     warn, write_vtu_for_mfem)
 
 DOMAINS = ("cylinder", "torus", "y90", "aorta1")
 EXACT_ENERGY = math.pi * CYL_L * CYL_R ** 4 / 8.0
@@ -160,9 +160,8 @@ def run_case(mesher: Mesher, order: int, n: int, workdir: str, exact: bool) -> d
     if not res.ok:
         warn(f"{mesher.domain} p={order} n={n}: {res.status}; not solved")
         return row
-    from tubemesh.vtkio.hexmesh import write_vtu
     path = os.path.join(workdir, f"{mesher.domain}_p{order}_n{n}.vtu")
-    write_vtu(res.mesh, path)
+    write_vtu_for_mfem(res.mesh, path)
     try:
         row.update(solve_poisson(path, order, exact=exact))
     except Exception as e:  # noqa: BLE001 - a failed solve is reported, the study goes on
@@ -176,14 +175,19 @@ def run_case(mesher: Mesher, order: int, n: int, workdir: str, exact: bool) -> d
 
 
 def reference_energy(mesher, args, workdir) -> dict:
-    """Overkill energy for a domain without exact solution (order ref_order, largest n that fits)."""
-    p = args.ref_order or max(args.orders) + 1
-    if args.ref_elements:
-        n = args.ref_elements
+    """Overkill energy for a domain without exact solution.
+
+    --ref-order/--ref-elements when given; else the largest n (up to max(elements) + 1) at order
+    max(orders) + 1, or max(orders), whose mesh fits in --ref-max-dofs.
+    """
+    top = max(args.orders)
+    if args.ref_order and args.ref_elements:
+        p, n = args.ref_order, args.ref_elements
     else:
-        n = 1
-        while estimate_dofs(mesher, p, n + 1) <= args.ref_max_dofs and n + 1 <= max(args.elements) + 1:
-            n += 1
+        cands = [(n, q) for n in range(max(args.elements) + 1, 0, -1)
+                 for q in ([args.ref_order] if args.ref_order else [top + 1, top])
+                 if estimate_dofs(mesher, q, n) <= args.ref_max_dofs]
+        n, p = cands[0] if cands else (1, args.ref_order or top + 1)
     row = run_case(mesher, p, n, workdir, exact=False)
     row["reference"] = True
     return row
@@ -225,9 +229,13 @@ def study(domain: str, args, workdir: str) -> dict:
         out["reference_energy"] = ref.get("energy", float("nan")) if ref.get("status") == "valid" else float("nan")
         out["reference"] = f"overkill p={ref['order']} n={ref['elements_per_block']} ({ref.get('dofs', '?')} DOF)"
     Eref = out["reference_energy"]
+    Vref = math.pi * CYL_R ** 2 * CYL_L if exact else out["reference_row"].get("volume", float("nan"))
+    out["reference_volume"] = Vref
     for r in rows:
         if "energy" in r and np.isfinite(Eref):
             r["energy_error"] = abs(r["energy"] - Eref) / Eref
+        if np.isfinite(r.get("volume", float("nan"))) and np.isfinite(Vref):
+            r["volume_error"] = abs(r["volume"] - Vref) / Vref
     out["rates"] = rates(rows, exact)
     return out
 
@@ -235,7 +243,7 @@ def study(domain: str, args, workdir: str) -> dict:
 def rates(rows, exact) -> dict:
     """Per order: fitted slopes vs n (h-rates, sign flipped) and vs DOF, over the last 3 points."""
     out = {}
-    keys = ["energy_error"] + (["l2", "h1"] if exact else [])
+    keys = ["energy_error", "volume_error"] + (["l2", "h1"] if exact else [])
     for p in sorted({r["order"] for r in rows}):
         rr = [r for r in rows if r["order"] == p and "energy" in r and r.get("status") == "valid"]
         n = [r["elements_per_block"] for r in rr]
@@ -283,7 +291,7 @@ def report(res, out=sys.stdout):
     print(f"\n## {d} ({res['blocks']} blocks; reference: {res['reference']}, E_ref = "
           f"{fmt(res['reference_energy'], '.12g')})", file=out)
     exact = res["exact"]
-    headers = ["p", "n", "elements", "DOF", "E_h", "|E_h-E|/E", "|E_h-∫u_h|/E"]
+    headers = ["p", "n", "elements", "DOF", "E_h", "|E_h-E|/E", "|E_h-∫u_h|/E", "vol err"]
     if exact:
         headers += ["L2 error", "H1 semi error"]
     headers += ["CG it", "mesh s", "solve s", "status"]
@@ -292,16 +300,17 @@ def report(res, out=sys.stdout):
         E = r.get("energy", float("nan"))
         chk = abs(E - r["integral"]) / abs(E) if "integral" in r and E else float("nan")
         row = [r["order"], r["elements_per_block"], r.get("elements", "-"), r.get("dofs", "-"),
-               fmt(E, ".10g"), r.get("energy_error", float("nan")), chk]
+               fmt(E, ".10g"), r.get("energy_error", float("nan")), chk, r.get("volume_error", float("nan"))]
         if exact:
             row += [r.get("l2", float("nan")), r.get("h1", float("nan"))]
         row += [r.get("iterations", "-"), fmt(r.get("mesh_seconds", float("nan")), ".2f"),
-                fmt(r.get("seconds", float("nan")), ".2f"), r.get("status", "")]
+                fmt(r.get("seconds", float("nan")), ".2f"), r.get("status", "").splitlines()[0][:48]]
         rows.append(row)
     print_table(headers, rows, out)
-    keys = ["energy_error"] + (["l2", "h1"] if exact else [])
-    expect = {"energy_error": "2p", "l2": "p+1", "h1": "p"}
-    theory = {"energy_error": lambda p: 2 * p, "l2": lambda p: p + 1, "h1": lambda p: p}
+    keys = ["energy_error", "volume_error"] + (["l2", "h1"] if exact else [])
+    expect = {"energy_error": "2p", "volume_error": "p+1|p+2", "l2": "p+1", "h1": "p"}
+    theory = {"energy_error": lambda p: 2 * p, "volume_error": lambda p: p + 1 + (p % 2 == 0),
+              "l2": lambda p: p + 1, "h1": lambda p: p}
     print("\nfitted rates in h (h ~ 1/n, last 3 refinements; DOF slope in brackets):", file=out)
     rr = []
     for p, v in res["rates"].items():
@@ -345,10 +354,10 @@ def main(argv=None):
     ap.add_argument("--domains", nargs="+", default=list(DOMAINS), choices=DOMAINS)
     ap.add_argument("--orders", nargs="+", type=int, default=[1, 2, 3, 4, 5])
     ap.add_argument("--elements", nargs="+", type=int, default=[1, 2, 3, 4])
-    ap.add_argument("--max-dofs", type=int, default=120_000, help="skip study meshes with more DOF")
+    ap.add_argument("--max-dofs", type=int, default=60_000, help="skip study meshes with more DOF")
     ap.add_argument("--ref-order", type=int, default=0, help="overkill order (default max(orders) + 1)")
     ap.add_argument("--ref-elements", type=int, default=0, help="overkill elements per block (default: fit)")
-    ap.add_argument("--ref-max-dofs", type=int, default=400_000)
+    ap.add_argument("--ref-max-dofs", type=int, default=200_000)
     ap.add_argument("--out", default=None, help="directory for PNG + results.json (default: a temp dir)")
     ap.add_argument("--quick", action="store_true", help="smallest configuration (smoke test)")
     args = ap.parse_args(argv)
