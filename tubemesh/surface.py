@@ -96,6 +96,31 @@ class ImplicitSurface:
         return Projection(x, converged, iters, residual)
 
 
+def ray_to_surface(surface: ImplicitSurface, origins, directions, t_max, n_scan: int = 64, n_bisect: int = 50):
+    """First exit of rays origin + t direction (t in [0, t_max]) through f = iso.
+
+    origins: (n, 3) float inside (f > iso); directions: (n, 3) float (any length); t_max: scalar or
+    (n,). Scans n_scan steps, then bisects the first crossing. Returns (points (n, 3), hit (n,) bool);
+    rays without a crossing return their end point and hit False.
+    """
+    o = np.asarray(origins, float).reshape(-1, 3)
+    d = np.asarray(directions, float).reshape(-1, 3)
+    n = len(o)
+    tm = np.broadcast_to(np.asarray(t_max, float), (n,))
+    t = np.linspace(0.0, 1.0, n_scan + 1)[None, :] * tm[:, None]          # (n, n_scan+1)
+    F = surface.value((o[:, None] + t[..., None] * d[:, None]).reshape(-1, 3)).reshape(n, -1) - surface.iso
+    cross = (F[:, :-1] > 0) & (F[:, 1:] <= 0)
+    hit = cross.any(1)
+    k = np.argmax(cross, axis=1)
+    lo, hi = t[np.arange(n), k], t[np.arange(n), np.minimum(k + 1, n_scan)]
+    for _ in range(n_bisect):
+        mid = 0.5 * (lo + hi)
+        inside = surface.value(o + mid[:, None] * d) - surface.iso > 0
+        lo, hi = np.where(inside, mid, lo), np.where(inside, hi, mid)
+    tt = np.where(hit, 0.5 * (lo + hi), tm)
+    return o + tt[:, None] * d, hit
+
+
 class SphereSurface(ImplicitSurface):
     """f(x) = R^2 - |x - c|^2 with iso 0: a sphere, for tests."""
 

@@ -101,9 +101,10 @@ def test_corner_quality_gradient_matches_finite_differences():
     assert np.isclose(g[b, c, k, ax], fd, rtol=1e-5, atol=1e-8)
 
 
-def test_all_synthaorta_skeletons():
+def test_synthaorta_skeletons():
+    """Every fifth SynthAorta case (all 50: benchmarks/blocks_all_cases.py)."""
     from tubemesh.vtkio.skeleton_io import read_skeleton
-    files = sorted(glob.glob(str(case_path("synthaorta") / "aorta_*_skeleton.vtp")))
+    files = sorted(glob.glob(str(case_path("synthaorta") / "aorta_*_skeleton.vtp")))[::5]
     worst = []
     for f in files:
         bs = block_structure(read_skeleton(f))

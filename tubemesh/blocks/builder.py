@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..skeleton import Skeleton, SkeletonError
-from ..surface import ImplicitSurface, ProjectionError
+from ..surface import ImplicitSurface, ProjectionError, ray_to_surface
 from .junction import SQUARE, JunctionGeometry, face_frame, orient_cube
 from .structure import FACES, BlockStructure, BlockStructureError
 from .smoothing import laplacian_smooth, optimise_vertices
@@ -130,6 +130,10 @@ class _Builder:
             mask = np.zeros(n, bool)
             mask[idx[first:]] = True
             ok &= mask
+        if not ok.any() and deg[0] >= 3 and deg[-1] == 1:
+            # a short branch to an endpoint: its end gets the cap if it clears the cube at all
+            x = chain[0]
+            ok[-1] = np.linalg.norm(P[-1] - sk.points[x]) >= self.geo.port_depth * size[int(x)] + 0.3 * R[-1]
         inner = np.arange(n)
         if deg[0] >= 3 or chain[0] == chain[-1]:
             ok[0] = False if deg[0] >= 3 else ok[0]
@@ -195,11 +199,18 @@ class _Builder:
         self.add_block(inner[[cidx[c] for c in [(-1, -1, -1), (1, -1, -1), (1, 1, -1), (-1, 1, -1),
                                                  (-1, -1, 1), (1, -1, 1), (1, 1, 1), (-1, 1, 1)]]], x, kind=(1, 1, 1))
         port_of_face = {int(f): b for b, f in enumerate(faces)}
+        glued_faces = []
         for f in range(6):
             u, v, n = face_frame(f)
             ids = [cidx[tuple((n + SQUARE[k, 0] * u + SQUARE[k, 1] * v).astype(int))] for k in range(4)]
             c, o = inner[ids], outer[ids]
             if f in port_of_face and (x, self.first_points[x][port_of_face[f]]) in self.glued:
+                if any(ff // 2 != f // 2 for ff in glued_faces):
+                    raise BlockStructureError(
+                        f"junction at skeleton point {self.origin[x]} is within a cube's size of two other "
+                        "junctions on neighbouring sides (a cluster of close junctions); merge them into one "
+                        "junction of up to 6 branches in the skeleton")
+                glued_faces.append(f)
                 self.glue_faces[(x, self.first_points[x][port_of_face[f]])] = np.r_[c, o]
                 continue
             if f not in port_of_face:
@@ -216,15 +227,44 @@ class _Builder:
             dm = _UNIT[:, :1] * um + _UNIT[:, 1:] * vm
             d = _UNIT[:, :1] * uw + _UNIT[:, 1:] * vw
             m = self.add_vertices(X + size * (g.mid_depth * nm + np.sqrt(2) * g.mid_half * dm))
-            q = self.add_vertices(X + size * (g.port_depth * nw + np.sqrt(2) * g.port_half * d))
-            self.junction_interior.extend([m, q])
             self.add_block(np.r_[c, m], x, kind=(1, 1, 2))
-            self.add_block(np.r_[m, q], x, kind=(1, 1, 2))
+            nb = self.first_points[x][b]
+            rb = sk.radii[nb]
+            if self.nested and rb < g.nest_ratio * size:
+                # thin branch: a nested port. The face's outer ring (cube corners) stays on the
+                # junction's wall; a ring p of about the branch's size sits inside it and takes the
+                # branch, so the first branch blocks need not taper from the whole cube face.
+                depth = g.port_depth * size
+                ring_start = X + g.nest_ring * rb * d
+                if self.surface is not None:
+                    # the ring sits where rays along the branch leave the junction's wall,
+                    # around the branch's foot (not up the branch, where the gradient would go)
+                    pr, hit = ray_to_surface(self.surface, ring_start, np.broadcast_to(nw, (4, 3)), 3.0 * size)
+                    if hit.all():
+                        depth = float(np.mean((pr - ring_start) @ nw))
+                p = self.add_vertices(ring_start + depth * nw)
+                q = self.add_vertices(X + (depth - 0.15 * rb) * nw + self.core * rb * d)
+                m2 = self.add_vertices(X + 0.5 * (g.mid_depth * size + depth - 0.15 * rb) * nw
+                                       + 0.5 * (np.sqrt(2) * g.mid_half * size + self.core * rb) * d)
+                self.junction_interior.extend([m, m2, q])
+                ring = p
+            else:
+                q = self.add_vertices(X + size * (g.port_depth * nw + np.sqrt(2) * g.port_half * d))
+                self.junction_interior.extend([m, q])
+                ring = None
+            outer_ring = o if ring is None else ring
+            inner_sq = q if ring is None else m2
             for k in range(4):
                 k1 = (k + 1) % 4
-                self.add_block([c[k], c[k1], o[k1], o[k], m[k], m[k1], q[k1], q[k]], x, kind=(1, 0, 2))
-            nb = self.first_points[x][b]
-            self.port[(x, nb)] = (np.r_[q, o], uw, vw, nw)
+                top = q if ring is None else p
+                self.add_block([c[k], c[k1], o[k1], o[k], m[k], m[k1], top[k1], top[k]], x, kind=(1, 0, 2))
+            if ring is not None:
+                self.add_block(np.r_[m, m2], x, kind=(1, 1, 2))
+                for k in range(4):
+                    k1 = (k + 1) % 4
+                    self.add_block([m[k], m[k1], p[k1], p[k], m2[k], m2[k1], q[k1], q[k]], x, kind=(1, 0, 2))
+            self.add_block(np.r_[inner_sq, q] if ring is not None else np.r_[m, q], x, kind=(1, 1, 2))
+            self.port[(x, nb)] = (np.r_[q, outer_ring], uw, vw, nw)
 
     def glue_and_compact(self, glue):
         """Identify the shared faces of glued junction cubes and drop unused vertices.
@@ -340,7 +380,7 @@ class _Builder:
                 keep.remove(int(a[i]))
             else:
                 keep.remove(int(b[i]) if i < len(a) - 1 or not end_cap else int(a[i]))
-        k = np.asarray(keep)
+        k = np.asarray(keep, dtype=np.int64)
         caps = {int(np.flatnonzero(k == i)[0]): p for i, p in cap_pt.items() if i in keep}
         return pos[k], rad[k], nrm[k], pid[k], where[k], caps
 
@@ -363,6 +403,10 @@ class _Builder:
             pos, rad, nrm = np.r_[pos, fp], np.r_[rad, fr], np.r_[nrm, fn]
             pid = np.r_[pid, np.full(len(fr), seq[-1])]
             where = np.r_[where, np.linspace(where[-1], len(chain) - 1, len(fr) + 2)[1:-1]]
+        if len(seq) == 0 and not jend:
+            raise BlockStructureError(
+                f"the branch from junction skeleton point {start} to endpoint {end} is shorter than the "
+                "junction: extend it or remove it from the skeleton")
         pos, rad, nrm, pid, where, caps = self._untangle_sections(pos, rad, nrm, pid, where,
                                                                   sk.degree[start] == 1, sk.degree[end] == 1 and not loop)
         # start frame: the port's, else any direction normal to the first section
@@ -423,6 +467,63 @@ class _Builder:
             self.connect(secs[i], secs[i + 1], int(b_owner), seg, bid)
 
 
+def _chain_length(sk, chain):
+    return float(np.linalg.norm(np.diff(sk.points[chain], axis=0), axis=1).sum())
+
+
+def _orient_blocks(V, blocks):
+    """Mirror blocks so that neighbours agree (each shared face is listed in opposite cyclic
+    orders by its two blocks) and the total volume is positive.
+
+    Orientation is propagated over the face adjacency (breadth first), so it is topological: a
+    block that the construction geometry turned inside out stays inverted and is reported by
+    validate(), instead of being mirrored into a non-conforming neighbour.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import breadth_first_order, connected_components
+    nb = len(blocks)
+    bf = blocks[:, FACES]                                    # (nb, 6, 4)
+    key = np.sort(bf.reshape(-1, 4), axis=1)
+    _, inv, cnt = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    inv = inv.reshape(-1)
+    order = np.argsort(inv, kind="stable")
+    pairs = order[np.repeat(cnt, cnt) == 2].reshape(-1, 2)  # (nshared, 2) face slots of shared faces
+    fa, fb = bf.reshape(-1, 4)[pairs[:, 0]], bf.reshape(-1, 4)[pairs[:, 1]]
+    # same orientation (bad) if fb is a rotation of fa rather than of its reverse
+    pos = np.argmax(fb == fa[:, :1], axis=1)
+    nxt = fb[np.arange(len(fb)), (pos + 1) % 4]
+    flip = (nxt == fa[:, 1]).astype(np.int8)                # 1: the two blocks disagree
+    ba, bb = pairs[:, 0] // 6, pairs[:, 1] // 6
+    g = coo_matrix((np.ones(len(ba)), (ba, bb)), shape=(nb, nb)).tocsr()
+    parity = np.zeros(nb, np.int8)
+    lab = connected_components(g, directed=False)[1]
+    rel = {}
+    for a, b, f in zip(ba.tolist(), bb.tolist(), flip.tolist()):
+        rel.setdefault(a, []).append((b, f))
+        rel.setdefault(b, []).append((a, f))
+    seen = np.zeros(nb, bool)
+    for root in np.unique(lab, return_index=True)[1]:
+        seen[root] = True
+        queue = [int(root)]
+        while queue:
+            a = queue.pop()
+            for b, f in rel.get(a, ()):
+                if not seen[b]:
+                    seen[b] = True
+                    parity[b] = parity[a] ^ f
+                    queue.append(b)
+    out = blocks.copy()
+    out[parity == 1] = out[parity == 1][:, _MIRROR_I]
+    tmp = BlockStructure(V, out, np.zeros((0, 4), int), np.zeros(0, int), ("wall",), np.zeros(nb, int),
+                         np.zeros(nb, int), np.zeros(nb, int))
+    vol = tmp.block_volumes()
+    for c in np.unique(lab):
+        sel = lab == c
+        if vol[sel].sum() < 0:
+            out[sel] = out[sel][:, _MIRROR_I]
+    return out
+
+
 def _rotation_between(a, b):
     """(3, 3) rotation taking unit vector a to unit vector b about a x b (identity if parallel)."""
     v = np.cross(a, b)
@@ -454,12 +555,28 @@ def _project_plane(surface, x, normal, origin, tol=1e-10, max_iter=50, max_step=
     return x, done
 
 
-def build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = None, *,
+def build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = None, **options) -> BlockStructure:
+    """Coarse conforming hex blocks of a skeleton; see _build_block_structure for the options.
+
+    Thin branches first get nested ports (a ring of the branch's own size inside the cube face);
+    where that gives an invalid structure, the plain ports are used instead.
+    """
+    if options.get("nested_ports", False) and options.get("validate", True):
+        try:
+            return _build_block_structure(skeleton, surface, **options)
+        except BlockStructureError as exc:
+            if "inverted" not in str(exc) and "volume" not in str(exc):
+                raise
+        options = {**options, "nested_ports": False}
+    return _build_block_structure(skeleton, surface, **options)
+
+
+def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = None, *,
                           core_ratio: float = 0.55, min_spacing: float = 0.5, separation: float = 1.05,
                           inlet: int | None = None, project: bool = True, validate: bool = True,
                           smooth_iterations: int = 20, min_angle: float = 60.0,
                           optimise: bool = True, fillet_spacing: float = 0.0, junction_spacing: float = 0.5,
-                          slide_corners: bool = False) -> BlockStructure:
+                          slide_corners: bool = False, nested_ports: bool = False) -> BlockStructure:
     """Coarse conforming hex blocks of a skeleton.
 
     skeleton: validated Skeleton (junctions of 3..6 branches, cycles allowed).
@@ -493,6 +610,9 @@ def build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = 
         skeleton, o2 = subdivide_junction_edges(skeleton, junction_spacing)
         origin = origin[o2]
     B = _Builder(skeleton, core_ratio, min_spacing, separation, fillet_spacing)
+    B.surface = surface if project else None
+    B.nested = nested_ports
+    B.origin = origin
     sk = skeleton
     branches = sk.branches
     # orient branches so that they start at a junction when they touch one
@@ -517,7 +637,8 @@ def build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = 
     sizes = B.junction_sizes([(int(c[0]), int(c[-1])) for c in glue])
     keeps = [B.kept_points(c, sizes) for c in oriented]
     glue = [c for c, k in zip(oriented, keeps)
-            if len(k) == 0 and sk.degree[c[0]] >= 3 and sk.degree[c[-1]] >= 3 and c[0] != c[-1]]
+            if len(k) == 0 and sk.degree[c[0]] >= 3 and sk.degree[c[-1]] >= 3 and c[0] != c[-1]
+            and _chain_length(sk, c) <= 1.5 * (sizes[int(c[0])] + sizes[int(c[-1])])]
     for c in glue:
         B.glued |= {(int(c[0]), int(c[1])), (int(c[-1]), int(c[-2]))}
     # junction cubes, with target directions towards the first kept point of each branch
@@ -543,11 +664,7 @@ def build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = 
             B.build_branch(bid, c, k)
     V, blocks = B.glue_and_compact(glue)
     kinds = np.asarray(B.bkind, np.int8)
-    # orientation from the construction geometry (before any projection)
-    tmp = BlockStructure(V, blocks, np.zeros((0, 4), int), np.zeros(0, int), ("wall",),
-                         np.asarray(B.bpoint), np.asarray(B.bsegment), np.asarray(B.bbranch))
-    neg = tmp.block_volumes() < 0
-    blocks[neg] = blocks[neg][:, _MIRROR_I]
+    blocks = _orient_blocks(V, blocks)
     # boundary faces and tags
     bs = BlockStructure(V, blocks, np.zeros((0, 4), int), np.zeros(0, int), ("wall",),
                         np.asarray(B.bpoint), np.asarray(B.bsegment), np.asarray(B.bbranch))

@@ -111,5 +111,7 @@ class JunctionGeometry:
     inner = 0.30
     mid_depth, mid_half = 0.55, 0.22
     port_depth, port_half = 0.95, 0.30
+    nest_ratio = 0.6  # branches thinner than this times the cube size get a nested port
+    nest_ring = 1.1   # radius of a nested port's ring, in branch radii
     tilt = 0.5  # port normal turned this far from the face normal towards the branch
     corner = 1.0  # outer corners start at distance `corner * s` from X (then projected)

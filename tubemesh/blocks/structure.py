@@ -139,7 +139,7 @@ class BlockStructure:
         scale = np.ptp(self.vertices, axis=0).max()
         pairs = cKDTree(self.vertices).query_pairs(1e-9 * scale, output_type="ndarray")
         if len(pairs):
-            raise BlockStructureError(f"vertices {pairs[0].tolist()} coincide")
+            raise BlockStructureError(f"vertices {pairs[0].tolist()} coincide{self._near(pairs[0])}")
         faces, block_face, owners = self.face_topology
         bnd = np.flatnonzero(owners[:, 1] < 0)
         bkey = np.unique(np.sort(faces[bnd], axis=1), axis=0)
@@ -153,10 +153,12 @@ class BlockStructure:
         he = np.stack([self.boundary_faces, np.roll(self.boundary_faces, -1, axis=1)], -1).reshape(-1, 2)
         ek, ec = np.unique(np.sort(he, axis=1), axis=0, return_counts=True)
         if (ec != 2).any():
-            raise BlockStructureError(f"boundary edge {ek[ec != 2][0].tolist()} is in {ec[ec != 2][0]} boundary faces (not watertight)")
+            raise BlockStructureError(f"boundary edge {ek[ec != 2][0].tolist()} is in {ec[ec != 2][0]} boundary faces "
+                                      f"(not watertight){self._near(ek[ec != 2][0])}")
         dk, dc = np.unique(he, axis=0, return_counts=True)
         if (dc != 1).any():
-            raise BlockStructureError(f"boundary faces around edge {dk[dc != 1][0].tolist()} are not consistently oriented")
+            raise BlockStructureError(f"boundary faces around edge {dk[dc != 1][0].tolist()} are not consistently "
+                                      f"oriented{self._near(dk[dc != 1][0])}")
         vol = self.block_volumes()
         if (vol <= tol * scale ** 3).any():
             b = np.flatnonzero(vol <= tol * scale ** 3)[0]
@@ -170,6 +172,12 @@ class BlockStructure:
         if self.boundary_ids.min() < 0 or self.boundary_ids.max() >= len(self.boundary_names):
             raise BlockStructureError("a boundary id has no name")
         return self
+
+    def _near(self, vertex_ids) -> str:
+        """' near skeleton point(s) ...' for an error message about some vertices."""
+        b = np.flatnonzero(np.isin(self.blocks, vertex_ids).any(1))
+        pts = sorted({int(p) for p in self.block_point[b] if p >= 0})
+        return f" near skeleton point {', '.join(map(str, pts))}" if pts else ""
 
     def summary(self) -> dict:
         return {"blocks": self.n_blocks, "vertices": self.n_vertices,
