@@ -53,18 +53,24 @@ class BlockStructure(VTKPythonAlgorithmBase):
         return self._p["CoreRatio"]
 
     def SetMinSpacing(self, v):
-        self._set("MinSpacing", max(0.0, float(v)))
+        if float(v) < 0:
+            raise ValueError(f"MinSpacing must be >= 0, got {v}")
+        self._set("MinSpacing", float(v))
 
     def GetMinSpacing(self):
         return self._p["MinSpacing"]
 
     def SetMinAngle(self, v):
+        if not 0 <= float(v) < 180:
+            raise ValueError(f"MinAngle must be in [0, 180), got {v}")
         self._set("MinAngle", float(v))
 
     def GetMinAngle(self):
         return self._p["MinAngle"]
 
     def SetInlet(self, v):
+        if int(v) < -1:
+            raise ValueError(f"Inlet must be -1 (automatic) or a skeleton endpoint id, got {v}")
         self._set("Inlet", int(v))
 
     def GetInlet(self):

@@ -45,6 +45,8 @@ class HighOrderHexMesher(VTKPythonAlgorithmBase):
       GeometryOrder (int, default 0 = max(Order, 4)): order of the surface representation.
       IsoValue (float, default 0.1, in (0, 2)): iso value of the convolution surface.
       RadiusArrayName (str, default ""): radius point array; "" tries the usual names.
+      CoreRatio (0.55), MinSpacing (0.5), MinAngle (60), Inlet (-1): block-structure options, as
+        on the BlockStructure filter, so that both filters build the same blocks.
     After Update(), ``mesh`` (HexMesh), ``blocks`` (BlockStructure), ``surface`` and
     ``seconds`` (dict) hold the last result.
     """
@@ -54,6 +56,7 @@ class HighOrderHexMesher(VTKPythonAlgorithmBase):
                                         outputType="vtkUnstructuredGrid")
         self._order, self._elements, self._grading, self._kind = 2, 1, 0.0, "quadratic"
         self._geometry_order, self._iso, self._radius_name = 0, 0.1, ""
+        self._core, self._spacing, self._angle, self._inlet = 0.55, 0.5, 60.0, -1
         self.mesh = self.blocks = self.surface = None
         self.seconds = {}
 
@@ -137,6 +140,38 @@ class HighOrderHexMesher(VTKPythonAlgorithmBase):
     def GetRadiusArrayName(self):
         return self._radius_name
 
+    def SetCoreRatio(self, v):
+        if not 0.1 <= float(v) <= 0.9:
+            raise ValueError(f"CoreRatio must be in [0.1, 0.9], got {v}")
+        self._set("_core", float(v))
+
+    def GetCoreRatio(self):
+        return self._core
+
+    def SetMinSpacing(self, v):
+        if float(v) < 0:
+            raise ValueError(f"MinSpacing must be >= 0, got {v}")
+        self._set("_spacing", float(v))
+
+    def GetMinSpacing(self):
+        return self._spacing
+
+    def SetMinAngle(self, v):
+        if not 0 <= float(v) < 180:
+            raise ValueError(f"MinAngle must be in [0, 180), got {v}")
+        self._set("_angle", float(v))
+
+    def GetMinAngle(self):
+        return self._angle
+
+    def SetInlet(self, v):
+        if int(v) < -1:
+            raise ValueError(f"Inlet must be -1 (automatic) or a skeleton endpoint id, got {v}")
+        self._set("_inlet", int(v))
+
+    def GetInlet(self):
+        return self._inlet
+
     # ------------------------------------------------------------ pipeline
     def FillOutputPortInformation(self, port, info):
         info.Set(vtkDataObject.DATA_TYPE_NAME(), "vtkUnstructuredGrid")
@@ -152,7 +187,8 @@ class HighOrderHexMesher(VTKPythonAlgorithmBase):
         surface = pipeline.convolution_surface(skeleton, self._iso)
         seconds["surface"] = time.perf_counter() - t
         t = time.perf_counter()
-        blocks = pipeline.block_structure(skeleton, surface, iso=self._iso)
+        blocks = pipeline.block_structure(skeleton, surface, core_ratio=self._core, min_spacing=self._spacing,
+                                          min_angle=self._angle, inlet=None if self._inlet < 0 else self._inlet)
         seconds["blocks"] = time.perf_counter() - t
         stages = {}
         mesh = mesh_blocks(blocks, surface, order=self._order, elements=self._elements,
