@@ -453,7 +453,9 @@ def _prune(g: _Graph, radius_fn, factor: float, protect=(), mode="ball"):
     """Remove terminal branches sticking out of the parent by < factor * their radius.
 
     mode "ball": the tip's inscribed sphere sticks out of the union of the other points' spheres
-    by less than factor tip radii; mode "length": branch length minus the junction radius."""
+    by less than factor tip radii; mode "length": branch length minus the junction radius.
+    Stubs shorter than 1.5 junction radii whose tip radius is below 0.3 of the junction's (tip on
+    a wall) are removed too."""
     protect = set(int(p) for p in protect)
     for _ in range(100):
         sk = g.skeleton()
@@ -479,8 +481,10 @@ def _prune(g: _Graph, radius_fn, factor: float, protect=(), mode="ball"):
                 excess = float(np.min(np.linalg.norm(q - g.points[ch[-1]], axis=1) + r_tip - all_r[others]))
             else:
                 excess = _branch_length(g.points, ch) - r[0]
-            if excess < factor * max(r_tip, 1e-300):
-                score = excess / max(r_tip, 1e-300)
+            # a short stub whose tip sits on a wall (radius collapsing) is no vessel either
+            wall_stub = r_tip < 0.3 * r[0] and _branch_length(g.points, ch) < 1.5 * r[0]
+            if excess < factor * max(r_tip, 1e-300) or wall_stub:
+                score = -1.0 if wall_stub else excess / max(r_tip, 1e-300)
                 if a not in cands or score < cands[a][0]:
                     cands[a] = (score, ch)
         if not cands:
