@@ -43,3 +43,17 @@ def load_skeleton(args, progress):
     if sk.n_components > 1:
         raise InputError(f"{path}: the skeleton has {sk.n_components} disconnected parts; split it and mesh each")
     return sk
+
+
+def surface_and_blocks(sk, args, progress):
+    """Convolution surface and block structure, as stages; builder errors -> InputError."""
+    from .. import pipeline
+    from ..blocks import BlockStructureError
+    with progress.stage("surface"):
+        surface = pipeline.convolution_surface(sk, args.iso)
+    with progress.stage("blocks"):
+        try:
+            bs = pipeline.block_structure(sk, surface, **block_options(args))
+        except BlockStructureError as exc:
+            raise InputError(str(exc)) from None
+    return surface, bs

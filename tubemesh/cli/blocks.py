@@ -4,7 +4,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from . import InputError, Progress, add_common, emit
-from ._common import add_block_args, add_skeleton_args, block_options, load_skeleton
+from ._common import add_block_args, add_skeleton_args, load_skeleton, surface_and_blocks
 
 
 def register(subparsers):
@@ -20,19 +20,11 @@ def register(subparsers):
 
 
 def run(args):
-    from .. import pipeline
-    from ..blocks import BlockStructureError
     from ..vtkio.blocks_io import block_boundary_to_vtk, blocks_to_vtk
     from ..vtkio.hexmesh import write_vtu
     progress = Progress(args.quiet)
     sk = load_skeleton(args, progress)
-    with progress.stage("surface"):
-        surface = pipeline.convolution_surface(sk, args.iso)
-    with progress.stage("blocks"):
-        try:
-            bs = pipeline.block_structure(sk, surface, **block_options(args))
-        except BlockStructureError as exc:
-            raise InputError(str(exc)) from None
+    surface, bs = surface_and_blocks(sk, args, progress)
     out = Path(args.output)
     with progress.stage("write"):
         write_vtu(blocks_to_vtk(bs), out)

@@ -4,7 +4,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from . import InputError, Progress, add_common, emit
-from ._common import add_block_args, add_skeleton_args, block_options, load_skeleton
+from ._common import add_block_args, add_skeleton_args, load_skeleton, surface_and_blocks
 
 
 def register(subparsers):
@@ -32,8 +32,6 @@ def register(subparsers):
 
 
 def run(args):
-    from .. import pipeline
-    from ..blocks import BlockStructureError
     from ..mesher import mesh_blocks
     from ..quality import element_quality
     progress = Progress(args.quiet)
@@ -45,13 +43,7 @@ def run(args):
         raise InputError(f"--grading must be in (-1, 1), got {args.grading}")
     elements = args.elements[0] if len(args.elements) == 1 else tuple(args.elements)
     sk = load_skeleton(args, progress)
-    with progress.stage("surface"):
-        surface = pipeline.convolution_surface(sk, args.iso)
-    with progress.stage("blocks"):
-        try:
-            bs = pipeline.block_structure(sk, surface, **block_options(args))
-        except BlockStructureError as exc:
-            raise InputError(str(exc)) from None
+    surface, bs = surface_and_blocks(sk, args, progress)
     with progress.stage("mesh"):
         mesh = mesh_blocks(bs, surface, order=args.order, elements=elements, grading=args.grading,
                            grading_kind=args.grading_kind, geometry_order=args.geometry_order)

@@ -1,0 +1,76 @@
+"""The `tubemesh` command: demo outputs, summaries, exit code 2 with a one-line reason."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from tubemesh.cli import main
+
+
+def run(*args):
+    p = subprocess.run([sys.executable, "-m", "tubemesh", *args], capture_output=True, text=True, timeout=300)
+    return p.returncode, p.stdout, p.stderr
+
+
+def test_demo_writes_every_stage(tmp_path):
+    code, out, err = run("demo", "-o", str(tmp_path), "--json", "--order", "2", "--elements", "1")
+    assert code == 0, err
+    s = json.loads(out)
+    for f in ("skeleton.vtp", "surface.vtp", "blocks.vtu", "mesh.vtu", "mesh_boundary.vtu", "mesh.msh",
+              "quality.json", "mesh.png"):
+        assert (tmp_path / f).stat().st_size > 500, f
+    assert s["elements"] == s["blocks"] and s["order"] == 2
+    assert s["skeleton"]["junctions"] == 3 and s["skeleton"]["endpoints"] == 5
+    report = json.loads((tmp_path / "quality.json").read_text())
+    assert report["elements"] == s["elements"]
+    assert "[tubemesh] blocks done" in err
+
+
+def test_mesh_json_summary(tmp_path):
+    from tubemesh.skeleton import straight_tube, write_csv
+    write_csv(straight_tube(25), tmp_path / "tube.csv")
+    out = tmp_path / "tube.vtu"
+    assert main(["mesh", str(tmp_path / "tube.csv"), "-o", str(out), "--order", "2", "-q", "--json", "--strict"]) == 0
+    from tubemesh.vtkio.hexmesh import read_vtu
+    g = read_vtu(out)
+    assert (g.GetNumberOfCells(), g.GetNumberOfPoints()) == (125, 1275)     # paper Table 1 (a)
+    assert g.GetCellType(0) == 72
+    b = read_vtu(tmp_path / "tube_boundary.vtu")
+    assert b.GetNumberOfCells() == 110
+
+
+def test_blocks_and_surface(tmp_path):
+    from tubemesh.skeleton import star_junction, write_json
+    write_json(star_junction(np.eye(3), lengths=6, points_per_branch=6), tmp_path / "t.json")
+    code, out, err = run("blocks", str(tmp_path / "t.json"), "-o", str(tmp_path / "b.vtu"), "--json", "-q")
+    assert code == 0, err
+    assert json.loads(out)["min_scaled_jacobian"] > 0.2
+    code, out, err = run("surface", str(tmp_path / "t.json"), "-o", str(tmp_path / "s.vtp"), "--json", "-q")
+    assert code == 0, err and json.loads(out)["triangles"] > 1000
+
+
+@pytest.mark.parametrize("content,reason", [
+    (None, "no such file"),
+    ("x,y,z,radius\n0,0,0,1\n1,0,0,1\n2,0,0,-1\nedges\n0,1\n1,2\n", "point 2 has radius -1"),
+    ("x,y,z,radius\n0,0,0,1\n1,nan,0,1\n2,0,0,1\nedges\n0,1\n1,2\n", "point 1 has a non-finite coordinate"),
+])
+def test_bad_input_exit_2_one_line(tmp_path, content, reason):
+    path = tmp_path / "s.csv"
+    if content is not None:
+        path.write_text(content)
+    code, out, err = run("mesh", str(path), "-o", str(tmp_path / "m.vtu"), "-q")
+    assert code == 2
+    lines = [l for l in err.splitlines() if l.strip()]
+    assert len(lines) == 1 and reason in lines[0], err
+
+
+def test_missing_radius_array(tmp_path):
+    from tubemesh.skeleton import straight_tube
+    from tubemesh.vtkio.skeleton_io import skeleton_to_polydata, write_polydata
+    poly = skeleton_to_polydata(straight_tube(4))
+    poly.GetPointData().RemoveArray("Radius")
+    write_polydata(poly, tmp_path / "s.vtp")
+    code, out, err = run("blocks", str(tmp_path / "s.vtp"), "-o", str(tmp_path / "b.vtu"), "-q")
+    assert code == 2 and "no radius point array" in err and len(err.strip().splitlines()) == 1
