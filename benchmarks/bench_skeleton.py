@@ -6,6 +6,7 @@ ratio of decimated contraction (default TargetTriangles) to contraction of the f
 measured side by side in one run.
 
     python benchmarks/bench_skeleton.py [surface.stl] [target_triangles]
+    python benchmarks/bench_skeleton.py --sweep   # topology vs TargetTriangles and rotation
 """
 import sys
 import time
@@ -19,7 +20,41 @@ from tubemesh.vtkio.surface_io import decimate, polydata_to_triangles, read_surf
 CASE = Path(__file__).resolve().parents[2] / "shared" / "cases" / "iliac_bifurcation_vmtk" / "aorta-surface.vtp"
 
 
+CASES = {  # case file -> expected (junctions, endpoints)
+    "iliac_bifurcation_vmtk/aorta-surface.vtp": (1, 3),
+    "carotid_bifurcation_gmsh/artery.stl": (1, 3),
+    "carotid_bifurcation_gmsh/bifurcation.stl": (1, 3),
+    "coronary_left_dfemtoolz/m1_fluid.stl": (5, 7),
+    "synthaorta/aorta_001_reference_ref4.vtu": (3, 5),
+}
+
+
+def sweep():
+    """Robustness table: topology of each case for several decimation targets, each also
+    under a random rotation, with the seconds of the extraction."""
+    from scipy.spatial.transform import Rotation
+    from tubemesh.vtkio.surface_io import load_triangles
+    root = CASE.parents[1]
+    rng = np.random.default_rng(0)
+    for name, want in CASES.items():
+        full = load_triangles(root / name, 0)
+        cells = []
+        for tt in (5000, 8000, 10000, 15000, 20000):
+            for rot in (False, True):
+                m = Rotation.random(random_state=int(rng.integers(1 << 30))).as_matrix() if rot else np.eye(3)
+                v, f = polydata_to_triangles(decimate(triangles_to_polydata(*full), tt))
+                c = full[0].mean(0)
+                t0 = time.perf_counter()
+                sk = skeleton_from_triangles((v - c) @ m.T, f, distance_surface=((full[0] - c) @ m.T, full[1]))
+                dt = time.perf_counter() - t0
+                got = (len(sk.junctions), len(sk.endpoints))
+                cells.append(f"{tt}{'R' if rot else ' '} {'ok ' if got == want else '%d/%d' % got} {dt:4.1f}s")
+        print(f"{name:44s} " + " | ".join(cells), flush=True)
+
+
 def main():
+    if "--sweep" in sys.argv:
+        return sweep()
     src = Path(sys.argv[1]) if len(sys.argv) > 1 else CASE
     target = int(sys.argv[2]) if len(sys.argv) > 2 else 10000
     surf = read_surface(src)
