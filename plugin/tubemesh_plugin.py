@@ -357,11 +357,11 @@ if _BlockStructure is not None:
             return _BlockStructure.SetMinSpacing(self, v)
 
         @smproperty.doublevector(name="MinAngle", default_values=60.0)
-        @smdomain.doublerange(min=0.0, max=180.0)
+        @smdomain.doublerange(min=0.0, max=179.0)
         @_documented
         def SetMinAngle(self, v):
-            """Degrees; two branches leaving a junction at a smaller angle get their junction
-            moved to where their tubes separate; default 60."""
+            """Degrees in [0, 180); two branches leaving a junction at a smaller angle get their
+            junction moved to where their tubes separate; default 60."""
             return _BlockStructure.SetMinAngle(self, v)
 
         @smproperty.intvector(name="Inlet", default_values=-1)
@@ -456,6 +456,40 @@ if _HexMesher is not None:
             """Radius point array of the input skeleton. Empty (default): try Radius, radius,
             radii, Radii, MaximumInscribedSphereRadius."""
             return _HexMesher.SetRadiusArrayName(self, name)
+
+        # the block-structure options, as on Block Structure (both filters build the same blocks)
+        @smproperty.doublevector(name="CoreRatio", default_values=0.55, panel_visibility="advanced")
+        @smdomain.doublerange(min=0.1, max=0.9)
+        @_documented
+        def SetCoreRatio(self, v):
+            """Block structure: half-diagonal of the central square block of a cross-section,
+            as a fraction of the radius; [0.1, 0.9], default 0.55 (as on Block Structure)."""
+            return _HexMesher.SetCoreRatio(self, v)
+
+        @smproperty.doublevector(name="MinSpacing", default_values=0.5, panel_visibility="advanced")
+        @smdomain.doublerange(min=0.0, max=5.0)
+        @_documented
+        def SetMinSpacing(self, v):
+            """Block structure: skeleton points closer than MinSpacing radii (arc length) to the
+            previous kept point get no cross-section; >= 0, default 0.5 (as on Block
+            Structure)."""
+            return _HexMesher.SetMinSpacing(self, v)
+
+        @smproperty.doublevector(name="MinAngle", default_values=60.0, panel_visibility="advanced")
+        @smdomain.doublerange(min=0.0, max=179.0)
+        @_documented
+        def SetMinAngle(self, v):
+            """Block structure: degrees in [0, 180); branches leaving a junction at a smaller
+            angle get their junction moved to where their tubes separate; default 60."""
+            return _HexMesher.SetMinAngle(self, v)
+
+        @smproperty.intvector(name="Inlet", default_values=-1, panel_visibility="advanced")
+        @smdomain.intrange(min=-1, max=100000)
+        @_documented
+        def SetInlet(self, v):
+            """Skeleton point index of the inlet endpoint (BoundaryId 1); -1 (default) = the
+            endpoint with the largest radius."""
+            return _HexMesher.SetInlet(self, v)
 
     AVAILABLE["High Order Hex Mesher"] = "TubemeshHighOrderHexMesher"
 

@@ -123,6 +123,10 @@ def test_block_structure_matches_the_core_and_the_mesher(tmp_path):
         b = BlockStructure(Input=r)
         m = HighOrderHexMesher(Input=r, Order=1, ElementsPerBlock=[1, 1, 1])
         g, f, h = sm.Fetch(b, idx=0), sm.Fetch(b, idx=1), sm.Fetch(m, idx=0)
+        # the mesher takes the same block options: a non-default MinSpacing changes both alike
+        b2 = BlockStructure(Input=r, MinSpacing=1.5)
+        m2 = HighOrderHexMesher(Input=r, Order=1, MinSpacing=1.5)
+        coarse = [b2.GetDataInformation(0).GetNumberOfCells(), m2.GetDataInformation(0).GetNumberOfCells()]
         report(ports=[b.SMProxy.GetOutputPortName(i) for i in range(2)],
                blocks=g.GetNumberOfCells(), vertices=g.GetNumberOfPoints(),
                types=np.unique(np_of(g.GetCellTypesArray())).tolist(),
@@ -130,7 +134,8 @@ def test_block_structure_matches_the_core_and_the_mesher(tmp_path):
                faces=f.GetNumberOfCells(),
                boundary_ids=np.unique(np_of(f.GetCellData().GetArray("BoundaryId"))).tolist(),
                sj_min=float(np_of(g.GetCellData().GetArray("ScaledJacobian")).min()),
-               mesh_cells=h.GetNumberOfCells(), mesh_types=np.unique(np_of(h.GetCellTypesArray())).tolist())
+               mesh_cells=h.GetNumberOfCells(), mesh_types=np.unique(np_of(h.GetCellTypesArray())).tolist(),
+               coarse=coarse)
     ''', tmp_path)
     assert res["ports"] == ["Blocks", "Boundary"]
     assert res["blocks"] == bs.n_blocks and res["vertices"] == bs.n_vertices
@@ -140,6 +145,7 @@ def test_block_structure_matches_the_core_and_the_mesher(tmp_path):
     assert res["boundary_ids"] == [0, 1, 2, 3, 4, 5]
     assert res["sj_min"] > 0
     assert res["mesh_cells"] == res["blocks"]
+    assert res["coarse"][0] == res["coarse"][1] < res["blocks"]
     assert seconds < 20
 
 
