@@ -181,3 +181,19 @@ def test_five_filters_chain_to_a_valid_mesh(tmp_path):
     assert res["invalid"] == 0 and res["sj_min"] > 0
     assert res["boundary_ids"] == [0, 1, 2, 3]
     assert seconds < 20
+
+
+def test_plugin_readme_pvpython_example_runs(tmp_path):
+    """The pvpython block of plugin/README.md runs as written (from the checkout root)."""
+    import re
+    from tests.plugin.pvrun import ROOT
+    text = (ROOT / "plugin" / "README.md").read_text()
+    block = re.search(r"```python\n(# PYTHONPATH=\$PWD:\$PWD/plugin pvpython.*?)```", text, re.S).group(1)
+    out = tmp_path / "aorta_p3.vtu"
+    block = block.replace('"aorta_p3.vtu"', repr(str(out)))
+    block = block.replace('"plugin/', f'"{ROOT}/plugin/').replace('"tubemesh/data/', f'"{ROOT}/tubemesh/data/')
+    res, proc, seconds = run(block + '\nimport json\nprint("RESULT " + json.dumps('
+                             '{"cells": quality.GetDataInformation().GetNumberOfCells()}))\n',
+                             tmp_path, prelude=False)
+    assert res["cells"] > 300 and out.stat().st_size > 100_000
+    assert seconds < 20
