@@ -717,8 +717,8 @@ def _tree_graph(ids, mesh_edges, x, vc, rx, o, genus, radius_fn, inside, samples
     he = he[(he >= 0).all(1) & (he[:, 0] != he[:, 1])]
     he = np.unique(he, axis=0)
     if len(he) == 0:
-        raise ExtractionError("the contracted surface fell into a single cluster; the surface is too small "
-                              "for its triangle size (refine it or lower TargetTriangles' decimation)")
+        raise ExtractionError("the contracted surface fell into a single cluster: no tube found (is the "
+                              "input a vessel surface? if so, raise TargetTriangles / --target-triangles)")
     # edge weight: length, optionally over the inscribed radius along it
     length = np.linalg.norm(cx[he[:, 0]] - cx[he[:, 1]], axis=1) + 1e-12 * _diag(vc)
     w = length
