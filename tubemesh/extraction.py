@@ -5,17 +5,21 @@ Pipeline (paper §2.1 and §4.1; Au et al. 2008, "Skeleton extraction by mesh co
 1. :func:`clean_triangles` merges duplicate vertices, drops degenerate/duplicate triangles and
    keeps the largest connected piece.
 2. :func:`cap_boundary_loops` closes every open end with a fan around the loop centroid.
-3. :func:`contract_mesh` — implicit Laplacian contraction with cotangent weights and
-   attraction weights, in coordinates normalised by the bounding-box diagonal, until the
-   surface area has collapsed.
-4. Connectivity surgery (:func:`skeleton_from_triangles`): the contracted vertices are clustered
-   at a spacing tied to the local radius, clusters that share mesh edges are joined and the
-   cluster graph is reduced to a tree (minimum spanning tree, genus-0 surfaces) — genuine
-   cycles are kept when the surface genus says so. Each skeleton point is moved to the centroid
-   of the original positions of the surface vertices it absorbed.
-5. Clean-up: spurious terminal branches are pruned, close junctions merged, the branches
-   smoothed, resampled at a spacing tied to the radius and re-centred in their cross-sections;
-   the radius of each point is its distance to the surface (KD-tree of surface samples).
+3. :func:`contract_mesh` — implicit Laplacian contraction with (clamped) cotangent weights and
+   attraction weights, in coordinates normalised by the bounding-box diagonal (unit-free),
+   until the area has collapsed or stops falling (the best iterate is kept).
+4. Connectivity surgery: the contracted vertices are clustered at 1.5 local radii (a thick
+   vessel's cluster does not swallow a thin branch), clusters sharing mesh edges are joined and
+   the cluster graph is reduced to a minimum spanning tree (plus genus-many cycles). Points are
+   pushed onto the medial axis (monotone ascent of the distance to the surface, never leaving
+   the surface: :class:`InsideTest`), junctions go to the largest inscribed sphere nearby,
+   stubs whose inscribed sphere stays inside the rest of the skeleton are pruned, close
+   junctions merged. The tree is then re-routed along minimal paths of cost length / r^2 over
+   the contracted mesh (like VMTK's centerlines) when that keeps its topology.
+5. Ends: open ends end at their cap centres; closed ends are tracked on until the inscribed
+   sphere touches the end cap. Branches are smoothed, resampled at a spacing tied to the
+   radius and re-centred in their cross-sections; the radius of each point is its distance to
+   the surface (KD-tree of vertices, edge midpoints and face centroids).
 
 Units: any length unit; the skeleton is in the unit of the input vertices.
 """
