@@ -254,7 +254,7 @@ class Skeleton:
             line = rep[line]
             if len(line) == 0:
                 continue
-            if len(placed):
+            if len(placed) and len(line) > 2:  # 2-point lines are edges of a graph: nothing to share
                 d, near = cKDTree(points[placed]).query(points[line])
                 near = placed[near]
                 close = (d <= merge_tol * np.abs(radii[near])) & (near != line)

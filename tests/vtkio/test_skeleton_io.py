@@ -45,3 +45,11 @@ def test_missing_radius_array_is_explained():
         polydata_to_skeleton(poly)
     poly.GetPointData().AddArray(skeleton_to_polydata(star_junction(np.eye(3)), "thickness").GetPointData().GetArray("thickness"))
     assert polydata_to_skeleton(poly, radius_array="thickness").n_points == 19
+
+
+def test_vmtk_centerline_round_trips_through_vtp(tmp_path):
+    s = read_skeleton(case_path("iliac_bifurcation_vmtk", "aorta-centerline.vtp"))
+    write_skeleton(s, tmp_path / "c.vtp")
+    t = read_skeleton(tmp_path / "c.vtp")
+    assert (t.n_points, len(t.junctions), t.n_edges) == (s.n_points, 1, s.n_edges)
+    assert np.allclose(t.points, s.points)
