@@ -23,11 +23,28 @@ def convolution_surface(skeleton: Skeleton, iso: float = DEFAULT_ISO, quadrature
 
 
 def block_structure(skeleton: Skeleton, surface=None, iso: float = DEFAULT_ISO, **kw):
-    """Block structure of a skeleton, projected onto its convolution surface (built if None)."""
+    """Block structure of a skeleton, projected onto its convolution surface (built if None).
+
+    A disconnected skeleton gets one block structure per connected part (all on the surface of
+    the whole skeleton), merged into one; info["components"] says how many. An `inlet` option
+    then refers to the first part.
+    """
+    import numpy as np
     from .blocks.builder import build_block_structure
+    from .blocks.merge import merge_block_structures
     if surface is None:
         surface = convolution_surface(skeleton, iso)
-    return build_block_structure(skeleton, surface, **kw)
+    if skeleton.n_components <= 1:
+        return build_block_structure(skeleton, surface, **kw)
+    parts, maps = [], []
+    for c in range(skeleton.n_components):
+        keep = np.flatnonzero(skeleton.component_labels == c)
+        opts = dict(kw) if c == 0 else {**kw, "inlet": None}
+        if c == 0 and kw.get("inlet") is not None:
+            opts["inlet"] = int(np.flatnonzero(keep == kw["inlet"])[0]) if kw["inlet"] in keep else -1
+        parts.append(build_block_structure(skeleton.component(c), surface, **opts))
+        maps.append(keep)
+    return merge_block_structures(parts, maps).validate()
 
 
 def mesh_skeleton(skeleton: Skeleton, order: int = 2, elements=1, grading: float = 0.0,

@@ -75,12 +75,16 @@ def test_named_inlet():
         block_structure(sk, inlet=0)
 
 
-def test_disconnected_skeleton_is_refused_with_advice():
+def test_disconnected_skeleton_is_meshed_per_part():
     from tubemesh.skeleton import Skeleton
     a, b = straight_tube(4), straight_tube(3)
     s = Skeleton(np.r_[a.points, b.points + 10], np.r_[a.radii, b.radii], np.r_[a.edges, b.edges + 5])
-    with pytest.raises(BlockStructureError, match="2 disconnected parts"):
-        block_structure(s)
+    bs = block_structure(s)
+    check_conforming(bs)
+    assert bs.n_blocks == 5 * (4 + 3) and bs.info["components"] == 2
+    assert bs.boundary_names == ("wall", "inlet", "outlet_1", "part2_inlet", "part2_outlet_1")
+    assert sorted(bs.endpoint_of_boundary[1:].tolist()) == [0, 4, 5, 8]
+    assert set(bs.block_point.tolist()) <= set(range(9))
 
 
 def test_corner_quality_gradient_matches_finite_differences():

@@ -41,7 +41,7 @@ def load_skeleton(args, progress):
         except SkeletonError as exc:
             raise InputError(f"{path}: {exc}") from None
     if sk.n_components > 1:
-        raise InputError(f"{path}: the skeleton has {sk.n_components} disconnected parts; split it and mesh each")
+        progress.message(f"{path}: {sk.n_components} disconnected parts, meshed one by one into one mesh")
     return sk
 
 
