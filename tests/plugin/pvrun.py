@@ -22,6 +22,12 @@ ROOT = Path(__file__).resolve().parents[2]
 PLUGIN = ROOT / "plugin" / "tubemesh_plugin.py"
 DATA = ROOT / "tubemesh" / "data"
 
+#: Seconds a pvpython script (or one state in pvbatch) may take before a test fails. Each takes
+#: 2-8 s on an idle 2-core machine (target < 20 s); the bound is loose because the tests share
+#: the machine with the rest of the suite and must not fail on load alone, only on a hang or a
+#: gross slowdown.
+LIMIT = 60
+
 #: Prepended to every script: load the plugin into the script's namespace, report helper.
 PRELUDE = f'''
 import json, sys, time

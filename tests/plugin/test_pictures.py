@@ -4,7 +4,7 @@ import subprocess
 
 import pytest
 
-from tests.plugin.pvrun import ROOT, pv_env, require
+from tests.plugin.pvrun import LIMIT, ROOT, pv_env, require
 
 pytestmark = pytest.mark.paraview
 
@@ -24,4 +24,4 @@ def test_make_pictures_draws_every_stage(tmp_path):
     assert min(res["pictures"].values()) > 0.01, res["pictures"]
     m = res["mesh"]
     assert m["invalid"] == 0 and m["scaled_jacobian_min"] > 0 and m["elements"] > m["blocks"] > 50
-    assert res["seconds"] < 20
+    assert res["seconds"] < LIMIT

@@ -1,7 +1,7 @@
 """The tubemesh filters chained in the real pvpython through the plugin, on bundled data."""
 import pytest
 
-from tests.plugin.pvrun import run
+from tests.plugin.pvrun import LIMIT, run
 
 pytestmark = pytest.mark.paraview
 
@@ -41,7 +41,7 @@ def test_reader_to_convolution_surface(tmp_path):
     assert 3.4 < res["rho"][0] <= res["rho"][1] < 3.6, res["rho"]
     assert res["spacing"] == [0.25, 0.25, 0.25] and min(res["dims"]) > 20
     assert res["field_max"] > 0.1
-    assert seconds < 20
+    assert seconds < LIMIT
 
 
 def test_skeleton_from_convolution_surface(tmp_path):
@@ -60,7 +60,7 @@ def test_skeleton_from_convolution_surface(tmp_path):
     assert (s["junctions"], s["endpoints"], s["components"], s["cycles"]) == (1, 3, 1, 0)
     # radii between the smallest daughter (2.1 mm) and the common carotid (3.5 mm), give or take
     assert 1.5 < s["radius_range"][0] and s["radius_range"][1] < 3.8, s["radius_range"]
-    assert seconds < 20
+    assert seconds < LIMIT
 
 
 @pytest.mark.parametrize("case,outlets", [("bifurcation_demo", 2), ("aorta_demo", 4)])
@@ -104,7 +104,7 @@ def test_mesher_and_quality_match_the_core(tmp_path, case, outlets):
     assert 0.0 < res["sj"][0] <= res["sj"][1] <= 1.0 + 1e-9
     assert res["hist"] == res["cells"]
     assert "surface" in res["stages"]
-    assert seconds < 20
+    assert seconds < LIMIT
 
 
 def test_block_structure_matches_the_core_and_the_mesher(tmp_path):
@@ -146,7 +146,7 @@ def test_block_structure_matches_the_core_and_the_mesher(tmp_path):
     assert res["sj_min"] > 0
     assert res["mesh_cells"] == res["blocks"]
     assert res["coarse"][0] == res["coarse"][1] < res["blocks"]
-    assert seconds < 20
+    assert seconds < LIMIT
 
 
 def test_five_filters_chain_to_a_valid_mesh(tmp_path):
@@ -180,7 +180,7 @@ def test_five_filters_chain_to_a_valid_mesh(tmp_path):
     assert res["cells"] == res["blocks"] > 50
     assert res["invalid"] == 0 and res["sj_min"] > 0
     assert res["boundary_ids"] == [0, 1, 2, 3]
-    assert seconds < 20
+    assert seconds < LIMIT
 
 
 def test_plugin_readme_pvpython_example_runs(tmp_path):
@@ -196,4 +196,4 @@ def test_plugin_readme_pvpython_example_runs(tmp_path):
                              '{"cells": quality.GetDataInformation().GetNumberOfCells()}))\n',
                              tmp_path, prelude=False)
     assert res["cells"] > 300 and out.stat().st_size > 100_000
-    assert seconds < 20
+    assert seconds < LIMIT

@@ -4,7 +4,7 @@ import sys
 
 import pytest
 
-from tests.plugin.pvrun import PLUGIN, ROOT, run
+from tests.plugin.pvrun import LIMIT, PLUGIN, ROOT, run
 
 pytestmark = pytest.mark.paraview
 
@@ -41,7 +41,7 @@ def test_plugin_loads_and_reads_demo_skeletons(tmp_path):
     assert "Tubemesh Skeleton Reader" in res["available"]
     # every filter either loaded or was skipped with a reason: none silently lost
     assert set(res["available"]) | set(res["skipped"]) == ALL_LABELS
-    assert seconds < 20
+    assert seconds < LIMIT
 
 
 def test_reader_error_reaches_the_user(tmp_path):

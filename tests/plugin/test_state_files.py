@@ -6,7 +6,7 @@ import subprocess
 
 import pytest
 
-from tests.plugin.pvrun import DATA, ROOT, pv_env, require
+from tests.plugin.pvrun import DATA, LIMIT, ROOT, pv_env, require
 
 pytestmark = pytest.mark.paraview
 
@@ -41,4 +41,4 @@ def test_state_script_and_pvsm_render(tmp_path, case):
     assert pvsm["files"] == [str(moved / f"{case}.csv")]     # the .pvsm is re-pointed to moved data
     # the .pvsm is the saved form of the .py state (make_pvsm.py): the same picture
     assert pvsm["fill"] == pytest.approx(py["fill"], abs=0.005), (pvsm["fill"], py["fill"])
-    assert py["seconds"] < 30 and pvsm["seconds"] < 30  # ~7-10 s each on an idle machine
+    assert py["seconds"] < LIMIT and pvsm["seconds"] < LIMIT  # ~5-10 s each on an idle machine
