@@ -189,3 +189,28 @@ def test_gui_autoloads_the_plugin(tmp_path):
                           timeout=120, cwd=tmp_path, env=env)
     assert proc.returncode == 0 and out.exists(), proc.stderr[-3000:]
     assert json.loads(out.read_text()) == [n for _, n in wanted]
+
+
+def test_a_broken_filter_module_is_skipped_the_rest_loads(tmp_path):
+    res, proc, _ = run(f'''
+        import importlib.abc, sys, json
+        class Broken(importlib.abc.MetaPathFinder):
+            def find_spec(self, name, path=None, target=None):
+                if name == "tubemesh.filters.block_structure":
+                    raise ImportError("simulated: block_structure is broken")
+        sys.meta_path.insert(0, Broken())
+        from paraview.simple import *
+        LoadPlugin({str(PLUGIN)!r}, remote=False, ns=globals())
+        import tubemesh_plugin
+        r = TubemeshSkeletonReader(FileName={str(ROOT / "tubemesh" / "data" / "bifurcation_demo.csv")!r})
+        m = HighOrderHexMesher(Input=r, Order=1)
+        m.UpdatePipeline()
+        print("RESULT " + json.dumps({{"available": sorted(tubemesh_plugin.AVAILABLE),
+              "skipped": tubemesh_plugin.SKIPPED, "cells": m.GetDataInformation().GetNumberOfCells(),
+              "has_blocks": "BlockStructure" in globals()}}))
+    ''', tmp_path, prelude=False)
+    assert sorted(res["skipped"]) == ["Block Structure"]
+    assert "simulated: block_structure is broken" in res["skipped"]["Block Structure"]
+    assert set(res["available"]) == ALL_LABELS - {"Block Structure"}
+    assert not res["has_blocks"] and res["cells"] > 50
+    assert "'Block Structure' skipped" in proc.stderr
