@@ -22,9 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
-from tubemesh.skeleton import Skeleton, write_csv
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))  # run from a checkout without installing
+from tubemesh.skeleton import Skeleton, write_csv  # noqa: E402
 
-DATA = Path(__file__).resolve().parents[1] / "tubemesh" / "data"
+DATA = ROOT / "tubemesh" / "data"
 
 
 def _q(a):
