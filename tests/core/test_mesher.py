@@ -216,7 +216,7 @@ def test_synthaorta_mesh_properties(case):
     surf = pipeline.convolution_surface(sk)
     bs = pipeline.block_structure(sk, surf)
     n, p = 2, 2
-    mesh = mesh_blocks(bs, surf, order=p, elements=n, grading=0.5).validate()
+    mesh = mesh_blocks(bs, surf, order=p, elements=n, grading=0.5, fallback=False).validate()
     assert mesh.n_cells == bs.n_blocks * n ** 3
     scale = float(np.ptp(mesh.points, axis=0).max())
     assert _merged_count(mesh.points, scale) == mesh.n_points
@@ -239,6 +239,24 @@ def test_synthaorta_mesh_properties(case):
     q = element_quality(mesh)
     seg = bs.block_segment[mesh.cell_data["BlockId"]] >= 0
     assert q.valid[seg].mean() > 0.99
+    # with the validity fallback (default) every element is valid; blocks left alone keep their
+    # wall nodes on the surface, the softened ones (junction ports) move by a bounded amount
+    rep = {}
+    fb = mesh_blocks(bs, surf, order=p, elements=n, grading=0.5, report=rep).validate()
+    qf = element_quality(fb)
+    assert qf.n_invalid == 0 and q.n_invalid > 0
+    assert 0 < rep["fallback_blocks"] < 0.35 * bs.n_blocks
+    assert 0 < rep["max_wall_offset"] < sk.radii.max()
+    alone = ~np.isin(fb.cell_data["BlockId"], rep["fallback_block_ids"])
+    keep = np.zeros(fb.n_points, bool)
+    keep[fb.cells[alone].ravel()] = True
+    near = np.zeros(fb.n_points, bool)
+    near[fb.cells[~alone].ravel()] = True
+    w = np.intersect1d(wall, np.flatnonzero(keep & ~near))
+    f, g = surf.value_and_gradient(fb.points[w])
+    assert len(w) > 0.7 * len(wall)
+    assert np.abs((f - surf.iso) / np.linalg.norm(g, axis=1)).max() < 1e-10 * scale
+    np.testing.assert_array_equal(fb.points[w], mesh.points[w])
 
 
 def test_diagnostics_straight_tube():

@@ -41,6 +41,24 @@ MAX_ITER = 40
 #: cos of the largest turn of the surface normal along a wall edge for which the edge is a
 #: planar section (chord x mean normal); beyond it the projection is normal to the local tangent.
 GENTLE_TURN = 0.35
+#: shares of the wall curvature tried, in turn, by the validity fallback of a block
+FALLBACK_SHARES = (1.0, 0.85, 0.7, 0.55, 0.4, 0.25, 0.1, 0.0)
+MAX_FALLBACK_ROUNDS = 3 * len(FALLBACK_SHARES)
+
+
+def _element_minima(points, cells, p, chunk=4096):
+    """(min det J, min scaled Jacobian) per element over the Gauss points and nodes, as
+    tubemesh.quality defines them (p = 1: scaled Jacobian at the corners and the centre)."""
+    from ..quality import _det_and_scaled, _dN, _frames
+    dN2, mg, mn, me = _dN(p)
+    nc = len(cells)
+    dmin, sjmin = np.empty(nc), np.empty(nc)
+    rows = slice(mg, mg + mn + me) if p == 1 else slice(0, mg + mn)
+    for s in range(0, nc, chunk):
+        det, sj = _det_and_scaled(_frames(points[cells[s:s + chunk]], dN2))
+        dmin[s:s + chunk] = det[:mg + mn].min(0)
+        sjmin[s:s + chunk] = sj[rows].min(0)
+    return dmin, sjmin
 
 
 class MeshingError(MeshError):
@@ -145,12 +163,14 @@ class _Projector:
         self.points = 0
         self.fallbacks = 0
 
-    def __call__(self, X, normals, owner_block, what, max_step=None, free_ok=None, centre=None):
+    def __call__(self, X, normals, owner_block, what, max_step=None, free_ok=None, centre=None, soft=None):
         """X: (n, 3); normals: (n, 3), zero rows = unconstrained; owner_block: (n,) block ids;
         max_step: None, scalar or (n,) step clamp of the constrained points; free_ok: None or
         (n,) bool, constrained points that may fall back to the unconstrained projection;
         centre: None or (n, 3), finite rows: constrained points that may fall back to the ray
-        from that centre (cap points: the ray stays in the cap plane)."""
+        from that centre (cap points: the ray stays in the cap plane); soft: None or (n,) bool
+        output: constrained points that fail are marked there (and kept at their best position)
+        instead of raising."""
         X = np.asarray(X, float).reshape(-1, 3)
         out = X.copy()
         if len(X) == 0:
@@ -180,6 +200,19 @@ class _Projector:
                     g = sub[pr.converged]
                     x[g], ok[g], res[g] = pr.points[pr.converged], True, pr.residual[pr.converged]
                     self.fallbacks += int(g.size)
+            if free_ok is not None and max_step is not None and not ok.all():
+                # last resort of free points: bisect along the line of the surface gradient
+                # through the start point (within +-2 step lengths)
+                sub = np.flatnonzero(~ok & np.asarray(free_ok, bool)[cidx])
+                if sub.size:
+                    x0 = X[cidx[sub]]
+                    _, g0 = self.surface.value_and_gradient(x0)
+                    g0 /= np.maximum(np.linalg.norm(g0, axis=1, keepdims=True), 1e-300)
+                    h = 2.0 * ms[sub][:, None]
+                    y, good, r = project_along_rays(self.surface, x0 + h * g0, x0, self.tol)
+                    g = sub[good]
+                    x[g], ok[g], res[g] = y[good], True, r[good]
+                    self.fallbacks += int(g.size)
             if centre is not None and not ok.all():
                 cen = np.asarray(centre, float)[cidx]
                 sub = np.flatnonzero(~ok & np.isfinite(cen).all(1))
@@ -188,6 +221,9 @@ class _Projector:
                     g = sub[good]
                     x[g], ok[g], res[g] = y[good], True, r[good]
                     self.fallbacks += int(g.size)
+            if soft is not None and not ok.all():
+                soft[cidx[~ok]] = True
+                ok[:] = True
             if not ok.all():
                 bad = cidx[~ok]
                 self._fail(X, bad, owner_block, what, f"|f - C| = {res[~ok][0]:.3g}, projected within a plane")
@@ -258,7 +294,7 @@ def _local_plane(cap_plane, tangent):
     return out
 
 
-def _geometry_edges(P0, P1, G, project, plane, owner, step, levels, free_ok, centre):
+def _geometry_edges(P0, P1, G, project, plane, owner, step, levels, free_ok, centre, soft=None):
     """(nW, G+1, 3) geometry-order wall edges from end points P0, P1 (nW, 3) on the surface.
 
     The edge is refined by bisection `levels` times (each new midpoint projected from the
@@ -269,17 +305,21 @@ def _geometry_edges(P0, P1, G, project, plane, owner, step, levels, free_ok, cen
     strongly turning edge; cap edges and gently turning edges use their fixed plane instead.
     plane: (nW, 3) fixed plane normals (zero rows: use the local tangent); owner: (nW,) blocks;
     step: (nW,) step clamp; free_ok: (nW,) bool, may fall back to unconstrained projection;
-    centre: (nW, 3) cap centre (NaN: none) for the ray fallback.
+    centre: (nW, 3) cap centre (NaN: none) for the ray fallback; soft: None or (nW,) bool
+    output, edges with a node that did not reach the surface (instead of raising).
     """
     nW = len(P0)
     X = np.stack([P0, P1], 1)
     for lev in range(levels):
         k = X.shape[1] - 1
         mid = 0.5 * (X[:, :-1] + X[:, 1:]).reshape(-1, 3)
+        fl = None if soft is None else np.zeros(nW * k, bool)
         mid = project(mid, _local_plane(np.repeat(plane, k, 0), (X[:, 1:] - X[:, :-1]).reshape(-1, 3)),
                       np.repeat(owner, k), "geometry edge",
                       np.repeat(step / 2 ** lev, k), np.repeat(free_ok, k),
-                      np.repeat(centre, k, 0)).reshape(nW, k, 3)
+                      np.repeat(centre, k, 0), soft=fl).reshape(nW, k, 3)
+        if soft is not None:
+            soft |= fl.reshape(nW, k).any(1)
         Y = np.empty((nW, 2 * k + 1, 3))
         Y[:, 0::2] = X
         Y[:, 1::2] = mid
@@ -291,16 +331,20 @@ def _geometry_edges(P0, P1, G, project, plane, owner, step, levels, free_ok, cen
     if G > 1:
         rep = G - 1
         tan = (X[rows, idx] - X[rows, idx - 1])[:, 1:-1].reshape(-1, 3)
+        fl = None if soft is None else np.zeros(nW * rep, bool)
         Ge[:, 1:-1] = project(Ge[:, 1:-1].reshape(-1, 3), _local_plane(np.repeat(plane, rep, 0), tan),
                               np.repeat(owner, rep),
                               "geometry edge", np.repeat(step / 2 ** levels, rep),
-                              np.repeat(free_ok, rep), np.repeat(centre, rep, 0)).reshape(nW, rep, 3)
+                              np.repeat(free_ok, rep), np.repeat(centre, rep, 0), soft=fl).reshape(nW, rep, 3)
+        if soft is not None:
+            soft |= fl.reshape(nW, rep).any(1)
     return Ge
 
 
 def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.0,
                 grading_kind: str = "quadratic", geometry_order: int | None = None,
-                progress=None, timings: dict | None = None) -> HexMesh:
+                progress=None, timings: dict | None = None, fallback: bool = True,
+                quality_floor: float = 0.0, report: dict | None = None) -> HexMesh:
     """Build the conforming order-p hex mesh of a block structure on an implicit surface.
 
     blocks: BlockStructure (wall vertices on the surface, faces tagged 0 wall / 1 inlet / 1+k).
@@ -312,6 +356,16 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
     geometry_order: order G of the surface representation (default max(order, 4)).
     progress: optional callable(stage: str, fraction: float) called after each stage.
     timings: optional dict, filled with seconds per stage.
+    fallback: where curved elements are invalid (det J <= 0 at a Gauss point or node) or their
+        scaled Jacobian is below quality_floor, the block keeps only a share (FALLBACK_SHARES) of
+        its wall's curvature, the largest that works, so its wall nodes leave the surface there;
+        False: the plain curved mesh (may be invalid at junctions).
+    quality_floor: scaled Jacobian below which a block's curvature is reduced (0: validity only).
+    report: optional dict, filled with fallback_blocks (count; fallback_block_ids: their ids),
+        fallback_rounds, straight_edges (wall edges left straight because a node could not be
+        placed on the surface; only with fallback, otherwise that raises), min_wall_share and
+        max_wall_offset (largest distance of a wall node of those blocks from its projection onto
+        the surface: the fidelity the fallback traded for validity, length units).
     Returns HexMesh (cells (nc, (p+1)^3) tubemesh order, cell_data BlockId / BranchId,
     boundary_faces (nq, (p+1)^2) outward, boundary_ids, boundary_names).
     Raises MeshingError naming the block where a surface node cannot be placed.
@@ -450,17 +504,24 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
     # geometry-order wall edges (canonical direction), inner nodes projected
     tG = np.linspace(0.0, 1.0, G + 1)
     levels = int(np.ceil(np.log2(4 * G)))
+    # with the fallback, a wall edge whose nodes cannot all be placed stays straight (share 0)
+    soft_edge = np.zeros(len(wall_edges), bool) if fallback else None
     Ge = _geometry_edges(points[edges[wall_edges, 0]], points[edges[wall_edges, 1]], G, project,
                          edge_plane[wall_edges], edge_owner[wall_edges], edge_step[wall_edges], levels,
-                         edge_free_ok[wall_edges], edge_centre[wall_edges])
+                         edge_free_ok[wall_edges], edge_centre[wall_edges], soft_edge)
+    a_edge0 = np.ones(nE)                                  # largest share of curvature per edge
+    if fallback and soft_edge.any():
+        a_edge0[wall_edges[soft_edge]] = 0.0
+        P0, P1 = points[edges[wall_edges[soft_edge], 0]], points[edges[wall_edges[soft_edge], 1]]
+        Ge[soft_edge] = P0[:, None] + tG[None, :, None] * (P1 - P0)[:, None]
     wall_slot = np.full(nE, -1, dtype=np.int64)
     wall_slot[wall_edges] = np.arange(len(wall_edges))
 
-    def g_edge(a, b):
+    def g_edge(a, b, src=None):
         e = wall_slot[lookup(a, b)]
         if (e < 0).any():
             raise MeshingError("a wall face has an edge that is not a wall edge")
-        x = Ge[e].copy()
+        x = (Ge if src is None else src)[e].copy()
         rev = a > b
         x[rev] = x[rev, ::-1]
         return x
@@ -477,32 +538,7 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
                                         "geometry face").reshape(len(wall_faces), G - 1, G - 1, 3)
     done("geometry")
 
-    # ------------------------------------------------------------ 4. edge nodes
-    for N in np.unique(edge_N):
-        if N < 3:
-            continue
-        sel = np.flatnonzero(edge_N == N)
-        ids = edge_grid_ids(num, edges, sel)[:, 1:-1]
-        s = S[sel, 1:N - 1]
-        w = is_wall_edge[sel]
-        lin = sel[~w]
-        a, b = points[edges[lin, 0]], points[edges[lin, 1]]
-        points[ids[~w]] = a[:, None] + s[~w][..., None] * (b - a)[:, None]
-        if w.any():
-            we = sel[w]
-            C = Ge[wall_slot[we]]
-            X = eval_curve(C, s[w]).reshape(-1, 3)
-            _, dphi = lagrange_basis(equispaced_nodes(G), s[w].ravel(), derivative=True)
-            tan = np.einsum("bmg,bgx->bmx", dphi.reshape(s[w].shape + (G + 1,)), C).reshape(-1, 3)
-            rep = N - 2
-            points[ids[w]] = project(X, _local_plane(np.repeat(edge_plane[we], rep, 0), tan),
-                                     np.repeat(edge_owner[we], rep),
-                                     "wall edge", np.repeat(edge_step[we], rep),
-                                     np.repeat(edge_free_ok[we], rep),
-                                     np.repeat(edge_centre[we], rep, 0)).reshape(-1, rep, 3)
-    done("edges")
-
-    # ------------------------------------------------------------ 5. face nodes
+    # ------------------------------------------------------------ 4.-6. nodes
     def oriented_param(a, b, N):
         e = lookup(a, b)
         s = S[e, :N].copy()
@@ -514,41 +550,115 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
     wall_pos[wall_faces] = np.arange(len(wall_faces))
     fshape, finv = np.unique(num.face_N, axis=0, return_inverse=True)
     finv = finv.reshape(-1)
-    for g, (Nu, Nv) in enumerate(fshape):
-        if Nu < 3 or Nv < 3:
-            continue
-        sel = np.flatnonzero(finv == g)
-        c = faces[sel]
-        au = 0.5 * (oriented_param(c[:, 0], c[:, 1], Nu) + oriented_param(c[:, 3], c[:, 2], Nu))
-        av = 0.5 * (oriented_param(c[:, 0], c[:, 3], Nv) + oriented_param(c[:, 1], c[:, 2], Nv))
-        ids = face_grid_ids(num, lookup, edges, faces, sel)
-        w = wall_pos[sel] >= 0
-        if (~w).any():
-            X = tfi_fill(points[ids[~w]], [au[~w], av[~w]])
-            points[ids[~w, 1:-1, 1:-1]] = X[:, 1:-1, 1:-1]
-        if w.any():
-            X = eval_patch(Gf[wall_pos[sel[w]]], au[w, 1:-1], av[w, 1:-1]).reshape(-1, 3)
-            rep = (Nu - 2) * (Nv - 2)
-            points[ids[w, 1:-1, 1:-1]] = project(X, np.zeros_like(X), np.repeat(face_owner[sel[w]], rep),
-                                                 "wall face").reshape(-1, Nu - 2, Nv - 2, 3)
-    done("faces")
+    if wall_edges.size:
+        P0, P1 = points[edges[wall_edges, 0]], points[edges[wall_edges, 1]]
+        chord = P0[:, None] + tG[None, :, None] * (P1 - P0)[:, None]      # straight wall edges
+    Gf0 = None
+    if wall_faces.size:
+        c = faces[wall_faces]
+        Gf0 = quad_tfi(g_edge(c[:, 0], c[:, 1]), g_edge(c[:, 3], c[:, 2]),
+                       g_edge(c[:, 0], c[:, 3]), g_edge(c[:, 1], c[:, 2]), tG, tG)
+    cache = {}            # projected wall edge / face nodes of the full curvature (first pass)
 
-    # ------------------------------------------------------------ 6. volume
-    for grp in num.groups:
-        N0, N1, N2 = grp.shape
-        if min(grp.shape) < 3:
-            continue
-        bg = grp.blocks
-        blk = bs.blocks[bg]
-        alphas = []
-        for ax, Na in enumerate(grp.shape):
-            acc = np.zeros((len(bg), Na))
-            for k in AXIS_EDGES[ax]:
-                acc += oriented_param(blk[:, EDGES[k, 0]], blk[:, EDGES[k, 1]], Na)
-            alphas.append(acc / 4.0)
-        X = tfi_fill(points[grp.ids], alphas)
-        points[grp.ids[:, 1:-1, 1:-1, 1:-1]] = X[:, 1:-1, 1:-1, 1:-1]
-    done("volume")
+    def fill(a_edge, a_face, first):
+        """Place all non-vertex nodes. a_edge (nE,), a_face (nF,): share of the curved wall
+        kept (1: on the surface; a < 1: straight + a (curved - straight), not projected)."""
+        Gb = Gfb = None
+        if wall_edges.size and (a_edge[wall_edges] < 1).any():
+            aw = a_edge[wall_edges][:, None, None]
+            Gb = chord + aw * (Ge - chord)
+        if wall_faces.size and Gb is not None:
+            c = faces[wall_faces]
+            Gfb = quad_tfi(g_edge(c[:, 0], c[:, 1], Gb), g_edge(c[:, 3], c[:, 2], Gb),
+                           g_edge(c[:, 0], c[:, 3], Gb), g_edge(c[:, 1], c[:, 2], Gb), tG, tG) \
+                + a_face[wall_faces][:, None, None, None] * (Gf - Gf0)
+        elif wall_faces.size and (a_face[wall_faces] < 1).any():
+            Gfb = Gf0 + a_face[wall_faces][:, None, None, None] * (Gf - Gf0)
+        # 4. edge nodes
+        for N in np.unique(edge_N):
+            if N < 3:
+                continue
+            sel = np.flatnonzero(edge_N == N)
+            ids = edge_grid_ids(num, edges, sel)[:, 1:-1]
+            s = S[sel, 1:N - 1]
+            w = is_wall_edge[sel]
+            lin = sel[~w]
+            a, b = points[edges[lin, 0]], points[edges[lin, 1]]
+            points[ids[~w]] = a[:, None] + s[~w][..., None] * (b - a)[:, None]
+            if w.any():
+                we = sel[w]
+                rep = N - 2
+                if first:
+                    X = eval_curve(Ge[wall_slot[we]], s[w])
+                    h = a_edge[we] >= 1                            # edges kept on the surface
+                    if h.any():
+                        C = Ge[wall_slot[we[h]]]
+                        sh = s[w][h]
+                        _, dphi = lagrange_basis(equispaced_nodes(G), sh.ravel(), derivative=True)
+                        tan = np.einsum("bmg,bgx->bmx", dphi.reshape(sh.shape + (G + 1,)), C).reshape(-1, 3)
+                        wh = we[h]
+                        X[h] = project(X[h].reshape(-1, 3), _local_plane(np.repeat(edge_plane[wh], rep, 0), tan),
+                                       np.repeat(edge_owner[wh], rep),
+                                       "wall edge", np.repeat(edge_step[wh], rep),
+                                       np.repeat(edge_free_ok[wh], rep),
+                                       np.repeat(edge_centre[wh], rep, 0)).reshape(-1, rep, 3)
+                    cache[("e", N)] = X
+                X = cache[("e", N)].copy()
+                soft = a_edge[we] < 1
+                if soft.any():
+                    X[soft] = eval_curve(Gb[wall_slot[we[soft]]], s[w][soft])
+                points[ids[w]] = X
+        done("edges")
+
+        # 5. face nodes
+        for g, (Nu, Nv) in enumerate(fshape):
+            if Nu < 3 or Nv < 3:
+                continue
+            sel = np.flatnonzero(finv == g)
+            c = faces[sel]
+            au = 0.5 * (oriented_param(c[:, 0], c[:, 1], Nu) + oriented_param(c[:, 3], c[:, 2], Nu))
+            av = 0.5 * (oriented_param(c[:, 0], c[:, 3], Nv) + oriented_param(c[:, 1], c[:, 2], Nv))
+            ids = face_grid_ids(num, lookup, edges, faces, sel)
+            w = wall_pos[sel] >= 0
+            if (~w).any():
+                X = tfi_fill(points[ids[~w]], [au[~w], av[~w]])
+                points[ids[~w, 1:-1, 1:-1]] = X[:, 1:-1, 1:-1]
+            if w.any():
+                rep = (Nu - 2) * (Nv - 2)
+                fw = sel[w]
+                soft = a_face[fw] < 1
+                for a, b in face_sides(c[w]):
+                    soft |= a_edge[lookup(a, b)] < 1
+                if first:
+                    X = eval_patch(Gf[wall_pos[fw]], au[w, 1:-1], av[w, 1:-1])
+                    h = ~soft
+                    if h.any():
+                        X[h] = project(X[h].reshape(-1, 3), np.zeros((h.sum() * rep, 3)),
+                                       np.repeat(face_owner[fw[h]], rep), "wall face").reshape(-1, Nu - 2, Nv - 2, 3)
+                    cache[("f", g)] = X
+                X = cache[("f", g)].copy()
+                if soft.any():
+                    X[soft] = eval_patch(Gfb[wall_pos[fw[soft]]], au[w][soft, 1:-1], av[w][soft, 1:-1])
+                points[ids[w, 1:-1, 1:-1]] = X
+        done("faces")
+
+        # 6. volume
+        for grp in num.groups:
+            if min(grp.shape) < 3:
+                continue
+            bg = grp.blocks
+            blk = bs.blocks[bg]
+            alphas = []
+            for ax, Na in enumerate(grp.shape):
+                acc = np.zeros((len(bg), Na))
+                for k in AXIS_EDGES[ax]:
+                    acc += oriented_param(blk[:, EDGES[k, 0]], blk[:, EDGES[k, 1]], Na)
+                alphas.append(acc / 4.0)
+            X = tfi_fill(points[grp.ids], alphas)
+            points[grp.ids[:, 1:-1, 1:-1, 1:-1]] = X[:, 1:-1, 1:-1, 1:-1]
+        done("volume")
+
+    fill(a_edge0, np.ones(nF), True)
 
     # ------------------------------------------------------------ 7. cells + boundary
     n_el = np.prod((num.block_N - 1) // p, axis=1)
@@ -574,6 +684,57 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
     qf = np.concatenate(q_faces) if q_faces else np.empty((0, (p + 1) ** 2), np.int64)
     qi = np.concatenate(q_ids) if q_ids else np.empty(0, np.int64)
     order_q = np.argsort(qi, kind="stable")
+    # ------------------------------------------------------------ validity fallback
+    # A block whose curved elements are invalid (or below quality_floor) keeps a smaller share
+    # of its wall's curvature: straight + share (curved - straight) on its wall edges and faces
+    # (not projected; edges take the smallest share of their blocks, so the mesh stays
+    # conforming), refilled by the same transfinite maps, until every element is valid.
+    info = {"fallback_blocks": 0, "fallback_rounds": 0, "straight_edges": 0, "min_wall_share": 1.0,
+            "max_wall_offset": 0.0}
+    if fallback and nb:
+        level = np.zeros(nb, dtype=np.int64)                  # index into FALLBACK_SHARES per block
+        shares = np.asarray(FALLBACK_SHARES, float)
+        dmin, sj = _element_minima(points, cells, p)
+        a_edge = a_edge0
+        for rnd in range(MAX_FALLBACK_ROUNDS):
+            weak = (dmin <= 0) | (sj < quality_floor)
+            if not weak.any():
+                break
+            bad = np.unique(block_id[weak])
+            bad = bad[level[bad] < len(shares) - 1]
+            if bad.size == 0:
+                break
+            level[bad] += 1
+            ab = shares[level]
+            prev = a_edge
+            a_edge = a_edge0.copy()
+            np.minimum.at(a_edge, block_edge.ravel(), np.repeat(ab, 12))
+            a_face = np.ones(nF)
+            np.minimum.at(a_face, block_face.ravel(), np.repeat(ab, 6))
+            fill(a_edge, a_face, False)
+            # re-check the elements of the blocks whose boundary changed
+            hit = (a_edge != prev)[block_edge].any(1)
+            hit[bad] = True
+            el = np.flatnonzero(hit[block_id])
+            dmin[el], sj[el] = _element_minima(points, cells[el], p)
+            info["fallback_rounds"] = rnd + 1
+        info["straight_edges"] = int((a_edge0 < 1).sum())
+        touched = (level > 0) | (a_edge < 1)[block_edge].any(1)     # blocks with a softened edge
+        if touched.any():
+            info["fallback_blocks"] = int(touched.sum())
+            info["fallback_block_ids"] = np.flatnonzero(touched)
+            info["min_wall_share"] = float(a_edge.min())
+            # distance of the wall nodes of the softened blocks from the surface
+            wn = np.unique(qf[qi == 0])
+            on = np.zeros(len(points), bool)
+            on[wn] = True
+            near = np.zeros(len(points), bool)
+            near[cells[np.flatnonzero(touched[block_id])].ravel()] = True
+            wn = np.flatnonzero(on & near)
+            pr = surface.project_to_surface(points[wn], tol=tol, max_iter=MAX_ITER, strict=False)
+            info["max_wall_offset"] = float(np.linalg.norm(pr.points - points[wn], axis=1).max())
+    if report is not None:
+        report.update(info)
     branch = np.asarray(bs.block_branch)
     mesh = HexMesh(points=points, cells=cells, order=p,
                    cell_data={"BlockId": block_id.astype(np.int32),

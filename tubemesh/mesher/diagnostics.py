@@ -55,6 +55,7 @@ def curved_block_report(bs, surface, order: int = 2, elements: int = 1, **mesh_o
     """
     from ..quality import element_quality
     from .core import mesh_blocks
+    mesh_options = {"fallback": False, **mesh_options}       # the plain curved mesh
     nb = bs.n_blocks
     curved = mesh_blocks(bs, surface, order=order, elements=elements, **mesh_options)
     straight = mesh_blocks(bs, _Everywhere(), order=order, elements=elements, **mesh_options)

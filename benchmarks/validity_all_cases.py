@@ -1,0 +1,123 @@
+"""Validity of the curved high-order meshes on every case: invalid elements and min scaled Jacobian.
+
+    python benchmarks/validity_all_cases.py                 # 50 SynthAorta x n {1,2,4} x p {1,2,3}
+    python benchmarks/validity_all_cases.py --cases 1-12 --n 1,2 --p 2
+
+For each case the block structure is built once (default options, iso 0.1) and meshed at every
+(n, p). Printed per case: invalid elements / elements and the min scaled Jacobian (tubemesh.quality:
+Gauss points and nodes) for each (n, p); then totals per (n, p), the demo (bundled aorta_demo.csv)
+and the synthetic cases of tests/core/blockcases.py. Never raises: a failure is printed.
+"""
+import argparse
+import glob
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+CASES = ROOT.parent / "shared" / "cases"
+
+
+def _range(text, default):
+    if not text:
+        return default
+    out = []
+    for part in text.split(","):
+        if "-" in part:
+            a, b = part.split("-")
+            out += list(range(int(a), int(b) + 1))
+        else:
+            out.append(int(part))
+    return out
+
+
+def run_case(name, sk, ns, ps, stats):
+    from tubemesh.mesher import mesh_blocks
+    from tubemesh.pipeline import block_structure, convolution_surface
+    from tubemesh.quality import element_quality
+    t0 = time.perf_counter()
+    try:
+        surf = convolution_surface(sk)
+        bs = block_structure(sk, surf)
+    except Exception as exc:  # noqa: BLE001 - report, do not stop
+        print(f"{name:24s} blocks FAILED: {str(exc)[:100]}")
+        return
+    tb = time.perf_counter() - t0
+    cols = []
+    for n in ns:
+        for p in ps:
+            t = time.perf_counter()
+            try:
+                mesh = mesh_blocks(bs, surf, order=p, elements=n)
+                q = element_quality(mesh)
+                bad, sj = q.n_invalid, float(q.scaled_jacobian.min())
+                nel = q.n_elements
+            except Exception as exc:  # noqa: BLE001
+                bad, sj, nel = -1, float("nan"), 0
+                print(f"  {name} n={n} p={p} FAILED: {str(exc)[:120]}")
+            dt = time.perf_counter() - t
+            s = stats.setdefault((n, p), {"bad": 0, "cases_bad": 0, "sj": [], "el": 0, "t": 0.0, "fail": 0})
+            s["bad"] += max(bad, 0)
+            s["cases_bad"] += bad != 0
+            s["fail"] += bad < 0
+            s["sj"].append(sj)
+            s["el"] += nel
+            s["t"] += dt
+            cols.append(f"{bad:4d} {sj:6.3f}")
+    print(f"{name:24s} {bs.n_blocks:4d} blk {tb:5.2f}s | " + " | ".join(cols), flush=True)
+
+
+def header(ns, ps):
+    print(f"{'case':24s} {'':4s}     {'':6s} | " + " | ".join(f"n{n}p{p} bad  minSJ" for n in ns for p in ps))
+
+
+def totals(title, stats, ns, ps):
+    print(f"--- {title}")
+    for n in ns:
+        for p in ps:
+            s = stats.get((n, p))
+            if not s:
+                continue
+            sj = np.array(s["sj"])
+            print(f"n={n} p={p}: invalid elements {s['bad']:6d} / {s['el']:8d}  cases with invalid {s['cases_bad']:3d}"
+                  f" (failed {s['fail']})  min SJ {np.nanmin(sj):6.3f}  median of case minima {np.nanmedian(sj):6.3f}"
+                  f"  cases SJ<0.2 {(sj < 0.2).sum():3d}  mesh+quality {s['t']:6.1f} s")
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--cases", default="", help="SynthAorta case numbers, e.g. 1-12 (default all)")
+    ap.add_argument("--n", default="1,2,4")
+    ap.add_argument("--p", default="1,2,3")
+    ap.add_argument("--no-extra", action="store_true", help="skip the demo and synthetic cases")
+    ap.add_argument("--no-aorta", action="store_true")
+    a = ap.parse_args()
+    ns, ps = _range(a.n, [1, 2, 4]), _range(a.p, [1, 2, 3])
+    from tubemesh.vtkio.skeleton_io import read_skeleton
+    header(ns, ps)
+    if not a.no_aorta:
+        files = sorted(glob.glob(str(CASES / "synthaorta" / "aorta_*_skeleton.vtp")))
+        want = set(_range(a.cases, []))
+        stats = {}
+        for f in files:
+            k = int(Path(f).name.split("_")[1])
+            if want and k not in want:
+                continue
+            run_case(Path(f).name[:9], read_skeleton(f), ns, ps, stats)
+        totals("SynthAorta", stats, ns, ps)
+    if not a.no_extra:
+        stats = {}
+        sys.path.insert(0, str(ROOT / "tests" / "core"))
+        from blockcases import CASES as SYN
+        for name in ("aorta_demo", "bifurcation_demo"):
+            run_case(name, read_skeleton(ROOT / "tubemesh" / "data" / f"{name}.csv"), ns, ps, stats)
+        for name, make in SYN.items():
+            run_case(name, make(), ns, ps, stats)
+        totals("demo + synthetic", stats, ns, ps)
+
+
+if __name__ == "__main__":
+    main()
