@@ -40,5 +40,7 @@ def test_state_script_and_pvsm_render(tmp_path, case):
     assert py["files"] == [str(DATA / f"{case}.csv")]        # the script finds the bundled data
     assert pvsm["files"] == [str(moved / f"{case}.csv")]     # the .pvsm is re-pointed to moved data
     # the .pvsm is the saved form of the .py state (make_pvsm.py): the same picture
-    assert pvsm["fill"] == pytest.approx(py["fill"], abs=0.005), (pvsm["fill"], py["fill"])
+    assert pvsm["fill"] == pytest.approx(py["fill"], abs=0.005), (
+        f"{case}.pvsm renders differently from {case}.py ({pvsm['fill']} vs {py['fill']}): if the .py "
+        "changed, regenerate with PYTHONPATH=$PWD:$PWD/plugin pvpython state_files/make_pvsm.py")
     assert py["seconds"] < LIMIT and pvsm["seconds"] < LIMIT  # ~5-10 s each on an idle machine
