@@ -5,8 +5,10 @@
 
 For each case the block structure is built once (default options, iso 0.1) and meshed at every
 (n, p). Printed per case: invalid elements / elements and the min scaled Jacobian (tubemesh.quality:
-Gauss points and nodes) for each (n, p); then totals per (n, p), the demo (bundled aorta_demo.csv)
-and the synthetic cases of tests/core/blockcases.py. Never raises: a failure is printed.
+Gauss points and nodes) for each (n, p); then totals per (n, p) with the share of blocks the
+validity fallback touched and its largest wall offset (distance of a wall node from the surface)
+relative to the case's largest radius; then the demos (bundled csv) and the synthetic cases of
+tests/core/blockcases.py. Never raises: a failure is printed.
 """
 import argparse
 import glob
@@ -34,7 +36,7 @@ def _range(text, default):
     return out
 
 
-def run_case(name, sk, ns, ps, stats):
+def run_case(name, sk, ns, ps, stats, floor=0.0):
     from tubemesh.mesher import mesh_blocks
     from tubemesh.pipeline import block_structure, convolution_surface
     from tubemesh.quality import element_quality
@@ -51,15 +53,20 @@ def run_case(name, sk, ns, ps, stats):
         for p in ps:
             t = time.perf_counter()
             try:
-                mesh = mesh_blocks(bs, surf, order=p, elements=n)
+                rep = {}
+                mesh = mesh_blocks(bs, surf, order=p, elements=n, quality_floor=floor, report=rep)
                 q = element_quality(mesh)
                 bad, sj = q.n_invalid, float(q.scaled_jacobian.min())
                 nel = q.n_elements
             except Exception as exc:  # noqa: BLE001
-                bad, sj, nel = -1, float("nan"), 0
+                bad, sj, nel, rep = -1, float("nan"), 0, {}
                 print(f"  {name} n={n} p={p} FAILED: {str(exc)[:120]}")
             dt = time.perf_counter() - t
-            s = stats.setdefault((n, p), {"bad": 0, "cases_bad": 0, "sj": [], "el": 0, "t": 0.0, "fail": 0})
+            s = stats.setdefault((n, p), {"bad": 0, "cases_bad": 0, "sj": [], "el": 0, "t": 0.0, "fail": 0,
+                                          "off": [], "fb": 0, "nb": 0})
+            s["off"].append(rep.get("max_wall_offset", 0.0) / float(sk.radii.max()))
+            s["fb"] += rep.get("fallback_blocks", 0)
+            s["nb"] += bs.n_blocks
             s["bad"] += max(bad, 0)
             s["cases_bad"] += bad != 0
             s["fail"] += bad < 0
@@ -84,7 +91,9 @@ def totals(title, stats, ns, ps):
             sj = np.array(s["sj"])
             print(f"n={n} p={p}: invalid elements {s['bad']:6d} / {s['el']:8d}  cases with invalid {s['cases_bad']:3d}"
                   f" (failed {s['fail']})  min SJ {np.nanmin(sj):6.3f}  median of case minima {np.nanmedian(sj):6.3f}"
-                  f"  cases SJ<0.2 {(sj < 0.2).sum():3d}  mesh+quality {s['t']:6.1f} s")
+                  f"  cases SJ<0.2 {(sj < 0.2).sum():3d}  mesh+quality {s['t']:6.1f} s"
+                  f"  fallback blocks {100.0 * s['fb'] / max(s['nb'], 1):4.1f} %  wall offset / max r:"
+                  f" max {np.max(s['off']):.3f} median {np.median(s['off']):.3f}")
 
 
 def main():
@@ -94,6 +103,7 @@ def main():
     ap.add_argument("--p", default="1,2,3")
     ap.add_argument("--no-extra", action="store_true", help="skip the demo and synthetic cases")
     ap.add_argument("--no-aorta", action="store_true")
+    ap.add_argument("--floor", type=float, default=0.0, help="mesh_blocks quality_floor")
     a = ap.parse_args()
     ns, ps = _range(a.n, [1, 2, 4]), _range(a.p, [1, 2, 3])
     from tubemesh.vtkio.skeleton_io import read_skeleton
@@ -106,16 +116,16 @@ def main():
             k = int(Path(f).name.split("_")[1])
             if want and k not in want:
                 continue
-            run_case(Path(f).name[:9], read_skeleton(f), ns, ps, stats)
+            run_case(Path(f).name[:9], read_skeleton(f), ns, ps, stats, a.floor)
         totals("SynthAorta", stats, ns, ps)
     if not a.no_extra:
         stats = {}
         sys.path.insert(0, str(ROOT / "tests" / "core"))
         from blockcases import CASES as SYN
         for name in ("aorta_demo", "bifurcation_demo"):
-            run_case(name, read_skeleton(ROOT / "tubemesh" / "data" / f"{name}.csv"), ns, ps, stats)
+            run_case(name, read_skeleton(ROOT / "tubemesh" / "data" / f"{name}.csv"), ns, ps, stats, a.floor)
         for name, make in SYN.items():
-            run_case(name, make(), ns, ps, stats)
+            run_case(name, make(), ns, ps, stats, a.floor)
         totals("demo + synthetic", stats, ns, ps)
 
 

@@ -272,3 +272,29 @@ def test_diagnostics_straight_tube():
     sag = 1 - np.cos(np.pi / 4)                                              # arc sagitta, r = 1
     short = np.linalg.norm(bs.vertices[4] - bs.vertices[0])                  # radial edge
     assert r["wall_shift"][1] == pytest.approx(sag / short, rel=1e-6)
+
+
+def test_validity_fallback_and_quality_floor_y_bifurcation():
+    """Y60 (tests/core/blockcases.py): the plain curved mesh folds at the junction (n = 2,
+    p = 3); the fallback makes every element valid, the floor lifts the min scaled Jacobian,
+    and the straight tube far away keeps its wall nodes on the surface."""
+    from tubemesh import pipeline
+    from .blockcases import CASES
+    sk = CASES["Y60"]()
+    surf = pipeline.convolution_surface(sk)
+    bs = pipeline.block_structure(sk, surf)
+    raw = mesh_blocks(bs, surf, order=3, elements=2, fallback=False)
+    assert element_quality(raw).n_invalid > 0
+    rep = {}
+    fb = mesh_blocks(bs, surf, order=3, elements=2, report=rep)
+    q = element_quality(fb)
+    assert q.n_invalid == 0 and q.scaled_jacobian.min() > 0
+    assert rep["fallback_blocks"] > 0 and 0 < rep["min_wall_share"] < 1
+    assert 0 < rep["max_wall_offset"] < 0.5 * sk.radii.max()
+    hi = {}
+    fq = mesh_blocks(bs, surf, order=3, elements=2, quality_floor=0.2, report=hi)
+    assert element_quality(fq).scaled_jacobian.min() >= 0.2
+    assert hi["fallback_blocks"] >= rep["fallback_blocks"]
+    # blocks the fallback did not touch are identical to the plain mesh
+    alone = ~np.isin(fb.cell_data["BlockId"], rep["fallback_block_ids"])
+    np.testing.assert_array_equal(fb.points[fb.cells[alone]], raw.points[raw.cells[alone]])

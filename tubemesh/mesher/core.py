@@ -42,7 +42,7 @@ MAX_ITER = 40
 #: planar section (chord x mean normal); beyond it the projection is normal to the local tangent.
 GENTLE_TURN = 0.35
 #: shares of the wall curvature tried, in turn, by the validity fallback of a block
-FALLBACK_SHARES = (1.0, 0.85, 0.7, 0.55, 0.4, 0.25, 0.1, 0.0)
+FALLBACK_SHARES = (1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3, 0.2, 0.1, 0.0)
 MAX_FALLBACK_ROUNDS = 3 * len(FALLBACK_SHARES)
 
 
@@ -360,7 +360,8 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
         scaled Jacobian is below quality_floor, the block keeps only a share (FALLBACK_SHARES) of
         its wall's curvature, the largest that works, so its wall nodes leave the surface there;
         False: the plain curved mesh (may be invalid at junctions).
-    quality_floor: scaled Jacobian below which a block's curvature is reduced (0: validity only).
+    quality_floor: scaled Jacobian below which a block's curvature is reduced (0: validity only;
+        a block whose straight version is below the floor is softened only down to that value).
     report: optional dict, filled with fallback_blocks (count; fallback_block_ids: their ids),
         fallback_rounds, straight_edges (wall edges left straight because a node could not be
         placed on the surface; only with fallback, otherwise that raises), min_wall_share and
@@ -696,8 +697,17 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
         shares = np.asarray(FALLBACK_SHARES, float)
         dmin, sj = _element_minima(points, cells, p)
         a_edge = a_edge0
+        floor = np.zeros(nb)
+        if quality_floor > 0:
+            # a block is only softened for quality as far as its straight version allows
+            fill(np.zeros(nE), np.zeros(nF), False)
+            _, sj0 = _element_minima(points, cells, p)
+            floor = np.full(nb, np.inf)
+            np.minimum.at(floor, block_id, sj0)
+            floor = np.minimum(float(quality_floor), 0.999 * floor)
+            fill(a_edge0, np.ones(nF), False)
         for rnd in range(MAX_FALLBACK_ROUNDS):
-            weak = (dmin <= 0) | (sj < quality_floor)
+            weak = (dmin <= 0) | (sj < floor[block_id])
             if not weak.any():
                 break
             bad = np.unique(block_id[weak])
