@@ -63,7 +63,9 @@ def run_case(name, sk, ns, ps, stats, floor=0.0):
                 print(f"  {name} n={n} p={p} FAILED: {str(exc)[:120]}")
             dt = time.perf_counter() - t
             s = stats.setdefault((n, p), {"bad": 0, "cases_bad": 0, "sj": [], "el": 0, "t": 0.0, "fail": 0,
-                                          "off": [], "fb": 0, "nb": 0})
+                                          "off": [], "fb": 0, "nb": 0, "mv": 0, "wn": 0})
+            s["mv"] += rep.get("moved_wall_nodes", 0)
+            s["wn"] += rep.get("wall_nodes", 0) or 1
             s["off"].append(rep.get("max_wall_offset", 0.0) / float(sk.radii.max()))
             s["fb"] += rep.get("fallback_blocks", 0)
             s["nb"] += bs.n_blocks
@@ -93,7 +95,8 @@ def totals(title, stats, ns, ps):
                   f" (failed {s['fail']})  min SJ {np.nanmin(sj):6.3f}  median of case minima {np.nanmedian(sj):6.3f}"
                   f"  cases SJ<0.2 {(sj < 0.2).sum():3d}  mesh+quality {s['t']:6.1f} s"
                   f"  fallback blocks {100.0 * s['fb'] / max(s['nb'], 1):4.1f} %  wall offset / max r:"
-                  f" max {np.max(s['off']):.3f} median {np.median(s['off']):.3f}")
+                  f" max {np.max(s['off']):.3f} median {np.median(s['off']):.3f}"
+                  f"  wall nodes moved {100.0 * s['mv'] / max(s['wn'], 1):4.1f} %")
 
 
 def main():

@@ -43,7 +43,9 @@ MAX_ITER = 40
 GENTLE_TURN = 0.35
 #: shares of the wall curvature tried, in turn, by the validity fallback of a block
 FALLBACK_SHARES = (1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3, 0.2, 0.1, 0.0)
-MAX_FALLBACK_ROUNDS = 3 * len(FALLBACK_SHARES)
+MAX_FALLBACK_ROUNDS = 4 * len(FALLBACK_SHARES)
+#: the fallback softens first the wall edges of a block that bend most (>= half its largest)
+TARGETED_EDGES = True
 
 
 def _element_minima(points, cells, p, chunk=4096):
@@ -366,7 +368,8 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
         fallback_rounds, straight_edges (wall edges left straight because a node could not be
         placed on the surface; only with fallback, otherwise that raises), min_wall_share and
         max_wall_offset (largest distance of a wall node of those blocks from its projection onto
-        the surface: the fidelity the fallback traded for validity, length units).
+        the surface: the fidelity the fallback traded for validity, length units),
+        moved_wall_nodes (wall nodes off the surface, of wall_nodes), mean_wall_offset (over them).
     Returns HexMesh (cells (nc, (p+1)^3) tubemesh order, cell_data BlockId / BranchId,
     boundary_faces (nq, (p+1)^2) outward, boundary_ids, boundary_names).
     Raises MeshingError naming the block where a surface node cannot be placed.
@@ -691,7 +694,7 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
     # (not projected; edges take the smallest share of their blocks, so the mesh stays
     # conforming), refilled by the same transfinite maps, until every element is valid.
     info = {"fallback_blocks": 0, "fallback_rounds": 0, "straight_edges": 0, "min_wall_share": 1.0,
-            "max_wall_offset": 0.0}
+            "max_wall_offset": 0.0, "mean_wall_offset": 0.0, "moved_wall_nodes": 0, "wall_nodes": 0}
     if fallback and nb:
         level = np.zeros(nb, dtype=np.int64)                  # index into FALLBACK_SHARES per block
         shares = np.asarray(FALLBACK_SHARES, float)
@@ -706,19 +709,32 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
             np.minimum.at(floor, block_id, sj0)
             floor = np.minimum(float(quality_floor), 0.999 * floor)
             fill(a_edge0, np.ones(nF), False)
+        top = len(shares) - 1
+        elevel = np.zeros(nE, dtype=np.int64)                 # per edge
+        dev = np.zeros(nE)                                     # largest distance of a wall edge from its chord
+        if wall_edges.size:
+            dev[wall_edges] = np.linalg.norm(Ge - chord, axis=2).max(1)
         for rnd in range(MAX_FALLBACK_ROUNDS):
             weak = (dmin <= 0) | (sj < floor[block_id])
             if not weak.any():
                 break
             bad = np.unique(block_id[weak])
-            bad = bad[level[bad] < len(shares) - 1]
+            be = block_edge[bad]                                # (nbad, 12)
+            d = np.where(elevel[be] < top, dev[be] * shares[elevel[be]] * (a_edge0[be] > 0), 0.0)
+            bad_ok = (level[bad] < top) | (d > 0).any(1)
+            bad, be, d = bad[bad_ok], be[bad_ok], d[bad_ok]
             if bad.size == 0:
                 break
-            level[bad] += 1
+            level[bad] = np.minimum(level[bad] + 1, top)
+            if TARGETED_EDGES:
+                # soften first the wall edges that bend most (those crossing a crease)
+                sel = (d > 0) & (d >= 0.5 * d.max(1, keepdims=True))
+            else:
+                sel = d > 0
+            elevel[np.unique(be[sel])] += 1
             ab = shares[level]
             prev = a_edge
-            a_edge = a_edge0.copy()
-            np.minimum.at(a_edge, block_edge.ravel(), np.repeat(ab, 12))
+            a_edge = np.minimum(a_edge0, shares[elevel])
             a_face = np.ones(nF)
             np.minimum.at(a_face, block_face.ravel(), np.repeat(ab, 6))
             fill(a_edge, a_face, False)
@@ -742,7 +758,12 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
             near[cells[np.flatnonzero(touched[block_id])].ravel()] = True
             wn = np.flatnonzero(on & near)
             pr = surface.project_to_surface(points[wn], tol=tol, max_iter=MAX_ITER, strict=False)
-            info["max_wall_offset"] = float(np.linalg.norm(pr.points - points[wn], axis=1).max())
+            off = np.linalg.norm(pr.points - points[wn], axis=1)
+            info["max_wall_offset"] = float(off.max())
+            moved = off > 1e-9 * L
+            info["moved_wall_nodes"] = int(moved.sum())
+            info["wall_nodes"] = int(on.sum())
+            info["mean_wall_offset"] = float(off[moved].mean()) if moved.any() else 0.0
     if report is not None:
         report.update(info)
     branch = np.asarray(bs.block_branch)
