@@ -1,0 +1,433 @@
+"""tubemesh against what users would otherwise use, on the same vessels, measured in one run.
+
+    pip install -e .[gmsh]           # Gmsh's python package `gmsh`
+    python benchmarks/vs_peers.py [--cases aorta1 iliac] [--orders 2 3] [--elements 1 2]
+        [--gmsh-sizes 2 1 0.5] [--stl-subdivisions 8] [--iso-stl-spacing 0.25] [--quick]
+
+For SynthAorta case 1 (../shared/cases/synthaorta/aorta_001_skeleton.vtp) and the VMTK iliac
+centerline (../shared/cases/iliac_bifurcation_vmtk/aorta-centerline.vtp):
+
+1. Reference volume V_ref of the convolution domain (skeleton with extended ends, iso 0.1, cut
+   by the cap planes): tubemesh order 4 at --ref-elements per block, Gauss volume
+   (tubemesh.quality.element_volumes); its validity is printed.
+2. tubemesh: skeleton -> VTU (convolution surface, block structure, order-p mesh, write_vtu):
+   wall-clock seconds, elements, nodes, invalid elements, volume error |V - V_ref| / V_ref, for
+   each --orders x --elements.
+3. Gmsh: an STL of the same domain, Gmsh merges it, classifySurfaces(40°) + createGeometry,
+   volume, linear tets (Delaunay) at uniform Mesh.MeshSizeMax = h for each --gmsh-sizes
+   (h / smallest skeleton radius): seconds (geometry, mesh), tets, nodes, volume error.
+   The STL is the boundary of the reference mesh, each face evaluated on an s x s grid
+   (--stl-subdivisions), i.e. the convolution surface with our cap planes, watertight; its own
+   chord error is the floor no Gmsh mesh of it can go below (printed).
+   The iso-surface route (ConvolutionSurfaceSource of the extended skeleton, contour points
+   projected, tails beyond the caps clipped, holes filled) is measured too (--iso-stl-spacing,
+   0 = skip) and only its volume error is printed: at 0.25 r_min it is ~1 % (marching-cubes
+   chords, (h/r)^2/6), and Gmsh's classifySurfaces struggles with its filled caps.
+4. Matched geometric error: for every tubemesh mesh, the coarsest Gmsh run whose volume error
+   is <= ours ("not reached" when none is); ratios Gmsh / tubemesh of seconds, elements, nodes.
+5. Authors' linear hex meshes aorta_001_reference_ref{1,2,4}.vtu (case 1 only) against our
+   order-1 (and order-2) mesh at the same refinement K (K^3 elements per block): elements,
+   nodes, scaled Jacobian (tubemesh.quality; = VTK's HexScaledJacobian at p = 1) min / p5 /
+   median, invalid elements, volume error against V_ref (their wall is not our surface: see
+   benchmarks/surface_vs_authors.py).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import SYNTHAORTA, fmt, have, print_table, skeleton_of, warn  # noqa: E402
+
+CASES = ("aorta1", "iliac")
+ISO = 0.1
+
+
+# ------------------------------------------------------------------ tubemesh
+def ours(skeleton, order, elements, workdir):
+    """skeleton -> VTU with timing. Returns dict (never raises)."""
+    from tubemesh.pipeline import mesh_skeleton
+    from tubemesh.quality import element_quality, element_volumes
+    from tubemesh.vtkio.hexmesh import write_vtu
+    row = {"order": order, "elements_per_block": elements}
+    t = time.perf_counter()
+    try:
+        mesh, bs, _, sec = mesh_skeleton(skeleton, order=order, elements=elements, iso=ISO)
+        path = os.path.join(workdir, f"ours_p{order}_n{elements}.vtu")
+        write_vtu(mesh, path)
+    except Exception as e:  # noqa: BLE001
+        row["status"] = f"FAILED ({type(e).__name__}: {str(e)[:120]})"
+        return row
+    row["seconds"] = time.perf_counter() - t
+    row["stage_seconds"] = sec
+    q = element_quality(mesh)
+    row.update(mesh=mesh, blocks=bs.n_blocks, elements=mesh.n_cells, nodes=mesh.n_points,
+               invalid=q.n_invalid, volume=float(element_volumes(mesh).sum()),
+               sj=q.scaled_jacobian, file_mb=os.path.getsize(path) / 1e6,
+               status="valid" if q.n_invalid == 0 else f"INVALID ({q.n_invalid})")
+    os.remove(path)
+    return row
+
+
+def cap_planes(mesh):
+    """[(centre (3,), outward unit normal (3,), radius)] of the cap faces (boundary id >= 1)."""
+    out = []
+    ids = np.asarray(mesh.boundary_ids)
+    F = np.asarray(mesh.boundary_faces)
+    p = mesh.order
+    for k in np.unique(ids[ids >= 1]):
+        f = F[ids == k]
+        P = mesh.points[np.unique(f)]
+        c = P.mean(0)
+        nrm = np.linalg.svd(P - c)[2][2]
+        # ij order, normal i x j outward: corners 0, p (i), p (p+1) (j)
+        a, b, d = mesh.points[f[:, 0]], mesh.points[f[:, p]], mesh.points[f[:, p * (p + 1)]]
+        if np.cross(b - a, d - a).sum(0) @ nrm < 0:
+            nrm = -nrm
+        out.append((c, nrm, float(np.linalg.norm(P - c, axis=1).max())))
+    return out
+
+
+# ------------------------------------------------------------------ surface for Gmsh
+def _segment_distance(x, a, b):
+    """Distances (n, m) of points x (n, 3) to segments a-b (m, 3); b = inf-free."""
+    ab = b - a
+    w = x[:, None, :] - a[None]
+    s = np.clip(np.einsum("nmk,mk->nm", w, ab) / np.maximum(np.einsum("mk,mk->m", ab, ab), 1e-300), 0, 1)
+    return np.linalg.norm(w - s[..., None] * ab[None], axis=2)
+
+
+def capped_surface(skeleton, caps, spacing, stl_path):
+    """Convolution iso-surface (extended ends) cut at the cap planes and closed; written as STL.
+
+    A contour point is in the tail of cap k when it is beyond the cap plane and closer to the
+    segment leaving cap k along its normal (extension + kernel support long) (or to the last skeleton edge of that end) than to any other
+    skeleton edge; tails are clipped, the largest region kept, the cap holes filled.
+    Returns (vtkPolyData, seconds, volume by vtkMassProperties, triangles).
+    """
+    from vtkmodules.vtkFiltersCore import (vtkCleanPolyData, vtkClipPolyData, vtkMassProperties,
+                                           vtkPolyDataConnectivityFilter, vtkPolyDataNormals, vtkTriangleFilter)
+    from vtkmodules.vtkFiltersModeling import vtkFillHolesFilter
+    from tubemesh.convolution import rho_star
+    from tubemesh.filters.convolution_source import ConvolutionSurfaceSource
+    from tubemesh.vtkio.arrays import points_of, to_vtk_array
+    from tubemesh.vtkio.skeleton_io import skeleton_to_polydata, write_polydata
+    t = time.perf_counter()
+    ext = skeleton.extended_ends(3.0 / rho_star(ISO))
+    src = ConvolutionSurfaceSource()
+    src.SetInputDataObject(0, skeleton_to_polydata(ext))
+    src.SetIsoValue(ISO)
+    src.SetSampleSpacing(spacing)
+    src.SetProjectPoints(True)
+    src.Update()
+    poly = src.GetOutputDataObject(0)
+    x = points_of(poly)
+    E = skeleton.edges
+    d_edges = _segment_distance(x, skeleton.points[E[:, 0]], skeleton.points[E[:, 1]])   # (n, m)
+    ends = skeleton.endpoints
+    far = 1e3 * float(skeleton.radii.max())
+    tail = np.full(len(x), -far)
+    for c, nrm, rad in caps:
+        e = ends[np.argmin(np.linalg.norm(skeleton.points[ends] - c, axis=1))]
+        own = np.flatnonzero((E == e).any(1))
+        tail_len = (3.0 / rho_star(ISO) + 2.0) * float(skeleton.radii[e])   # extension + kernel support
+        d_half = _segment_distance(x, c[None], (c + tail_len * nrm)[None])[:, 0]
+        others = np.delete(d_edges, own, axis=1).min(axis=1) if len(E) > len(own) else np.full(len(x), np.inf)
+        mine = np.minimum(d_half, d_edges[:, own].min(axis=1)) < others
+        s = (x - c) @ nrm
+        tail = np.where(mine, np.maximum(tail, s), tail)
+    poly.GetPointData().SetScalars(to_vtk_array(tail, "Tail"))
+    clip = vtkClipPolyData()
+    clip.SetInputData(poly)
+    clip.SetValue(0.0)
+    clip.InsideOutOn()                                 # keep Tail < 0
+    conn = vtkPolyDataConnectivityFilter()
+    conn.SetInputConnection(clip.GetOutputPort())
+    conn.SetExtractionModeToLargestRegion()
+    fill = vtkFillHolesFilter()
+    fill.SetInputConnection(conn.GetOutputPort())
+    fill.SetHoleSize(1e9)
+    clean = vtkCleanPolyData()
+    clean.SetInputConnection(fill.GetOutputPort())
+    tri = vtkTriangleFilter()
+    tri.SetInputConnection(clean.GetOutputPort())
+    nrm_f = vtkPolyDataNormals()
+    nrm_f.SetInputConnection(tri.GetOutputPort())
+    nrm_f.ConsistencyOn()
+    nrm_f.AutoOrientNormalsOn()
+    nrm_f.SplittingOff()
+    nrm_f.Update()
+    out = nrm_f.GetOutput()
+    write_polydata(out, str(stl_path))
+    seconds = time.perf_counter() - t
+    mp = vtkMassProperties()
+    mp.SetInputData(out)
+    mp.Update()
+    return out, seconds, float(mp.GetVolume()), int(out.GetNumberOfCells())
+
+
+def boundary_stl(mesh, subdivisions, stl_path):
+    """Closed triangulation of the boundary of an order-p HexMesh, written as STL.
+
+    Each boundary face (wall and caps) is evaluated with its Lagrange map at
+    (subdivisions + 1)^2 equispaced points and split into 2 subdivisions^2 triangles (normal
+    i x j, outward); points shared between faces are merged. On the order-4 reference mesh
+    this is the convolution domain to ~1e-5 of its volume, so the STL's own (chord) error is the
+    only geometric floor. Returns (seconds, volume by vtkMassProperties, triangles, open edges).
+    """
+    from vtkmodules.vtkFiltersCore import vtkMassProperties
+    from tubemesh.lagrange import equispaced_nodes, lagrange_basis
+    from tubemesh.vtkio.skeleton_io import write_polydata
+    from tubemesh.vtkio.surface_io import triangles_to_polydata
+    t0 = time.perf_counter()
+    p, m = int(mesh.order), int(subdivisions)
+    phi = lagrange_basis(equispaced_nodes(p), np.linspace(0.0, 1.0, m + 1))         # (m+1, p+1)
+    X = mesh.points[np.asarray(mesh.boundary_faces)].reshape(-1, p + 1, p + 1, 3)   # (nf, j, i, 3)
+    S = np.einsum("ai,bj,fjix->fbax", phi, phi, X, optimize=True).reshape(-1, 3)    # (nf (m+1)^2, 3)
+    g = np.arange((m + 1) ** 2).reshape(m + 1, m + 1)                                # [b (j), a (i)]
+    q00, q10, q11, q01 = g[:-1, :-1].ravel(), g[:-1, 1:].ravel(), g[1:, 1:].ravel(), g[1:, :-1].ravel()
+    local = np.r_[np.c_[q00, q10, q11], np.c_[q00, q11, q01]]                        # (2 m^2, 3)
+    nf = len(mesh.boundary_faces)
+    tris = (local[None] + (np.arange(nf) * (m + 1) ** 2)[:, None, None]).reshape(-1, 3)
+    tol = 1e-9 * float(np.ptp(S, axis=0).max())
+    _, first, inv = np.unique(np.round(S / tol).astype(np.int64), axis=0, return_index=True, return_inverse=True)
+    tris = inv.ravel()[tris]
+    verts = S[first]
+    e = np.sort(np.r_[tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]], axis=1)
+    _, cnt = np.unique(e, axis=0, return_counts=True)
+    poly = triangles_to_polydata(verts, tris)
+    write_polydata(poly, str(stl_path))
+    seconds = time.perf_counter() - t0
+    mp = vtkMassProperties()
+    mp.SetInputData(poly)
+    mp.Update()
+    return seconds, float(mp.GetVolume()), len(tris), int((cnt != 2).sum())
+
+
+def gmsh_tets(stl_path, curvature_n, size_max, threads=1):
+    """Gmsh: STL -> classifySurfaces(40 deg) + createGeometry -> volume -> linear tets (Delaunay).
+
+    Sizes: Mesh.MeshSizeMax = size_max (absolute); curvature_n > 0 also sets
+    Mesh.MeshSizeFromCurvature (elements per 2 pi; on an STL its discrete curvature is noisy).
+    Returns dict with seconds_geometry, seconds_mesh, elements (tets), nodes, volume, inverted,
+    status (never raises).
+    """
+    import gmsh
+    row = {"curvature_n": curvature_n, "size": size_max}
+    gmsh.initialize()
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.option.setNumber("General.NumThreads", threads)
+        t = time.perf_counter()
+        gmsh.merge(str(stl_path))
+        gmsh.model.mesh.classifySurfaces(40 * math.pi / 180, True, True, math.pi)
+        gmsh.model.mesh.createGeometry()
+        surfaces = [s[1] for s in gmsh.model.getEntities(2)]
+        loop = gmsh.model.geo.addSurfaceLoop(surfaces)
+        gmsh.model.geo.addVolume([loop])
+        gmsh.model.geo.synchronize()
+        t_geo = time.perf_counter() - t
+        if curvature_n:
+            gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", curvature_n)
+        gmsh.option.setNumber("Mesh.MeshSizeMax", size_max)
+        gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 1)
+        gmsh.option.setNumber("Mesh.Algorithm3D", 1)
+        t = time.perf_counter()
+        gmsh.model.mesh.generate(3)
+        t_mesh = time.perf_counter() - t
+        tags, xyz, _ = gmsh.model.mesh.getNodes()
+        X = xyz.reshape(-1, 3)
+        pos = np.empty(int(tags.max()) + 1, np.int64)
+        pos[tags.astype(np.int64)] = np.arange(len(tags))
+        etypes, _, enodes = gmsh.model.mesh.getElements(3)
+        tets = np.concatenate([en for et, en in zip(etypes, enodes) if et == 4]).astype(np.int64).reshape(-1, 4)
+        T = X[pos[tets]]
+        vol6 = np.einsum("ij,ij->i", np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]), T[:, 3] - T[:, 0])
+        row.update(seconds_geometry=t_geo, seconds_mesh=t_mesh, seconds=t_geo + t_mesh,
+                   elements=len(tets), nodes=len(tags), volume=float(np.abs(vol6).sum() / 6.0),
+                   inverted=int(min((vol6 <= 0).sum(), (vol6 >= 0).sum())),
+                   surfaces=len(surfaces), status="ok")
+    except Exception as e:  # noqa: BLE001
+        row["status"] = f"FAILED ({type(e).__name__}: {str(e)[:120]})"
+    finally:
+        gmsh.finalize()
+    return row
+
+
+# ------------------------------------------------------------------ authors
+def authors(k):
+    """Authors' SynthAorta case-1 mesh at refinement k as a HexMesh (None when absent)."""
+    path = SYNTHAORTA / f"aorta_001_reference_ref{k}.vtu"
+    if not path.exists():
+        return None
+    from tubemesh.vtkio.hexmesh import read_vtu, vtk_to_hexmesh
+    return vtk_to_hexmesh(read_vtu(str(path)))
+
+
+def sj_summary(sj):
+    sj = np.asarray(sj, float)
+    return float(sj.min()), float(np.percentile(sj, 5)), float(np.median(sj))
+
+
+# ------------------------------------------------------------------ one case
+def run_case(case, args, workdir):
+    from tubemesh.quality import element_quality, element_volumes
+    sk = skeleton_of(case)
+    if sk is None:
+        warn(f"{case}: case data not found; skipped")
+        return
+    print(f"\n# {case}: {sk.n_points} skeleton points, radii {sk.radii.min():.3g}-{sk.radii.max():.3g}", flush=True)
+    # 1. reference volume
+    ref = ours(sk, 4, args.ref_elements, workdir)
+    if "volume" not in ref:
+        warn(f"{case}: reference mesh failed: {ref['status']}")
+        return
+    V = ref["volume"]
+    print(f"reference: order 4, n = {args.ref_elements}: {ref['elements']} elements, {ref['status']}, "
+          f"V_ref = {V:.8g} ({ref['seconds']:.1f} s)")
+    caps = cap_planes(ref["mesh"])
+    # 2. ours
+    rows = []
+    for p in args.orders:
+        for n in args.elements:
+            r = ours(sk, p, n, workdir)
+            if "volume" in r:
+                r["volume_error"] = abs(r["volume"] - V) / V
+            rows.append(r)
+    if args.iso_stl_spacing > 0:
+        try:
+            _, t_iso, v_iso, n_iso = capped_surface(sk, caps, args.iso_stl_spacing * float(sk.radii.min()),
+                                                     Path(workdir) / f"{case}_iso.stl")
+            print(f"iso-surface STL (spacing {args.iso_stl_spacing:g} r_min): {n_iso} triangles, {t_iso:.1f} s, "
+                  f"volume error {abs(v_iso - V) / V:.2e} (not used for Gmsh)", flush=True)
+        except Exception as e:  # noqa: BLE001
+            warn(f"{case}: iso-surface STL failed: {type(e).__name__}: {e}")
+    # 3. gmsh
+    grows, stl_err = [], float("nan")
+    if have("gmsh"):
+        stl = Path(workdir) / f"{case}.stl"
+        t_stl, v_stl, ntri, open_edges = boundary_stl(ref["mesh"], args.stl_subdivisions, stl)
+        stl_err = abs(v_stl - V) / V
+        print(f"STL: boundary of the reference mesh, {ntri} triangles ({args.stl_subdivisions}^2 x 2 per face, "
+              f"{open_edges} open edges), {t_stl:.1f} s, volume error {stl_err:.2e} (floor for Gmsh)", flush=True)
+        for f in args.gmsh_sizes:
+            h = f * float(sk.radii.min())
+            g = gmsh_tets(stl, 0, h)
+            g["seconds_surface"] = t_stl
+            g["size_factor"] = f
+            if "volume" in g:
+                g["volume_error"] = abs(g["volume"] - V) / V
+            grows.append(g)
+            print(f"  gmsh h={h:.3g}: {g.get('status')} {g.get('elements', '-')} tets "
+                  f"{fmt(g.get('seconds', float('nan')), '.1f')} s err {fmt(g.get('volume_error', float('nan')), '.2e')}",
+                  flush=True)
+    else:
+        warn("gmsh not importable (pip install -e .[gmsh]); Gmsh columns skipped")
+
+    print(f"\n## {case}: tubemesh (skeleton -> VTU), V_ref = {V:.8g}")
+    print_table(["p", "n", "blocks", "elements", "nodes", "seconds", "vol err", "min SJ", "status"],
+                [[r["order"], r["elements_per_block"], r.get("blocks", "-"), r.get("elements", "-"), r.get("nodes", "-"),
+                  fmt(r.get("seconds", float("nan")), ".2f"), r.get("volume_error", float("nan")),
+                  fmt(float(np.min(r["sj"])) if "sj" in r else float("nan"), ".3f"), r.get("status", "")]
+                 for r in rows])
+    if grows:
+        print(f"\n## {case}: Gmsh linear tets of the same domain (STL {grows[0]['seconds_surface']:.1f} s, "
+              f"volume error floor {stl_err:.2e}); h = MeshSizeMax")
+        print_table(["h / r_min", "h", "tets", "nodes", "geometry s", "mesh s", "vol err", "status"],
+                    [[fmt(g["size_factor"], ".3g"), fmt(g["size"], ".3g"), g.get("elements", "-"), g.get("nodes", "-"),
+                      fmt(g.get("seconds_geometry", float("nan")), ".2f"), fmt(g.get("seconds_mesh", float("nan")), ".2f"),
+                      g.get("volume_error", float("nan")), g.get("status", "")] for g in grows])
+        print(f"\n## {case}: matched volume error (coarsest Gmsh run with error <= ours); ratios Gmsh / tubemesh")
+        mrows = []
+        ok_g = sorted([g for g in grows if "volume_error" in g], key=lambda g: g["elements"])
+        for r in rows:
+            if "volume_error" not in r:
+                continue
+            hit = next((g for g in ok_g if g["volume_error"] <= r["volume_error"]), None)
+            if hit is None:
+                mrows.append([r["order"], r["elements_per_block"], r["volume_error"], "not reached", "-", "-", "-",
+                              r["status"]])
+                continue
+            g_time = hit["seconds"]
+            mrows.append([r["order"], r["elements_per_block"], r["volume_error"],
+                          f"h={hit['size']:.3g} ({hit['volume_error']:.2e})",
+                          f"{g_time:.1f} / {r['seconds']:.1f} = {g_time / r['seconds']:.2f}",
+                          f"{hit['elements']} / {r['elements']} = {hit['elements'] / r['elements']:.1f}",
+                          f"{hit['nodes']} / {r['nodes']} = {hit['nodes'] / r['nodes']:.2f}", r["status"]])
+        print_table(["p", "n", "our vol err", "Gmsh run", "seconds (geometry + mesh)", "elements", "nodes",
+                     "our status"], mrows)
+    # 5. authors
+    if case == "aorta1":
+        arows = []
+        for k in (1, 2, 4):
+            A = authors(k)
+            if A is None:
+                continue
+            qa = element_quality(A)
+            va = float(element_volumes(A).sum())
+            arows.append([f"authors ref{k}", 1, A.n_cells, A.n_points, *sj_summary(qa.scaled_jacobian), qa.n_invalid,
+                          abs(va - V) / V])
+            for p in (1, 2):
+                r = next((x for x in rows if x["order"] == p and x["elements_per_block"] == k and "sj" in x), None)
+                if r is None and k <= args.max_authors_n:
+                    r = ours(sk, p, k, workdir)
+                    if "volume" in r:
+                        r["volume_error"] = abs(r["volume"] - V) / V
+                if r is not None and "sj" in r:
+                    arows.append([f"tubemesh n={k}", p, r["elements"], r["nodes"], *sj_summary(r["sj"]), r["invalid"],
+                                  r["volume_error"]])
+        if arows:
+            print("\n## aorta1: authors' linear hex meshes vs tubemesh at equal refinement "
+                  "(scaled Jacobian = tubemesh.quality; vol err vs V_ref of our domain)")
+            print_table(["mesh", "p", "elements", "nodes", "SJ min", "SJ p5", "SJ median", "invalid", "vol err"],
+                        [[a[0], a[1], a[2], a[3], fmt(a[4], ".3f"), fmt(a[5], ".3f"), fmt(a[6], ".3f"), a[7], a[8]]
+                         for a in arows])
+            byk = {}
+            for a in arows:
+                byk.setdefault(a[0].split("ref")[-1].split("=")[-1], []).append(a)
+            for k, group in byk.items():
+                au = next((a for a in group if a[0].startswith("authors")), None)
+                us = next((a for a in group if a[0].startswith("tubemesh") and a[1] == 1), None)
+                if au and us:
+                    print(f"  K={k}: elements ours/authors = {us[2] / au[2]:.3f}, SJ median ours/authors = "
+                          f"{us[6] / au[6]:.3f}, SJ min ours - authors = {us[4] - au[4]:+.3f}")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cases", nargs="+", default=list(CASES), choices=CASES)
+    ap.add_argument("--orders", nargs="+", type=int, default=[2, 3])
+    ap.add_argument("--elements", nargs="+", type=int, default=[1, 2])
+    ap.add_argument("--ref-elements", type=int, default=3, help="elements per block of the order-4 reference")
+    ap.add_argument("--gmsh-sizes", nargs="+", type=float, default=[2.0, 1.0, 0.5, 0.35],
+                    help="Gmsh Mesh.MeshSizeMax values / smallest skeleton radius")
+    ap.add_argument("--stl-subdivisions", type=int, default=8, help="STL triangles: 2 s^2 per boundary face")
+    ap.add_argument("--iso-stl-spacing", type=float, default=0.25,
+                    help="also build the clipped iso-surface STL at this spacing / r_min and print its volume error")
+    ap.add_argument("--max-authors-n", type=int, default=4, help="largest n meshed extra for the authors' table")
+    ap.add_argument("--keep", default=None, help="keep the STL files in this directory")
+    ap.add_argument("--quick", action="store_true", help="smallest configuration (smoke test)")
+    args = ap.parse_args(argv)
+    if args.quick:
+        args.cases, args.orders, args.elements, args.ref_elements = args.cases[:1], [2], [1], 1
+        args.gmsh_sizes, args.stl_subdivisions, args.max_authors_n = [2.0], 2, 1
+        args.iso_stl_spacing = 0.0
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory() as tmp:
+        work = args.keep or tmp
+        os.makedirs(work, exist_ok=True)
+        for c in args.cases:
+            run_case(c, args, work)
+    print(f"\ntotal {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,78 @@
+"""Smoke tests of benchmarks/poisson_convergence.py and benchmarks/vs_peers.py (smallest configs).
+
+They skip when MFEM (`pip install -e .[fem]`) or Gmsh (`.[gmsh]`) is not importable; the
+numbers they assert are the exact-solution facts of the cylinder and the closedness of the STL
+given to Gmsh, not timings.
+"""
+import importlib
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
+
+
+def _load(name):
+    if str(BENCH) not in sys.path:
+        sys.path.insert(0, str(BENCH))
+    return importlib.import_module(name)
+
+
+def test_common_rate_fit_and_cylinder_mesh():
+    c = _load("_common")
+    n = np.array([1, 2, 3, 4.0])
+    assert c.fit_rate(n, 3 * n ** -2.5) == pytest.approx(-2.5)
+    assert math.isnan(c.fit_rate([1], [1]))
+    res = c.Mesher("cylinder").mesh(2, 1)
+    assert res.ok, res.status
+    assert res.volume == pytest.approx(math.pi * c.CYL_R ** 2 * c.CYL_L, rel=2e-2)
+
+
+def test_poisson_smallest_configuration(tmp_path):
+    pytest.importorskip("mfem.ser")
+    pc = _load("poisson_convergence")
+    c = _load("_common")
+    mesher = c.Mesher("cylinder")
+    rows = {}
+    for p in (1, 2):
+        r = pc.run_case(mesher, p, 1, str(tmp_path), exact=True)
+        assert r["status"] == "valid", r["status"]
+        assert r["dofs"] == pc.estimate_dofs(mesher, p, 1)
+        rows[p] = r
+    E = pc.EXACT_ENERGY
+    e1, e2 = (abs(rows[p]["energy"] - E) / E for p in (1, 2))
+    assert e2 < 0.1 * e1 < 0.1                    # order 2 beats order 1 by > 10x on the same blocks
+    assert rows[2]["l2"] < 0.2 * rows[1]["l2"]
+    assert rows[2]["h1"] < 0.2 * rows[1]["h1"]
+    # u = 0 on the whole boundary: discrete energy equals the load integral (Galerkin identity)
+    ring = c.Mesher("torus")
+    r = pc.run_case(ring, 1, 1, str(tmp_path), exact=False)
+    assert r["status"] == "valid"
+    assert r["energy"] == pytest.approx(r["integral"], rel=1e-8)
+
+
+def test_poisson_main_quick(tmp_path, capsys):
+    pytest.importorskip("mfem.ser")
+    pc = _load("poisson_convergence")
+    assert pc.main(["--quick", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "fitted rates" in out and "[PASS] n=1" in out
+    assert (tmp_path / "results.json").exists()
+
+
+def test_vs_peers_surface_and_gmsh(tmp_path):
+    pytest.importorskip("gmsh")
+    vp = _load("vs_peers")
+    c = _load("_common")
+    r = c.Mesher("cylinder").mesh(2, 1)
+    stl = tmp_path / "cyl.stl"
+    seconds, vol, ntri, open_edges = vp.boundary_stl(r.mesh, 2, stl)
+    assert open_edges == 0 and ntri == 2 * 4 * len(r.mesh.boundary_faces)
+    assert vol == pytest.approx(r.volume, rel=2e-2)
+    g = vp.gmsh_tets(stl, 0, 0.5)
+    assert g["status"] == "ok", g["status"]
+    assert g["elements"] > 100 and g["inverted"] == 0
+    assert g["volume"] == pytest.approx(vol, rel=2e-2)   # tets fill the STL polyhedron
