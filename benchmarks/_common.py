@@ -211,8 +211,9 @@ def fmt(v, spec: str = ".3e") -> str:
     return format(float(v), spec)
 
 
-def print_table(headers, rows, out=sys.stdout):
-    """Plain fixed-width table (also valid Markdown)."""
+def print_table(headers, rows, out=None):
+    """Plain fixed-width table (also valid Markdown) on `out` (default: the current sys.stdout)."""
+    out = out or sys.stdout
     cells = [[fmt(c) for c in r] for r in rows]
     w = [max(len(h), *(len(r[i]) for r in cells)) if cells else len(h) for i, h in enumerate(headers)]
     line = lambda r: "| " + " | ".join(s.rjust(w[i]) for i, s in enumerate(r)) + " |"  # noqa: E731

@@ -283,7 +283,8 @@ def checks(res) -> list:
     return msgs
 
 
-def report(res, out=sys.stdout):
+def report(res, out=None):
+    out = out or sys.stdout
     d = res["domain"]
     if "skipped" in res:
         print(f"\n## {d}: skipped ({res['skipped']})", file=out)

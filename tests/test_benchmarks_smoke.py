@@ -69,9 +69,10 @@ def test_vs_peers_surface_and_gmsh(tmp_path):
     c = _load("_common")
     r = c.Mesher("cylinder").mesh(2, 1)
     stl = tmp_path / "cyl.stl"
-    seconds, vol, ntri, open_edges = vp.boundary_stl(r.mesh, 2, stl)
-    assert open_edges == 0 and ntri == 2 * 4 * len(r.mesh.boundary_faces)
-    assert vol == pytest.approx(r.volume, rel=2e-2)
+    seconds, vol, ntri, open_edges = vp.boundary_stl(r.mesh, 4, stl)
+    assert open_edges == 0 and ntri == 2 * 16 * len(r.mesh.boundary_faces)
+    # chords of the order-2 faces: 16-gon sections inscribed in the mesh boundary
+    assert 0.97 * r.volume < vol < r.volume
     g = vp.gmsh_tets(stl, 0, 0.5)
     assert g["status"] == "ok", g["status"]
     assert g["elements"] > 100 and g["inverted"] == 0
