@@ -2,7 +2,7 @@
 
     pip install -e .[gmsh]           # Gmsh's python package `gmsh`
     python benchmarks/vs_peers.py [--cases aorta1 iliac] [--orders 2 3] [--elements 1 2]
-        [--gmsh-sizes 2 1 0.5] [--stl-subdivisions 8] [--iso-stl-spacing 0.25] [--quick]
+        [--stl-subdivisions 2 4 8 12] [--iso-stl-spacing 0.25] [--quick]
 
 For SynthAorta case 1 (../shared/cases/synthaorta/aorta_001_skeleton.vtp) and the VMTK iliac
 centerline (../shared/cases/iliac_bifurcation_vmtk/aorta-centerline.vtp):
@@ -13,16 +13,18 @@ centerline (../shared/cases/iliac_bifurcation_vmtk/aorta-centerline.vtp):
 2. tubemesh: skeleton -> VTU (convolution surface, block structure, order-p mesh, write_vtu):
    wall-clock seconds, elements, nodes, invalid elements, volume error |V - V_ref| / V_ref, for
    each --orders x --elements.
-3. Gmsh: an STL of the same domain, Gmsh merges it, classifySurfaces(40°) + createGeometry,
-   volume, linear tets (Delaunay) at uniform Mesh.MeshSizeMax = h for each --gmsh-sizes
-   (h / smallest skeleton radius): seconds (geometry, mesh), tets, nodes, volume error.
-   The STL is the boundary of the reference mesh, each face evaluated on an s x s grid
-   (--stl-subdivisions), i.e. the convolution surface with our cap planes, watertight; its own
-   chord error is the floor no Gmsh mesh of it can go below (printed).
+3. Gmsh: an STL of the same domain, filled with linear tets (Delaunay; the STL triangles are
+   the boundary mesh, interior sizes grow from it), one run per --stl-subdivisions s: the STL
+   is the boundary of the reference mesh with every face evaluated on an s x s grid (2 s^2
+   triangles per face), i.e. points on the convolution surface and on our cap planes,
+   watertight. Its chord error is the tet mesh's geometric error. Seconds (STL export and Gmsh
+   separately), tets, nodes, volume error. Gmsh's own surface remeshing (classifySurfaces +
+   createGeometry at MeshSizeMax, --gmsh-remesh-sizes) is tried too and only its status is
+   printed: on SynthAorta it fails ("overlapping facets") at every size tried.
    The iso-surface route (ConvolutionSurfaceSource of the extended skeleton, contour points
-   projected, tails beyond the caps clipped, holes filled) is measured too (--iso-stl-spacing,
-   0 = skip) and only its volume error is printed: at 0.25 r_min it is ~1 % (marching-cubes
-   chords, (h/r)^2/6), and Gmsh's classifySurfaces struggles with its filled caps.
+   projected, tails beyond the caps clipped, holes filled) is measured as well
+   (--iso-stl-spacing, 0 = skip); only its volume error is printed: ~1 % at 0.25 r_min
+   (marching-cubes chords, ~(h/r)^2/6), and its filled caps are not clean enough for Gmsh.
 4. Matched geometric error: for every tubemesh mesh, the coarsest Gmsh run whose volume error
    is <= ours ("not reached" when none is); ratios Gmsh / tubemesh of seconds, elements, nodes.
 5. Authors' linear hex meshes aorta_001_reference_ref{1,2,4}.vtu (case 1 only) against our
@@ -211,11 +213,13 @@ def boundary_stl(mesh, subdivisions, stl_path):
     return seconds, float(mp.GetVolume()), len(tris), int((cnt != 2).sum())
 
 
-def gmsh_tets(stl_path, curvature_n, size_max, threads=1):
-    """Gmsh: STL -> classifySurfaces(40 deg) + createGeometry -> volume -> linear tets (Delaunay).
+def gmsh_tets(stl_path, curvature_n=0, size_max=None, threads=1, remesh=False):
+    """Gmsh: STL -> volume -> linear tets (Delaunay).
 
-    Sizes: Mesh.MeshSizeMax = size_max (absolute); curvature_n > 0 also sets
-    Mesh.MeshSizeFromCurvature (elements per 2 pi; on an STL its discrete curvature is noisy).
+    remesh=False: the STL triangles are the boundary mesh (Surface Loop of the discrete surface;
+    interior sizes grow from the boundary). remesh=True: classifySurfaces(40 deg) +
+    createGeometry, the surface is remeshed at Mesh.MeshSizeMax = size_max (absolute);
+    curvature_n > 0 also sets Mesh.MeshSizeFromCurvature (elements per 2 pi).
     Returns dict with seconds_geometry, seconds_mesh, elements (tets), nodes, volume, inverted,
     status (never raises).
     """
@@ -227,8 +231,9 @@ def gmsh_tets(stl_path, curvature_n, size_max, threads=1):
         gmsh.option.setNumber("General.NumThreads", threads)
         t = time.perf_counter()
         gmsh.merge(str(stl_path))
-        gmsh.model.mesh.classifySurfaces(40 * math.pi / 180, True, True, math.pi)
-        gmsh.model.mesh.createGeometry()
+        if remesh:
+            gmsh.model.mesh.classifySurfaces(40 * math.pi / 180, True, True, math.pi)
+            gmsh.model.mesh.createGeometry()
         surfaces = [s[1] for s in gmsh.model.getEntities(2)]
         loop = gmsh.model.geo.addSurfaceLoop(surfaces)
         gmsh.model.geo.addVolume([loop])
@@ -236,7 +241,8 @@ def gmsh_tets(stl_path, curvature_n, size_max, threads=1):
         t_geo = time.perf_counter() - t
         if curvature_n:
             gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", curvature_n)
-        gmsh.option.setNumber("Mesh.MeshSizeMax", size_max)
+        if size_max:
+            gmsh.option.setNumber("Mesh.MeshSizeMax", size_max)
         gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 1)
         gmsh.option.setNumber("Mesh.Algorithm3D", 1)
         t = time.perf_counter()
@@ -310,24 +316,25 @@ def run_case(case, args, workdir):
         except Exception as e:  # noqa: BLE001
             warn(f"{case}: iso-surface STL failed: {type(e).__name__}: {e}")
     # 3. gmsh
-    grows, stl_err = [], float("nan")
+    grows = []
     if have("gmsh"):
-        stl = Path(workdir) / f"{case}.stl"
-        t_stl, v_stl, ntri, open_edges = boundary_stl(ref["mesh"], args.stl_subdivisions, stl)
-        stl_err = abs(v_stl - V) / V
-        print(f"STL: boundary of the reference mesh, {ntri} triangles ({args.stl_subdivisions}^2 x 2 per face, "
-              f"{open_edges} open edges), {t_stl:.1f} s, volume error {stl_err:.2e} (floor for Gmsh)", flush=True)
-        for f in args.gmsh_sizes:
-            h = f * float(sk.radii.min())
-            g = gmsh_tets(stl, 0, h)
-            g["seconds_surface"] = t_stl
-            g["size_factor"] = f
+        for sub in args.stl_subdivisions:
+            stl = Path(workdir) / f"{case}_s{sub}.stl"
+            t_stl, v_stl, ntri, open_edges = boundary_stl(ref["mesh"], sub, stl)
+            g = gmsh_tets(stl)
+            g.update(subdivisions=sub, triangles=ntri, open_edges=open_edges, seconds_surface=t_stl,
+                     stl_error=abs(v_stl - V) / V)
             if "volume" in g:
                 g["volume_error"] = abs(g["volume"] - V) / V
             grows.append(g)
-            print(f"  gmsh h={h:.3g}: {g.get('status')} {g.get('elements', '-')} tets "
-                  f"{fmt(g.get('seconds', float('nan')), '.1f')} s err {fmt(g.get('volume_error', float('nan')), '.2e')}",
-                  flush=True)
+            print(f"  gmsh STL s={sub}: {ntri} triangles ({open_edges} open edges, volume error {g['stl_error']:.2e}): "
+                  f"{g.get('status')} {g.get('elements', '-')} tets {fmt(g.get('seconds', float('nan')), '.1f')} s "
+                  f"err {fmt(g.get('volume_error', float('nan')), '.2e')}", flush=True)
+        for h in args.gmsh_remesh_sizes:
+            g = gmsh_tets(Path(workdir) / f"{case}_s{max(args.stl_subdivisions)}.stl", 0,
+                          h * float(sk.radii.min()), remesh=True)
+            print(f"  gmsh remeshed surface (classifySurfaces + createGeometry), h = {h:g} r_min: {g['status']} "
+                  f"{g.get('elements', '-')} tets {fmt(g.get('seconds', float('nan')), '.1f')} s", flush=True)
     else:
         warn("gmsh not importable (pip install -e .[gmsh]); Gmsh columns skipped")
 
@@ -338,12 +345,12 @@ def run_case(case, args, workdir):
                   fmt(float(np.min(r["sj"])) if "sj" in r else float("nan"), ".3f"), r.get("status", "")]
                  for r in rows])
     if grows:
-        print(f"\n## {case}: Gmsh linear tets of the same domain (STL {grows[0]['seconds_surface']:.1f} s, "
-              f"volume error floor {stl_err:.2e}); h = MeshSizeMax")
-        print_table(["h / r_min", "h", "tets", "nodes", "geometry s", "mesh s", "vol err", "status"],
-                    [[fmt(g["size_factor"], ".3g"), fmt(g["size"], ".3g"), g.get("elements", "-"), g.get("nodes", "-"),
-                      fmt(g.get("seconds_geometry", float("nan")), ".2f"), fmt(g.get("seconds_mesh", float("nan")), ".2f"),
-                      g.get("volume_error", float("nan")), g.get("status", "")] for g in grows])
+        print(f"\n## {case}: Gmsh linear tets (Delaunay) filling an STL of the same domain (boundary of the "
+              f"reference mesh, s x s x 2 triangles per face; the STL is Gmsh's boundary mesh)")
+        print_table(["s", "triangles", "STL vol err", "tets", "nodes", "seconds", "vol err", "status"],
+                    [[g["subdivisions"], g["triangles"], g["stl_error"], g.get("elements", "-"), g.get("nodes", "-"),
+                      fmt(g.get("seconds", float("nan")), ".2f"), g.get("volume_error", float("nan")),
+                      g.get("status", "")] for g in grows])
         print(f"\n## {case}: matched volume error (coarsest Gmsh run with error <= ours); ratios Gmsh / tubemesh")
         mrows = []
         ok_g = sorted([g for g in grows if "volume_error" in g], key=lambda g: g["elements"])
@@ -357,11 +364,11 @@ def run_case(case, args, workdir):
                 continue
             g_time = hit["seconds"]
             mrows.append([r["order"], r["elements_per_block"], r["volume_error"],
-                          f"h={hit['size']:.3g} ({hit['volume_error']:.2e})",
+                          f"s={hit['subdivisions']} ({hit['volume_error']:.2e})",
                           f"{g_time:.1f} / {r['seconds']:.1f} = {g_time / r['seconds']:.2f}",
                           f"{hit['elements']} / {r['elements']} = {hit['elements'] / r['elements']:.1f}",
                           f"{hit['nodes']} / {r['nodes']} = {hit['nodes'] / r['nodes']:.2f}", r["status"]])
-        print_table(["p", "n", "our vol err", "Gmsh run", "seconds (geometry + mesh)", "elements", "nodes",
+        print_table(["p", "n", "our vol err", "Gmsh run", "seconds", "elements", "nodes",
                      "our status"], mrows)
     # 5. authors
     if case == "aorta1":
@@ -406,9 +413,10 @@ def main(argv=None):
     ap.add_argument("--orders", nargs="+", type=int, default=[2, 3])
     ap.add_argument("--elements", nargs="+", type=int, default=[1, 2])
     ap.add_argument("--ref-elements", type=int, default=3, help="elements per block of the order-4 reference")
-    ap.add_argument("--gmsh-sizes", nargs="+", type=float, default=[2.0, 1.0, 0.5, 0.35],
-                    help="Gmsh Mesh.MeshSizeMax values / smallest skeleton radius")
-    ap.add_argument("--stl-subdivisions", type=int, default=8, help="STL triangles: 2 s^2 per boundary face")
+    ap.add_argument("--stl-subdivisions", nargs="+", type=int, default=[2, 4, 8, 12],
+                    help="STL resolutions for Gmsh: 2 s^2 triangles per boundary face of the reference mesh")
+    ap.add_argument("--gmsh-remesh-sizes", nargs="*", type=float, default=[1.0],
+                    help="also try Gmsh's own surface remeshing at MeshSizeMax = value * r_min (status only)")
     ap.add_argument("--iso-stl-spacing", type=float, default=0.25,
                     help="also build the clipped iso-surface STL at this spacing / r_min and print its volume error")
     ap.add_argument("--max-authors-n", type=int, default=4, help="largest n meshed extra for the authors' table")
@@ -417,7 +425,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.quick:
         args.cases, args.orders, args.elements, args.ref_elements = args.cases[:1], [2], [1], 1
-        args.gmsh_sizes, args.stl_subdivisions, args.max_authors_n = [2.0], 2, 1
+        args.stl_subdivisions, args.gmsh_remesh_sizes, args.max_authors_n = [2], [], 1
         args.iso_stl_spacing = 0.0
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:

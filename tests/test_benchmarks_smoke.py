@@ -73,7 +73,7 @@ def test_vs_peers_surface_and_gmsh(tmp_path):
     assert open_edges == 0 and ntri == 2 * 16 * len(r.mesh.boundary_faces)
     # chords of the order-2 faces: 16-gon sections inscribed in the mesh boundary
     assert 0.97 * r.volume < vol < r.volume
-    g = vp.gmsh_tets(stl, 0, 0.5)
+    g = vp.gmsh_tets(stl)
     assert g["status"] == "ok", g["status"]
     assert g["elements"] > 100 and g["inverted"] == 0
-    assert g["volume"] == pytest.approx(vol, rel=2e-2)   # tets fill the STL polyhedron
+    assert g["volume"] == pytest.approx(vol, rel=1e-9)   # the tets fill exactly the STL polyhedron
