@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_shipped_files_match_generator():
-    r = subprocess.run([sys.executable, str(ROOT / "scripts" / "make_demo_data.py"), "--check"],
+    r = subprocess.run([sys.executable, str(ROOT / "tubemesh" / "data" / "make_demo_data.py"), "--check"],
                        capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stdout + r.stderr
 

@@ -1,4 +1,4 @@
-"""scripts/make_pictures.py (README pictures through the plugin in pvbatch) draws every stage."""
+"""state_files/make_pictures.py (README pictures through the plugin in pvbatch) draws every stage."""
 import json
 import subprocess
 
@@ -12,7 +12,7 @@ pytestmark = pytest.mark.paraview
 def test_make_pictures_draws_every_stage(tmp_path):
     require("pvbatch", xvfb=True)
     proc = subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 1920x1080x24", "pvbatch",
-                           str(ROOT / "scripts" / "make_pictures.py"), "--out", str(tmp_path),
+                           str(ROOT / "state_files" / "make_pictures.py"), "--out", str(tmp_path),
                            "--size", "320x360", "--case", "bifurcation_demo", "--no-states"],
                           capture_output=True, text=True, timeout=120, cwd=tmp_path, env=pv_env())
     lines = [json.loads(l[7:]) for l in proc.stdout.splitlines() if l.startswith("RESULT ")]

@@ -1,4 +1,4 @@
-"""Example skeletons shipped with tubemesh (synthetic, made by scripts/make_demo_data.py; mm).
+"""Example skeletons shipped with tubemesh (synthetic, made by tubemesh/data/make_demo_data.py; mm).
 
 - ``aorta_demo.csv``: aortic arch with three supra-aortic branches (32 points, radii 3.75-14 mm).
 - ``bifurcation_demo.csv``: carotid-like Y bifurcation (14 points, radii 2.1-3.5 mm).

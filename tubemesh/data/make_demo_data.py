@@ -1,7 +1,7 @@
 """Regenerate the synthetic example skeletons shipped in tubemesh/data/ (units: mm).
 
-    python scripts/make_demo_data.py            # rewrites tubemesh/data/*_demo.csv
-    python scripts/make_demo_data.py --check    # exit 1 if the shipped files differ
+    python tubemesh/data/make_demo_data.py            # rewrites tubemesh/data/*_demo.csv
+    python tubemesh/data/make_demo_data.py --check    # exit 1 if the shipped files differ
 
 Both shapes are made up here from simple curves (no patient or third-party data):
 
@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))  # run from a checkout without installing
 from tubemesh.skeleton import Skeleton, write_csv  # noqa: E402
 

@@ -1,7 +1,7 @@
 """Render the README pictures with the real pipeline: the tubemesh ParaView plugin in pvbatch.
 
     PYTHONPATH=$PWD:$PWD/plugin xvfb-run -a -s "-screen 0 1920x1080x24" \
-        pvbatch scripts/make_pictures.py [--out docs/img] [--size 640x720] [--case aorta_demo]
+        pvbatch state_files/make_pictures.py [--out state_files/img] [--size 640x720] [--case aorta_demo]
 
 Writes, for the bundled skeleton CASE (default aorta_demo):
   skeleton.png   skeleton points and lines coloured by radius (Tubemesh Skeleton Reader)
@@ -93,7 +93,7 @@ def shoot(view, path, pictures):
 
 def main(argv):
     ap = argparse.ArgumentParser(description="README pictures through the tubemesh ParaView plugin")
-    ap.add_argument("--out", default=os.path.join(ROOT, "docs", "img"))
+    ap.add_argument("--out", default=os.path.join(ROOT, "state_files", "img"))
     ap.add_argument("--size", default="640x720", help="WxH of one stage picture")
     ap.add_argument("--case", default="aorta_demo", choices=sorted(CASES))
     ap.add_argument("--no-states", action="store_true", help="skip the two state-file layouts")
