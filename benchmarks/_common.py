@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import sys
 import time
-import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -227,6 +226,3 @@ def print_table(headers, rows, out=None):
 def warn(msg: str):
     print(f"[bench] {msg}", file=sys.stderr, flush=True)
 
-
-def short_traceback() -> str:
-    return traceback.format_exc(limit=2).strip().splitlines()[-1]
