@@ -1,7 +1,7 @@
 """Validity of the curved high-order meshes on every case: invalid elements and min scaled Jacobian.
 
     python benchmarks/validity_all_cases.py                 # 50 SynthAorta x n {1,2,4} x p {1,2,3}
-    python benchmarks/validity_all_cases.py --cases 1-12 --n 1,2 --p 2
+    python benchmarks/validity_all_cases.py --cases 1-12 --n 1,2 --p 2 --floor 0.2
 
 For each case the block structure is built once (default options, iso 0.1) and meshed at every
 (n, p). Printed per case: invalid elements / elements and the min scaled Jacobian (tubemesh.quality:
@@ -36,7 +36,7 @@ def _range(text, default):
     return out
 
 
-def run_case(name, sk, ns, ps, stats, floor=0.0):
+def run_case(name, sk, ns, ps, stats, floor=None):
     from tubemesh.mesher import mesh_blocks
     from tubemesh.pipeline import block_structure, convolution_surface
     from tubemesh.quality import element_quality
@@ -54,7 +54,8 @@ def run_case(name, sk, ns, ps, stats, floor=0.0):
             t = time.perf_counter()
             try:
                 rep = {}
-                mesh = mesh_blocks(bs, surf, order=p, elements=n, quality_floor=floor, report=rep)
+                opt = {} if floor is None else {"quality_floor": floor}
+                mesh = mesh_blocks(bs, surf, order=p, elements=n, report=rep, **opt)
                 q = element_quality(mesh)
                 bad, sj = q.n_invalid, float(q.scaled_jacobian.min())
                 nel = q.n_elements
@@ -106,7 +107,7 @@ def main():
     ap.add_argument("--p", default="1,2,3")
     ap.add_argument("--no-extra", action="store_true", help="skip the demo and synthetic cases")
     ap.add_argument("--no-aorta", action="store_true")
-    ap.add_argument("--floor", type=float, default=0.0, help="mesh_blocks quality_floor")
+    ap.add_argument("--floor", type=float, default=None, help="mesh_blocks quality_floor (default: its default)")
     a = ap.parse_args()
     ns, ps = _range(a.n, [1, 2, 4]), _range(a.p, [1, 2, 3])
     from tubemesh.vtkio.skeleton_io import read_skeleton

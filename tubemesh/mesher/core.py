@@ -17,7 +17,16 @@ Stages (paper Sec. 3.2-3.4), all vectorised over edges / faces / blocks:
 5. faces     mesh nodes inside block faces: G-patches evaluated + projected (wall faces) or the
              quad transfinite map of the face's 4 node rows (eq. 12), once per unique face
 6. volume    block interiors from the hex transfinite map of the 6 face grids (eq. 13)
-7. cells     element connectivity, cell data, tagged boundary quads
+7. cells     element connectivity, cell data, tagged boundary quads; then the validity fallback:
+             where curved elements are invalid (det J <= 0 at a Gauss point or node) or below
+             quality_floor, the failing block's most strongly bending wall edges (and its wall
+             faces) keep only a share of their curvature, straight + share (curved - straight),
+             lowered in steps of 0.1 and refilled by the same transfinite maps until every
+             element is valid. Those wall nodes leave the surface (report: max_wall_offset,
+             moved_wall_nodes); all other nodes are exactly as without the fallback. The typical
+             case is a thin branch whose first blocks after a junction port span the crease
+             where it meets the trunk: the curved wall edge dips several block depths below the
+             straight one, beyond the opposite block face.
 """
 from __future__ import annotations
 
@@ -44,6 +53,10 @@ GENTLE_TURN = 0.35
 #: shares of the wall curvature tried, in turn, by the validity fallback of a block
 FALLBACK_SHARES = (1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3, 0.2, 0.1, 0.0)
 MAX_FALLBACK_ROUNDS = 4 * len(FALLBACK_SHARES)
+#: default quality_floor of mesh_blocks: blocks whose curved elements have a scaled Jacobian
+#: below it are softened too (SynthAorta 1-12, n = p = 2: floor 0 -> min SJ 0.001 with 8.9 % of
+#: the wall nodes off the surface; 0.05 -> 0.051 with 9.9 %; 0.2 -> 0.200 with 14.9 %)
+QUALITY_FLOOR = 0.05
 #: the fallback softens first the wall edges of a block that bend most (>= half its largest)
 TARGETED_EDGES = True
 
@@ -346,7 +359,7 @@ def _geometry_edges(P0, P1, G, project, plane, owner, step, levels, free_ok, cen
 def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.0,
                 grading_kind: str = "quadratic", geometry_order: int | None = None,
                 progress=None, timings: dict | None = None, fallback: bool = True,
-                quality_floor: float = 0.0, report: dict | None = None) -> HexMesh:
+                quality_floor: float = QUALITY_FLOOR, report: dict | None = None) -> HexMesh:
     """Build the conforming order-p hex mesh of a block structure on an implicit surface.
 
     blocks: BlockStructure (wall vertices on the surface, faces tagged 0 wall / 1 inlet / 1+k).
@@ -362,13 +375,15 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
         scaled Jacobian is below quality_floor, the block keeps only a share (FALLBACK_SHARES) of
         its wall's curvature, the largest that works, so its wall nodes leave the surface there;
         False: the plain curved mesh (may be invalid at junctions).
-    quality_floor: scaled Jacobian below which a block's curvature is reduced (0: validity only;
+    quality_floor: scaled Jacobian below which a block's curvature is reduced (default
+        QUALITY_FLOOR = 0.05; 0: validity only;
         a block whose straight version is below the floor is softened only down to that value).
     report: optional dict, filled with fallback_blocks (count; fallback_block_ids: their ids),
         fallback_rounds, straight_edges (wall edges left straight because a node could not be
         placed on the surface; only with fallback, otherwise that raises), min_wall_share and
         max_wall_offset (largest distance of a wall node of those blocks from its projection onto
-        the surface: the fidelity the fallback traded for validity, length units),
+        the surface, an upper bound of its distance from the surface: the fidelity the fallback
+        traded for validity, length units),
         moved_wall_nodes (wall nodes off the surface, of wall_nodes), mean_wall_offset (over them).
     Returns HexMesh (cells (nc, (p+1)^3) tubemesh order, cell_data BlockId / BranchId,
     boundary_faces (nq, (p+1)^2) outward, boundary_ids, boundary_names).
