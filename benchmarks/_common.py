@@ -94,6 +94,28 @@ class MeshResult:
         return "valid" if self.n_invalid == 0 else f"INVALID ({self.n_invalid} elements)"
 
 
+def mesh_with_report(blocks, surface, order, elements):
+    """mesh_blocks(...) -> (HexMesh, report dict); the report (validity fallback: blocks whose
+    wall curvature was reduced, max wall offset from the surface) is {} on a mesher without it."""
+    from tubemesh.mesher import mesh_blocks
+    report = {}
+    try:
+        mesh = mesh_blocks(blocks, surface, order=order, elements=elements, report=report)
+    except TypeError as e:
+        if "report" not in str(e):
+            raise
+        mesh = mesh_blocks(blocks, surface, order=order, elements=elements)
+    return mesh, report
+
+
+def fallback_text(report: dict) -> str:
+    """'-' or '<blocks> blk, off <max wall offset>' for the mesher's validity fallback."""
+    nb = int(report.get("fallback_blocks", 0) or 0)
+    if not nb and not report.get("straight_edges"):
+        return "-"
+    return f"{nb} blk, off {report.get('max_wall_offset', float('nan')):.2g}"
+
+
 class Mesher:
     """Meshes a domain at (order, elements); block structure and surface built once per domain."""
 
@@ -136,7 +158,6 @@ class Mesher:
 
     def mesh(self, order: int, elements: int) -> MeshResult:
         """Mesh + validity (tubemesh.quality) + Gauss volume; exceptions become res.error."""
-        from tubemesh.mesher import mesh_blocks
         from tubemesh.quality import element_quality, element_volumes
         res = MeshResult(self.domain, int(order), int(elements))
         self._setup()
@@ -145,7 +166,7 @@ class Mesher:
             return res
         t = time.perf_counter()
         try:
-            mesh = mesh_blocks(self._bs, self._surf, order=order, elements=elements)
+            mesh, res.extra = mesh_with_report(self._bs, self._surf, order, elements)
         except Exception as e:  # noqa: BLE001
             res.error = f"{type(e).__name__}: {str(e)[:200]}"
             return res

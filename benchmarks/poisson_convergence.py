@@ -23,6 +23,10 @@ For the last three u = 0 on all of ∂Ω and the error is |E_h - E_ref| / E_ref 
 energy of an overkill mesh (--ref-order, --ref-elements per domain; default order max(orders)+1
 at the largest n that fits in --ref-max-dofs).
 
+The "fallback" column is the mesher's validity fallback (blocks whose wall curvature was reduced
+to make every element valid, and the largest wall-node offset from the surface): such meshes
+are valid but no longer interpolate the surface there, which caps their geometric convergence.
+
 Output: one table per domain (DOF, elements, E_h, relative energy error, L2/H1 errors for the
 cylinder, seconds), fitted rates in h (slope over the last 3 refinements, h ~ 1/n) and in DOF,
 checks "energy error falls with p at fixed n" and "at equal DOF the higher order wins"
@@ -43,7 +47,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import (CYL_L, CYL_R, Mesher, fit_rate, fmt, have, loglog_at, print_table,  # noqa: E402
-                     warn, write_vtu_for_mfem)
+                     fallback_text, warn, write_vtu_for_mfem)
 
 DOMAINS = ("cylinder", "torus", "y90", "aorta1")
 EXACT_ENERGY = math.pi * CYL_L * CYL_R ** 4 / 8.0
@@ -153,7 +157,7 @@ def run_case(mesher: Mesher, order: int, n: int, workdir: str, exact: bool) -> d
     row = {"domain": mesher.domain, "order": order, "elements_per_block": n}
     res = mesher.mesh(order, n)
     row.update(status=res.status, mesh_seconds=res.seconds, volume=res.volume,
-               min_scaled_jacobian=res.min_scaled_jacobian)
+               min_scaled_jacobian=res.min_scaled_jacobian, fallback=fallback_text(res.extra))
     if res.mesh is not None:
         row["elements"] = int(res.mesh.n_cells)
         row["nodes"] = int(res.mesh.n_points)
@@ -295,7 +299,7 @@ def report(res, out=None):
     headers = ["p", "n", "elements", "DOF", "E_h", "|E_h-E|/E", "|E_h-∫u_h|/E", "vol err"]
     if exact:
         headers += ["L2 error", "H1 semi error"]
-    headers += ["CG it", "mesh s", "solve s", "status"]
+    headers += ["CG it", "mesh s", "solve s", "fallback", "status"]
     rows = []
     for r in res["rows"]:
         E = r.get("energy", float("nan"))
@@ -305,7 +309,8 @@ def report(res, out=None):
         if exact:
             row += [r.get("l2", float("nan")), r.get("h1", float("nan"))]
         row += [r.get("iterations", "-"), fmt(r.get("mesh_seconds", float("nan")), ".2f"),
-                fmt(r.get("seconds", float("nan")), ".2f"), r.get("status", "").splitlines()[0][:48]]
+                fmt(r.get("seconds", float("nan")), ".2f"), r.get("fallback", "-"),
+                r.get("status", "").splitlines()[0][:48]]
         rows.append(row)
     print_table(headers, rows, out)
     keys = ["energy_error", "volume_error"] + (["l2", "h1"] if exact else [])

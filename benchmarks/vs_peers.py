@@ -46,7 +46,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import SYNTHAORTA, fmt, have, print_table, skeleton_of, warn  # noqa: E402
+from _common import (SYNTHAORTA, fallback_text, fmt, have, mesh_with_report, print_table,  # noqa: E402
+                     skeleton_of, warn)
 
 CASES = ("aorta1", "iliac")
 ISO = 0.1
@@ -55,22 +56,24 @@ ISO = 0.1
 # ------------------------------------------------------------------ tubemesh
 def ours(skeleton, order, elements, workdir):
     """skeleton -> VTU with timing. Returns dict (never raises)."""
-    from tubemesh.pipeline import mesh_skeleton
+    from tubemesh import pipeline
     from tubemesh.quality import element_quality, element_volumes
     from tubemesh.vtkio.hexmesh import write_vtu
     row = {"order": order, "elements_per_block": elements}
     t = time.perf_counter()
-    try:
-        mesh, bs, _, sec = mesh_skeleton(skeleton, order=order, elements=elements, iso=ISO)
+    try:                                   # = pipeline.mesh_skeleton, plus the mesher's report
+        skeleton.validate()
+        surf = pipeline.convolution_surface(skeleton, ISO)
+        bs = pipeline.block_structure(skeleton, surf)
+        mesh, rep = mesh_with_report(bs, surf, order, elements)
         path = os.path.join(workdir, f"ours_p{order}_n{elements}.vtu")
         write_vtu(mesh, path)
     except Exception as e:  # noqa: BLE001
         row["status"] = f"FAILED ({type(e).__name__}: {str(e)[:120]})"
         return row
     row["seconds"] = time.perf_counter() - t
-    row["stage_seconds"] = sec
     q = element_quality(mesh)
-    row.update(mesh=mesh, blocks=bs.n_blocks, elements=mesh.n_cells, nodes=mesh.n_points,
+    row.update(mesh=mesh, blocks=bs.n_blocks, fallback=fallback_text(rep), elements=mesh.n_cells, nodes=mesh.n_points,
                invalid=q.n_invalid, volume=float(element_volumes(mesh).sum()),
                sj=q.scaled_jacobian, file_mb=os.path.getsize(path) / 1e6,
                status="valid" if q.n_invalid == 0 else f"INVALID ({q.n_invalid})")
@@ -297,6 +300,7 @@ def run_case(case, args, workdir):
         return
     V = ref["volume"]
     print(f"reference: order 4, n = {args.ref_elements}: {ref['elements']} elements, {ref['status']}, "
+          f"fallback {ref['fallback']}, "
           f"V_ref = {V:.8g} ({ref['seconds']:.1f} s)")
     caps = cap_planes(ref["mesh"])
     # 2. ours
@@ -339,10 +343,11 @@ def run_case(case, args, workdir):
         warn("gmsh not importable (pip install -e .[gmsh]); Gmsh columns skipped")
 
     print(f"\n## {case}: tubemesh (skeleton -> VTU), V_ref = {V:.8g}")
-    print_table(["p", "n", "blocks", "elements", "nodes", "seconds", "vol err", "min SJ", "status"],
+    print_table(["p", "n", "blocks", "elements", "nodes", "seconds", "vol err", "min SJ", "fallback", "status"],
                 [[r["order"], r["elements_per_block"], r.get("blocks", "-"), r.get("elements", "-"), r.get("nodes", "-"),
                   fmt(r.get("seconds", float("nan")), ".2f"), r.get("volume_error", float("nan")),
-                  fmt(float(np.min(r["sj"])) if "sj" in r else float("nan"), ".3f"), r.get("status", "")]
+                  fmt(float(np.min(r["sj"])) if "sj" in r else float("nan"), ".3f"), r.get("fallback", "-"),
+                  r.get("status", "")]
                  for r in rows])
     if grows:
         print(f"\n## {case}: Gmsh linear tets (Delaunay) filling an STL of the same domain (boundary of the "
