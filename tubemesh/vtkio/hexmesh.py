@@ -301,6 +301,9 @@ def write_vtu(grid_or_mesh, path, legacy=None, binary=True):
         w = vtkXMLUnstructuredGridWriter()
         w.SetCompressorTypeToZLib()
         w.SetHeaderTypeToUInt64()
+        # one zlib block per array (up to 256 MiB): MFEM 4.10's VTU reader fails on arrays
+        # split into VTK's default 32 KiB blocks ("Error uncompressing")
+        w.SetBlockSize(1 << 28)
         if binary:
             w.SetDataModeToAppended()
             w.EncodeAppendedDataOff()
