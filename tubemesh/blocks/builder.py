@@ -575,7 +575,7 @@ def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None =
                           core_ratio: float = 0.55, min_spacing: float = 0.5, separation: float = 1.05,
                           inlet: int | None = None, project: bool = True, validate: bool = True,
                           smooth_iterations: int = 20, min_angle: float = 60.0,
-                          optimise: bool = True, fillet_spacing: float = 0.0, junction_spacing: float = 0.5,
+                          optimise: bool = True, fillet_spacing: float = 0.0, junction_spacing: float = 0.05,
                           slide_corners: bool = False, nested_ports: bool = False) -> BlockStructure:
     """Coarse conforming hex blocks of a skeleton.
 
@@ -594,7 +594,11 @@ def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None =
         corner scaled Jacobian (soft-min L-BFGS); slide_corners also lets the junction cube
         corners slide on the wall (slower, small gains).
     junction_spacing: edges at junctions are split into pieces of this many branch radii so the
-        first cross-section can sit where the branch clears the junction.
+        first cross-section can sit where the branch clears the junction. 0.05 (was 0.5): on
+        SynthAorta the first section then sits just where the branch clears the cube, and the
+        curved mesh folds less (cases 1-12, n = p = 2: 117 instead of 271 invalid curved
+        elements before the mesher's fallback, 4.2 % instead of 9.9 % of the wall nodes moved
+        by it; min linear block SJ over all 50 cases 0.200 instead of 0.178).
     block_point / block_segment refer to the input skeleton.
     """
     skeleton.validate()
