@@ -579,9 +579,10 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
                        g_edge(c[:, 0], c[:, 3]), g_edge(c[:, 1], c[:, 2]), tG, tG)
     cache = {}            # projected wall edge / face nodes of the full curvature (first pass)
 
-    def fill(a_edge, a_face, first):
+    def fill(a_edge, a_face, first, only=None):
         """Place all non-vertex nodes. a_edge (nE,), a_face (nF,): share of the curved wall
-        kept (1: on the surface; a < 1: straight + a (curved - straight), not projected)."""
+        kept (1: on the surface; a < 1: straight + a (curved - straight), not projected).
+        only: None or (nb,) bool, blocks whose interior is refilled (others keep theirs)."""
         Gb = Gfb = None
         if wall_edges.size and (a_edge[wall_edges] < 1).any():
             aw = a_edge[wall_edges][:, None, None]
@@ -665,7 +666,11 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
         for grp in num.groups:
             if min(grp.shape) < 3:
                 continue
-            bg = grp.blocks
+            gsel = np.arange(len(grp.blocks)) if only is None else np.flatnonzero(only[grp.blocks])
+            if gsel.size == 0:
+                continue
+            bg = grp.blocks[gsel]
+            gids = grp.ids[gsel]
             blk = bs.blocks[bg]
             alphas = []
             for ax, Na in enumerate(grp.shape):
@@ -673,8 +678,8 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
                 for k in AXIS_EDGES[ax]:
                     acc += oriented_param(blk[:, EDGES[k, 0]], blk[:, EDGES[k, 1]], Na)
                 alphas.append(acc / 4.0)
-            X = tfi_fill(points[grp.ids], alphas)
-            points[grp.ids[:, 1:-1, 1:-1, 1:-1]] = X[:, 1:-1, 1:-1, 1:-1]
+            X = tfi_fill(points[gids], alphas)
+            points[gids[:, 1:-1, 1:-1, 1:-1]] = X[:, 1:-1, 1:-1, 1:-1]
         done("volume")
 
     fill(a_edge0, np.ones(nF), True)
@@ -715,14 +720,17 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
         shares = np.asarray(FALLBACK_SHARES, float)
         dmin, sj = _element_minima(points, cells, p)
         a_edge = a_edge0
-        floor = np.zeros(nb)
-        if quality_floor > 0:
+        floor = np.full(nb, float(quality_floor))
+        low = np.unique(block_id[sj < quality_floor]) if quality_floor > 0 else np.empty(0, np.int64)
+        if low.size:
             # a block is only softened for quality as far as its straight version allows
+            # (measured on the blocks below the floor now)
             fill(np.zeros(nE), np.zeros(nF), False)
-            _, sj0 = _element_minima(points, cells, p)
-            floor = np.full(nb, np.inf)
-            np.minimum.at(floor, block_id, sj0)
-            floor = np.minimum(float(quality_floor), 0.999 * floor)
+            el = np.flatnonzero(np.isin(block_id, low))
+            _, sj0 = _element_minima(points, cells[el], p)
+            f0 = np.full(nb, np.inf)
+            np.minimum.at(f0, block_id[el], sj0)
+            floor = np.minimum(floor, 0.999 * f0)
             fill(a_edge0, np.ones(nF), False)
         top = len(shares) - 1
         elevel = np.zeros(nE, dtype=np.int64)                 # per edge
@@ -752,10 +760,10 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
             a_edge = np.minimum(a_edge0, shares[elevel])
             a_face = np.ones(nF)
             np.minimum.at(a_face, block_face.ravel(), np.repeat(ab, 6))
-            fill(a_edge, a_face, False)
-            # re-check the elements of the blocks whose boundary changed
+            # refill and re-check the blocks whose boundary changed
             hit = (a_edge != prev)[block_edge].any(1)
             hit[bad] = True
+            fill(a_edge, a_face, False, only=hit)
             el = np.flatnonzero(hit[block_id])
             dmin[el], sj[el] = _element_minima(points, cells[el], p)
             info["fallback_rounds"] = rnd + 1
