@@ -2,7 +2,7 @@
 
     pip install -e .[gmsh]           # Gmsh's python package `gmsh`
     python benchmarks/vs_peers.py [--cases aorta1 iliac] [--orders 2 3] [--elements 1 2]
-        [--stl-subdivisions 2 3 4 6 8] [--iso-stl-spacing 0.25] [--quick]
+        [--stl-subdivisions 2 3 4 6] [--iso-stl-spacing 0.25] [--quick]
 
 For SynthAorta case 1 (../shared/cases/synthaorta/aorta_001_skeleton.vtp) and the VMTK iliac
 centerline (../shared/cases/iliac_bifurcation_vmtk/aorta-centerline.vtp):
@@ -418,7 +418,7 @@ def main(argv=None):
     ap.add_argument("--orders", nargs="+", type=int, default=[2, 3])
     ap.add_argument("--elements", nargs="+", type=int, default=[1, 2])
     ap.add_argument("--ref-elements", type=int, default=3, help="elements per block of the order-4 reference")
-    ap.add_argument("--stl-subdivisions", nargs="+", type=int, default=[2, 3, 4, 6, 8],
+    ap.add_argument("--stl-subdivisions", nargs="+", type=int, default=[2, 3, 4, 6],
                     help="STL resolutions for Gmsh: 2 s^2 triangles per boundary face of the reference mesh")
     ap.add_argument("--gmsh-remesh-sizes", nargs="*", type=float, default=[1.0],
                     help="also try Gmsh's own surface remeshing at MeshSizeMax = value * r_min (status only)")
