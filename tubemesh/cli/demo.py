@@ -38,7 +38,7 @@ def run(args):
     from ..vtkio.blocks_io import blocks_to_vtk
     from ..vtkio.hexmesh import hexmesh_to_vtk, write_vtu
     from ..vtkio.skeleton_io import read_skeleton, skeleton_to_polydata, write_polydata, write_skeleton
-    from .mesh import write_mesh
+    from .mesh import fallback_summary, write_mesh
     progress = Progress(args.quiet)
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
@@ -56,7 +56,9 @@ def run(args):
         write_vtu(blocks_to_vtk(bs), out / "blocks.vtu")
     with progress.stage("mesh"):
         from ..mesher import mesh_blocks
-        mesh = mesh_blocks(bs, surface, order=args.order, elements=args.elements, grading=args.grading)
+        fallback = {}
+        mesh = mesh_blocks(bs, surface, order=args.order, elements=args.elements, grading=args.grading,
+                           report=fallback)
         write_mesh(mesh, out / "mesh.vtu")
         if mesh.order <= 9:
             write_mesh(mesh, out / "mesh.msh")
@@ -75,7 +77,8 @@ def run(args):
             render_png(picture, [{"data": grid, "array": "ScaledJacobian", "range": (0, 1)}])
     summary = {"output": str(out), "skeleton": sk.summary(), "blocks": bs.n_blocks, "elements": mesh.n_cells,
                "nodes": mesh.n_points, "order": mesh.order, "min_scaled_jacobian": float(q.scaled_jacobian.min()),
-               "invalid_elements": int(q.n_invalid), "picture": str(picture) if picture else None,
+               "invalid_elements": int(q.n_invalid), "fallback": fallback_summary(fallback),
+               "picture": str(picture) if picture else None,
                "seconds": progress.seconds}
     emit(summary, args.json)
     return 0

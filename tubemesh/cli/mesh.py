@@ -26,6 +26,11 @@ def register(subparsers):
     p.add_argument("--grading-kind", choices=("quadratic", "cubic"), default="quadratic")
     p.add_argument("--geometry-order", type=int, default=None, help="order of the surface representation "
                    "(default max(order, 4))")
+    p.add_argument("--quality-floor", type=float, default=None,
+                   help="minimum scaled Jacobian the validity fallback aims for (default 0.05): a block whose "
+                        "curved elements fall below it keeps only part of its wall curvature")
+    p.add_argument("--no-fallback", action="store_true",
+                   help="keep every wall node on the surface even if elements are invalid (then see --strict)")
     p.add_argument("--strict", action="store_true", help="exit 1 if any element is invalid")
     add_common(p)
     p.set_defaults(func=run)
@@ -44,9 +49,11 @@ def run(args):
     elements = args.elements[0] if len(args.elements) == 1 else tuple(args.elements)
     sk = load_skeleton(args, progress)
     surface, bs = surface_and_blocks(sk, args, progress)
+    fallback = {}
     with progress.stage("mesh"):
         mesh = mesh_blocks(bs, surface, order=args.order, elements=elements, grading=args.grading,
-                           grading_kind=args.grading_kind, geometry_order=args.geometry_order)
+                           grading_kind=args.grading_kind, geometry_order=args.geometry_order,
+                           **mesher_options(args), report=fallback)
     with progress.stage("quality"):
         q = element_quality(mesh)
     out = Path(args.output)
@@ -54,11 +61,33 @@ def run(args):
         write_mesh(mesh, out)
     summary = {"output": str(out), "blocks": bs.n_blocks, "elements": mesh.n_cells, "nodes": mesh.n_points,
                "order": mesh.order, "min_scaled_jacobian": float(q.scaled_jacobian.min()),
-               "invalid_elements": int(q.n_invalid), **mesh.summary(), "seconds": progress.seconds}
+               "invalid_elements": int(q.n_invalid), **mesh.summary(),
+               "fallback": fallback_summary(fallback), "seconds": progress.seconds}
     emit(summary, args.json)
+    if fallback.get("fallback_blocks"):
+        progress.message(fallback_message(fallback))
     if q.n_invalid:
         progress.message(f"warning: {q.n_invalid} of {mesh.n_cells} elements are invalid (min det J <= 0)")
     return 1 if (args.strict and q.n_invalid) else 0
+
+
+def mesher_options(args) -> dict:
+    opts = {"fallback": not getattr(args, "no_fallback", False)}
+    if getattr(args, "quality_floor", None) is not None:
+        opts["quality_floor"] = args.quality_floor
+    return opts
+
+
+def fallback_summary(report: dict) -> dict:
+    """The validity fallback's report without per-block arrays (JSON-friendly)."""
+    return {k: v for k, v in report.items() if not hasattr(v, "__len__")}
+
+
+def fallback_message(report: dict) -> str:
+    return (f"note: {report['fallback_blocks']} blocks keep only part of their wall curvature to stay valid; "
+            f"{report.get('moved_wall_nodes', 0)} of {report.get('wall_nodes', 0)} wall nodes are off the surface "
+            f"by up to {report.get('max_wall_offset', 0):.3g} (use --quality-floor 0 for the least, "
+            "--no-fallback for none)")
 
 
 def write_mesh(mesh, out: Path):

@@ -190,10 +190,11 @@ class HighOrderHexMesher(VTKPythonAlgorithmBase):
         blocks = pipeline.block_structure(skeleton, surface, core_ratio=self._core, min_spacing=self._spacing,
                                           min_angle=self._angle, inlet=None if self._inlet < 0 else self._inlet)
         seconds["blocks"] = time.perf_counter() - t
-        stages = {}
+        stages, fallback = {}, {}
         mesh = mesh_blocks(blocks, surface, order=self._order, elements=self._elements,
                            grading=self._grading, grading_kind=self._kind,
-                           geometry_order=self._geometry_order or None, timings=stages)
+                           geometry_order=self._geometry_order or None, timings=stages, report=fallback)
+        self.fallback = fallback
         seconds.update({f"mesh_{k}": v for k, v in stages.items()})
         t = time.perf_counter()
         grid, bnd = hexmesh_to_vtk(mesh), boundary_to_vtk(mesh)
@@ -209,4 +210,11 @@ class HighOrderHexMesher(VTKPythonAlgorithmBase):
                 arr.SetComponentName(c, name)
             arr.InsertNextTuple(list(seconds.values()))
             out.GetFieldData().AddArray(arr)
+            # the validity fallback: how many blocks lost part of their wall curvature, and how far
+            for name, key in (("FallbackBlocks", "fallback_blocks"), ("MovedWallNodes", "moved_wall_nodes"),
+                              ("MaxWallOffset", "max_wall_offset")):
+                a = vtkDoubleArray()
+                a.SetName(name)
+                a.InsertNextValue(float(fallback.get(key, 0)))
+                out.GetFieldData().AddArray(a)
         return 1
