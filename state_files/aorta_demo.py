@@ -12,10 +12,6 @@
 # subdivision 3) | mesh crinkle-clipped along the arch plane, coloured by scaled Jacobian.
 import os
 
-import paraview.simple
-from paraview.simple import *
-
-paraview.simple._DisableFirstRenderCameraReset()  # keep the camera set below (as traces do)
 
 # ------------------------------------------------------------------------- parameters
 CASE = "aorta_demo"                  # tubemesh/data/<CASE>.csv
@@ -29,127 +25,15 @@ VIEW_DIRECTION = [0.0, 1.0, 0.0]     # camera looks along +y (anterior view), z 
 VIEW_UP = [0.0, 0.0, 1.0]
 
 
-def _tubemesh_root():
-    """The tubemesh checkout: $TUBEMESH_ROOT, this file's ../, or the importable package's ../."""
-    candidates = [os.environ.get("TUBEMESH_ROOT", "")]
+def _import_state_module():
+    """plugin/tubemesh_state.py: on PYTHONPATH (<checkout>/plugin), or next to this file's ../plugin."""
+    import sys
     try:
-        candidates.append(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    except NameError:  # run from the GUI's Load State, which may not set __file__
+        sys.path.append(os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "plugin"))
+    except NameError:  # the GUI's Load State may not set __file__
         pass
-    try:
-        import tubemesh
-        candidates.append(os.path.dirname(os.path.dirname(os.path.abspath(tubemesh.__file__))))
-    except ImportError:
-        pass
-    for root in candidates:
-        if root and os.path.isfile(os.path.join(root, "plugin", "tubemesh_plugin.py")):
-            return root
-    raise RuntimeError("cannot find the tubemesh checkout: set TUBEMESH_ROOT=/path/to/tubemesh "
-                       "or start ParaView with PYTHONPATH=/path/to/tubemesh:/path/to/tubemesh/plugin")
+    import tubemesh_state
+    return tubemesh_state
 
 
-ROOT = _tubemesh_root()
-LoadPlugin(os.path.join(ROOT, "plugin", "tubemesh_plugin.py"), remote=False, ns=globals())
-DATA = os.path.join(ROOT, "tubemesh", "data")
-
-# --------------------------------------------------------------------------- pipeline
-skeleton = TubemeshSkeletonReader(registrationName=CASE + ".csv", FileName=os.path.join(DATA, CASE + ".csv"))
-surface = ConvolutionSurface(registrationName="ConvolutionSurface", Input=skeleton, IsoValue=ISO)
-blocks = BlockStructure(registrationName="BlockStructure", Input=skeleton)
-mesh = HighOrderHexMesher(registrationName="HighOrderHexMesher", Input=skeleton, Order=ORDER,
-                          ElementsPerBlock=ELEMENTS, Grading=GRADING, IsoValue=ISO)
-quality = QualityMetrics(registrationName="QualityMetrics", Input=OutputPort(mesh, 0))
-clip = Clip(registrationName="QualityClip", Input=OutputPort(quality, 0))
-clip.ClipType = "Plane"
-clip.ClipType.Origin = CLIP_ORIGIN
-clip.ClipType.Normal = CLIP_NORMAL
-clip.Crinkleclip = 1   # whole elements: the interior O-grid and its quality become visible
-clip.Invert = 0        # keep the far side: the camera looks at the cut
-
-# ------------------------------------------------------------------------------ views
-layout = CreateLayout("tubemesh")
-
-
-def _view(title):
-    view = CreateView("RenderView")
-    view.UseColorPaletteForBackground = 0
-    view.Background = [1.0, 1.0, 1.0]
-    view.OrientationAxesVisibility = 0
-    label = Text(registrationName="Title " + title, Text=title)
-    d = Show(label, view)
-    d.WindowLocation = "Upper Center"
-    d.FontSize = 14
-    d.Color = [0.1, 0.1, 0.1]
-    return view
-
-
-block_view = _view("Block structure")
-AssignViewToLayout(block_view, layout, 0)
-layout.SplitHorizontal(0, 1.0 / 3.0)
-mesh_view = _view("Curved mesh, order %d" % ORDER)
-AssignViewToLayout(mesh_view, layout, 2)
-layout.SplitHorizontal(2, 0.5)
-quality_view = _view("Scaled Jacobian")
-AssignViewToLayout(quality_view, layout, 6)
-
-# block structure inside the translucent convolution surface, skeleton on top
-d = Show(OutputPort(surface, 0), block_view)
-d.Representation = "Surface"
-d.ColorArrayName = ["POINTS", ""]
-d.AmbientColor = d.DiffuseColor = [0.75, 0.75, 0.8]
-d.Opacity = 0.25
-d = Show(OutputPort(blocks, 0), block_view)
-d.Representation = "Surface With Edges"
-d.ColorArrayName = ["POINTS", ""]
-d.AmbientColor = d.DiffuseColor = [0.95, 0.75, 0.45]
-d.EdgeColor = [0.25, 0.15, 0.05]
-d = Show(skeleton, block_view)
-d.ColorArrayName = ["POINTS", ""]
-d.AmbientColor = d.DiffuseColor = [0.8, 0.1, 0.1]
-d.LineWidth = 3.0
-
-# the curved mesh: nonlinear subdivision shows the order-p geometry, edges are element edges
-d = Show(OutputPort(mesh, 0), mesh_view)
-d.Representation = "Surface With Edges"
-d.ColorArrayName = ["POINTS", ""]
-d.AmbientColor = d.DiffuseColor = [0.85, 0.85, 0.9]
-d.EdgeColor = [0.1, 0.1, 0.35]
-d.NonlinearSubdivisionLevel = 3
-
-# quality: clipped mesh coloured by the scaled Jacobian of each curved element
-d = Show(clip, quality_view)
-d.Representation = "Surface With Edges"
-d.NonlinearSubdivisionLevel = 2
-ColorBy(d, ("CELLS", "ScaledJacobian"))
-lut = GetColorTransferFunction("ScaledJacobian")
-lut.ApplyPreset("Viridis (matplotlib)", True)
-lut.RescaleTransferFunction(0.0, 1.0)
-lut.AutomaticRescaleRangeMode = "Never"
-d.SetScalarBarVisibility(quality_view, True)
-bar = GetScalarBar(lut, quality_view)
-bar.Title = "scaled Jacobian"
-bar.ComponentTitle = ""
-bar.TitleColor = bar.LabelColor = [0.1, 0.1, 0.1]
-bar.WindowLocation = "Lower Right Corner"
-bar.ScalarBarLength = 0.3
-bar.TitleFontSize = bar.LabelFontSize = 12
-bar.RangeLabelFormat = "%-#.1f"
-bar.LabelFormat = "%-#.1f"
-
-# one camera for all three views, computed from the data bounds (so that a .pvsm saved
-# without rendering stores the same camera): look along VIEW_DIRECTION at the bounding sphere
-surface.UpdatePipeline()
-b = surface.GetDataInformation().GetBounds()
-center = [0.5 * (b[0] + b[1]), 0.5 * (b[2] + b[3]), 0.5 * (b[4] + b[5])]
-radius = 0.5 * ((b[1] - b[0]) ** 2 + (b[3] - b[2]) ** 2 + (b[5] - b[4]) ** 2) ** 0.5
-distance = radius / 0.2588  # sin(15 deg): the bounding sphere fills the 30-degree view angle
-for view in (block_view, mesh_view, quality_view):
-    view.CameraFocalPoint = center
-    view.CameraPosition = [c - distance * d for c, d in zip(center, VIEW_DIRECTION)]
-    view.CameraViewUp = VIEW_UP
-    view.CameraViewAngle = 30.0
-    view.CameraParallelScale = radius
-AddCameraLink(block_view, mesh_view, "tubemesh_camera_1")
-AddCameraLink(block_view, quality_view, "tubemesh_camera_2")
-SetActiveView(mesh_view)
-SetActiveSource(mesh)
+_import_state_module().build(CASE, ORDER, ELEMENTS, GRADING, ISO, CLIP_ORIGIN, CLIP_NORMAL, VIEW_DIRECTION, VIEW_UP)
