@@ -201,6 +201,15 @@ if _Convolution is not None:
             radius, closest to segmented geometry) or 'linear' (the junction point's radius)."""
             return _Convolution.SetBranchRadius(self, convention)
 
+        @smproperty.intvector(name="OpenEnds", default_values=1)
+        @smdomain.xml('<BooleanDomain name="bool"/>')
+        @_documented
+        def SetOpenEnds(self, flag):
+            """On (default): the surface the mesher fills (skeleton ends extended, cut flat and
+            closed at the inlet/outlet planes: a watertight domain boundary). Off: the field of
+            the skeleton as given, with rounded ends."""
+            return _Convolution.SetOpenEnds(self, flag)
+
     AVAILABLE["Convolution Surface"] = "TubemeshConvolutionSurface"
 
 

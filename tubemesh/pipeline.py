@@ -18,8 +18,35 @@ def convolution_surface(skeleton: Skeleton, iso: float = DEFAULT_ISO, quadrature
     segment no longer reaches the cap plane.
     """
     from .convolution import ConvolutionSurface, rho_star
-    return ConvolutionSurface(skeleton.extended_ends(3.0 / rho_star(iso)), iso=iso,
+    return ConvolutionSurface(skeleton.extended_ends(END_EXTENSION / rho_star(iso)), iso=iso,
                               quadrature_order=quadrature_order, **kw)
+
+
+END_EXTENSION = 3.0  # kernel supports beyond each endpoint (see convolution_surface)
+
+
+def beyond_caps(skeleton: Skeleton, points, iso: float = DEFAULT_ISO):
+    """(n,) float, > 0 where a point lies beyond a cap plane, in its end's extension.
+
+    For endpoint e (outward direction d_e, radius r_e, kernel support l_e = r_e / rho*) the
+    value is min(t, L_e - t, 1.5 l_e - rho) with t the distance past the cap plane, rho the
+    distance from the extension's axis and L_e its length plus l_e: positive only inside the
+    short cylinder that the extended end adds, so other vessels passing the cap plane nearby
+    are untouched. The maximum over endpoints is returned; clip a surface at 0 to get the
+    domain the mesh fills.
+    """
+    import numpy as np
+    from .convolution import rho_star
+    x = np.asarray(points, float).reshape(-1, 3)
+    ends, d = skeleton.end_directions()
+    out = np.full(len(x), -np.inf)
+    for e, de in zip(ends, d):  # loop over skeleton endpoints, array work inside
+        lam = skeleton.radii[e] / rho_star(iso)
+        v = x - skeleton.points[e]
+        t = v @ de
+        rho = np.linalg.norm(v - t[:, None] * de, axis=1)
+        out = np.maximum(out, np.minimum(np.minimum(t, (END_EXTENSION + 1) * lam - t), 1.5 * lam - rho))
+    return out
 
 
 def block_structure(skeleton: Skeleton, surface=None, iso: float = DEFAULT_ISO, **kw):

@@ -275,15 +275,10 @@ class Skeleton:
         e = np.unique(np.sort(e, axis=1), axis=0)
         return cls(points[used_pts], radii[used_pts], e, name=name)
 
-    def extended_ends(self, factor: float = 3.0) -> "Skeleton":
-        """A copy with one extra point beyond every endpoint, factor * radius further along the
-        end segment (same radius). A convolution surface of the extended skeleton stays a
-        tube up to and past the endpoint, so the cap plane at the endpoint cuts it cleanly
-        instead of meeting the rounded end of the field."""
+    def end_directions(self, window: float = 0.75):
+        """(endpoints (k,) int, unit outward directions (k, 3)): the chord over the last
+        window * radius of arc length of each end branch (robust to a kinked last segment)."""
         ends = self.endpoints
-        if len(ends) == 0:
-            return self
-        # direction: chord over 0.75 radius of arc length (as the block structure's cap normal)
         d = np.zeros((len(ends), 3))
         where = {int(e): k for k, e in enumerate(ends)}
         for c in self.branches:
@@ -293,10 +288,19 @@ class Skeleton:
                     continue
                 P = self.points[chain[::-1]]
                 s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))]
-                h = min(0.75 * self.radii[chain[-1]], s[-1])
+                h = min(window * self.radii[chain[-1]], s[-1])
                 back = np.array([np.interp(h, s, P[:, i]) for i in range(3)])
                 d[k] = P[0] - back
-        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        return ends, d / np.linalg.norm(d, axis=1, keepdims=True)
+
+    def extended_ends(self, factor: float = 3.0) -> "Skeleton":
+        """A copy with one extra point beyond every endpoint, factor * radius further along the
+        end direction (same radius). A convolution surface of the extended skeleton stays a
+        tube up to and past the endpoint, so the cap plane at the endpoint cuts it cleanly
+        instead of meeting the rounded end of the field."""
+        ends, d = self.end_directions()
+        if len(ends) == 0:
+            return self
         new = self.points[ends] + factor * self.radii[ends, None] * d
         ids = self.n_points + np.arange(len(ends))
         return Skeleton(np.r_[self.points, new], np.r_[self.radii, self.radii[ends]],

@@ -25,7 +25,7 @@ def _source(skeleton, **props):
 def test_tube_contour_at_radius_and_image_dimensions(spacing):
     r, L = 1.0, 10.0
     sk = straight_tube(10, L, r)
-    src, surf, img = _source(sk, SampleSpacing=spacing)
+    src, surf, img = _source(sk, SampleSpacing=spacing, OpenEnds=False)  # the plain field: rounded ends
     p = points_of(surf)
     assert surf.GetNumberOfCells() > 1000
     mid = (p[:, 2] > 2.0) & (p[:, 2] < L - 2.0)
@@ -64,6 +64,7 @@ def test_auto_spacing_and_image_port_feeds_vtk_filters():
                        points_per_branch=3)
     src = ConvolutionSurfaceSource()
     src.SetInputDataObject(0, skeleton_to_polydata(sk))
+    src.SetOpenEnds(False)  # output 0 is then the plain contour of output 1
     fe = vtkFlyingEdges3D()
     fe.SetInputConnection(src.GetOutputPort(1))
     fe.SetValue(0, 0.1)
@@ -116,3 +117,15 @@ def test_image_helpers_round_trip_and_contour_sphere():
         assert s.GetNumberOfPoints() > 500 and np.abs(r - 0.9).max() < 2e-3
     with pytest.raises(ValueError, match="values for a"):
         to_image_data(f[:-1], origin, spacing, dims)
+
+
+def test_open_ends_cut_flat_at_the_caps_like_the_mesh():
+    r, L = 1.0, 10.0
+    sk = straight_tube(10, L, r)
+    _, surf, _ = _source(sk, SampleSpacing=0.1)
+    p = points_of(surf)
+    assert p[:, 2].min() == pytest.approx(0.0, abs=1e-9) and p[:, 2].max() == pytest.approx(L, abs=1e-9)
+    end = np.abs(p[:, 2]) < 1e-9
+    assert end.sum() > 20
+    # at the cap plane the open tube still has the full radius (a closed field would be ~0.9 r)
+    assert np.abs(np.hypot(p[end, 0], p[end, 1]) / r - 1).max() < 0.02

@@ -63,6 +63,7 @@ class ConvolutionSurfaceSource(VTKPythonAlgorithmBase):
         self._radius_name = ""
         self._branch = "own"
         self._project = False
+        self._open_ends = True
         self._surface = None
 
     # ------------------------------------------------------------ pipeline
@@ -119,8 +120,12 @@ class ConvolutionSurfaceSource(VTKPythonAlgorithmBase):
             raise ValueError("ConvolutionSurfaceSource: the input has no skeleton points")
         skeleton = polydata_to_skeleton(poly, self._radius_name or None)
         skeleton.validate()
-        cs = ConvolutionSurface(skeleton, iso=self._iso, quadrature_order=self._order,
-                                branch_radius=self._branch)
+        if self._open_ends:
+            from .. import pipeline
+            cs = pipeline.convolution_surface(skeleton, self._iso, self._order, branch_radius=self._branch)
+        else:
+            cs = ConvolutionSurface(skeleton, iso=self._iso, quadrature_order=self._order,
+                                    branch_radius=self._branch)
         self._surface = cs
         origin, spacing, dims = self._grid(skeleton, cs)
         f = cs.value(grid_points(origin, spacing, dims))
@@ -136,6 +141,8 @@ class ConvolutionSurfaceSource(VTKPythonAlgorithmBase):
             n = -g / np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-300)
             normals = to_vtk_array(n, "Normals")
             surf.GetPointData().SetNormals(normals)
+        if self._open_ends and surf.GetNumberOfPoints():
+            surf = _clip_at_caps(surf, skeleton, self._iso)
         for d in (surf, image):
             self._tag(d)
         out0 = vtkPolyData.GetData(outInfo, 0)
@@ -216,6 +223,18 @@ class ConvolutionSurfaceSource(VTKPythonAlgorithmBase):
     def GetBranchRadius(self):
         return self._branch
 
+    def SetOpenEnds(self, flag):
+        """True (default): the surface the mesher uses (skeleton ends extended, cut flat at the
+        cap planes and closed there: the watertight boundary of the meshed domain); False: the
+        field of the skeleton as given (rounded ends)."""
+        flag = bool(flag)
+        if flag != self._open_ends:
+            self._open_ends = flag
+            self.Modified()
+
+    def GetOpenEnds(self):
+        return self._open_ends
+
     def SetProjectPoints(self, flag):
         flag = bool(flag)
         if flag != self._project:
@@ -224,3 +243,24 @@ class ConvolutionSurfaceSource(VTKPythonAlgorithmBase):
 
     def GetProjectPoints(self):
         return self._project
+
+
+def _clip_at_caps(surf, skeleton, iso):
+    """Cut the contour of the extended skeleton at the cap planes (the mesh's inlet/outlets)."""
+    from vtkmodules.vtkFiltersCore import vtkClipPolyData
+    from .. import pipeline
+    side = pipeline.beyond_caps(skeleton, points_of(surf), iso)
+    arr = to_vtk_array(-side, "CapSide")
+    surf.GetPointData().SetScalars(arr)
+    clip = vtkClipPolyData()
+    clip.SetInputData(surf)
+    clip.SetValue(0.0)
+    # close the cut ends with flat caps: a watertight surface of the domain the mesh fills
+    from vtkmodules.vtkFiltersModeling import vtkFillHolesFilter
+    fill = vtkFillHolesFilter()
+    fill.SetInputConnection(clip.GetOutputPort())
+    fill.SetHoleSize(1e30)
+    fill.Update()
+    out = fill.GetOutput()
+    out.GetPointData().RemoveArray("CapSide")
+    return out
