@@ -115,7 +115,7 @@ def test_synthaorta_skeletons():
         check_conforming(bs)
         worst.append(bs.corner_scaled_jacobian().min())
         assert bs.summary()["boundary"]["inlet"] == 5 and len(bs.boundary_names) == 6
-    assert min(worst) >= 0.15, sorted(worst)[:5]
+    assert min(worst) >= 0.19, sorted(worst)[:5]   # all 50: 0.200 (benchmarks/blocks_all_cases.py)
 
 
 @pytest.mark.parametrize("path", [("iliac_bifurcation_vmtk", "aorta-centerline.vtp"),
@@ -126,4 +126,4 @@ def test_real_centerlines(path):
     sk = read_skeleton(case_path(*path))
     bs = block_structure(sk)
     check_conforming(bs)
-    assert bs.corner_scaled_jacobian().min() >= 0.1
+    assert bs.corner_scaled_jacobian().min() >= MIN_SJ

@@ -407,8 +407,18 @@ class _Builder:
             raise BlockStructureError(
                 f"the branch from junction skeleton point {start} to endpoint {end} is shorter than the "
                 "junction: extend it or remove it from the skeleton")
-        pos, rad, nrm, pid, where, caps = self._untangle_sections(pos, rad, nrm, pid, where,
-                                                                  sk.degree[start] == 1, sk.degree[end] == 1 and not loop)
+        # the wall sits where the field of the neighbouring points puts it: check crossings with
+        # the largest radius within two radii of arc length (a radius that dips locally in an
+        # extracted centerline does not make the tube thinner there)
+        s_chain = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(sk.points[chain], axis=0), axis=1))]
+        s_sec = np.interp(where, np.arange(len(chain)), s_chain)
+        near = np.abs(s_chain[None, :] - s_sec[:, None]) <= 2.0 * rad[:, None]
+        rad_eff = np.maximum(rad, np.where(near, sk.radii[chain][None, :], 0.0).max(axis=1)) if len(rad) else rad
+        keep_ids = np.arange(len(pos))
+        _, _, _, kept, _, caps = self._untangle_sections(pos, rad_eff, nrm, keep_ids, where,
+                                                         sk.degree[start] == 1, sk.degree[end] == 1 and not loop)
+        caps = {i: int(pid[v]) for i, v in caps.items()}   # cap -> its endpoint (kept if a hook moved it)
+        pos, rad, nrm, pid, where = pos[kept], rad[kept], nrm[kept], pid[kept], where[kept]
         # start frame: the port's, else any direction normal to the first section
         if jstart:
             sec0, u0, v0, n0 = self.port[(start, int(chain[1]))]
