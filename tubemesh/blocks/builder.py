@@ -38,7 +38,7 @@ def _unit(v):
 
 
 class _Builder:
-    def __init__(self, skeleton: Skeleton, core_ratio, min_spacing, separation, fillet_spacing=1.0):
+    def __init__(self, skeleton: Skeleton, core_ratio, min_spacing, separation):
         self.sk = skeleton
         self.core = core_ratio
         self.min_spacing = min_spacing
@@ -55,7 +55,6 @@ class _Builder:
             self.edge_id[(a, b)] = self.edge_id[(b, a)] = k
         self.geo = JunctionGeometry()
         self.tangent_window = 0.75
-        self.fillet_spacing = fillet_spacing
         self.glued = set()        # (junction, neighbour) whose branch is a shared cube face
         self.glue_faces = {}      # (junction, neighbour) -> (8,) inner + outer face corners, ccw about n
         self.junction_interior = []  # vertex ids inside junction cubes (may be smoothed)
@@ -322,31 +321,6 @@ class _Builder:
             raise BlockStructureError(f"branch through skeleton points {chain[[0, -1]].tolist()} has no direction")
         return _unit(t)
 
-    def _fillet_sections(self, port_key, pos, rad, nrm, reverse):
-        """Sections between a junction port and the first kept section (paper Fig. 9).
-
-        The gap from the port to the first cross-section crosses the blend of the branch into the
-        junction; sections every `fillet_spacing` radii keep the wall of each block gently curved.
-        Returns (positions (k, 3), radii (k,), normals (k, 3)) ordered from the port outwards
-        (reversed for the end of a branch).
-        """
-        sec, u, v, n = self.port[port_key]
-        V = np.concatenate(self.verts)
-        c0 = V[sec[:4]].mean(0)
-        r0 = np.linalg.norm(V[sec[4:]] - c0, axis=1).mean() / 1.2
-        n0 = n if not reverse else -n
-        gap = np.linalg.norm(pos - c0)
-        k = int(np.floor(gap / (self.fillet_spacing * rad))) - 1
-        if k <= 0:
-            return np.zeros((0, 3)), np.zeros(0), np.zeros((0, 3))
-        t = np.arange(1, k + 1) / (k + 1)
-        if reverse:
-            t = t[::-1]
-        P = c0 + t[:, None] * (pos - c0)
-        Rr = r0 + t * (rad - r0)
-        N = _unit((1 - t)[:, None] * n0 + t[:, None] * nrm)
-        return P, Rr, N
-
     @staticmethod
     def _untangle_sections(pos, rad, nrm, pid, where, start_cap, end_cap, margin=1.05):
         """Drop cross-sections whose plane cuts the neighbouring section's disc.
@@ -393,20 +367,6 @@ class _Builder:
         pos, rad, pid = sk.points[seq], sk.radii[seq], seq.copy()
         where = np.asarray(keep, float)                   # position along the chain (for segment ids)
         nrm = self.smoothed_tangents(chain, keep, jstart, jend, loop)
-        if jstart and len(seq) and self.fillet_spacing > 0:
-            fp, fr, fn = self._fillet_sections((start, int(chain[1])), pos[0], rad[0], nrm[0], False)
-            pos, rad, nrm = np.r_[fp, pos], np.r_[fr, rad], np.r_[fn, nrm]
-            pid = np.r_[np.full(len(fr), seq[0]), pid]
-            where = np.r_[np.linspace(0, where[0], len(fr) + 2)[1:-1], where]
-        if jend and len(seq) and self.fillet_spacing > 0:
-            fp, fr, fn = self._fillet_sections((end, int(chain[-2])), pos[-1], rad[-1], nrm[-1], True)
-            pos, rad, nrm = np.r_[pos, fp], np.r_[rad, fr], np.r_[nrm, fn]
-            pid = np.r_[pid, np.full(len(fr), seq[-1])]
-            where = np.r_[where, np.linspace(where[-1], len(chain) - 1, len(fr) + 2)[1:-1]]
-        if len(seq) == 0 and not jend:
-            raise BlockStructureError(
-                f"the branch from junction skeleton point {start} to endpoint {end} is shorter than the "
-                "junction: extend it or remove it from the skeleton")
         # the wall sits where the field of the neighbouring points puts it: check crossings with
         # the largest radius within two radii of arc length (a radius that dips locally in an
         # extracted centerline does not make the tube thinner there)
@@ -585,7 +545,7 @@ def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None =
                           core_ratio: float = 0.55, min_spacing: float = 0.5, separation: float = 1.05,
                           inlet: int | None = None, project: bool = True, validate: bool = True,
                           smooth_iterations: int = 20, min_angle: float = 60.0,
-                          optimise: bool = True, fillet_spacing: float = 0.0, junction_spacing: float = 0.05,
+                          optimise: bool = True, junction_spacing: float = 0.05,
                           slide_corners: bool = False, nested_ports: bool = False) -> BlockStructure:
     """Coarse conforming hex blocks of a skeleton.
 
@@ -623,7 +583,7 @@ def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None =
     if junction_spacing > 0 and len(skeleton.junctions):
         skeleton, o2 = subdivide_junction_edges(skeleton, junction_spacing)
         origin = origin[o2]
-    B = _Builder(skeleton, core_ratio, min_spacing, separation, fillet_spacing)
+    B = _Builder(skeleton, core_ratio, min_spacing, separation)
     B.surface = surface if project else None
     B.nested = nested_ports
     B.origin = origin
@@ -733,7 +693,7 @@ def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None =
         if slide_corners and surface is not None and project and B.junction_corners:
             _slide_corners(bs, B, surface, near & ~bs.wall_vertex)
     if validate:
-        _check(bs)
+        bs.validate()
     return bs
 
 
@@ -806,11 +766,3 @@ def _slide_corners(bs: BlockStructure, B: _Builder, surface: ImplicitSurface, in
             bs.vertices[:] = saved
             return
     bs.info["corner_sliding_min_sj"] = float(bs.corner_scaled_jacobian().min())
-
-
-def _check(bs: BlockStructure):
-    """validate() with an error that names the skeleton point of the first bad block."""
-    try:
-        bs.validate()
-    except BlockStructureError:
-        raise
