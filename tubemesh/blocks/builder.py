@@ -367,6 +367,11 @@ class _Builder:
         pos, rad, pid = sk.points[seq], sk.radii[seq], seq.copy()
         where = np.asarray(keep, float)                   # position along the chain (for segment ids)
         nrm = self.smoothed_tangents(chain, keep, jstart, jend, loop)
+        if len(seq) == 0 and not jend:
+            raise BlockStructureError(
+                f"the branch from junction skeleton point {self.origin[start]} to endpoint {self.origin[end]} "
+                "is shorter than the "
+                "junction: extend it or remove it from the skeleton")
         # the wall sits where the field of the neighbouring points puts it: check crossings with
         # the largest radius within two radii of arc length (a radius that dips locally in an
         # extracted centerline does not make the tube thinner there)
@@ -428,7 +433,8 @@ class _Builder:
         owner = np.r_[[start] if sec0 is not None else [], pid, [end] if end_sec is not None else []].astype(int)
         if len(secs) < 2:
             raise BlockStructureError(
-                f"branch {bid} from skeleton point {start} to {end} has no room for a cross-section: "
+                f"branch {bid} from skeleton point {self.origin[start]} to {self.origin[end]} has no room for a "
+                "cross-section: "
                 "its points lie inside the junction cube (shorten the junction radius or add points)")
         for i in range(len(secs) - 1):
             k = int(np.clip(np.floor(0.5 * (at[i] + at[i + 1])), 0, len(chain) - 2))
