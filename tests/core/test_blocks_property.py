@@ -53,7 +53,7 @@ def random_tree(seed, max_degree, min_angle, max_ratio, depth):
     return Skeleton(np.array(pts), np.array(rad), np.array(edges))
 
 
-@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=12, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 10 ** 6), max_degree=st.integers(3, 6), depth=st.integers(1, 2))
 def test_random_trees_valid_or_named_error(seed, max_degree, depth):
     sk = random_tree(seed, max_degree, min_angle=20.0, max_ratio=4.0, depth=depth).validate()

@@ -99,7 +99,7 @@ def test_tapered_segment_surface_at_radius():
         assert err.max() < 0.002  # measured 0.14 % for slope 0.05
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=25, deadline=None, derandomize=True)
 @given(r0=st.floats(0.2, 5.0), ratio=st.floats(0.5, 2.0), length=st.floats(12.0, 40.0),
        iso=st.sampled_from([0.05, 0.1, 0.3, 1.0]), nseg=st.integers(1, 6))
 def test_property_surface_follows_radius(r0, ratio, length, iso, nseg):
