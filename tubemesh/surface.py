@@ -96,6 +96,64 @@ class ImplicitSurface:
         return Projection(x, converged, iters, residual)
 
 
+def project_in_plane(surface, points, normals, tol, max_iter=40, max_step=None):
+    """Damped Newton projection onto f = iso with each step restricted to a plane.
+
+    points: (n, 3); normals: (n, 3) unit plane normals (the step has no normal component, so a
+    point stays in the plane through its start position). max_step: None, scalar or (n,) length
+    clamp per step. A step that does not reduce |f - iso| is halved (backtracking, from the last
+    accepted point), so a point cannot oscillate across a ridge of the field.
+    Returns (x (n, 3), converged (n,) bool, residual (n,) float).
+    """
+    x = np.array(points, float).reshape(-1, 3)            # last accepted positions
+    nrm = np.asarray(normals, float).reshape(-1, 3)
+    n = len(x)
+    residual = np.full(n, np.inf)                          # |F| at the accepted positions
+    step = np.zeros((n, 3))                                # full step from the accepted position
+    lam = np.ones(n)
+    if max_step is not None:
+        max_step = np.broadcast_to(np.asarray(max_step, float), (n,))
+    trial = x.copy()
+    active = np.arange(n)
+    for it in range(2 * max_iter + 1):
+        if active.size == 0:
+            break
+        f, g = surface.value_and_gradient(trial[active])
+        F = f - surface.iso
+        aF = np.abs(F)
+        accept = (aF < residual[active]) | (lam[active] < 1e-3)
+        acc = active[accept]
+        x[acc] = trial[acc]
+        residual[acc] = aF[accept]
+        done = accept & (aF <= tol)
+        # rejected trials: halve the step from the accepted point
+        rej = active[~accept]
+        lam[rej] *= 0.5
+        trial[rej] = x[rej] - lam[rej, None] * step[rej]
+        # accepted trials: new Newton step
+        new = accept & ~done
+        idx = active[new]
+        if it >= 2 * max_iter:
+            break
+        na = nrm[idx]
+        gi = g[new]
+        gt = gi - np.einsum("ij,ij->i", gi, na)[:, None] * na
+        g2 = np.einsum("ij,ij->i", gt, gt)
+        ok = g2 > 0
+        st = np.zeros_like(gt)
+        st[ok] = (F[new][ok] / g2[ok])[:, None] * gt[ok]
+        if max_step is not None:
+            length = np.linalg.norm(st, axis=1)
+            st *= np.minimum(1.0, max_step[idx] / np.maximum(length, 1e-300))[:, None]
+        step[idx], lam[idx] = st, 1.0
+        trial[idx] = x[idx] - st
+        keep = np.ones(active.size, bool)
+        keep[np.flatnonzero(done)] = False
+        keep[np.flatnonzero(new)[~ok]] = False              # zero in-plane gradient: give up
+        active = active[keep]
+    return x, residual <= tol, residual
+
+
 def ray_to_surface(surface: ImplicitSurface, origins, directions, t_max, n_scan: int = 64, n_bisect: int = 50):
     """First exit of rays origin + t direction (t in [0, t_max]) through f = iso.
 

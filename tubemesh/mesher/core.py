@@ -37,7 +37,7 @@ import numpy as np
 from ..blocks.structure import CORNERS, EDGES, FACES
 from ..hexmesh import HexMesh, MeshError
 from ..lagrange import equispaced_nodes, lagrange_basis
-from ..surface import ProjectionError
+from ..surface import ProjectionError, project_in_plane, ray_to_surface
 from .grading import check_grading, edge_parameters
 from .numbering import (AXIS_EDGES, EdgeLookup, edge_counts, edge_grid_ids, element_template,
                         face_grid_ids, face_template, number_nodes)
@@ -85,88 +85,13 @@ def _block_name(bs, b) -> str:
     return f"block {int(b)} (skeleton point {sp})"
 
 
-def project_in_plane(surface, points, normals, tol, max_iter=MAX_ITER, max_step=None):
-    """Damped Newton projection onto f = iso with each step restricted to a plane.
-
-    points: (n, 3); normals: (n, 3) unit plane normals (the step has no normal component, so a
-    point stays in the plane through its start position). max_step: None, scalar or (n,) length
-    clamp per step. A step that does not reduce |f - iso| is halved (backtracking, from the last
-    accepted point), so a point cannot oscillate across a ridge of the field.
-    Returns (x (n, 3), converged (n,) bool, residual (n,) float).
-    """
-    x = np.array(points, float).reshape(-1, 3)            # last accepted positions
-    nrm = np.asarray(normals, float).reshape(-1, 3)
-    n = len(x)
-    residual = np.full(n, np.inf)                          # |F| at the accepted positions
-    step = np.zeros((n, 3))                                # full step from the accepted position
-    lam = np.ones(n)
-    if max_step is not None:
-        max_step = np.broadcast_to(np.asarray(max_step, float), (n,))
-    trial = x.copy()
-    active = np.arange(n)
-    for it in range(2 * max_iter + 1):
-        if active.size == 0:
-            break
-        f, g = surface.value_and_gradient(trial[active])
-        F = f - surface.iso
-        aF = np.abs(F)
-        accept = (aF < residual[active]) | (lam[active] < 1e-3)
-        acc = active[accept]
-        x[acc] = trial[acc]
-        residual[acc] = aF[accept]
-        done = accept & (aF <= tol)
-        # rejected trials: halve the step from the accepted point
-        rej = active[~accept]
-        lam[rej] *= 0.5
-        trial[rej] = x[rej] - lam[rej, None] * step[rej]
-        # accepted trials: new Newton step
-        new = accept & ~done
-        idx = active[new]
-        if it >= 2 * max_iter:
-            break
-        na = nrm[idx]
-        gi = g[new]
-        gt = gi - np.einsum("ij,ij->i", gi, na)[:, None] * na
-        g2 = np.einsum("ij,ij->i", gt, gt)
-        ok = g2 > 0
-        st = np.zeros_like(gt)
-        st[ok] = (F[new][ok] / g2[ok])[:, None] * gt[ok]
-        if max_step is not None:
-            length = np.linalg.norm(st, axis=1)
-            st *= np.minimum(1.0, max_step[idx] / np.maximum(length, 1e-300))[:, None]
-        step[idx], lam[idx] = st, 1.0
-        trial[idx] = x[idx] - st
-        keep = np.ones(active.size, bool)
-        keep[np.flatnonzero(done)] = False
-        keep[np.flatnonzero(new)[~ok]] = False              # zero in-plane gradient: give up
-        active = active[keep]
-    return x, residual <= tol, residual
-
-
-def project_along_rays(surface, origins, points, tol, n_scan=48, n_bisect=60):
-    """Move each point along the ray from its origin through it to the first crossing of f = iso.
-
-    origins: (n, 3) inside the domain (e.g. the centre of a cap), points: (n, 3) starts. The ray
-    origin + t (point - origin) is scanned for t in (0, 3] and the first sign change bisected.
-    Returns (x (n, 3), converged (n,) bool, residual (n,) float).
-    """
+def project_along_rays(surface, origins, points, tol):
+    """Move each point along the ray from its origin through it to the first crossing of f = iso
+    (t in (0, 3]; tubemesh.surface.ray_to_surface). Returns (x, converged, residual)."""
     o = np.asarray(origins, float).reshape(-1, 3)
-    d = np.asarray(points, float).reshape(-1, 3) - o
-    n = len(o)
-    t = np.linspace(0.0, 3.0, n_scan + 1)
-    F = surface.value(o[:, None] + t[None, :, None] * d[:, None]) - surface.iso     # (n, n_scan+1)
-    F = F.reshape(n, -1)
-    cross = (F[:, :-1] > 0) & (F[:, 1:] <= 0)
-    has = cross.any(1)
-    k = np.argmax(cross, axis=1)
-    lo, hi = t[k], t[np.minimum(k + 1, n_scan)]
-    for _ in range(n_bisect):
-        mid = 0.5 * (lo + hi)
-        inside = surface.value(o + mid[:, None] * d) - surface.iso > 0
-        lo, hi = np.where(inside, mid, lo), np.where(inside, hi, mid)
-    x = o + (0.5 * (lo + hi))[:, None] * d
+    x, hit = ray_to_surface(surface, o, np.asarray(points, float).reshape(-1, 3) - o, 3.0)
     res = np.abs(surface.value(x) - surface.iso)
-    return x, has & (res <= tol), res
+    return x, hit & (res <= tol), res
 
 
 class _Projector:
