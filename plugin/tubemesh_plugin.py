@@ -451,6 +451,15 @@ if _HexMesher is not None:
             (default) = max(Order, 4)."""
             return _HexMesher.SetGeometryOrder(self, g)
 
+        @smproperty.stringvector(name="WallNodes", default_values="gauss-lobatto", panel_visibility="advanced")
+        @smdomain.xml('<StringListDomain name="list"><String value="gauss-lobatto" /><String value="equispaced" /></StringListDomain>')
+        @_documented
+        def SetWallNodes(self, kind):
+            """How each element's curved wall follows the surface: 'gauss-lobatto' (default; it
+            interpolates the surface at the element's Gauss-Lobatto points, volume error h^(2p))
+            or 'equispaced' (the nodes themselves on the surface). Same for Order <= 2."""
+            return _HexMesher.SetWallNodes(self, kind)
+
         @smproperty.doublevector(name="IsoValue", default_values=0.1)
         @smdomain.doublerange(min=0.01, max=1.9)
         @_documented

@@ -17,6 +17,20 @@ def equispaced_nodes(p: int) -> np.ndarray:
     return np.array([0.5]) if p == 0 else np.linspace(0.0, 1.0, p + 1)
 
 
+@lru_cache(maxsize=32)
+def gauss_lobatto_nodes(p: int) -> np.ndarray:
+    """(p + 1,) float, Gauss-Lobatto-Legendre points on [0, 1] (0, 1 and the roots of P_p').
+
+    Interpolating a smooth function at them leaves an error whose leading term has zero mean
+    over the interval for p >= 2 (the nodal polynomial (1 - x^2) P_p' integrates to zero), the
+    property the mesher uses to place curved walls.
+    """
+    if p <= 1:
+        return equispaced_nodes(p)
+    r = np.sort(np.polynomial.legendre.Legendre.basis(p).deriv().roots().real)
+    return np.concatenate([[0.0], 0.5 * (r + 1.0), [1.0]])
+
+
 def lagrange_basis(nodes: np.ndarray, x: np.ndarray, derivative: bool = False):
     """Values (and first derivatives) of the Lagrange basis of `nodes` at `x`.
 

@@ -76,8 +76,10 @@ def block_structure(skeleton: Skeleton, surface=None, iso: float = DEFAULT_ISO, 
 
 def mesh_skeleton(skeleton: Skeleton, order: int = 2, elements=1, grading: float = 0.0,
                   grading_kind: str = "quadratic", geometry_order=None, iso: float = DEFAULT_ISO,
-                  block_options: dict | None = None, progress=None):
-    """Skeleton -> (HexMesh, BlockStructure, surface, seconds per stage)."""
+                  block_options: dict | None = None, progress=None, **mesh_options):
+    """Skeleton -> (HexMesh, BlockStructure, surface, seconds per stage).
+
+    mesh_options: further keywords of mesh_blocks (wall_nodes, fallback, quality_floor, report)."""
     from .mesher import mesh_blocks
     seconds = {}
     t = time.perf_counter()
@@ -89,6 +91,7 @@ def mesh_skeleton(skeleton: Skeleton, order: int = 2, elements=1, grading: float
     seconds["blocks"] = time.perf_counter() - t
     t = time.perf_counter()
     mesh = mesh_blocks(blocks, surface, order=order, elements=elements, grading=grading,
-                       grading_kind=grading_kind, geometry_order=geometry_order, progress=progress)
+                       grading_kind=grading_kind, geometry_order=geometry_order, progress=progress,
+                       **mesh_options)
     seconds["mesh"] = time.perf_counter() - t
     return mesh, blocks, surface, seconds

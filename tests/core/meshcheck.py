@@ -36,12 +36,14 @@ def _jac(mesh, dN):
     return J.reshape(len(X), 3, nq, 3).transpose(0, 2, 3, 1)
 
 
-def boundary_samples(mesh, ids=(0,), n=4):
-    """(nq * n^2, 3) points of the boundary quads with ids in `ids` at params strictly between nodes."""
+def boundary_samples(mesh, ids=(0,), n=4, t=None):
+    """(nq * m^2, 3) points of the boundary quads with ids in `ids` on the tensor grid of the
+    reference parameters t (m,) (default: n params strictly between nodes)."""
     p = mesh.order
-    t = (np.arange(n) + 0.5) / n
-    t = t + 0.37 / (n * p)                                    # avoid coinciding with nodes
-    t = t[t < 1]
+    if t is None:
+        t = (np.arange(n) + 0.5) / n
+        t = t + 0.37 / (n * p)                                # avoid coinciding with nodes
+        t = t[t < 1]
     uv = np.stack(np.meshgrid(t, t, indexing="ij"), -1).reshape(-1, 2)
     x = equispaced_nodes(p)
     ij = quad_ij(p)

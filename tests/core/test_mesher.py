@@ -8,6 +8,7 @@ from tubemesh.mesher.core import project_along_rays
 from tubemesh.mesher.numbering import edge_counts
 from tubemesh.surface import SphereSurface
 
+from tubemesh.lagrange import gauss_lobatto_nodes
 from tubemesh.quality import element_quality
 
 from .blockfixtures import cube_block, straight_tube, torus_tube
@@ -57,10 +58,13 @@ def test_counts_conformity_validity(fixture, n, p, grading):
     assert detJ.min() > 0, f"min det J {detJ.min()}"
     q = element_quality(mesh)
     assert q.valid.all() and q.scaled_jacobian.min() > 0.3, q.scaled_jacobian.min()
-    # all wall nodes on the surface
+    # the wall interpolates the surface at each element's Gauss-Lobatto points (= the nodes for
+    # p <= 2); the nodes stay within the geometric error of it
+    f, g = surf.value_and_gradient(boundary_samples(mesh, (0,), t=gauss_lobatto_nodes(p)))
+    assert np.abs(f / np.linalg.norm(g, axis=1)).max() < 1e-10
     wall = np.unique(mesh.boundary_faces[mesh.boundary_ids == 0])
     f, g = surf.value_and_gradient(mesh.points[wall])
-    assert np.abs(f / np.linalg.norm(g, axis=1)).max() < 1e-10
+    assert np.abs(f / np.linalg.norm(g, axis=1)).max() < (1e-10 if p <= 2 else 1e-2 / n ** 3)
     # boundary tags: n^2 quads per tagged block face, each once
     assert np.bincount(mesh.boundary_ids).tolist() == [12 * n * n, 5 * n * n, 5 * n * n]
     key = np.sort(mesh.boundary_faces, axis=1)
@@ -100,23 +104,38 @@ def test_boundary_faces_are_exactly_the_unshared_element_faces_and_outward():
     del centre, cells_of, node2cell
 
 
-@pytest.mark.parametrize("p", [1, 2, 3, 4])
-def test_geometric_convergence_torus_section(p):
-    """Volume and wall distance sampled between nodes fall like h^(p+1) (h = 1 / n)."""
+def _torus_rates(p, wall_nodes):
     major, minor = 4.0, 1.0
     bs, surf, exact = torus_tube(1, major, minor, angle=np.pi / 6)
     ns = [2, 4, 8]
     verr, derr = [], []
     for n in ns:
-        mesh = mesh_blocks(bs, surf, order=p, elements=n, geometry_order=max(2 * p, 6))
-        verr.append(abs(volume(mesh) - exact) / exact)
+        mesh = mesh_blocks(bs, surf, order=p, elements=n, geometry_order=max(2 * p, 6),
+                           wall_nodes=wall_nodes)
+        verr.append(abs(volume(mesh, p + 3) - exact) / exact)
         derr.append(torus_distance(boundary_samples(mesh, (0,), 3), major, minor).max())
     h = 1.0 / np.array(ns)
-    rv = np.polyfit(np.log(h), np.log(verr), 1)[0]
-    rd = np.polyfit(np.log(h), np.log(derr), 1)[0]
+    return (np.polyfit(np.log(h), np.log(verr), 1)[0], np.polyfit(np.log(h), np.log(derr), 1)[0],
+            verr, derr)
+
+
+@pytest.mark.parametrize("p", [1, 2, 3, 4])
+def test_geometric_convergence_torus_section(p):
+    """Wall distance sampled between nodes falls like h^(p+1) (h = 1 / n); the volume like
+    h^(2p): the Gauss-Lobatto wall integrates like the Gauss-Lobatto rule (exact to degree 2p-1)."""
+    rv, rd, verr, derr = _torus_rates(p, "gauss-lobatto")
     assert rd >= p + 0.5, (derr, rd)
-    assert rv >= p + 0.5, (verr, rv)
+    assert rv >= 2 * p - 0.3, (verr, rv)
     assert derr[-1] < [1e-2, 1e-4, 1e-5, 1e-6][p - 1]
+
+
+def test_equispaced_wall_nodes_lose_the_volume_superconvergence_at_odd_order():
+    """The paper's placement (nodes projected) at p = 3: volume only h^4, 40x the error at n = 8."""
+    rv, rd, verr, _ = _torus_rates(3, "equispaced")
+    rv_l, _, verr_l, _ = _torus_rates(3, "gauss-lobatto")
+    assert 3.5 < rv < 4.5 and rv_l > 5.5, (rv, rv_l)
+    assert verr[-1] > 40 * verr_l[-1], (verr, verr_l)
+    assert rd >= 3.5
 
 
 def test_per_direction_counts():

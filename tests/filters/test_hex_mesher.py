@@ -51,3 +51,23 @@ def test_mesher_filter_rejects_bad_properties():
     mt = f.GetMTime()
     f.SetOrder(2)                      # unchanged: no Modified()
     assert f.GetMTime() == mt
+
+
+def test_mesher_filter_wall_nodes(tube_poly):
+    """Order 3, one element per block: the Gauss-Lobatto wall (default) gets the cylinder's
+    volume pi r^2 L far closer than nodes projected onto the surface; WallNodes switches."""
+    exact = np.pi * 1.0 ** 2 * 12.0
+    err = {}
+    for kind in ("gauss-lobatto", "equispaced"):
+        f = HighOrderHexMesher()
+        f.SetInputData(tube_poly)
+        f.SetOrder(3)
+        if kind == "equispaced":
+            f.SetWallNodes(kind)
+        assert f.GetWallNodes() == kind
+        f.Update()
+        err[kind] = abs(element_volumes(f.mesh).sum() - exact) / exact
+    assert err["equispaced"] > 5 * err["gauss-lobatto"], err      # measured 1.5e-3 vs 1.9e-4
+    assert err["gauss-lobatto"] < 3e-4, err
+    with pytest.raises(ValueError):
+        HighOrderHexMesher().SetWallNodes("random")

@@ -26,6 +26,10 @@ def register(subparsers):
     p.add_argument("--grading-kind", choices=("quadratic", "cubic"), default="quadratic")
     p.add_argument("--geometry-order", type=int, default=None, help="order of the surface representation "
                    "(default max(order, 4))")
+    p.add_argument("--wall-nodes", choices=("gauss-lobatto", "equispaced"), default="gauss-lobatto",
+                   help="each element's wall interpolates the surface at its Gauss-Lobatto points (default; "
+                        "volume error h^(2p)) or at its equispaced nodes (the nodes on the surface); "
+                        "same for order <= 2")
     p.add_argument("--quality-floor", type=float, default=None,
                    help="minimum scaled Jacobian the validity fallback aims for (default 0.05): a block whose "
                         "curved elements fall below it keeps only part of its wall curvature")
@@ -72,7 +76,8 @@ def run(args):
 
 
 def mesher_options(args) -> dict:
-    opts = {"fallback": not getattr(args, "no_fallback", False)}
+    opts = {"fallback": not getattr(args, "no_fallback", False),
+            "wall_nodes": getattr(args, "wall_nodes", "gauss-lobatto")}
     if getattr(args, "quality_floor", None) is not None:
         opts["quality_floor"] = args.quality_floor
     return opts

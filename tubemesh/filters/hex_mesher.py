@@ -31,6 +31,7 @@ from ..vtkio.hexmesh import boundary_to_vtk, hexmesh_to_vtk
 from ..vtkio.skeleton_io import polydata_to_skeleton
 
 GRADING_KINDS = ("quadratic", "cubic")
+WALL_NODES = ("gauss-lobatto", "equispaced")
 
 
 class HighOrderHexMesher(VTKPythonAlgorithmBase):
@@ -43,6 +44,8 @@ class HighOrderHexMesher(VTKPythonAlgorithmBase):
         positive m gives thinner layers at the wall (see tubemesh.mesher.grading).
       GradingKind (str, default "quadratic"): "quadratic" (eq. 10) or "cubic" (eq. 11).
       GeometryOrder (int, default 0 = max(Order, 4)): order of the surface representation.
+      WallNodes (str, default "gauss-lobatto"): each element's wall interpolates the surface at
+        its Gauss-Lobatto points (volume error h^(2p)); "equispaced": the nodes are on it.
       IsoValue (float, default 0.1, in (0, 2)): iso value of the convolution surface.
       RadiusArrayName (str, default ""): radius point array; "" tries the usual names.
       CoreRatio (0.55), MinSpacing (0.5), MinAngle (60), Inlet (-1): block-structure options, as
@@ -56,6 +59,7 @@ class HighOrderHexMesher(VTKPythonAlgorithmBase):
                                         outputType="vtkUnstructuredGrid")
         self._order, self._elements, self._grading, self._kind = 2, 1, 0.0, "quadratic"
         self._geometry_order, self._iso, self._radius_name = 0, 0.1, ""
+        self._wall_nodes = "gauss-lobatto"
         self._core, self._spacing, self._angle, self._inlet = 0.55, 0.5, 60.0, -1
         self.mesh = self.blocks = self.surface = None
         self.seconds = {}
@@ -125,6 +129,17 @@ class HighOrderHexMesher(VTKPythonAlgorithmBase):
     def GetGeometryOrder(self):
         return self._geometry_order
 
+    def SetWallNodes(self, kind):
+        if isinstance(kind, int):
+            kind = WALL_NODES[kind]
+        kind = str(kind).lower()
+        if kind not in WALL_NODES:
+            raise ValueError(f"WallNodes must be one of {WALL_NODES}, got {kind!r}")
+        self._set("_wall_nodes", kind)
+
+    def GetWallNodes(self):
+        return self._wall_nodes
+
     def SetIsoValue(self, c):
         c = float(c)
         if not 0.0 < c < 2.0:
@@ -193,7 +208,8 @@ class HighOrderHexMesher(VTKPythonAlgorithmBase):
         stages, fallback = {}, {}
         mesh = mesh_blocks(blocks, surface, order=self._order, elements=self._elements,
                            grading=self._grading, grading_kind=self._kind,
-                           geometry_order=self._geometry_order or None, timings=stages, report=fallback)
+                           geometry_order=self._geometry_order or None, timings=stages, report=fallback,
+                           wall_nodes=self._wall_nodes)
         self.fallback = fallback
         seconds.update({f"mesh_{k}": v for k, v in stages.items()})
         t = time.perf_counter()

@@ -36,7 +36,7 @@ import numpy as np
 
 from ..blocks.structure import CORNERS, EDGES, FACES
 from ..hexmesh import HexMesh, MeshError
-from ..lagrange import equispaced_nodes, lagrange_basis
+from ..lagrange import equispaced_nodes, gauss_lobatto_nodes, lagrange_basis
 from ..surface import ProjectionError, project_in_plane, ray_to_surface
 from .grading import check_grading, edge_parameters
 from .numbering import (AXIS_EDGES, EdgeLookup, edge_counts, edge_grid_ids, element_template,
@@ -57,6 +57,12 @@ MAX_FALLBACK_ROUNDS = 4 * len(FALLBACK_SHARES)
 #: below it are softened too (SynthAorta 1-12, n = p = 2: floor 0 -> min SJ 0.001 with 8.9 % of
 #: the wall nodes off the surface; 0.05 -> 0.051 with 9.9 %; 0.2 -> 0.200 with 14.9 %)
 QUALITY_FLOOR = 0.05
+#: how an element's curved wall follows the surface: "gauss-lobatto" (the element's wall edges and
+#: faces interpolate the surface at their Gauss-Lobatto points; the mean of the leading geometric
+#: error then vanishes on every element, for odd p too, so volume and boundary integrals gain an
+#: order: torus volume error h^5 instead of h^4 at p = 3) or "equispaced" (the nodes themselves
+#: on the surface, the paper's choice). Identical for p <= 2, where both point sets coincide.
+WALL_NODES = ("gauss-lobatto", "equispaced")
 #: the fallback softens first the wall edges of a block that bend most (>= half its largest)
 TARGETED_EDGES = True
 
@@ -234,6 +240,21 @@ def _local_plane(cap_plane, tangent):
     return out
 
 
+def _per_element(A: np.ndarray, mat: np.ndarray, axis: int) -> np.ndarray:
+    """Apply mat (p+1, p+1) to each element's p + 1 values along `axis` of A (length n p + 1).
+
+    Rows 0 and p of mat are unit vectors (interpolation matrices between node sets that share
+    the end points), so the values shared by neighbouring elements stay single-valued.
+    """
+    q = mat.shape[0]
+    B = np.moveaxis(A, axis, 0)
+    n = (B.shape[0] - 1) // (q - 1)
+    idx = np.arange(n)[:, None] * (q - 1) + np.arange(q)[None]     # (n, p+1)
+    out = np.empty_like(B)
+    out[idx] = np.einsum("jk,ek...->ej...", mat, B[idx])
+    return np.moveaxis(out, 0, axis)
+
+
 def _geometry_edges(P0, P1, G, project, plane, owner, step, levels, free_ok, centre, soft=None):
     """(nW, G+1, 3) geometry-order wall edges from end points P0, P1 (nW, 3) on the surface.
 
@@ -284,7 +305,8 @@ def _geometry_edges(P0, P1, G, project, plane, owner, step, levels, free_ok, cen
 def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.0,
                 grading_kind: str = "quadratic", geometry_order: int | None = None,
                 progress=None, timings: dict | None = None, fallback: bool = True,
-                quality_floor: float = QUALITY_FLOOR, report: dict | None = None) -> HexMesh:
+                quality_floor: float = QUALITY_FLOOR, report: dict | None = None,
+                wall_nodes: str = "gauss-lobatto") -> HexMesh:
     """Build the conforming order-p hex mesh of a block structure on an implicit surface.
 
     blocks: BlockStructure (wall vertices on the surface, faces tagged 0 wall / 1 inlet / 1+k).
@@ -303,13 +325,17 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
     quality_floor: scaled Jacobian below which a block's curvature is reduced (default
         QUALITY_FLOOR = 0.05; 0: validity only;
         a block whose straight version is below the floor is softened only down to that value).
+    wall_nodes: "gauss-lobatto" (default): each element's wall edges and faces interpolate the
+        surface at their Gauss-Lobatto points (the nodes, equispaced in the element, lie within
+        the geometric error of it); "equispaced": the nodes themselves are projected. Same mesh
+        for order <= 2. See WALL_NODES.
     report: optional dict, filled with fallback_blocks (count; fallback_block_ids: their ids),
         fallback_rounds, straight_edges (wall edges left straight because a node could not be
         placed on the surface; only with fallback, otherwise that raises), min_wall_share and
-        max_wall_offset (largest distance of a wall node of those blocks from its projection onto
-        the surface, an upper bound of its distance from the surface: the fidelity the fallback
-        traded for validity, length units),
-        moved_wall_nodes (wall nodes off the surface, of wall_nodes), mean_wall_offset (over them).
+        max_wall_offset (largest distance of a wall node of those blocks from where the full
+        curvature puts it, an upper bound of how far the fallback moved the wall off the surface:
+        the fidelity traded for validity, length units),
+        moved_wall_nodes (wall nodes moved, of wall_nodes), mean_wall_offset (over them).
     Returns HexMesh (cells (nc, (p+1)^3) tubemesh order, cell_data BlockId / BranchId,
     boundary_faces (nq, (p+1)^2) outward, boundary_ids, boundary_names).
     Raises MeshingError naming the block where a surface node cannot be placed.
@@ -317,6 +343,13 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
     p = int(order)
     if not 1 <= p <= 10:
         raise ValueError(f"order {order} is outside 1..10")
+    if wall_nodes not in WALL_NODES:
+        raise ValueError(f"wall_nodes {wall_nodes!r} is not one of {WALL_NODES}")
+    lobatto = wall_nodes == "gauss-lobatto" and p >= 3
+    if lobatto:
+        # to_lob: nodal values -> values at the Gauss-Lobatto points; from_lob: back
+        to_lob = lagrange_basis(equispaced_nodes(p), gauss_lobatto_nodes(p))
+        from_lob = lagrange_basis(gauss_lobatto_nodes(p), equispaced_nodes(p))
     G = max(p, 4) if geometry_order is None else int(geometry_order)
     if G < 1:
         raise ValueError(f"geometry order {geometry_order} must be >= 1")
@@ -539,6 +572,9 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
                     if h.any():
                         C = Ge[wall_slot[we[h]]]
                         sh = s[w][h]
+                        if lobatto:
+                            sh = _per_element(S[we[h], :N], to_lob, 1)[:, 1:-1]
+                            X[h] = eval_curve(C, sh)
                         _, dphi = lagrange_basis(equispaced_nodes(G), sh.ravel(), derivative=True)
                         tan = np.einsum("bmg,bgx->bmx", dphi.reshape(sh.shape + (G + 1,)), C).reshape(-1, 3)
                         wh = we[h]
@@ -547,6 +583,10 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
                                        "wall edge", np.repeat(edge_step[wh], rep),
                                        np.repeat(edge_free_ok[wh], rep),
                                        np.repeat(edge_centre[wh], rep, 0)).reshape(-1, rep, 3)
+                        if lobatto:
+                            full = np.concatenate([points[edges[wh, 0]][:, None], X[h],
+                                                   points[edges[wh, 1]][:, None]], 1)
+                            X[h] = _per_element(full, from_lob, 1)[:, 1:-1]
                     cache[("e", N)] = X
                 X = cache[("e", N)].copy()
                 soft = a_edge[we] < 1
@@ -578,8 +618,20 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
                     X = eval_patch(Gf[wall_pos[fw]], au[w, 1:-1], av[w, 1:-1])
                     h = ~soft
                     if h.any():
+                        if lobatto:
+                            ul = _per_element(au[w][h], to_lob, 1)
+                            vl = _per_element(av[w][h], to_lob, 1)
+                            X[h] = eval_patch(Gf[wall_pos[fw[h]]], ul[:, 1:-1], vl[:, 1:-1])
                         X[h] = project(X[h].reshape(-1, 3), np.zeros((h.sum() * rep, 3)),
                                        np.repeat(face_owner[fw[h]], rep), "wall face").reshape(-1, Nu - 2, Nv - 2, 3)
+                        if lobatto:
+                            # the face's edge rows (already placed) at their Gauss-Lobatto points,
+                            # the projected interior, then back to the equispaced nodes
+                            Y = points[ids[w][h]]
+                            Y[:, 1:-1, 1:-1] = 0.0        # not placed yet (np.empty: may be NaN)
+                            Y = _per_element(_per_element(Y, to_lob, 1), to_lob, 2)
+                            Y[:, 1:-1, 1:-1] = X[h]
+                            X[h] = _per_element(_per_element(Y, from_lob, 1), from_lob, 2)[:, 1:-1, 1:-1]
                     cache[("f", g)] = X
                 X = cache[("f", g)].copy()
                 if soft.any():
@@ -608,6 +660,7 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
         done("volume")
 
     fill(a_edge0, np.ones(nF), True)
+    full_curvature = points.copy() if fallback else None
 
     # ------------------------------------------------------------ 7. cells + boundary
     n_el = np.prod((num.block_N - 1) // p, axis=1)
@@ -698,15 +751,15 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
             info["fallback_blocks"] = int(touched.sum())
             info["fallback_block_ids"] = np.flatnonzero(touched)
             info["min_wall_share"] = float(a_edge.min())
-            # distance of the wall nodes of the softened blocks from the surface
+            # distance of the wall nodes of the softened blocks from their full-curvature place
+            # (on the surface, or within the geometric error of the Gauss-Lobatto wall)
             wn = np.unique(qf[qi == 0])
             on = np.zeros(len(points), bool)
             on[wn] = True
             near = np.zeros(len(points), bool)
             near[cells[np.flatnonzero(touched[block_id])].ravel()] = True
             wn = np.flatnonzero(on & near)
-            pr = surface.project_to_surface(points[wn], tol=tol, max_iter=MAX_ITER, strict=False)
-            off = np.linalg.norm(pr.points - points[wn], axis=1)
+            off = np.linalg.norm(full_curvature[wn] - points[wn], axis=1)
             info["max_wall_offset"] = float(off.max())
             moved = off > 1e-9 * L
             info["moved_wall_nodes"] = int(moved.sum())
