@@ -15,7 +15,9 @@ Domains
 - cylinder: straight tube of radius R = 1, length 3 on the exact CylinderSurface, exact solution
   u = (R² - r²)/4 prescribed (interpolated) on the whole boundary (u = 0 on the wall);
   E = π L R⁴ / 8. L2 and H1-seminorm errors against u; expected rates h^(p+1), h^p, and h^(2p)
-  for the energy as long as the geometry error does not dominate.
+  for the energy: the wall interpolates the surface at each element's Gauss-Lobatto points, so
+  the geometric error of the energy is O(h^(2p)) too (with the nodes projected instead it would
+  be O(h^(p+1)), O(h^(p+2)) for even p, and cap the energy rate at odd p).
 - torus: arc skeleton (major radius 3, 90°, radius 1) through the pipeline (convolution surface).
 - y90: Y bifurcation (tests/core/blockcases.py y_bifurcation(90)).
 - aorta1: SynthAorta case 1 (skipped when the case data are absent).
@@ -314,8 +316,10 @@ def report(res, out=None):
         rows.append(row)
     print_table(headers, rows, out)
     keys = ["energy_error", "volume_error"] + (["l2", "h1"] if exact else [])
-    expect = {"energy_error": "2p", "volume_error": "p+1|p+2", "l2": "p+1", "h1": "p"}
-    theory = {"energy_error": lambda p: 2 * p, "volume_error": lambda p: p + 1 + (p % 2 == 0),
+    # volume: the Gauss-Lobatto wall (mesh_blocks' default) integrates like the Gauss-Lobatto
+    # rule, h^(2p); nodes projected (wall_nodes="equispaced") give h^(p+1), h^(p+2) for even p
+    expect = {"energy_error": "2p", "volume_error": "2p", "l2": "p+1", "h1": "p"}
+    theory = {"energy_error": lambda p: 2 * p, "volume_error": lambda p: 2 * p,
               "l2": lambda p: p + 1, "h1": lambda p: p}
     print("\nfitted rates in h (h ~ 1/n, last 3 refinements; DOF slope in brackets):", file=out)
     rr = []

@@ -34,7 +34,7 @@ def register(subparsers):
                    help="minimum scaled Jacobian the validity fallback aims for (default 0.05): a block whose "
                         "curved elements fall below it keeps only part of its wall curvature")
     p.add_argument("--no-fallback", action="store_true",
-                   help="keep every wall node on the surface even if elements are invalid (then see --strict)")
+                   help="keep the full wall curvature even if elements are invalid (then see --strict)")
     p.add_argument("--strict", action="store_true", help="exit 1 if any element is invalid")
     add_common(p)
     p.set_defaults(func=run)
