@@ -25,7 +25,7 @@ from ..surface import ImplicitSurface, ProjectionError, ray_to_surface
 from .junction import SQUARE, JunctionGeometry, face_frame, orient_cube
 from .structure import FACES, BlockStructure, BlockStructureError
 from .smoothing import laplacian_smooth, optimise_vertices
-from .topology import split_small_angles, subdivide_junction_edges
+from .topology import merge_junction_clusters, split_small_angles, subdivide_junction_edges
 
 _UNIT = SQUARE / np.sqrt(2.0)          # (4, 2) unit diagonals
 _MIRROR_I = np.array([1, 0, 3, 2, 5, 4, 7, 6])
@@ -552,7 +552,8 @@ def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None =
                           inlet: int | None = None, project: bool = True, validate: bool = True,
                           smooth_iterations: int = 20, min_angle: float = 60.0,
                           optimise: bool = True, junction_spacing: float = 0.05,
-                          slide_corners: bool = False, nested_ports: bool = False) -> BlockStructure:
+                          slide_corners: bool = False, nested_ports: bool = False,
+                          merge_clusters: bool = True) -> BlockStructure:
     """Coarse conforming hex blocks of a skeleton.
 
     skeleton: validated Skeleton (junctions of 3..6 branches, cycles allowed).
@@ -566,6 +567,9 @@ def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None =
     inlet: skeleton endpoint that is the inlet (default: the endpoint with the largest radius).
     min_angle: degrees; branch pairs leaving a junction at a smaller angle get their junction
         moved to where their tubes separate (see topology.split_small_angles).
+    merge_clusters: junctions glued to close junctions on two neighbouring cube faces (which
+        cannot be built) are merged with them into one junction (paper Fig. 10; see
+        topology.merge_junction_clusters); False raises instead.
     optimise: move interior vertices near junctions and of poor blocks to raise the minimum
         corner scaled Jacobian (soft-min L-BFGS); slide_corners also lets the junction cube
         corners slide on the wall (slower, small gains).
@@ -586,6 +590,9 @@ def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None =
     origin = np.arange(user.n_points)
     if min_angle > 0 and len(user.junctions):
         skeleton, origin = split_small_angles(user, min_angle, separation)
+    if merge_clusters and len(skeleton.junctions) >= 3:
+        skeleton, o3 = merge_junction_clusters(skeleton, separation=separation, names=origin)
+        origin = origin[o3]
     if junction_spacing > 0 and len(skeleton.junctions):
         skeleton, o2 = subdivide_junction_edges(skeleton, junction_spacing)
         origin = origin[o2]

@@ -11,8 +11,12 @@ junction cubes go.
 from __future__ import annotations
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
 
-from ..skeleton import Skeleton
+from ..skeleton import MAX_JUNCTION_DEGREE, Skeleton
+from .structure import BlockStructureError
 
 
 def _arclength(P):
@@ -146,3 +150,305 @@ def subdivide_junction_edges(skeleton: Skeleton, spacing: float = 0.5):
     if n == sk.n_points:
         return sk, np.arange(sk.n_points)
     return Skeleton(np.concatenate(pts), np.concatenate(rad), np.asarray(edges), name=sk.name), np.concatenate(origin)
+
+
+#: Cube size limits of the builder (builder._Builder.junction_sizes): a cube takes at most this
+#: fraction of the distance to another junction, or to a junction it is glued to.
+CUBE_FRACTION, GLUED_FRACTION = 0.42, 0.6
+
+
+def _cube_sizes(sk: Skeleton, glued=()):
+    """(n_points,) float, cube size at each junction (0 elsewhere) as the builder sets it: the
+    radius, limited to CUBE_FRACTION times the distance to any other junction and
+    GLUED_FRACTION times the distance to a junction it is glued to (glued: pairs of points)."""
+    J = sk.junctions
+    size = np.zeros(sk.n_points)
+    size[J] = sk.radii[J]
+    glued = {frozenset(map(int, p)) for p in glued}
+    tree = cKDTree(sk.points[J])
+    for a, near in zip(J.tolist(), tree.query_ball_point(sk.points[J], sk.radii[J] / CUBE_FRACTION)):
+        for b in J[near].tolist():
+            if b != a:
+                f = GLUED_FRACTION if frozenset((a, b)) in glued else CUBE_FRACTION
+                size[a] = min(size[a], f * float(np.linalg.norm(sk.points[a] - sk.points[b])))
+    return size
+
+
+def _unit(v):
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    return v / np.where(n > 0, n, 1.0)
+
+
+def _samples(sk: Skeleton, chain, samples=16):
+    """Points of a chain leaving a junction (chain[0]) where the builder may put cross-sections:
+    the points that subdivide_junction_edges will insert on the first edge (radius of the
+    branch point, as it gives them), then the chain's own points; and on the last edge too when
+    the chain ends at another junction. Returns (Q (k, 3), radii (k,), tangents (k, 3), index
+    of each sample's chain point or -1 for inserted points)."""
+    P, R = sk.points[chain], sk.radii[chain]
+    t = np.linspace(0, 1, samples + 2)[1:-1, None]
+    if len(chain) == 2:
+        Q, RQ, idx = P[1:], R[1:], np.array([1])
+        if sk.degree[chain[-1]] < 3:
+            Q, RQ, idx = np.r_[P[0] + t * (P[1] - P[0]), Q], np.r_[np.full(samples, R[1]), RQ], np.r_[-np.ones(samples, int), idx]
+    else:
+        Q = np.r_[P[0] + t * (P[1] - P[0]), P[1:]]
+        RQ = np.r_[np.full(samples, R[1]), R[1:]]
+        idx = np.r_[-np.ones(samples, int), np.arange(1, len(chain))]
+        if sk.degree[chain[-1]] >= 3:
+            Q = np.r_[Q[:-1], P[-2] + t * (P[-1] - P[-2]), Q[-1:]]
+            RQ = np.r_[RQ[:-1], np.full(samples, R[-2]), RQ[-1:]]
+            idx = np.r_[idx[:-1], -np.ones(samples, int), idx[-1:]]
+    tang = _unit(np.gradient(np.r_[P[:1], Q], axis=0))[1:]
+    return Q, RQ, tang, idx
+
+
+def _separated(sk: Skeleton, Q, RQ, tang, x, chain, branches_at, separation):
+    """(len(Q),) bool: the disc of radius RQ normal to tang at each Q stays separation * r away
+    from the axis of every other branch at junction x (r interpolated along it), as the
+    builder's _Builder.separated asks of a point that gets a cross-section."""
+    a = np.eye(3)[np.argmin(np.abs(tang), axis=1)]
+    e1 = _unit(np.cross(tang, a))
+    e2 = np.cross(tang, e1)
+    th = np.linspace(0, 2 * np.pi, 12, endpoint=False)
+    ring = Q[:, None] + RQ[:, None, None] * (np.cos(th)[None, :, None] * e1[:, None]
+                                             + np.sin(th)[None, :, None] * e2[:, None])
+    ring = ring.reshape(-1, 3)
+    key = tuple(chain.tolist())
+    ok = np.ones(len(Q), bool)
+    for o in branches_at[int(x)]:
+        if tuple(o.tolist()) in (key, key[::-1]):
+            continue
+        Qo, Ro = sk.points[o], sk.radii[o].copy()
+        Ro[0] = Ro[1]   # the subdivided first piece carries the branch's radius
+        qa, ab = Qo[:-1], np.diff(Qo, axis=0)
+        u = np.clip(np.einsum("pij,ij->pi", ring[:, None] - qa[None], ab)
+                    / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0, 1)
+        d = np.linalg.norm(ring[:, None] - (qa[None] + u[..., None] * ab[None]), axis=2)
+        rq = Ro[:-1][None] * (1 - u) + Ro[1:][None] * u
+        ok &= (d >= separation * rq).all(axis=1).reshape(len(Q), -1).all(axis=1)
+    return ok
+
+
+def _clears(sk: Skeleton, chain, size, depth, separation, branches_at):
+    """True if some point of a junction-to-junction chain would get a cross-section from the
+    builder: at distance >= depth * size + 0.5 * its radius from both junctions and separated
+    (_separated) from the other branches at both."""
+    if len(chain) <= 2:
+        return False   # a direct edge between junctions is not subdivided: no room
+    Q, RQ, tang, _ = _samples(sk, chain)
+    Q, RQ, tang = Q[:-1], RQ[:-1], tang[:-1]          # not the far junction itself
+    a, b = int(chain[0]), int(chain[-1])
+    ok = ((np.linalg.norm(Q - sk.points[a], axis=1) >= depth * size[a] + 0.5 * RQ)
+          & (np.linalg.norm(Q - sk.points[b], axis=1) >= depth * size[b] + 0.5 * RQ))
+    for x in (a, b):
+        if ok.any():
+            ok[ok] = _separated(sk, Q[ok], RQ[ok], tang[ok], x, chain, branches_at, separation)
+    return bool(ok.any())
+
+
+def _short_links(sk: Skeleton, depth, separation, glue_factor):
+    deg = sk.degree
+    chains = [c for c in sk.branches if deg[c[0]] >= 3 and deg[c[-1]] >= 3 and c[0] != c[-1]]
+    branches_at = {int(x): _chains_at(sk, int(x)) for x in sk.junctions}
+    if not chains:
+        return [], np.zeros(0, bool), _cube_sizes(sk), branches_at
+    size = np.zeros(sk.n_points)
+    size[sk.junctions] = sk.radii[sk.junctions]
+    cand = [c for c in chains if not _clears(sk, c, size, depth, separation, branches_at)]
+    size = _cube_sizes(sk, [(c[0], c[-1]) for c in cand])
+    L = np.array([np.linalg.norm(np.diff(sk.points[c], axis=0), axis=1).sum() for c in chains])
+    short = np.array([not _clears(sk, c, size, depth, separation, branches_at) for c in chains])
+    ends = np.array([[c[0], c[-1]] for c in chains])
+    return chains, short & (L <= glue_factor * size[ends].sum(axis=1)), size, branches_at
+
+
+def short_links(skeleton: Skeleton, depth: float | None = None, separation: float = 1.05,
+                glue_factor: float = 1.5):
+    """Branches between two different junctions that are too short for a cross-section.
+
+    Mirrors the builder's gluing: a branch is a candidate when none of its points would get a
+    cross-section (_clears) with cube size = radius; the sizes are then limited as the builder
+    does (CUBE_FRACTION, GLUED_FRACTION of the distances to other junctions), and a candidate is
+    short when still none of its points would get a section and its arc length is <=
+    glue_factor times the sum of the two cube sizes. The builder glues the cubes of such a pair.
+    depth: where a port sits, in cube sizes (default JunctionGeometry.port_depth);
+    separation: the builder's option of that name.
+    Returns (chains, short): the junction-to-junction chains (point ids, both ends included) and
+    a (k,) bool mask.
+    """
+    from .junction import JunctionGeometry
+    depth = JunctionGeometry.port_depth if depth is None else depth
+    chains, short, _, _ = _short_links(skeleton, depth, separation, glue_factor)
+    return chains, short
+
+
+def _glue_conflicts(sk: Skeleton, chains, short, size, depth, separation, branches_at):
+    """Junctions the builder cannot glue: glued (short links) on two neighbouring cube faces.
+
+    The cube is oriented as the builder does (junction.orient_cube; targets: the far junction of
+    a glued branch, else the first point that clears the cube and the other branches; weights:
+    radius of the branch's first point). Three or more glued branches always conflict.
+    Returns a sorted list of junction point ids.
+    """
+    from .junction import orient_cube
+    glued = {}
+    for c, s in zip(chains, short):
+        if s:
+            glued.setdefault(int(c[0]), set()).add(tuple(c.tolist()))
+            glued.setdefault(int(c[-1]), set()).add(tuple(c[::-1].tolist()))
+    out = []
+    for x, mine in sorted(glued.items()):
+        if len(mine) < 2:
+            continue
+        if len(mine) > 2:
+            out.append(x)
+            continue
+        X = sk.points[x]
+        dirs, weights, is_glued = [], [], []
+        for o in branches_at[x]:
+            g = tuple(o.tolist()) in mine
+            if g:
+                tgt = sk.points[o[-1]]
+            else:
+                Q, RQ, tang, _ = _samples(sk, o)
+                ok = np.linalg.norm(Q - X, axis=1) >= depth * size[x] + 0.5 * RQ
+                if ok.any():
+                    ok[ok] = _separated(sk, Q[ok], RQ[ok], tang[ok], x, o, branches_at, separation)
+                tgt = Q[np.argmax(ok)] if ok.any() else sk.points[o[-1]]
+            dirs.append(_unit(tgt - X))
+            weights.append(sk.radii[o[1]])
+            is_glued.append(g)
+        _, faces = orient_cube(np.asarray(dirs), np.asarray(weights))
+        axes = set((faces[np.asarray(is_glued)] // 2).tolist())
+        if len(axes) > 1:
+            out.append(x)
+    return out
+
+
+def merge_junction_clusters(skeleton: Skeleton, depth: float | None = None, separation: float = 1.05,
+                            glue_factor: float = 1.5, max_degree: int = MAX_JUNCTION_DEGREE,
+                            names=None, max_rounds: int = 4):
+    """Merge close junctions that the builder cannot glue into one junction (paper Fig. 10).
+
+    Two junctions joined by a short branch (short_links) get their cubes glued face to face by
+    the builder. That works for a pair and for a chain glued on opposite faces of each cube
+    (SynthAorta's arch: merging those instead fails all 50 cases), but not for a cube glued on
+    two neighbouring faces (_glue_conflicts). Each such junction and the junctions it is glued
+    to (clusters sharing a junction are one) become one junction at the radius-weighted
+    centroid of the members, radius the members' largest; the short branches between members
+    are dropped, every other branch at a member is reconnected to the new point, and its
+    leading points within the merged radius of the new point are dropped (they lie inside the
+    merged cube; the branch then leaves straight from it). Repeated (max_rounds) while merged
+    junctions make new conflicts.
+    A cluster is left unmerged (the builder then reports it) when a branch that is not short
+    joins two of its members (it would become a loop) or when two of its branches would become
+    one edge.
+
+    depth, separation, glue_factor: the short-branch criterion of short_links.
+    max_degree: a merged junction with more branches raises BlockStructureError naming the
+        cluster's skeleton points.
+    names: (n,) int, the number each point is named by in errors (the user's numbering when the
+        skeleton was already transformed; default its index).
+    Returns (skeleton, origin) as split_small_angles; a merged junction maps to its member of
+    largest radius (the lowest index among equals).
+    """
+    from .junction import JunctionGeometry
+    depth = JunctionGeometry.port_depth if depth is None else depth
+    sk = skeleton
+    origin = np.arange(sk.n_points)
+    names = origin if names is None else np.asarray(names)
+    for _ in range(max_rounds):
+        if len(sk.junctions) < 3:
+            break
+        chains, short, size, branches_at = _short_links(sk, depth, separation, glue_factor)
+        if short.sum() < 2:
+            break
+        bad = _glue_conflicts(sk, chains, short, size, depth, separation, branches_at)
+        if not bad:
+            break
+        new, o = _merge(sk, chains, short, bad, names[origin], max_degree)
+        if new is None:
+            break
+        sk, origin = new, origin[o]
+    return sk, origin
+
+
+def _merge(sk: Skeleton, chains, short, bad, names, max_degree):
+    """One round of merge_junction_clusters: (skeleton, origin), or (None, None) if no cluster
+    could be merged."""
+    J = sk.junctions
+    jid = -np.ones(sk.n_points, np.int64)
+    jid[J] = np.arange(len(J))
+    short_keys = {tuple(c.tolist()) for c, s in zip(chains, short) if s}
+    # a conflicting junction with the junctions glued to it; groups sharing a junction join
+    pairs = np.array([[c[0], c[-1]] for c, s in zip(chains, short)
+                      if s and (int(c[0]) in bad or int(c[-1]) in bad)], np.int64).reshape(-1, 2)
+    g = coo_matrix((np.ones(len(pairs)), (jid[pairs[:, 0]], jid[pairs[:, 1]])), shape=(len(J), len(J)))
+    _, lab = connected_components(g, directed=False)
+    clusters = [J[lab == c] for c in np.unique(lab[jid[bad]])]
+    in_cluster = np.zeros(sk.n_points, bool)
+    in_cluster[np.concatenate(clusters)] = True
+    branches = sk.branches
+    alias = np.arange(sk.n_points + len(clusters))   # merged members -> their new point
+    drop = np.zeros(sk.n_points, bool)
+    edges = {tuple(sorted(e)) for e in sk.edges.tolist()}
+    new_pts, new_rad, new_org = [], [], []
+    for members in clusters:
+        mset = set(members.tolist())
+        r = sk.radii[members]
+        centre = (r[:, None] * sk.points[members]).sum(axis=0) / r.sum()
+        radius = float(r.max())
+        inner, outer, loop = [], [], False   # short branches; branches leaving (oriented out)
+        for c in branches:
+            a, b = int(c[0]), int(c[-1])
+            if a in mset and b in mset:
+                if tuple(c.tolist()) in short_keys:
+                    inner.append(c)
+                else:
+                    loop = True          # would close a loop at the merged junction
+            elif a in mset or b in mset:
+                outer.append(c if a in mset else c[::-1])
+        if loop:
+            continue
+        if len(outer) > max_degree:
+            raise BlockStructureError(
+                f"junctions at skeleton points {sorted(set(names[members].tolist()))} are within a cube's size of "
+                f"each other (a cluster of close junctions) and merged would be one junction of {len(outer)} "
+                f"branches; at most {max_degree} are supported: move them apart or remove side branches in the "
+                "skeleton")
+        new_id = sk.n_points + len(new_pts)
+        rm, add, gone = [], [], []
+        for c in outer:
+            # leading points inside the merged cube go (never the far end, nor on a branch to
+            # another cluster, whose far side may drop points too)
+            k = 1
+            while k < len(c) - 1 and not in_cluster[c[-1]] and np.linalg.norm(sk.points[c[k]] - centre) < radius:
+                rm.append(int(c[k]))
+                k += 1
+            add.append((new_id, int(c[k])))
+            gone.append(c[:k + 1])
+        if len({(a, int(alias[b])) for a, b in add}) < len(add):
+            continue   # two branches would become one edge: leave the cluster to the builder
+        for c in inner + gone:
+            edges -= {tuple(sorted(e)) for e in zip(c[:-1].tolist(), c[1:].tolist())}
+        edges |= set(add)
+        for c in inner:
+            drop[c[1:-1]] = True
+        drop[rm] = True
+        drop[members] = True
+        alias[members] = new_id
+        new_pts.append(centre)
+        new_rad.append(radius)
+        new_org.append(int(members[np.argmax(r)]))
+    if not new_pts:
+        return None, None
+    pts = np.r_[sk.points, np.asarray(new_pts)]
+    rad = np.r_[sk.radii, np.asarray(new_rad)]
+    org = np.r_[np.arange(sk.n_points), np.asarray(new_org, np.int64)]
+    keep = np.r_[~drop, np.ones(len(new_pts), bool)]
+    # a direct edge between two merged clusters is listed once
+    e = np.unique(np.sort(alias[np.asarray(sorted(edges), np.int64)], axis=1), axis=0)
+    renum = -np.ones(len(pts), np.int64)
+    renum[keep] = np.arange(keep.sum())
+    return Skeleton(pts[keep], rad[keep], renum[e], name=sk.name), org[keep]
