@@ -332,10 +332,9 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
     report: optional dict, filled with fallback_blocks (count; fallback_block_ids: their ids),
         fallback_rounds, straight_edges (wall edges left straight because a node could not be
         placed on the surface; only with fallback, otherwise that raises), min_wall_share and
-        max_wall_offset (largest distance of a wall node of those blocks from where the full
-        curvature puts it, an upper bound of how far the fallback moved the wall off the surface:
-        the fidelity traded for validity, length units),
-        moved_wall_nodes (wall nodes moved, of wall_nodes), mean_wall_offset (over them).
+        moved_wall_nodes (wall nodes the fallback moved, of wall_nodes), max_wall_offset and
+        mean_wall_offset (their distance from their projection onto the surface, an upper bound
+        of their distance from it: the fidelity traded for validity, length units).
     Returns HexMesh (cells (nc, (p+1)^3) tubemesh order, cell_data BlockId / BranchId,
     boundary_faces (nq, (p+1)^2) outward, boundary_ids, boundary_names).
     Raises MeshingError naming the block where a surface node cannot be placed.
@@ -751,17 +750,21 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
             info["fallback_blocks"] = int(touched.sum())
             info["fallback_block_ids"] = np.flatnonzero(touched)
             info["min_wall_share"] = float(a_edge.min())
-            # distance of the wall nodes of the softened blocks from their full-curvature place
-            # (on the surface, or within the geometric error of the Gauss-Lobatto wall)
+            # wall nodes the fallback moved (off their full-curvature place, which is on the
+            # surface or within the geometric error of the Gauss-Lobatto wall), and their
+            # distance from the surface (from their projection onto it: an upper bound)
             wn = np.unique(qf[qi == 0])
             on = np.zeros(len(points), bool)
             on[wn] = True
             near = np.zeros(len(points), bool)
             near[cells[np.flatnonzero(touched[block_id])].ravel()] = True
             wn = np.flatnonzero(on & near)
-            off = np.linalg.norm(full_curvature[wn] - points[wn], axis=1)
+            moved = np.linalg.norm(full_curvature[wn] - points[wn], axis=1) > 1e-9 * L
+            off = np.zeros(len(wn))
+            if moved.any():
+                pr = surface.project_to_surface(points[wn[moved]], tol=tol, max_iter=MAX_ITER, strict=False)
+                off[moved] = np.linalg.norm(pr.points - points[wn[moved]], axis=1)
             info["max_wall_offset"] = float(off.max())
-            moved = off > 1e-9 * L
             info["moved_wall_nodes"] = int(moved.sum())
             info["wall_nodes"] = int(on.sum())
             info["mean_wall_offset"] = float(off[moved].mean()) if moved.any() else 0.0
