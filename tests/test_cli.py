@@ -89,3 +89,31 @@ def test_mesh_reports_the_validity_fallback(tmp_path):
                          "--order", "3", "--elements", "2", "--json", "-q", "--no-fallback")
     s2 = json.loads(out)
     assert s2["fallback"].get("fallback_blocks", 0) == 0 and s2["elements"] == s["elements"]
+
+
+def test_wall_self_intersections_warn_and_fail_strict(tmp_path, monkeypatch, capsys):
+    from tests.core.test_intersections import _two_tubes
+    from tubemesh.skeleton import straight_tube, write_csv
+    from tubemesh.vtkio.hexmesh import write_vtu
+    mesh, _, _ = _two_tubes([1.5, 0.0, 3.0], n_segments=4, length=4.0)     # overlapping tubes
+    write_vtu(mesh, tmp_path / "two.vtu")
+    code, out, err = run("quality", str(tmp_path / "two.vtu"), "--json", "-q")
+    assert code == 0, err
+    n = json.loads(out)["wall_self_intersections"]
+    assert n > 0
+    warn = [l for l in err.splitlines() if "self-intersections" in l]
+    assert len(warn) == 1 and warn[0].startswith(f"[tubemesh] warning: boundary self-intersections: {n} pairs")
+    assert "blocks" in warn[0]                                               # BlockId read back from the VTU
+    # mesh: 0 on a straight tube; --strict exits 1 when the check reports a crossing
+    write_csv(straight_tube(4, 4.0), tmp_path / "tube.csv")
+    args = ["mesh", str(tmp_path / "tube.csv"), "-o", str(tmp_path / "tube.vtu"), "-q", "--json", "--strict"]
+    code, out, err = run(*args)
+    assert code == 0 and json.loads(out)["wall_self_intersections"] == 0, err
+    import tubemesh.intersections as ti
+    real = ti.self_intersections
+    monkeypatch.setattr(ti, "self_intersections", lambda m, **kw: real(_two_tubes([1.5, 0.0, 3.0], 4, 4.0)[0]))
+    capsys.readouterr()
+    assert main(args) == 1
+    out, err = capsys.readouterr()
+    assert json.loads(out)["wall_self_intersections"] == n and "warning: boundary self-intersections" in err
+    assert main(args[:-1]) == 0                                             # without --strict: warn only

@@ -1,6 +1,7 @@
 """`tubemesh mesh SKELETON -o OUT.vtu`: the graded high-order hex mesh of a skeleton."""
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from . import InputError, Progress, add_common, emit
@@ -35,12 +36,14 @@ def register(subparsers):
                         "curved elements fall below it keeps only part of its wall curvature")
     p.add_argument("--no-fallback", action="store_true",
                    help="keep the full wall curvature even if elements are invalid (then see --strict)")
-    p.add_argument("--strict", action="store_true", help="exit 1 if any element is invalid")
+    p.add_argument("--strict", action="store_true",
+                   help="exit 1 if any element is invalid or the boundary crosses itself")
     add_common(p)
     p.set_defaults(func=run)
 
 
 def run(args):
+    from ..intersections import self_intersections
     from ..mesher import mesh_blocks
     from ..quality import element_quality
     progress = Progress(args.quiet)
@@ -60,19 +63,28 @@ def run(args):
                            **mesher_options(args), report=fallback)
     with progress.stage("quality"):
         q = element_quality(mesh)
+    with progress.stage("intersections"):
+        crossings = self_intersections(mesh, blocks=bs)
     out = Path(args.output)
     with progress.stage("write"):
         write_mesh(mesh, out)
     summary = {"output": str(out), "blocks": bs.n_blocks, "elements": mesh.n_cells, "nodes": mesh.n_points,
                "order": mesh.order, "min_scaled_jacobian": float(q.scaled_jacobian.min()),
-               "invalid_elements": int(q.n_invalid), **mesh.summary(),
+               "invalid_elements": int(q.n_invalid), "wall_self_intersections": crossings.count, **mesh.summary(),
                "fallback": fallback_summary(fallback), "seconds": progress.seconds}
     emit(summary, args.json)
     if fallback.get("fallback_blocks"):
         progress.message(fallback_message(fallback))
     if q.n_invalid:
         progress.message(f"warning: {q.n_invalid} of {mesh.n_cells} elements are invalid (min det J <= 0)")
-    return 1 if (args.strict and q.n_invalid) else 0
+    if crossings.count:
+        crossing_warning(crossings)
+    return 1 if (args.strict and (q.n_invalid or crossings.count)) else 0
+
+
+def crossing_warning(crossings):
+    """One stderr line, printed even with --quiet: a mesh whose walls cross is never silent."""
+    print(f"[tubemesh] warning: {crossings.message()}", file=sys.stderr, flush=True)
 
 
 def mesher_options(args) -> dict:

@@ -2,8 +2,9 @@
 
 Prints min / p5 / median / max of scaled_jacobian, min_det_j, jacobian_ratio and skewness
 (definitions in tubemesh.quality) and the number of invalid elements (min det J <= 0 at Gauss
-points or nodes). Exit codes: 0 ok, 1 with --strict if any element is invalid, 2 bad input
-(missing file, not an unstructured grid, non-hex cells).
+points or nodes). Also checks that the curved boundary does not cross itself between nodes
+(tubemesh.intersections; a warning names the blocks). Exit codes: 0 ok, 1 with --strict if any
+element is invalid, 2 bad input (missing file, not an unstructured grid, non-hex cells).
 """
 from __future__ import annotations
 
@@ -34,19 +35,24 @@ def run(args) -> int:
         raise InputError(f"no such mesh file: {path}")
     progress = Progress(args.quiet)
     from ..hexmesh import MeshError              # vtk is imported only when the command runs
+    from ..intersections import self_intersections
     from ..quality import METRICS, element_quality, quality_report
     from ..vtkio.arrays import points_of
-    from ..vtkio.hexmesh import grid_hex_cells, read_vtu
+    from ..vtkio.hexmesh import read_vtu, vtk_to_hexmesh
+    from .mesh import crossing_warning
     with progress.stage("read"):
         try:
             grid = read_vtu(path)
-            cells, p = grid_hex_cells(grid)
+            mesh = vtk_to_hexmesh(grid)           # cells in tubemesh order and cell arrays (BlockId)
+            cells, p = mesh.cells, mesh.order
         except (MeshError, ValueError, OSError) as exc:
             raise InputError(f"{path.name}: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}")
     with progress.stage("quality"):
         q = element_quality(points_of(grid), cells, p)
+    with progress.stage("intersections"):
+        crossings = self_intersections(mesh)      # boundary = faces of one element only
     rep = quality_report(q)
-    summary = {"mesh": str(path), **rep, "seconds": progress.seconds}
+    summary = {"mesh": str(path), **rep, "wall_self_intersections": crossings.count, "seconds": progress.seconds}
     if args.json:
         summary = {k: ({m: _finite(v) for m, v in val.items()} if isinstance(val, dict) and k != "seconds" else val)
                    for k, val in summary.items()}   # strict JSON: -inf -> null
@@ -57,6 +63,8 @@ def run(args) -> int:
         for m in METRICS:
             s = rep[m]
             print(f"{m:<16}" + "".join(f"{s[k]:>12.6g}" for k in ("min", "p5", "median", "max")))
+    if crossings.count:
+        crossing_warning(crossings)
     if args.strict and rep["invalid"]:
         progress.message(f"{rep['invalid']} invalid element(s) (--strict)")
         return 1
