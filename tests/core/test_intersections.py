@@ -156,7 +156,7 @@ def test_bifurcations_have_none_at_order_2(name):
 def test_synthaorta_042_crossing_is_named():
     """SynthAorta case 42 at n = 2: the first blocks of the branches 25-1-2 and 26-4-5 (leaving the
     neighbouring junctions 25 and 26) crossed between nodes when this test was written (blocks 55/136,
-    skeleton points 1/5, ~0.3 mm deep: still there at s = 32). Whatever the mesher does later, a
+    skeleton points 1/5, ~0.1 mm deep: still there at s = 32). Whatever the mesher does later, a
     crossing reported here must be between those branches and be confirmed by the finer sampling."""
     from tubemesh.vtkio.skeleton_io import read_skeleton
     sk = read_skeleton(case_path("synthaorta", "aorta_042_skeleton.vtp"))
