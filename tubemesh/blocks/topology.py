@@ -328,7 +328,7 @@ def _glue_conflicts(sk: Skeleton, chains, short, size, depth, separation, branch
 
 def merge_junction_clusters(skeleton: Skeleton, depth: float | None = None, separation: float = 1.05,
                             glue_factor: float = 1.5, max_degree: int = MAX_JUNCTION_DEGREE,
-                            names=None, max_rounds: int = 4):
+                            radius: str = "mean", names=None, max_rounds: int = 4):
     """Merge close junctions that the builder cannot glue into one junction (paper Fig. 10).
 
     Two junctions joined by a short branch (short_links) get their cubes glued face to face by
@@ -336,7 +336,7 @@ def merge_junction_clusters(skeleton: Skeleton, depth: float | None = None, sepa
     (SynthAorta's arch: merging those instead fails all 50 cases), but not for a cube glued on
     two neighbouring faces (_glue_conflicts). Each such junction and the junctions it is glued
     to (clusters sharing a junction are one) become one junction at the radius-weighted
-    centroid of the members, radius the members' largest; the short branches between members
+    centroid of the members (radius below); the short branches between members
     are dropped, every other branch at a member is reconnected to the new point, and its
     leading points within the merged radius of the new point are dropped (they lie inside the
     merged cube; the branch then leaves straight from it). Repeated (max_rounds) while merged
@@ -348,6 +348,12 @@ def merge_junction_clusters(skeleton: Skeleton, depth: float | None = None, sepa
     depth, separation, glue_factor: the short-branch criterion of short_links.
     max_degree: a merged junction with more branches raises BlockStructureError naming the
         cluster's skeleton points.
+    radius: of the merged junction: "mean" (radius-weighted, sum r^2 / sum r) or "max". The
+        largest member's radius gives a cube too big for the thin branches of the smaller
+        members: of 16 hand-built clusters (a junction with two close child bifurcations), 14
+        build valid blocks with "mean", 4 with "max"; of the 60 random trees of
+        tests/core/test_blocks_property.py's generator, 44 and 45 (the merged ones at min
+        corner SJ 0.18 / 0.25 with "mean", 0.14 / 0.08 / 0.008 with "max").
     names: (n,) int, the number each point is named by in errors (the user's numbering when the
         skeleton was already transformed; default its index).
     Returns (skeleton, origin) as split_small_angles; a merged junction maps to its member of
@@ -355,6 +361,8 @@ def merge_junction_clusters(skeleton: Skeleton, depth: float | None = None, sepa
     """
     from .junction import JunctionGeometry
     depth = JunctionGeometry.port_depth if depth is None else depth
+    if radius not in ("mean", "max"):
+        raise ValueError(f"radius must be 'mean' or 'max', not {radius!r}")
     sk = skeleton
     origin = np.arange(sk.n_points)
     names = origin if names is None else np.asarray(names)
@@ -367,14 +375,14 @@ def merge_junction_clusters(skeleton: Skeleton, depth: float | None = None, sepa
         bad = _glue_conflicts(sk, chains, short, size, depth, separation, branches_at)
         if not bad:
             break
-        new, o = _merge(sk, chains, short, bad, names[origin], max_degree)
+        new, o = _merge(sk, chains, short, bad, names[origin], max_degree, radius)
         if new is None:
             break
         sk, origin = new, origin[o]
     return sk, origin
 
 
-def _merge(sk: Skeleton, chains, short, bad, names, max_degree):
+def _merge(sk: Skeleton, chains, short, bad, names, max_degree, radius_rule):
     """One round of merge_junction_clusters: (skeleton, origin), or (None, None) if no cluster
     could be merged."""
     J = sk.junctions
@@ -398,7 +406,7 @@ def _merge(sk: Skeleton, chains, short, bad, names, max_degree):
         mset = set(members.tolist())
         r = sk.radii[members]
         centre = (r[:, None] * sk.points[members]).sum(axis=0) / r.sum()
-        radius = float(r.max())
+        radius = float(r.max()) if radius_rule == "max" else float((r * r).sum() / r.sum())
         inner, outer, loop = [], [], False   # short branches; branches leaving (oriented out)
         for c in branches:
             a, b = int(c[0]), int(c[-1])
