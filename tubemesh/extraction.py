@@ -385,7 +385,6 @@ def contract_mesh(vertices, faces, max_iterations: int = 30, area_ratio: float =
         wl = min(wl * s_l, wl_max)
         wh = np.minimum(wh0 * np.sqrt(ring0 / np.maximum(ring, 1e-300)), max_wh)
     return ContractionResult(best_x * scale + centre, best_it, best_ratio, history)
-    return ContractionResult(x * scale + centre, it, ratio, history)
 
 
 # ---------------------------------------------------------------------------- surgery

@@ -31,6 +31,32 @@ def test_sphere_image_to_surface_radius():
         image_to_surface(img, threshold=5.0)
 
 
+def test_metaimage_direction_matrix_is_applied(tmp_path):
+    """A MetaImage whose TransformMatrix rotates the axes: the surface of a level-set sphere
+    lands around the sphere's physical centre, whichever VTK reads it (VTK 9.2, the one in
+    ParaView 5.11, ignores the header's matrix; the contour filters may ignore the direction)."""
+    n, h = 30, 0.5
+    D = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])     # rows as in the header
+    origin = np.array([5.0, -3.0, 2.0])
+    ijk = np.stack(np.meshgrid(*(np.arange(n),) * 3, indexing="ij"), -1).reshape(-1, 3)   # i slowest
+    centre = origin + D @ (np.full(3, (n - 1) / 2) * h)
+    xyz = origin + (ijk * h) @ D.T
+    lev = np.linalg.norm(xyz - centre, axis=1) - 5.0
+    vol = lev.reshape(n, n, n).transpose(2, 1, 0).astype("<f4")                 # x fastest on disk
+    head = ("ObjectType = Image\nNDims = 3\nBinaryData = True\nBinaryDataByteOrderMSB = False\n"
+            "CompressedData = False\nTransformMatrix = " + " ".join(f"{x:g}" for x in D.ravel()) + "\n"
+            f"Offset = {origin[0]:g} {origin[1]:g} {origin[2]:g}\nElementSpacing = {h} {h} {h}\n"
+            f"DimSize = {n} {n} {n}\nElementType = MET_FLOAT\nElementDataFile = LOCAL\n")
+    path = tmp_path / "sphere.mha"
+    path.write_bytes(head.encode() + vol.tobytes())
+    img = read_image(path)
+    m = img.GetDirectionMatrix()
+    assert [[m.GetElement(i, j) for j in range(3)] for i in range(3)] == D.tolist()
+    v, _ = polydata_to_triangles(image_to_surface(img, threshold=0.0, smoothing_iterations=0))
+    r = np.linalg.norm(v - centre, axis=1)
+    assert abs(r.mean() - 5.0) < 0.05 and r.std() < 0.05, (r.mean(), r.std())
+
+
 def test_triangles_roundtrip_and_decimate():
     from vtkmodules.vtkFiltersSources import vtkSphereSource
     s = vtkSphereSource()

@@ -158,7 +158,34 @@ def read_image(path) -> vtkImageData:
     img = r.GetOutput()
     if img is None or img.GetNumberOfPoints() == 0 or img.GetPointData().GetScalars() is None:
         raise ValueError(f"{path}: no image scalars could be read")
+    if s in (".mha", ".mhd"):
+        D = _metaimage_direction(path)
+        if D is not None and _direction(img).tolist() != D.tolist():
+            # VTK <= 9.2 (ParaView 5.11) ignores the header's TransformMatrix
+            img.SetDirectionMatrix(*D.ravel().tolist())
     return img
+
+
+def _metaimage_direction(path):
+    """(3, 3) direction matrix from a MetaImage header (TransformMatrix / Rotation /
+    Orientation), or None when the header has none."""
+    with open(path, "rb") as fh:
+        head = fh.read(4096).split(b"ElementDataFile", 1)[0].decode("latin-1", "replace")
+    for line in head.splitlines():
+        key, _, value = line.partition("=")
+        if key.strip() in ("TransformMatrix", "Rotation", "Orientation"):
+            try:
+                v = np.array(value.split(), float)
+            except ValueError:
+                return None
+            if v.size == 9:
+                return v.reshape(3, 3)              # row by row, as VTK >= 9.3 reads it
+    return None
+
+
+def _direction(img) -> np.ndarray:
+    m = img.GetDirectionMatrix()
+    return np.array([[m.GetElement(i, j) for j in range(3)] for i in range(3)])
 
 
 def image_to_surface(image, threshold: float | None = None, label: int | None = None,
@@ -190,11 +217,21 @@ def image_to_surface(image, threshold: float | None = None, label: int | None = 
         fe.ComputeNormalsOff()
         fe.ComputeGradientsOff()
         fe.ComputeScalarsOff()
-    fe.SetInputData(image)
+    # contour in index space and map the points ourselves: not every VTK version's contour
+    # filters honour the image's direction matrix (VTK 9.2 / ParaView 5.11 do not)
+    index_image = vtkImageData()
+    index_image.ShallowCopy(image)
+    index_image.SetOrigin(0.0, 0.0, 0.0)
+    index_image.SetSpacing(1.0, 1.0, 1.0)
+    index_image.SetDirectionMatrix(1, 0, 0, 0, 1, 0, 0, 0, 1)
+    fe.SetInputData(index_image)
     fe.Update()
     surf = fe.GetOutput()
     if surf.GetNumberOfPolys() == 0:
         raise ValueError("the contour of the image is empty (wrong threshold or label?)")
+    ijk = points_of(surf)
+    xyz = np.asarray(image.GetOrigin()) + (ijk * np.asarray(image.GetSpacing())) @ _direction(image).T
+    surf.SetPoints(to_vtk_points(xyz))
     surf = largest_region(surf)
     if smoothing_iterations > 0:
         sm = vtkWindowedSincPolyDataFilter()
