@@ -94,13 +94,17 @@ class MeshResult:
         return "valid" if self.n_invalid == 0 else f"INVALID ({self.n_invalid} elements)"
 
 
+#: extra keywords of mesh_blocks for every benchmark mesh (e.g. {"quality_floor": 0.0})
+MESH_OPTIONS = {}
+
+
 def mesh_with_report(blocks, surface, order, elements):
     """mesh_blocks(...) -> (HexMesh, report dict); the report (validity fallback: blocks whose
     wall curvature was reduced, max wall offset from the surface) is {} on a mesher without it."""
     from tubemesh.mesher import mesh_blocks
     report = {}
     try:
-        mesh = mesh_blocks(blocks, surface, order=order, elements=elements, report=report)
+        mesh = mesh_blocks(blocks, surface, order=order, elements=elements, report=report, **MESH_OPTIONS)
     except TypeError as e:
         if "report" not in str(e):
             raise

@@ -370,7 +370,13 @@ def main(argv=None):
     ap.add_argument("--ref-max-dofs", type=int, default=200_000)
     ap.add_argument("--out", default=None, help="directory for PNG + results.json (default: a temp dir)")
     ap.add_argument("--quick", action="store_true", help="smallest configuration (smoke test)")
+    ap.add_argument("--quality-floor", type=float, default=None,
+                    help="mesh_blocks quality_floor (default the mesher's 0.05; 0 = validity only, "
+                         "the least wall softened by the fallback)")
     args = ap.parse_args(argv)
+    if args.quality_floor is not None:
+        import _common
+        _common.MESH_OPTIONS["quality_floor"] = args.quality_floor
     if args.quick:
         args.domains, args.orders, args.elements = ["cylinder"], [1, 2], [1, 2]
     if not have("mfem.ser"):
