@@ -35,7 +35,7 @@ from .lagrange import equispaced_nodes, lagrange_basis, quad_ij
 
 DEFAULT_SAMPLES = 4
 _CHUNK = 1 << 18        # triangle pairs per vectorised exact-test block
-_QCHUNK = 2048          # quad pairs per vectorised triangle-AABB block
+_QCHUNK = 1 << 21       # triangle pairs per vectorised triangle-AABB block (~ 2 MB of bools)
 
 
 # ----------------------------------------------------------------------------- sampling
@@ -300,8 +300,9 @@ def _candidate_triangles(V, qp, slack):
     nt = V.shape[1]
     tlo, thi = V.min(2), V.max(2)                            # (nq, nt, 3)
     out = []
-    for s in range(0, len(qp), _QCHUNK):
-        a, b = qp[s:s + _QCHUNK, 0], qp[s:s + _QCHUNK, 1]
+    step = max(1, _QCHUNK // (nt * nt))                      # quad pairs per block
+    for s in range(0, len(qp), step):
+        a, b = qp[s:s + step, 0], qp[s:s + step, 1]
         ok = np.ones((len(a), nt, nt), bool)
         for x in range(3):
             ok &= tlo[a, :, None, x] <= thi[b, None, :, x] + slack
