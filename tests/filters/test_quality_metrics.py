@@ -86,6 +86,7 @@ def test_filter_on_curved_lagrange_grid():
     assert stats.GetTuple(0)[0] == pytest.approx(q.scaled_jacobian.min())
     assert stats.GetTuple(0)[2] == pytest.approx(np.median(q.scaled_jacobian))
     assert out.GetFieldData().GetArray("InvalidElements").GetValue(0) == q.n_invalid
+    assert out.GetFieldData().GetArray("WallSelfIntersections").GetValue(0) == 0
     assert out.GetFieldData().GetArray("ElementOrder").GetValue(0) == 3
     assert table.GetNumberOfRows() == 12 and table.GetNumberOfColumns() == 16
     counts = from_vtk_array(table.GetColumnByName("ScaledJacobian_Count"))

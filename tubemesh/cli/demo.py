@@ -38,7 +38,8 @@ def run(args):
     from ..vtkio.blocks_io import blocks_to_vtk
     from ..vtkio.hexmesh import hexmesh_to_vtk, write_vtu
     from ..vtkio.skeleton_io import read_skeleton, skeleton_to_polydata, write_polydata, write_skeleton
-    from .mesh import fallback_summary, write_mesh
+    from ..intersections import self_intersections
+    from .mesh import crossing_warning, fallback_summary, write_mesh
     progress = Progress(args.quiet)
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
@@ -65,6 +66,8 @@ def run(args):
     with progress.stage("quality"):
         q = element_quality(mesh)
         report = quality_report(mesh)
+        crossings = self_intersections(mesh, blocks=bs)
+        report["wall_self_intersections"] = crossings.count
         (out / "quality.json").write_text(json.dumps(report, indent=2, default=float))
     picture = None
     if not args.no_picture:
@@ -77,8 +80,11 @@ def run(args):
             render_png(picture, [{"data": grid, "array": "ScaledJacobian", "range": (0, 1)}])
     summary = {"output": str(out), "skeleton": sk.summary(), "blocks": bs.n_blocks, "elements": mesh.n_cells,
                "nodes": mesh.n_points, "order": mesh.order, "min_scaled_jacobian": float(q.scaled_jacobian.min()),
-               "invalid_elements": int(q.n_invalid), "fallback": fallback_summary(fallback),
+               "invalid_elements": int(q.n_invalid), "wall_self_intersections": crossings.count,
+               "fallback": fallback_summary(fallback),
                "picture": str(picture) if picture else None,
                "seconds": progress.seconds}
     emit(summary, args.json)
+    if crossings.count:
+        crossing_warning(crossings)
     return 0

@@ -12,7 +12,8 @@ Output port 0: the input grid (shallow copy) plus cell arrays
   (float64, min/max det J; -inf if entirely inverted), Valid (uint8, 1 if min det J > 0 at
   Gauss points and nodes), EquiangularSkewness (float64, paper eq. 14);
   field data <Array>Statistics (1 tuple, 4 components min, p5, median, max) for each of the
-  four float arrays, InvalidElements (int64) and ElementOrder (int64).
+  four float arrays, InvalidElements (int64), ElementOrder (int64) and WallSelfIntersections
+  (int64, pairs of boundary faces whose curved surfaces cross, tubemesh.intersections).
 Output port 1: vtkTable histogram, NumberOfBins rows; for each metric M of the four float
   arrays the columns M_BinLower, M_BinUpper, M_BinCenter (float64) and M_Count (int64). In
   ParaView: Bar Chart View, X array M_BinCenter, series M_Count (the paper's Figs. 22-23).
@@ -24,11 +25,14 @@ Usage with plain VTK::
 """
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 from vtkmodules.util.vtkAlgorithm import VTKPythonAlgorithmBase
 from vtkmodules.vtkCommonCore import vtkDoubleArray
 from vtkmodules.vtkCommonDataModel import vtkDataObject, vtkTable, vtkUnstructuredGrid
 
+from ..intersections import self_intersections
 from ..quality import element_quality, histogram, quality_report, summarize
 from ..vtkio.arrays import points_of, to_vtk_array
 from ..vtkio.hexmesh import grid_hex_cells
@@ -95,6 +99,9 @@ class QualityMetrics(VTKPythonAlgorithmBase):
         cd.AddArray(to_vtk_array(q.valid.astype(np.uint8), VALID))
         fd.AddArray(to_vtk_array(np.array([q.n_invalid], np.int64), "InvalidElements"))
         fd.AddArray(to_vtk_array(np.array([p], np.int64), "ElementOrder"))
+        self.crossings = self_intersections(SimpleNamespace(points=points_of(grid), cells=cells, order=p,
+                                                            cell_data={}))
+        fd.AddArray(to_vtk_array(np.array([self.crossings.count], np.int64), "WallSelfIntersections"))
 
         table = vtkTable.GetData(outInfo, 1)
         for name, attr in ARRAYS.items():
