@@ -106,7 +106,7 @@ def test_chain_glued_on_opposite_faces_is_left_to_the_builder():
     """Three junctions 0.5 r apart along a trunk: glued pairwise on opposite cube faces, which
     the builder handles (as SynthAorta's arch: merging those fails all 50 cases), so they stay."""
     sk = trunk_with_side_branches().validate()
-    chains, short = short_links(sk)
+    _, short = short_links(sk)
     assert short.sum() == 2
     new, origin = merge_junction_clusters(sk)
     assert new.n_points == sk.n_points and np.array_equal(origin, np.arange(sk.n_points))
@@ -137,3 +137,18 @@ def test_merged_cluster_meshes_end_to_end():
     assert q.n_elements == bs.n_blocks == 202
     assert q.n_invalid == 0
     assert q.scaled_jacobian.min() > 0.03
+
+
+def test_cluster_closing_a_loop_is_left_to_the_builder():
+    """A long branch between two members would become a loop at the merged junction: the
+    cluster stays and the builder names it."""
+    sk = close_children()
+    t = np.linspace(0, 1, 12)[1:-1, None]
+    arc = (1 - t) * sk.points[10] + t * sk.points[24] + 4.0 * np.sin(np.pi * t) * np.ones(3) / np.sqrt(3)
+    n = sk.n_points
+    e = np.r_[sk.edges, [[10, n]], [[n + i, n + i + 1] for i in range(len(arc) - 1)], [[n + len(arc) - 1, 24]]]
+    loop = Skeleton(np.r_[sk.points, arc], np.r_[sk.radii, np.full(len(arc), 0.3)], e).validate()
+    new, origin = merge_junction_clusters(loop)
+    assert new.n_points == loop.n_points and np.array_equal(origin, np.arange(loop.n_points))
+    with pytest.raises(BlockStructureError, match="skeleton point 8 .*neighbouring sides"):
+        block_structure(loop)

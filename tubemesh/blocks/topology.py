@@ -7,6 +7,10 @@ junction cubes go.
   until their tubes separate. The junction of that pair is moved downstream to just before the
   separation, so that from the new junction the two branches leave almost side by side (a
   large angle that a cube face can take) and the old junction keeps a single stem.
+* Close junctions (paper Fig. 10): a branch between two junctions too short for a
+  cross-section makes the builder glue their cubes face to face; a cube glued on two
+  neighbouring faces cannot be built, so such a junction and the junctions glued to it are
+  merged into one junction (merge_junction_clusters).
 """
 from __future__ import annotations
 
@@ -183,24 +187,20 @@ def _samples(sk: Skeleton, chain, samples=16):
     """Points of a chain leaving a junction (chain[0]) where the builder may put cross-sections:
     the points that subdivide_junction_edges will insert on the first edge (radius of the
     branch point, as it gives them), then the chain's own points; and on the last edge too when
-    the chain ends at another junction. Returns (Q (k, 3), radii (k,), tangents (k, 3), index
-    of each sample's chain point or -1 for inserted points)."""
+    the chain ends at another junction. Returns (Q (k, 3), radii (k,), unit tangents (k, 3))."""
     P, R = sk.points[chain], sk.radii[chain]
     t = np.linspace(0, 1, samples + 2)[1:-1, None]
-    if len(chain) == 2:
-        Q, RQ, idx = P[1:], R[1:], np.array([1])
-        if sk.degree[chain[-1]] < 3:
-            Q, RQ, idx = np.r_[P[0] + t * (P[1] - P[0]), Q], np.r_[np.full(samples, R[1]), RQ], np.r_[-np.ones(samples, int), idx]
+    far_junction = sk.degree[chain[-1]] >= 3
+    if len(chain) == 2 and far_junction:      # a direct edge between junctions is not subdivided
+        Q, RQ = P[1:], R[1:]
     else:
         Q = np.r_[P[0] + t * (P[1] - P[0]), P[1:]]
         RQ = np.r_[np.full(samples, R[1]), R[1:]]
-        idx = np.r_[-np.ones(samples, int), np.arange(1, len(chain))]
-        if sk.degree[chain[-1]] >= 3:
+        if far_junction:
             Q = np.r_[Q[:-1], P[-2] + t * (P[-1] - P[-2]), Q[-1:]]
             RQ = np.r_[RQ[:-1], np.full(samples, R[-2]), RQ[-1:]]
-            idx = np.r_[idx[:-1], -np.ones(samples, int), idx[-1:]]
     tang = _unit(np.gradient(np.r_[P[:1], Q], axis=0))[1:]
-    return Q, RQ, tang, idx
+    return Q, RQ, tang
 
 
 def _separated(sk: Skeleton, Q, RQ, tang, x, chain, branches_at, separation):
@@ -236,7 +236,7 @@ def _clears(sk: Skeleton, chain, size, depth, separation, branches_at):
     (_separated) from the other branches at both."""
     if len(chain) <= 2:
         return False   # a direct edge between junctions is not subdivided: no room
-    Q, RQ, tang, _ = _samples(sk, chain)
+    Q, RQ, tang = _samples(sk, chain)
     Q, RQ, tang = Q[:-1], RQ[:-1], tang[:-1]          # not the far junction itself
     a, b = int(chain[0]), int(chain[-1])
     ok = ((np.linalg.norm(Q - sk.points[a], axis=1) >= depth * size[a] + 0.5 * RQ)
@@ -311,7 +311,7 @@ def _glue_conflicts(sk: Skeleton, chains, short, size, depth, separation, branch
             if g:
                 tgt = sk.points[o[-1]]
             else:
-                Q, RQ, tang, _ = _samples(sk, o)
+                Q, RQ, tang = _samples(sk, o)
                 ok = np.linalg.norm(Q - X, axis=1) >= depth * size[x] + 0.5 * RQ
                 if ok.any():
                     ok[ok] = _separated(sk, Q[ok], RQ[ok], tang[ok], x, o, branches_at, separation)
