@@ -44,3 +44,36 @@ def test_state_script_and_pvsm_render(tmp_path, case):
         f"{case}.pvsm renders differently from {case}.py ({pvsm['fill']} vs {py['fill']}): if the .py "
         "changed, regenerate with PYTHONPATH=$PWD:$PWD/plugin pvpython state_files/make_pvsm.py")
     assert py["seconds"] < LIMIT and pvsm["seconds"] < LIMIT  # ~5-10 s each on an idle machine
+
+
+@pytest.mark.slow  # ~18 s: the ParaView GUI under xvfb loading both states of one case
+def test_states_load_in_the_paraview_gui(tmp_path):
+    """The real GUI (paraview --script ... --exit, plugin from PV_PLUGIN_PATH) loads the .pvsm
+    (as File > Load State does, data re-pointed) and runs the .py state: three views with the
+    vessel in each."""
+    require("paraview", xvfb=True)
+    case = "aorta_demo"
+    out = tmp_path / "gui.txt"
+    wrapper = tmp_path / "gui_states.py"
+    argv = ["render.py", "--size", "1200x450", str(STATES / f"{case}.pvsm"), str(tmp_path / "pvsm.png"),
+            str(STATES / f"{case}.py"), str(tmp_path / "py.png")]
+    # the GUI sends Python's stdout to its output window: write the RESULT lines to a file
+    wrapper.write_text(
+        "import runpy, sys\n"
+        f"sys.stdout = open({str(out)!r}, 'w')\n"
+        f"sys.argv = {argv!r}\n"
+        f"runpy.run_path({str(STATES / 'render.py')!r}, run_name='__main__')\n"
+        "sys.stdout.flush()\n")
+    env = pv_env()
+    env["PV_PLUGIN_PATH"] = str(ROOT / "plugin")
+    proc = subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 1920x1080x24", "paraview", "--dr",
+                           f"--script={wrapper}", "--exit"], capture_output=True, text=True, timeout=180,
+                          cwd=tmp_path, env=env)
+    text = out.read_text() if out.exists() else ""
+    lines = [json.loads(l[7:]) for l in text.splitlines() if l.startswith("RESULT ")]
+    assert proc.returncode == 0 and len(lines) == 2, f"rc {proc.returncode}\n{text[-2000:]}\n{proc.stderr[-3000:]}"
+    for res in lines:
+        assert res["views"] == 3 and res["files"] == [str(DATA / f"{case}.csv")], res
+        # measured 0.06-0.10 (.pvsm: its saved cameras frame the arch smaller in the GUI) and
+        # 0.19-0.21 (.py) of each view's pixels; titles alone are ~0.3 %
+        assert min(res["fill"]) > 0.03, res
