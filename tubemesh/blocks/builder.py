@@ -25,7 +25,7 @@ from ..surface import ImplicitSurface, ProjectionError, ray_to_surface
 from .junction import SQUARE, JunctionGeometry, face_frame, orient_cube
 from .structure import FACES, BlockStructure, BlockStructureError
 from .smoothing import laplacian_smooth, optimise_vertices
-from .topology import merge_junction_clusters, split_small_angles, subdivide_junction_edges
+from .topology import cube_sizes, merge_junction_clusters, split_small_angles, subdivide_junction_edges
 
 _UNIT = SQUARE / np.sqrt(2.0)          # (4, 2) unit diagonals
 _MIRROR_I = np.array([1, 0, 3, 2, 5, 4, 7, 6])
@@ -94,19 +94,10 @@ class _Builder:
 
     def junction_sizes(self, glued_pairs=()):
         """Cube size per junction: its radius, limited so that cubes of neighbouring junctions
-        do not overlap (0.42 d) or, for glued pairs, meet halfway (0.6 d)."""
-        sk = self.sk
-        size = {int(j): float(sk.radii[j]) for j in sk.junctions}
-        glued = {frozenset(p) for p in glued_pairs}
-        J = sk.junctions
-        for a in range(len(J)):
-            for b in range(a + 1, len(J)):
-                ja, jb = int(J[a]), int(J[b])
-                d = float(np.linalg.norm(sk.points[ja] - sk.points[jb]))
-                f = 0.6 if frozenset((ja, jb)) in glued else 0.42
-                size[ja] = min(size[ja], f * d)
-                size[jb] = min(size[jb], f * d)
-        return size
+        do not overlap (CUBE_FRACTION d) or, for glued pairs, meet halfway (GLUED_FRACTION d);
+        the same rule merge_junction_clusters predicts the gluing with."""
+        size = cube_sizes(self.sk, glued_pairs)
+        return {int(j): float(size[j]) for j in self.sk.junctions}
 
     def kept_points(self, chain, size):
         """Indices into chain of the points that get a cross-section (ends excluded if junctions)."""

@@ -156,12 +156,12 @@ def subdivide_junction_edges(skeleton: Skeleton, spacing: float = 0.5):
     return Skeleton(np.concatenate(pts), np.concatenate(rad), np.asarray(edges), name=sk.name), np.concatenate(origin)
 
 
-#: Cube size limits of the builder (builder._Builder.junction_sizes): a cube takes at most this
+#: Cube size limits (cube_sizes, used by the builder): a cube takes at most this
 #: fraction of the distance to another junction, or to a junction it is glued to.
 CUBE_FRACTION, GLUED_FRACTION = 0.42, 0.6
 
 
-def _cube_sizes(sk: Skeleton, glued=()):
+def cube_sizes(sk: Skeleton, glued=()):
     """(n_points,) float, cube size at each junction (0 elsewhere) as the builder sets it: the
     radius, limited to CUBE_FRACTION times the distance to any other junction and
     GLUED_FRACTION times the distance to a junction it is glued to (glued: pairs of points)."""
@@ -252,11 +252,11 @@ def _short_links(sk: Skeleton, depth, separation, glue_factor):
     chains = [c for c in sk.branches if deg[c[0]] >= 3 and deg[c[-1]] >= 3 and c[0] != c[-1]]
     branches_at = {int(x): _chains_at(sk, int(x)) for x in sk.junctions}
     if not chains:
-        return [], np.zeros(0, bool), _cube_sizes(sk), branches_at
+        return [], np.zeros(0, bool), cube_sizes(sk), branches_at
     size = np.zeros(sk.n_points)
     size[sk.junctions] = sk.radii[sk.junctions]
     cand = [c for c in chains if not _clears(sk, c, size, depth, separation, branches_at)]
-    size = _cube_sizes(sk, [(c[0], c[-1]) for c in cand])
+    size = cube_sizes(sk, [(c[0], c[-1]) for c in cand])
     L = np.array([np.linalg.norm(np.diff(sk.points[c], axis=0), axis=1).sum() for c in chains])
     short = np.array([not _clears(sk, c, size, depth, separation, branches_at) for c in chains])
     ends = np.array([[c[0], c[-1]] for c in chains])
