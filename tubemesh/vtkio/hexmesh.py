@@ -28,6 +28,7 @@ from vtkmodules.vtkCommonDataModel import (
     VTK_HEXAHEDRON, VTK_LAGRANGE_HEXAHEDRON, VTK_LAGRANGE_QUADRILATERAL, VTK_QUAD,
     VTK_TRIQUADRATIC_HEXAHEDRON, vtkLagrangeHexahedron, vtkLagrangeQuadrilateral,
     vtkUnstructuredGrid)
+from vtkmodules.vtkIOCore import vtkZLibDataCompressor
 from vtkmodules.vtkIOLegacy import vtkUnstructuredGridReader, vtkUnstructuredGridWriter
 from vtkmodules.vtkIOXML import vtkXMLUnstructuredGridReader, vtkXMLUnstructuredGridWriter
 
@@ -299,7 +300,11 @@ def write_vtu(grid_or_mesh, path, legacy=None, binary=True):
         w.SetFileTypeToBinary() if binary else w.SetFileTypeToASCII()
     else:
         w = vtkXMLUnstructuredGridWriter()
-        w.SetCompressorTypeToZLib()
+        # zlib level 1: 2.4x faster than VTK's default level for 3 % more bytes (45k order-2
+        # elements: 0.35 s / 10.5 MB vs 0.82 s / 10.1 MB)
+        compressor = vtkZLibDataCompressor()
+        compressor.SetCompressionLevel(1)
+        w.SetCompressor(compressor)
         w.SetHeaderTypeToUInt64()
         # one zlib block per array (up to 256 MiB): MFEM 4.10's VTU reader fails on arrays
         # split into VTK's default 32 KiB blocks ("Error uncompressing")
