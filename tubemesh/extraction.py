@@ -73,7 +73,12 @@ class ExtractionOptions:
     extend_ends:    track endpoints of closed ends on until their inscribed sphere touches the
                     end cap (contraction leaves them short of it).
     keep_cycles:    keep genus-many cycles (True) or always return a tree (False).
-    center:         re-centre the resampled points in their local cross-sections.
+    center:         re-centre the resampled points in their local cross-sections (area centroid
+                    of the face centroids in a thin slab). Off by default: it pulls the medial
+                    points off the axis near junctions and in coarse or curved tubes, and which
+                    face centroids fall into the slab depends on how the quads are split
+                    (benchmarks/skeleton_sensitivity.py: SynthAorta 003 with VTK 9.2's
+                    triangulation 0.20 local radii from the authors' axis with it, 0.07 without).
     embedding:      "contracted" (cluster mean of the contracted vertices) or "original"
                     (centroid of the original positions of the absorbed vertices).
     """
@@ -86,7 +91,7 @@ class ExtractionOptions:
     area_ratio: float = 1e-4
     s_l: float = 2.0
     keep_cycles: bool = True
-    center: bool = True
+    center: bool = False
     embedding: str = "contracted"
     prune_mode: str = "ball"
     wl0_factor: float = 1.0
@@ -689,7 +694,18 @@ def _unkink(points, edges, fixed=None, max_turn=40.0, iterations=10, radius_fn=N
             bad |= r[mid] < 0.5 * 0.5 * (r[a] + r[b])
         if not bad.any():
             break
-        p[mid[bad]] = 0.5 * p[mid[bad]] + 0.25 * (p[a[bad]] + p[b[bad]])
+        sel = mid[bad]
+        cand = 0.5 * p[sel] + 0.25 * (p[a[bad]] + p[b[bad]])
+        if radius_fn is not None:
+            # monotone: a move must enlarge the inscribed sphere. A sharp turn next to a
+            # junction or on a short branch between two junctions is often real, and averaging
+            # it away drags the point off the axis (towards a wall); a point stuck on a wall
+            # still moves, since smoothing frees it
+            grow = radius_fn(cand) > r[sel]
+            sel, cand = sel[grow], cand[grow]
+            if len(sel) == 0:
+                break
+        p[sel] = cand
     return p
 
 
