@@ -400,7 +400,8 @@ if _HexMesher is not None:
     @_proxy_doc("Structured, graded, order-p Lagrange hex mesh of a vessel skeleton.",
                 """Skeleton polydata (lines + radius point array) -> output 0 Mesh: a conforming
                 vtkUnstructuredGrid of VTK_LAGRANGE_HEXAHEDRON cells (VTK_HEXAHEDRON at Order 1)
-                with cell data BlockId, BranchId, HigherOrderDegrees; output 1 Boundary: the
+                with cell data BlockId, BranchId, WallCurvatureShare (below 1 where the validity fallback
+                softened the wall), HigherOrderDegrees; output 1 Boundary: the
                 boundary quads with BoundaryId (0 wall, 1 inlet, 1 + k outlet k). Builds the
                 convolution surface and the block structure itself. Show the mesh with
                 Nonlinear Subdivision Level >= 2 to see the curved elements.""")

@@ -317,3 +317,21 @@ def test_validity_fallback_and_quality_floor_y_bifurcation():
     # blocks the fallback did not touch are identical to the plain mesh
     alone = ~np.isin(fb.cell_data["BlockId"], rep["fallback_block_ids"])
     np.testing.assert_array_equal(fb.points[fb.cells[alone]], raw.points[raw.cells[alone]])
+
+
+def test_wall_curvature_share_marks_the_softened_blocks():
+    """WallCurvatureShare is 1 on a straight tube; on a 3:1 side branch the softened blocks (and
+    only they) carry a share below 1, the same blocks the report names."""
+    bs, surf = straight_tube(3)
+    assert (mesh_blocks(bs, surf, order=3, elements=2).cell_data["WallCurvatureShare"] == 1).all()
+    from tubemesh import pipeline
+    from tests.core.blockcases import side_branch
+    sk = side_branch(3.0)
+    surf = pipeline.convolution_surface(sk)
+    bs = pipeline.block_structure(sk, surf)
+    rep = {}
+    mesh = mesh_blocks(bs, surf, order=2, elements=2, report=rep)
+    share = mesh.cell_data["WallCurvatureShare"]
+    soft = np.unique(mesh.cell_data["BlockId"][share < 1])
+    assert rep["fallback_blocks"] > 0 and soft.tolist() == np.asarray(rep["fallback_block_ids"]).tolist()
+    assert 0 <= share.min() < 1

@@ -7,7 +7,8 @@ Input (port 0): skeleton vtkPolyData (polylines or 2-point lines) with a radius 
 (``Radius``, ``radius``, ``radii``, ``MaximumInscribedSphereRadius`` or ``RadiusArrayName``).
 
 Output port 0: vtkUnstructuredGrid of VTK_LAGRANGE_HEXAHEDRON (72) cells in VTK node order
-(VTK_HEXAHEDRON at order 1), cell data BlockId, BranchId, HigherOrderDegrees.
+(VTK_HEXAHEDRON at order 1), cell data BlockId, BranchId, WallCurvatureShare (1 where the wall
+follows the surface; below 1 where the validity fallback softened the block), HigherOrderDegrees.
 Output port 1: vtkUnstructuredGrid of the boundary quads (VTK_LAGRANGE_QUADRILATERAL, VTK_QUAD
 at order 1), cell data BoundaryId (0 wall, 1 inlet, 1 + k outlet k), point data MeshNodeId,
 field data BoundaryNames. Both outputs carry field data StageSeconds (seconds per stage,

@@ -335,8 +335,9 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
         moved_wall_nodes (wall nodes the fallback moved, of wall_nodes), max_wall_offset and
         mean_wall_offset (their distance from their projection onto the surface, an upper bound
         of their distance from it: the fidelity traded for validity, length units).
-    Returns HexMesh (cells (nc, (p+1)^3) tubemesh order, cell_data BlockId / BranchId,
-    boundary_faces (nq, (p+1)^2) outward, boundary_ids, boundary_names).
+    Returns HexMesh (cells (nc, (p+1)^3) tubemesh order, cell_data BlockId / BranchId /
+    WallCurvatureShare (float32: 1 where the wall follows the surface, else the share of its
+    curvature the fallback kept in the element's block), boundary_faces (nq, (p+1)^2) outward, boundary_ids, boundary_names).
     Raises MeshingError naming the block where a surface node cannot be placed.
     """
     p = int(order)
@@ -770,10 +771,16 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
             info["mean_wall_offset"] = float(off[moved].mean()) if moved.any() else 0.0
     if report is not None:
         report.update(info)
+    # per block, the smallest share of wall curvature the fallback left on its edges and faces
+    # (1: the wall follows the surface; straight wall edges count as 0), for users to see where
+    share = np.ones(nb)
+    if fallback and nb:
+        share = np.minimum(a_edge[block_edge].min(1), shares[level])
     branch = np.asarray(bs.block_branch)
     mesh = HexMesh(points=points, cells=cells, order=p,
                    cell_data={"BlockId": block_id.astype(np.int32),
-                              "BranchId": branch[block_id].astype(np.int32)},
+                              "BranchId": branch[block_id].astype(np.int32),
+                              "WallCurvatureShare": share[block_id].astype(np.float32)},
                    boundary_faces=qf[order_q], boundary_ids=qi[order_q],
                    boundary_names=tuple(bs.boundary_names))
     done("cells")
