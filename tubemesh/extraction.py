@@ -25,7 +25,7 @@ Units: any length unit; the skeleton is in the unit of the input vertices.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.sparse import coo_matrix, diags
@@ -70,6 +70,7 @@ class ExtractionOptions:
     surgery:        "tree" (minimum spanning tree of the clusters of all contracted vertices) or
                     "paths" (then re-routed along minimal paths of cost length / r^2 between the
                     tree's endpoints, kept when the endpoint and junction counts are unchanged).
+    path_cluster_size: cluster size (local radii) used to thin the minimal paths into a tree.
     extend_ends:    track endpoints of closed ends on until their inscribed sphere touches the
                     end cap (contraction leaves them short of it).
     keep_cycles:    keep genus-many cycles (True) or always return a tree (False).
@@ -100,6 +101,7 @@ class ExtractionOptions:
     radius_weighted_tree: bool = False
     radius_weight_power: float = 0.5
     surgery: str = "paths"
+    path_cluster_size: float = 0.5
     extend_ends: bool = True
 
 
@@ -721,12 +723,14 @@ def _tangents(points, edges):
     return t / np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-300)
 
 
-def _tree_graph(ids, mesh_edges, x, vc, rx, o, genus, radius_fn, inside, samples, stree, d_raw):
-    """Cluster the contracted vertices ids (at o.cluster_size local radii), join clusters that
-    share one of mesh_edges, reduce to a tree (plus genus cycles), refine and prune.
+def _tree_graph(ids, mesh_edges, x, vc, rx, o, genus, radius_fn, inside, samples, stree, d_raw,
+                min_count=4):
+    """Cluster the contracted vertices ids (at o.cluster_size local radii; clusters of fewer
+    than min_count vertices are stragglers, see :func:`_cluster`), join clusters that share
+    one of mesh_edges, reduce to a tree (plus genus cycles), refine and prune.
     Returns (_Graph, number of clusters)."""
     xs = x[ids]
-    lab_s = _cluster(xs, o.cluster_size * rx[ids], np.argsort(-rx[ids], kind="stable"))
+    lab_s = _cluster(xs, o.cluster_size * rx[ids], np.argsort(-rx[ids], kind="stable"), min_count=min_count)
     lab = -np.ones(len(x), np.int64)
     lab[ids] = lab_s
     k = int(lab_s.max()) + 1
@@ -766,8 +770,27 @@ def _path_graph(g, mesh_edges, x, vc, rx, o, genus, radius_fn, inside, samples, 
     from it. Returns the new graph, or None if its endpoint or junction count differs from g's."""
     from scipy.sparse.csgraph import dijkstra
     sk = g.skeleton()
+    if sk.n_cycles:
+        return None
+    # a short terminal branch whose tip is much thicker than its junction is a piece of the
+    # parent vessel hung on a junction that slid into a thinner branch (the tree took a short
+    # cut through the branch bases): its tip is no vessel end, so no path is routed to it
+    deg = sk.degree
+    drop = np.zeros(len(g.points), bool)
+    for ch in sk.branches:
+        if deg[ch[0]] == 1 and deg[ch[-1]] >= 3:
+            ch = ch[::-1]
+        if not (deg[ch[-1]] == 1 and deg[ch[0]] >= 3):
+            continue
+        r_j, r_tip = radius_fn(g.points[[ch[0], ch[-1]]])
+        if r_tip > 1.5 * r_j and _branch_length(g.points, ch) < 2.0 * r_tip:
+            drop[ch[1:]] = True
+    if drop.any():
+        rest = _Graph(g.points, g.edges)
+        rest.compact(~drop)
+        sk = rest.skeleton()
     ends = sk.endpoints
-    if len(ends) < 2 or sk.n_cycles:
+    if len(ends) < 2:
         return None
     r_in = d_raw * inside(x)
     pos = r_in[r_in > 0]
@@ -779,8 +802,8 @@ def _path_graph(g, mesh_edges, x, vc, rx, o, genus, radius_fn, inside, samples, 
     n = len(x)
     graph = coo_matrix((cost + 1e-300, (a, b)), shape=(n, n)).tocsr()
     graph = graph.maximum(graph.T)
-    _, end_v = cKDTree(x).query(g.points[ends])
-    root = int(end_v[np.argmax(radius_fn(g.points[ends]))])
+    _, end_v = cKDTree(x).query(sk.points[ends])
+    root = int(end_v[np.argmax(radius_fn(sk.points[ends]))])
     _, pred = dijkstra(graph, indices=root, return_predecessors=True)
     seen = np.zeros(n, bool)
     seen[root] = True
@@ -798,7 +821,12 @@ def _path_graph(g, mesh_edges, x, vc, rx, o, genus, radius_fn, inside, samples, 
         return None
     pe = np.asarray(pe, np.int64)
     ids = np.flatnonzero(seen)
-    g2, _ = _tree_graph(ids, pe, x, vc, rx, o, 0, radius_fn, inside, samples, stree, d_raw)
+    # the paths are curves already: cluster them finely, so that junctions closer than the
+    # tree's cluster size (the arch branches of an aorta, ~1 radius apart) stay apart
+    o2 = replace(o, cluster_size=o.path_cluster_size)
+    # (and keep every cluster: a thin branch's short path has only a few vertices, none of them
+    # a contraction straggler)
+    g2, _ = _tree_graph(ids, pe, x, vc, rx, o2, 0, radius_fn, inside, samples, stree, d_raw, min_count=1)
     sk2 = g2.skeleton()
     if len(sk2.endpoints) != len(ends) or len(sk2.junctions) != len(sk.junctions):
         return None
@@ -814,6 +842,7 @@ def _extend_ends(g: _Graph, cap_set, radius_fn, inside, samples, stree, max_step
     sk = g.skeleton()
     new_caps = set(cap_set)
     count = 0
+    tail_drop = np.zeros(len(g.points), bool)
     for end in sk.endpoints:
         if int(end) in cap_set:
             continue
@@ -822,6 +851,15 @@ def _extend_ends(g: _Graph, cap_set, radius_fn, inside, samples, stree, max_step
             chain = chain[::-1]
         if len(chain) < 2:
             continue
+        # an end pressed against the wall (a contracted vertex that never left it) cannot be
+        # tracked on: drop the tail whose radius is below half the branch's median, track on
+        # from the first point clear of the wall
+        r_ch = radius_fn(g.points[chain])
+        clear = np.flatnonzero(r_ch[:-1] >= 0.5 * np.median(r_ch))
+        if len(clear) and clear[0] > 0:
+            tail_drop[chain[:clear[0]]] = True
+            chain = chain[clear[0]:]
+            end = chain[0]
         p = g.points[end].copy()
         r0 = float(radius_fn(p)[0])
         # direction from a point about two radii back
@@ -872,6 +910,11 @@ def _extend_ends(g: _Graph, cap_set, radius_fn, inside, samples, stree, max_step
         ids = np.concatenate([[end], base + np.arange(len(pts))])
         g.edges = np.vstack([g.edges, np.c_[ids[:-1], ids[1:]]])
         count += 1
+    if tail_drop.any():
+        keep = np.ones(len(g.points), bool)  # the tracks were appended after the old points
+        keep[: len(tail_drop)] = ~tail_drop
+        new = g.compact(keep)
+        new_caps = set(int(new[i]) for i in new_caps)
     return count, new_caps
 
 
