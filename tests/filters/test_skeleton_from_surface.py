@@ -199,3 +199,65 @@ def test_binary_mask_label_and_ct_threshold_message():
     ct = read_image(case_path("iliac_bifurcation_vmtk", "aorta.mha"))  # raw CT: needs a threshold
     with pytest.raises(ValueError, match="outside the image range"):
         extract_skeleton(ct, threshold=-5000.0)
+
+
+def _flip_quad_diagonals(v, f, fraction, seed):
+    """Split a seeded `fraction` of the quads (pairs of nearly coplanar triangles sharing their
+    longest edge, the quad's diagonal) along the other diagonal, orientation kept."""
+    f = np.array(f, np.int64)
+    he = np.stack([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]], 1)
+    longest = np.sort(he[np.arange(len(f)), np.argmax(np.linalg.norm(v[he[..., 1]] - v[he[..., 0]], axis=2), 1)], 1)
+    _, inv, counts = np.unique(longest, axis=0, return_inverse=True, return_counts=True)
+    inv = inv.reshape(-1)
+    two = np.flatnonzero(counts[inv] == 2)
+    pairs = two[np.argsort(inv[two], kind="stable")].reshape(-1, 2)
+    n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    pairs = pairs[np.einsum("ij,ij->i", n[pairs[:, 0]], n[pairs[:, 1]]) > np.cos(np.radians(20))]
+    rng = np.random.default_rng(seed)
+    for t1, t2 in pairs[rng.choice(len(pairs), int(fraction * len(pairs)), replace=False)]:
+        k = int(np.flatnonzero(~np.isin(f[t1], f[t2]))[0])  # t1 = (c, a, b) with a -> b shared
+        c, a, b = f[t1][[k, (k + 1) % 3, (k + 2) % 3]]
+        d = int(np.setdiff1d(f[t2], [a, b])[0])
+        f[t1], f[t2] = (a, d, c), (d, b, c)
+    return f
+
+
+@pytest.fixture(scope="module")
+def synthaorta_001():
+    from tubemesh.vtkio.surface_io import load_triangles
+    v, f = load_triangles(case_path("synthaorta", "aorta_001_reference_ref4.vtu"), target_triangles=0)
+    return v, f, read_skeleton(case_path("synthaorta", "aorta_001_skeleton.vtp"))
+
+
+def test_synthaorta_diagonal_flips_do_not_matter(synthaorta_001):
+    """The surface's quads split the other way (20 %, as Debian's VTK 9.2 splits some of them)
+    must give the same topology and stay as close to the authors' skeleton (this seed gave a
+    3/6 topology and 0.15 local radii when the tree surgery and the re-centring decided)."""
+    from tubemesh.extraction import skeleton_from_triangles
+    v, f, ref = synthaorta_001
+    f2 = _flip_quad_diagonals(v, f, 0.20, seed=2007)
+    assert (np.sort(f2, 1) != np.sort(f, 1)).any(1).sum() > 500  # the flip really happened
+    for faces in (f, f2):
+        sk = skeleton_from_triangles(v, faces)
+        assert len(sk.junctions) == 3 and len(sk.endpoints) == 5 and sk.n_cycles == 0
+        dist, rad_err = compare(sk, ref)
+        assert dist < 0.10, dist
+        assert rad_err < 0.15, rad_err
+
+
+def test_synthaorta_vertex_and_face_order_do_not_matter(synthaorta_001):
+    """Permuting vertices, faces and the corners inside each face gives the same skeleton."""
+    from tubemesh.extraction import skeleton_from_triangles
+    v, f, _ = synthaorta_001
+    rng = np.random.default_rng(5)
+    pv = rng.permutation(len(v))
+    inv = np.argsort(pv)
+    f2 = inv[f][rng.permutation(len(f))]
+    f2 = np.take_along_axis(f2, (np.arange(3)[None] + rng.integers(0, 3, len(f2))[:, None]) % 3, 1)
+    a = skeleton_from_triangles(v, f)
+    b = skeleton_from_triangles(v[pv], f2)
+    assert (len(a.junctions), len(a.endpoints)) == (len(b.junctions), len(b.endpoints))
+    pts, _ = dense(a)
+    d, _ = cKDTree(pts).query(b.points)
+    assert np.mean(d) < 0.01 * np.median(a.radii), np.mean(d) / np.median(a.radii)
