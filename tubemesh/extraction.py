@@ -15,11 +15,21 @@ Pipeline (paper §2.1 and §4.1; Au et al. 2008, "Skeleton extraction by mesh co
    the surface: :class:`InsideTest`), junctions go to the largest inscribed sphere nearby,
    stubs whose inscribed sphere stays inside the rest of the skeleton are pruned, close
    junctions merged. The tree is then re-routed along minimal paths of cost length / r^2 over
-   the contracted mesh (like VMTK's centerlines) when that keeps its topology.
+   the contracted mesh (like VMTK's centerlines) from its thickest end to its other ends (not
+   to thick stubs hung on a thin junction), thinned at 0.5 local radii, and kept when that
+   keeps its topology.
 5. Ends: open ends end at their cap centres; closed ends are tracked on until the inscribed
-   sphere touches the end cap. Branches are smoothed, resampled at a spacing tied to the
-   radius and re-centred in their cross-sections; the radius of each point is its distance to
-   the surface (KD-tree of vertices, edge midpoints and face centroids).
+   sphere touches the end cap (a tail stuck on the wall is dropped first). Branches are
+   smoothed, resampled at a spacing tied to the radius and pushed back onto the medial axis
+   (optionally re-centred in their cross-sections; off by default); the radius of each point
+   is its distance to the surface (KD-tree of vertices, edge midpoints and face centroids).
+
+Robustness to the triangulation (benchmarks/skeleton_sensitivity.py): splitting quads along
+the other diagonal, reordering or jittering the input must not change the answer. Every step
+after the contraction is order-independent (stable sorts, seeds by decreasing radius), and
+the steps that amplified the contraction's small triangulation-dependent differences (hard
+slab centring, unconditional smoothing, the cluster tree through the branch bases of an
+aortic arch) were replaced by monotone or path-based ones.
 
 Units: any length unit; the skeleton is in the unit of the input vertices.
 """
@@ -140,7 +150,8 @@ def clean_triangles(vertices, faces, merge_tol: float = 1e-7, largest_only: bool
 
     vertices: (n, 3) float; faces: (m, 3) int. merge_tol is relative to the bounding-box
     diagonal. With largest_only the largest connected piece (by triangle count) is kept.
-    Returns (vertices (n', 3) float, faces (m', 3) int64).
+    Returns (vertices (n', 3) float, faces (m', 3) int64), both in a canonical order (vertices
+    by rounded position, faces lexicographically), independent of the input's order.
     """
     v = np.asarray(vertices, float).reshape(-1, 3)
     f = np.asarray(faces, np.int64).reshape(-1, 3)
@@ -158,6 +169,11 @@ def clean_triangles(vertices, faces, merge_tol: float = 1e-7, largest_only: bool
     f = f[triangle_areas(v, f) > (1e-12 * diag) ** 2]
     _, keep = np.unique(np.sort(f, axis=1), axis=0, return_index=True)
     f = f[np.sort(keep)]
+    # canonical face order (vertices are already ordered by position): each face starts at its
+    # smallest index (orientation kept), faces sorted, so the input's order cannot matter
+    rot = np.argmin(f, axis=1)
+    f = np.take_along_axis(f, (np.arange(3)[None, :] + rot[:, None]) % 3, axis=1)
+    f = f[np.lexsort((f[:, 2], f[:, 1], f[:, 0]))]
     if len(f) == 0:
         raise ExtractionError("the surface has only degenerate triangles")
     if largest_only:

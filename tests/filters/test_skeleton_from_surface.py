@@ -247,7 +247,8 @@ def test_synthaorta_diagonal_flips_do_not_matter(synthaorta_001):
 
 
 def test_synthaorta_vertex_and_face_order_do_not_matter(synthaorta_001):
-    """Permuting vertices, faces and the corners inside each face gives the same skeleton."""
+    """Permuting vertices, faces and the corners inside each face gives the same skeleton
+    (clean_triangles puts both in a canonical order)."""
     from tubemesh.extraction import skeleton_from_triangles
     v, f, _ = synthaorta_001
     rng = np.random.default_rng(5)
@@ -260,4 +261,5 @@ def test_synthaorta_vertex_and_face_order_do_not_matter(synthaorta_001):
     assert (len(a.junctions), len(a.endpoints)) == (len(b.junctions), len(b.endpoints))
     pts, _ = dense(a)
     d, _ = cKDTree(pts).query(b.points)
-    assert np.mean(d) < 0.01 * np.median(a.radii), np.mean(d) / np.median(a.radii)
+    assert len(a.points) == len(b.points)
+    assert d.max() < 1e-6 * np.median(a.radii), d.max() / np.median(a.radii)
