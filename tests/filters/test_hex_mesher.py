@@ -71,3 +71,15 @@ def test_mesher_filter_wall_nodes(tube_poly):
     assert err["gauss-lobatto"] < 3e-4, err
     with pytest.raises(ValueError):
         HighOrderHexMesher().SetWallNodes("random")
+
+
+def test_mesher_filter_reports_progress(tube_poly):
+    """ParaView's progress bar: ProgressEvents rise from 0 to 1 through the surface, block and
+    mesher stages."""
+    from vtkmodules.vtkCommonCore import vtkCommand
+    f = HighOrderHexMesher()
+    f.SetInputData(tube_poly)
+    seen = []
+    f.AddObserver(vtkCommand.ProgressEvent, lambda obj, ev: seen.append(obj.GetProgress()))
+    f.Update()
+    assert len(seen) >= 5 and seen == sorted(seen) and seen[-1] == pytest.approx(1.0)

@@ -202,15 +202,18 @@ class HighOrderHexMesher(VTKPythonAlgorithmBase):
         t = time.perf_counter()
         surface = pipeline.convolution_surface(skeleton, self._iso)
         seconds["surface"] = time.perf_counter() - t
+        self.UpdateProgress(0.05)
         t = time.perf_counter()
         blocks = pipeline.block_structure(skeleton, surface, core_ratio=self._core, min_spacing=self._spacing,
                                           min_angle=self._angle, inlet=None if self._inlet < 0 else self._inlet)
         seconds["blocks"] = time.perf_counter() - t
+        self.UpdateProgress(0.15)
         stages, fallback = {}, {}
         mesh = mesh_blocks(blocks, surface, order=self._order, elements=self._elements,
                            grading=self._grading, grading_kind=self._kind,
                            geometry_order=self._geometry_order or None, timings=stages, report=fallback,
-                           wall_nodes=self._wall_nodes)
+                           wall_nodes=self._wall_nodes,
+                           progress=lambda stage, f: self.UpdateProgress(0.15 + 0.75 * min(f, 1.0)))
         self.fallback = fallback
         seconds.update({f"mesh_{k}": v for k, v in stages.items()})
         t = time.perf_counter()
