@@ -1055,7 +1055,7 @@ def _place_junctions(g, x, d_raw, radius_fn, inside):
 
 def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None = None,
                             name: str = "skeleton", info: dict | None = None,
-                            distance_surface: tuple | None = None) -> Skeleton:
+                            distance_surface: tuple | None = None, progress=None) -> Skeleton:
     """Curve skeleton with radii of a triangle surface (closed, or open-ended: ends are capped).
 
     vertices: (n, 3) float in any unit; faces: (m, 3) int. Returns a validated
@@ -1063,8 +1063,11 @@ def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None =
     If info is a dict, it is filled with diagnostics (iterations, area ratio, caps, genus, ...).
     distance_surface: optional (vertices, faces) of a finer version of the same surface (e.g.
     before decimation) used for radii and centring; the contraction runs on (vertices, faces).
+    progress: optional callable(stage: str, fraction: float), called after the contraction,
+    the surgery and the end extension.
     """
     o = options or ExtractionOptions()
+    report = progress or (lambda stage, fraction: None)
     v, f = clean_triangles(vertices, faces)
     if len(f) < 20:
         raise ExtractionError(f"the surface has only {len(f)} usable triangles; a vessel needs hundreds")
@@ -1083,6 +1086,7 @@ def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None =
     con = contract_mesh(vc, fc, max_iterations=o.max_iterations, area_ratio=o.area_ratio, s_l=o.s_l,
                         wl0_factor=o.wl0_factor)
     x = con.points
+    report("contraction", 0.6)
     rx = radius_fn(x)
     # smooth the radius estimate over the mesh so stragglers get their neighbourhood's size
     nv = len(vc)
@@ -1105,12 +1109,14 @@ def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None =
         if g2 is not None:
             g, surgery = g2, "paths"
     ncomp = g.skeleton().n_components
+    report("surgery", 0.8)
 
     attached, cap_set = _attach_caps(g, vc[caps] if len(caps) else np.zeros((0, 3)), cap_r, _diag(vc))
     extended = 0
     if o.extend_ends:
         extended, cap_set = _extend_ends(g, cap_set, radius_fn, inside, samples, stree)
     p, e, cap_nodes = _resample_graph(g, cap_set, radius_fn, o)
+    report("ends", 0.9)
 
     # re-centre in the cross-sections (away from junctions), then radii
     degree = np.bincount(e.ravel(), minlength=len(p))

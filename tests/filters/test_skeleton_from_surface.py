@@ -263,3 +263,22 @@ def test_synthaorta_vertex_and_face_order_do_not_matter(synthaorta_001):
     d, _ = cKDTree(pts).query(b.points)
     assert len(a.points) == len(b.points)
     assert d.max() < 1e-6 * np.median(a.radii), d.max() / np.median(a.radii)
+
+
+def test_progress_events_on_the_demo_bifurcation_surface():
+    """ParaView's progress bar: the filter reports rising progress up to 1 (no case data: the
+    boundary of our own mesh of the bundled bifurcation)."""
+    from vtkmodules.vtkCommonCore import vtkCommand
+    from tubemesh.pipeline import mesh_skeleton
+    from tubemesh.skeleton import read_csv
+    from tubemesh.vtkio.hexmesh import boundary_to_vtk
+    from tubemesh.cli.demo import example_path
+    mesh, *_ = mesh_skeleton(read_csv(example_path("bifurcation_demo")), order=2, elements=1)
+    f = SkeletonFromSurface()
+    f.SetInputDataObject(boundary_to_vtk(mesh))
+    seen = []
+    f.AddObserver(vtkCommand.ProgressEvent, lambda obj, ev: seen.append(obj.GetProgress()))
+    f.Update()
+    sk = polydata_to_skeleton(f.GetOutputDataObject(0), merge_tol=0.0)
+    assert len(sk.junctions) == 1 and len(sk.endpoints) == 3
+    assert len(seen) >= 4 and seen == sorted(seen) and seen[-1] == pytest.approx(1.0), seen

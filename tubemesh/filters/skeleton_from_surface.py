@@ -25,7 +25,7 @@ def is_centerline(poly) -> bool:
 
 
 def extract_skeleton(data, target_triangles=10000, spacing=1.0, prune_length=1.0, threshold=None,
-                     label=None, info=None, name="skeleton"):
+                     label=None, info=None, name="skeleton", progress=None):
     """vtkPolyData / vtkImageData / any vtkDataSet -> tubemesh Skeleton (validated)."""
     if is_centerline(data):
         return polydata_to_skeleton(data, name=name)
@@ -36,7 +36,7 @@ def extract_skeleton(data, target_triangles=10000, spacing=1.0, prune_length=1.0
     full = polydata_to_triangles(surf)
     v, f = polydata_to_triangles(decimate(surf, int(target_triangles)))
     opts = ExtractionOptions(spacing=float(spacing), prune_length=float(prune_length))
-    return skeleton_from_triangles(v, f, opts, name=name, info=info, distance_surface=full)
+    return skeleton_from_triangles(v, f, opts, name=name, info=info, distance_surface=full, progress=progress)
 
 
 class SkeletonFromSurface(VTKPythonAlgorithmBase):
@@ -105,7 +105,8 @@ class SkeletonFromSurface(VTKPythonAlgorithmBase):
             raise ValueError("SkeletonFromSurface: the input is empty")
         self.info = {}
         sk = extract_skeleton(data, self._target, self._spacing, self._prune, self._threshold,
-                              self._label if self._label >= 0 else None, info=self.info)
+                              self._label if self._label >= 0 else None, info=self.info,
+                              progress=lambda stage, f: self.UpdateProgress(0.1 + 0.9 * f))
         out = vtkPolyData.GetData(outInfo, 0)
         out.ShallowCopy(skeleton_to_polydata(sk))
         return 1
