@@ -57,6 +57,39 @@ def test_metaimage_direction_matrix_is_applied(tmp_path):
     assert abs(r.mean() - 5.0) < 0.05 and r.std() < 0.05, (r.mean(), r.std())
 
 
+def test_nifti_orientation_is_applied(tmp_path):
+    """A NIfTI whose qform rotates and shifts the voxel grid: the level-set sphere's surface
+    lands around the sphere's world centre (VTK's reader alone leaves it at the origin)."""
+    from vtkmodules.vtkCommonDataModel import vtkImageData
+    from vtkmodules.vtkCommonMath import vtkMatrix4x4
+    from vtkmodules.vtkIOImage import vtkNIFTIImageWriter
+    from tubemesh.vtkio.arrays import to_vtk_array
+    n, h = 30, 0.5
+    img = vtkImageData()
+    img.SetDimensions(n, n, n)
+    img.SetSpacing(h, h, h)
+    g = np.mgrid[0:n, 0:n, 0:n].astype(float) * h                      # data coordinates
+    c = np.full(3, (n - 1) / 2 * h)
+    lev = np.sqrt(((g - c[:, None, None, None]) ** 2).sum(0)) - 5.0
+    img.GetPointData().SetScalars(to_vtk_array(lev.transpose(2, 1, 0).ravel().astype(np.float32), "levelset"))
+    R = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    t = np.array([40.0, -25.0, 12.0])
+    m = vtkMatrix4x4()
+    for i in range(3):
+        for j in range(3):
+            m.SetElement(i, j, R[i, j])
+        m.SetElement(i, 3, t[i])
+    w = vtkNIFTIImageWriter()
+    w.SetInputData(img)
+    w.SetFileName(str(tmp_path / "sphere.nii"))
+    w.SetQFormMatrix(m)
+    w.Write()
+    v, _ = polydata_to_triangles(image_to_surface(read_image(tmp_path / "sphere.nii"), threshold=0.0,
+                                                  smoothing_iterations=0))
+    r = np.linalg.norm(v - (t + R @ c), axis=1)
+    assert abs(r.mean() - 5.0) < 0.05 and r.std() < 0.05, (r.mean(), r.std())
+
+
 def test_triangles_roundtrip_and_decimate():
     from vtkmodules.vtkFiltersSources import vtkSphereSource
     s = vtkSphereSource()

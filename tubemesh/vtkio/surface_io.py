@@ -163,6 +163,16 @@ def read_image(path) -> vtkImageData:
         if D is not None and _direction(img).tolist() != D.tolist():
             # VTK <= 9.2 (ParaView 5.11) ignores the header's TransformMatrix
             img.SetDirectionMatrix(*D.ravel().tolist())
+    elif s in (".nii", ".nii.gz"):
+        # VTK's reader leaves the image at the origin and hands out the NIfTI orientation
+        # (sform if set, else qform) as a matrix from its data coordinates to NIfTI world (RAS)
+        m = r.GetSFormMatrix() or r.GetQFormMatrix()
+        if m is not None:
+            M = np.array([[m.GetElement(i, j) for j in range(4)] for i in range(4)])
+            u, _, vt = np.linalg.svd(M[:3, :3])
+            R = u @ vt                                      # rotation part (sform may scale)
+            img.SetOrigin(*(M[:3, 3] + M[:3, :3] @ np.asarray(img.GetOrigin())).tolist())
+            img.SetDirectionMatrix(*R.ravel().tolist())
     return img
 
 
