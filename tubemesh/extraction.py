@@ -54,6 +54,10 @@ class ExtractionError(SkeletonError):
     """The surface cannot be turned into a skeleton; the message says why and what to change."""
 
 
+class _SingleCluster(ExtractionError):
+    """The contracted vertices fell into one cluster (see :func:`_tree_graph`)."""
+
+
 @dataclass
 class ExtractionOptions:
     """Parameters of :func:`skeleton_from_triangles` (all lengths relative to the local radius).
@@ -83,6 +87,9 @@ class ExtractionOptions:
     path_cluster_size: cluster size (local radii) used to thin the minimal paths into a tree.
     extend_ends:    track endpoints of closed ends on until their inscribed sphere touches the
                     end cap (contraction leaves them short of it).
+    sliver_max_cot: if the contraction (cotangents clamped to [0, 5]) collapses the surface into
+                    a single cluster, it is redone with each triangle's exact cotangents scaled
+                    to at most this magnitude (see :func:`cotangent_laplacian`, obtuse="scale").
     keep_cycles:    keep genus-many cycles (True) or always return a tree (False).
     center:         re-centre the resampled points in their local cross-sections (area centroid
                     of the face centroids in a thin slab). Off by default: it pulls the medial
@@ -113,6 +120,7 @@ class ExtractionOptions:
     surgery: str = "paths"
     path_cluster_size: float = 0.5
     extend_ends: bool = True
+    sliver_max_cot: float = 1000.0
 
 
 @dataclass
@@ -323,28 +331,41 @@ def inside_closed_surface(points, vertices, faces) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------- contraction
-def cotangent_laplacian(vertices, faces, max_cot: float = 5.0):
+def cotangent_laplacian(vertices, faces, max_cot: float = 5.0, obtuse: str = "clamp"):
     """Symmetric cotangent weight matrix L (n, n) csr with L_ij = cot a + cot b, L_ii = -sum.
 
     Robust: cotangents come from dot/|cross| with the cross product floored relative to the
-    edge lengths (degenerate triangles give finite values), then clamped to [0, max_cot]
-    (obtuse angles do not produce negative weights).
+    edge lengths (degenerate triangles give finite values). obtuse="clamp" (default) clamps
+    each cotangent to [0, max_cot] (obtuse angles do not produce negative weights).
+    obtuse="scale" instead scales the three cotangents of a triangle together so that none
+    exceeds max_cot in magnitude: each triangle still pulls its vertices along its exact area
+    gradient, only less hard, and an obtuse triangle keeps its negative weight. That weight
+    cancels the pull of the other two along an obtuse sliver; clamped away, a wall of slivers
+    (quadric decimation of a cylinder leaves triangles 8 radii long) contracts along the
+    vessel as fast as across it and a short tube collapses to a point.
     """
     v = np.asarray(vertices, float)
     f = np.asarray(faces, np.int64)
     n = len(v)
-    rows, cols, vals = [], [], []
+    cots = []
     for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
         a = v[f[:, j]] - v[f[:, i]]
         b = v[f[:, k]] - v[f[:, i]]
         dot = np.einsum("ij,ij->i", a, b)
         cr = np.linalg.norm(np.cross(a, b), axis=1)
         scale = np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1)
-        cot = dot / np.maximum(cr, 1e-12 * scale + 1e-300)
-        cot = np.clip(np.nan_to_num(cot, nan=0.0, posinf=max_cot, neginf=0.0), 0.0, max_cot)
+        cots.append(np.nan_to_num(dot / np.maximum(cr, 1e-12 * scale + 1e-300), nan=0.0))
+    cots = np.stack(cots, 1)  # (m, 3): cotangent at corner 0, 1, 2
+    if obtuse == "scale":
+        peak = np.abs(cots).max(1)
+        cots = cots * np.minimum(1.0, max_cot / np.maximum(peak, 1e-300))[:, None]
+    else:
+        cots = np.clip(np.nan_to_num(cots, posinf=max_cot, neginf=0.0), 0.0, max_cot)
+    rows, cols, vals = [], [], []
+    for c, (i, j, k) in enumerate(((0, 1, 2), (1, 2, 0), (2, 0, 1))):
         rows += [f[:, j], f[:, k]]
         cols += [f[:, k], f[:, j]]
-        vals += [cot, cot]
+        vals += [cots[:, c], cots[:, c]]
     w = coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)).tocsr()
     return (w - diags(np.asarray(w.sum(axis=1)).ravel())).tocsr()
 
@@ -357,7 +378,7 @@ def _one_ring_area(vertices, faces, n):
 def contract_mesh(vertices, faces, max_iterations: int = 30, area_ratio: float = 1e-4,
                   s_l: float = 2.0, wl0: float | None = None, wh0: float = 1.0,
                   max_wl: float = 2048.0, max_wh: float = 1e4, stall: float = 0.9,
-                  wl0_factor: float = 1.0) -> ContractionResult:
+                  wl0_factor: float = 1.0, max_cot: float = 5.0, obtuse: str = "clamp") -> ContractionResult:
     """Implicit Laplacian mesh contraction (Au et al. 2008).
 
     vertices: (n, 3) float, faces: (m, 3) int of a closed triangle surface. Each iteration
@@ -367,7 +388,8 @@ def contract_mesh(vertices, faces, max_iterations: int = 30, area_ratio: float =
     of the unit. wl0 defaults to wl0_factor / (10 sqrt(mean triangle area)) in those coordinates.
     Stops when the total area falls below area_ratio times the initial area, or when an
     iteration no longer reduces it below stall times the best so far (the collapsed curve then
-    only drifts); the iterate with the smallest area is returned.
+    only drifts); the iterate with the smallest area is returned. max_cot and obtuse are
+    passed to :func:`cotangent_laplacian`.
     """
     v0 = np.asarray(vertices, float)
     f = np.asarray(faces, np.int64)
@@ -385,7 +407,7 @@ def contract_mesh(vertices, faces, max_iterations: int = 30, area_ratio: float =
     best_x, best_ratio, best_it = x, 1.0, 0
     it = 0
     for it in range(1, max_iterations + 1):
-        lap = cotangent_laplacian(x, f)
+        lap = cotangent_laplacian(x, f, max_cot=max_cot, obtuse=obtuse)
         a = (wl * wl) * (lap.T @ lap) + diags(wh * wh)
         rhs = (wh * wh)[:, None] * x
         try:
@@ -756,8 +778,8 @@ def _tree_graph(ids, mesh_edges, x, vc, rx, o, genus, radius_fn, inside, samples
     he = he[(he >= 0).all(1) & (he[:, 0] != he[:, 1])]
     he = np.unique(he, axis=0)
     if len(he) == 0:
-        raise ExtractionError("the contracted surface fell into a single cluster: no tube found (is the "
-                              "input a vessel surface? if so, raise TargetTriangles / --target-triangles)")
+        raise _SingleCluster("the contracted surface fell into a single cluster: no tube found (is the "
+                             "input a vessel surface? if so, raise TargetTriangles / --target-triangles)")
     # edge weight: length, optionally over the inscribed radius along it
     length = np.linalg.norm(cx[he[:, 0]] - cx[he[:, 1]], axis=1) + 1e-12 * _diag(vc)
     w = length
@@ -1053,6 +1075,35 @@ def _place_junctions(g, x, d_raw, radius_fn, inside):
                 g.points[jn] = x[cand[best]]
 
 
+def _axis_graph(x, vc, fc, radius_fn, inside, samples, stree):
+    """Skeleton of a tube about as long as wide, whose contraction fell into one cluster: a
+    segment of half a radius on its long axis through the middle of the contracted vertices x
+    (:func:`_extend_ends` grows it to the ends). The axis is the contracted cloud's main axis
+    if it is clearly elongated, else the surface's (area-weighted face centroids). A surface
+    with no clear long axis (a sphere) raises ExtractionError."""
+    def main_axis(p, w):
+        c = np.average(p, axis=0, weights=w)
+        cov = np.cov((p - c).T, aweights=w)
+        val, vec = np.linalg.eigh(cov)
+        return c, vec[:, -1], val[-1] / max(val[-2], 1e-300)
+    c_x, ax_x, ratio_x = main_axis(x, None)
+    a = triangle_areas(vc, fc)
+    _, ax_s, ratio_s = main_axis(vc[fc].mean(1), a)
+    if ratio_x >= 4.0:
+        axis = ax_x
+    elif ratio_s >= 1.15:
+        axis = ax_s
+    else:
+        raise ExtractionError("the contracted surface fell into a single cluster and the surface has no "
+                              f"long axis (variance ratio {ratio_s:.2f}): no tube found (is the input a "
+                              "vessel surface? if so, raise TargetTriangles / --target-triangles)")
+    axis = axis * np.sign(axis[np.argmax(np.abs(axis))])  # canonical sign
+    c = c_x if inside(c_x[None])[0] else vc.mean(0)
+    c = _medial(c[None], np.zeros((0, 2), np.int64), samples, stree, inside=inside)[0]
+    r = float(radius_fn(c)[0])
+    return _Graph(c + np.outer([-0.25, 0.25], axis) * r, [[0, 1]])
+
+
 def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None = None,
                             name: str = "skeleton", info: dict | None = None,
                             distance_surface: tuple | None = None, progress=None) -> Skeleton:
@@ -1083,28 +1134,46 @@ def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None =
 
     vc, fc, caps, cap_r = cap_boundary_loops(v, f)
     genus = surface_genus(vc, fc)
-    con = contract_mesh(vc, fc, max_iterations=o.max_iterations, area_ratio=o.area_ratio, s_l=o.s_l,
-                        wl0_factor=o.wl0_factor)
-    x = con.points
-    report("contraction", 0.6)
-    rx = radius_fn(x)
-    # smooth the radius estimate over the mesh so stragglers get their neighbourhood's size
     nv = len(vc)
     ee = _edges(fc)
     adj = coo_matrix((np.ones(len(ee)), tuple(ee.T)), shape=(nv, nv)).tocsr()
     adj = adj.maximum(adj.T) + diags(np.ones(nv))
     adj = diags(1.0 / np.asarray(adj.sum(1)).ravel()) @ adj
-    for _ in range(10):
-        rx = adj @ rx
-    rx = np.maximum(rx, 0.05 * np.median(rx))
     inside = InsideTest(vc, fc)
-
-    d_raw = radius_fn(x)
     mesh_edges = np.unique(np.sort(_edges(fc), axis=1), axis=0)
-    g, k = _tree_graph(np.arange(len(x)), mesh_edges, x, vc, rx, o, genus, radius_fn, inside,
-                       samples, stree, d_raw)
+
+    def contract(**laplacian):
+        c = contract_mesh(vc, fc, max_iterations=o.max_iterations, area_ratio=o.area_ratio, s_l=o.s_l,
+                          wl0_factor=o.wl0_factor, **laplacian)
+        r = radius_fn(c.points)
+        # smooth the radius estimate over the mesh so stragglers get their neighbourhood's size
+        for _ in range(10):
+            r = adj @ r
+        return c, np.maximum(r, 0.05 * np.median(r)), radius_fn(c.points)
+
+    con, rx, d_raw = contract()
+    x = con.points
+    report("contraction", 0.6)
+    contraction = "clamped"
     surgery = "tree"
-    if o.surgery == "paths":
+    try:
+        g, k = _tree_graph(np.arange(len(x)), mesh_edges, x, vc, rx, o, genus, radius_fn, inside,
+                           samples, stree, d_raw)
+    except _SingleCluster:
+        # obtuse slivers (a decimated short tube): with their negative cotangent clamped away the
+        # wall contracts along the vessel as fast as across it, down to a point. Contract again
+        # with the triangles' exact (scaled) cotangents, which do not shorten the vessel
+        con, rx, d_raw = contract(obtuse="scale", max_cot=o.sliver_max_cot)
+        x = con.points
+        contraction = "scaled"
+        try:
+            g, k = _tree_graph(np.arange(len(x)), mesh_edges, x, vc, rx, o, genus, radius_fn, inside,
+                               samples, stree, d_raw)
+        except _SingleCluster:
+            # a tube about as long as wide contracts to a blob shorter than one cluster: its
+            # skeleton is a short piece of its long axis, grown to the ends below
+            g, k, surgery = _axis_graph(x, vc, fc, radius_fn, inside, samples, stree), 1, "axis"
+    if o.surgery == "paths" and surgery == "tree":
         g2 = _path_graph(g, mesh_edges, x, vc, rx, o, genus, radius_fn, inside, samples, stree, d_raw)
         if g2 is not None:
             g, surgery = g2, "paths"
@@ -1146,5 +1215,5 @@ def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None =
         info.update(iterations=con.iterations, area_ratio=con.area_ratio, area_history=con.history,
                     caps=int(len(caps)), caps_attached=attached, genus=int(genus), clusters=k,
                     triangles=int(len(f)), graph_components=int(ncomp), surgery=surgery,
-                    ends_extended=int(extended))
+                    ends_extended=int(extended), contraction=contraction)
     return Skeleton(p, radii, e, name=name).validate()
