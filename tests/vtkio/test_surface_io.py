@@ -90,6 +90,42 @@ def test_nifti_orientation_is_applied(tmp_path):
     assert abs(r.mean() - 5.0) < 0.05 and r.std() < 0.05, (r.mean(), r.std())
 
 
+@pytest.mark.parametrize("layers", [0, 2])
+def test_nrrd_space_directions_and_layers(tmp_path, layers):
+    """NRRD (3D Slicer's format): gzip data, space origin and rotated, anisotropic space
+    directions; with layers, a 4D .seg.nrrd-like mask whose union is the sphere. The surface
+    lands around the sphere's world centre with its world radius."""
+    import gzip
+    n = (24, 26, 28)
+    D = np.array([[0.0, -0.5, 0.0], [0.45, 0.0, 0.0], [0.0, 0.0, 0.4]])     # columns = axis vectors
+    origin = np.array([-12.0, 7.0, 3.0])
+    ijk = np.stack(np.meshgrid(*(np.arange(k) for k in n), indexing="ij"), -1)   # (i, j, k, 3)
+    xyz = origin + ijk @ D.T
+    centre = origin + D @ ((np.array(n) - 1) / 2.0)
+    lev = np.linalg.norm(xyz - centre, axis=-1) - 4.0
+    if layers:
+        mask = (lev < 0).astype(np.uint8)
+        half = xyz[..., 0] < centre[0]
+        vol = np.stack([mask * half, mask * ~half], 0)                   # (layer, i, j, k)
+        # NRRD: the first axis (the layers) varies fastest
+        data, typ, sizes, dirs = vol.transpose(3, 2, 1, 0), "uint8", f"{layers} {n[0]} {n[1]} {n[2]}", "none "
+        thr = 0.5
+    else:
+        data, typ, sizes, dirs, thr = lev.transpose(2, 1, 0).astype("<f4"), "float", f"{n[0]} {n[1]} {n[2]}", "", 0.0
+    dirs += " ".join("(" + ",".join(f"{x:g}" for x in D[:, a]) + ")" for a in range(3))
+    head = (f"NRRD0004\ntype: {typ}\ndimension: {len(sizes.split())}\nspace: left-posterior-superior\n"
+            f"sizes: {sizes}\nspace directions: {dirs}\nendian: little\nencoding: gzip\n"
+            f"space origin: ({origin[0]:g},{origin[1]:g},{origin[2]:g})\n\n")
+    path = tmp_path / "sphere.nrrd"
+    path.write_bytes(head.encode() + gzip.compress(np.ascontiguousarray(data).tobytes()))
+    img = read_image(path)
+    assert img.GetDimensions() == n
+    v, _ = polydata_to_triangles(image_to_surface(img, threshold=thr, smoothing_iterations=0 if not layers else 20))
+    r = np.linalg.norm(v - centre, axis=1)
+    # measured: level set 3.998 +- 0.002; union of two binary layers 3.996 +- 0.044 (voxel ~0.45)
+    assert abs(r.mean() - 4.0) < 0.02 and r.std() < (0.01 if not layers else 0.1), (r.mean(), r.std())
+
+
 def test_triangles_roundtrip_and_decimate():
     from vtkmodules.vtkFiltersSources import vtkSphereSource
     s = vtkSphereSource()

@@ -145,7 +145,7 @@ def read_image(path) -> vtkImageData:
     elif s in (".nii", ".nii.gz"):
         from vtkmodules.vtkIOImage import vtkNIFTIImageReader as R
     elif s in (".nrrd", ".nhdr"):
-        from vtkmodules.vtkIOImage import vtkNrrdReader as R
+        return read_nrrd(path)
     elif s == ".vti":
         from vtkmodules.vtkIOXML import vtkXMLImageDataReader as R
     elif s == ".vtk":
@@ -173,6 +173,80 @@ def read_image(path) -> vtkImageData:
             R = u @ vt                                      # rotation part (sform may scale)
             img.SetOrigin(*(M[:3, 3] + M[:3, :3] @ np.asarray(img.GetOrigin())).tolist())
             img.SetDirectionMatrix(*R.ravel().tolist())
+    return img
+
+
+_NRRD_TYPES = {
+    "int8": "i1", "signed char": "i1", "uint8": "u1", "unsigned char": "u1", "uchar": "u1",
+    "int16": "i2", "short": "i2", "short int": "i2", "signed short": "i2", "signed short int": "i2",
+    "uint16": "u2", "ushort": "u2", "unsigned short": "u2", "unsigned short int": "u2",
+    "int32": "i4", "int": "i4", "signed int": "i4", "uint32": "u4", "uint": "u4", "unsigned int": "u4",
+    "int64": "i8", "longlong": "i8", "long long": "i8", "long long int": "i8",
+    "uint64": "u8", "ulonglong": "u8", "unsigned long long": "u8", "unsigned long long int": "u8",
+    "float": "f4", "double": "f8"}
+
+
+def read_nrrd(path) -> vtkImageData:
+    """NRRD / NHDR image (3D Slicer's format, .seg.nrrd included) -> vtkImageData with the
+    header's space origin, spacing and space directions (VTK's own reader drops the directions).
+
+    Supports raw and gzip encodings, attached or detached ("data file") data, 3 spatial axes
+    plus at most one non-spatial axis (segment layers or vector components: combined by
+    their maximum, i.e. the union of binary layers). Coordinates stay in the header's space
+    (LPS for Slicer, like DICOM/ITK).
+    """
+    import gzip
+    import re
+    path = Path(path)
+    raw = path.read_bytes()
+    end = raw.find(b"\n\n")
+    if not raw.startswith(b"NRRD") or end < 0:
+        raise ValueError(f"{path}: not a NRRD file (no 'NRRD' magic or no blank line after the header)")
+    fields = {}
+    for line in raw[:end].decode("latin-1").splitlines()[1:]:
+        if line.startswith("#") or ":" not in line:
+            continue
+        key, _, value = line.partition(":")
+        fields[key.strip().lower()] = value.lstrip("=").strip()
+    try:
+        dtype = np.dtype(_NRRD_TYPES[fields["type"].lower()])
+        sizes = [int(v) for v in fields["sizes"].split()]
+    except KeyError as exc:
+        raise ValueError(f"{path}: NRRD field {exc} missing or unsupported") from None
+    if fields.get("endian", "little").lower() == "big":
+        dtype = dtype.newbyteorder(">")
+    data = raw[end + 2:]
+    if "data file" in fields or "datafile" in fields:
+        data = (path.parent / (fields.get("data file") or fields["datafile"])).read_bytes()
+    enc = fields.get("encoding", "raw").lower()
+    if enc in ("gzip", "gz"):
+        data = gzip.decompress(data)
+    elif enc != "raw":
+        raise ValueError(f"{path}: NRRD encoding {enc!r} is not supported (use raw or gzip)")
+    vals = np.frombuffer(data, dtype=dtype, count=int(np.prod(sizes)))
+    dirs = re.findall(r"\([^)]*\)|none", fields.get("space directions", ""), flags=re.IGNORECASE)
+    spatial = [k for k, d in enumerate(dirs) if d.lower() != "none"] if dirs else list(range(len(sizes)))[-3:]
+    if len(spatial) != 3 or len(sizes) - len(spatial) > 1:
+        raise ValueError(f"{path}: NRRD with {len(sizes)} axes of which {len(spatial)} spatial is not supported")
+    arr = vals.reshape(sizes[::-1])                        # C order: the first NRRD axis is fastest
+    other = [k for k in range(len(sizes)) if k not in spatial]
+    if other:
+        arr = arr.max(axis=len(sizes) - 1 - other[0])      # union of the layers / components
+    if dirs:
+        D = np.array([[float(x) for x in dirs[k].strip("()").split(",")] for k in spatial]).T   # columns = axes
+    else:
+        sp = [float(x) for x in fields.get("spacings", "1 1 1").split() if x.lower() != "nan"]
+        D = np.diag((sp + [1.0, 1.0, 1.0])[:3])
+    spacing = np.linalg.norm(D, axis=0)
+    origin = [float(x) for x in fields.get("space origin", "(0,0,0)").strip("()").split(",")]
+    img = vtkImageData()
+    img.SetDimensions(*[sizes[k] for k in spatial])
+    img.SetSpacing(*spacing.tolist())
+    img.SetOrigin(*origin)
+    img.SetDirectionMatrix(*(D / np.where(spacing > 0, spacing, 1.0)).ravel().tolist())
+    from .arrays import to_vtk_array
+    img.GetPointData().SetScalars(to_vtk_array(np.ascontiguousarray(arr).ravel().astype(arr.dtype.newbyteorder("="), copy=False),
+                                               "ImageScalars"))
     return img
 
 
