@@ -90,6 +90,8 @@ class ExtractionOptions:
     sliver_max_cot: if the contraction (cotangents clamped to [0, 5]) collapses the surface into
                     a single cluster, it is redone with each triangle's exact cotangents scaled
                     to at most this magnitude (see :func:`cotangent_laplacian`, obtuse="scale").
+                    So it is too if it kept less than min_length_kept of the surface's length
+                    (5-95 % range along the main axis; see :func:`_length_kept`).
     keep_cycles:    keep genus-many cycles (True) or always return a tree (False).
     center:         re-centre the resampled points in their local cross-sections (area centroid
                     of the face centroids in a thin slab). Off by default: it pulls the medial
@@ -121,6 +123,9 @@ class ExtractionOptions:
     path_cluster_size: float = 0.5
     extend_ends: bool = True
     sliver_max_cot: float = 1000.0
+    min_length_kept: float = 0.5
+    few_clusters: int = 6
+    short_cluster_size: float = 1.0
 
 
 @dataclass
@@ -772,9 +777,15 @@ def _tree_graph(ids, mesh_edges, x, vc, rx, o, genus, radius_fn, inside, samples
     Returns (_Graph, number of clusters)."""
     xs = x[ids]
     lab_s = _cluster(xs, o.cluster_size * rx[ids], np.argsort(-rx[ids], kind="stable"), min_count=min_count)
+    k = int(lab_s.max()) + 1
+    if k < o.few_clusters and o.cluster_size > o.short_cluster_size:
+        # a shape only a few radii long (a short bifurcation): clusters of 1.5 radii swallow
+        # its branches whole; cluster finer
+        lab_s = _cluster(xs, o.short_cluster_size * rx[ids], np.argsort(-rx[ids], kind="stable"),
+                         min_count=min_count)
+        k = int(lab_s.max()) + 1
     lab = -np.ones(len(x), np.int64)
     lab[ids] = lab_s
-    k = int(lab_s.max()) + 1
     cx = _group_mean(lab_s, xs, k)
     ce = _group_mean(lab_s, vc[ids], k)
     he = np.sort(lab[mesh_edges], axis=1)
@@ -867,7 +878,10 @@ def _path_graph(g, mesh_edges, x, vc, rx, o, genus, radius_fn, inside, samples, 
     o2 = replace(o, cluster_size=o.path_cluster_size)
     # (and keep every cluster: a thin branch's short path has only a few vertices, none of them
     # a contraction straggler)
-    g2, _ = _tree_graph(ids, pe, x, vc, rx, o2, 0, radius_fn, inside, samples, stree, d_raw, min_count=1)
+    try:
+        g2, _ = _tree_graph(ids, pe, x, vc, rx, o2, 0, radius_fn, inside, samples, stree, d_raw, min_count=1)
+    except _SingleCluster:  # the paths are shorter than one cluster: keep the tree
+        return None
     sk2 = g2.skeleton()
     if len(sk2.endpoints) != len(ends) or len(sk2.junctions) != len(sk.junctions):
         return None
@@ -1078,6 +1092,20 @@ def _place_junctions(g, x, d_raw, radius_fn, inside):
                 g.points[jn] = x[cand[best]]
 
 
+def _length_kept(x, vc) -> float:
+    """How much of the surface's length the contraction kept: the 5-95 % range of the
+    contracted vertices x (n, 3) along the main axis of the vertices vc (n, 3), over the same
+    range of vc. A contraction to the skeleton keeps most of it (0.7 for a capped tube 4 radii
+    long, whose caps contract in by about a radius each, near 1 for long vessels); a collapse
+    along the vessel loses most of it."""
+    c = vc.mean(0)
+    _, vec = np.linalg.eigh(np.cov((vc - c).T))
+    a = vec[:, -1]
+    lo, hi = np.percentile(vc @ a, [5, 95])
+    lo_x, hi_x = np.percentile(x @ a, [5, 95])
+    return float((hi_x - lo_x) / max(hi - lo, 1e-300))
+
+
 def _axis_graph(x, vc, fc, radius_fn, inside, samples, stree):
     """Skeleton of a tube about as long as wide, whose contraction fell into one cluster: a
     segment of half a radius on the surface's long axis (main axis of the area-weighted face
@@ -1154,6 +1182,8 @@ def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None =
     contraction = "clamped"
     surgery = "tree"
     try:
+        if _length_kept(x, vc) < o.min_length_kept:
+            raise _SingleCluster("the contraction shortened the surface")
         g, k = _tree_graph(np.arange(len(x)), mesh_edges, x, vc, rx, o, genus, radius_fn, inside,
                            samples, stree, d_raw)
     except _SingleCluster:

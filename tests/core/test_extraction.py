@@ -1,6 +1,7 @@
 """Skeleton extraction core (numpy/scipy only): synthetic tubes with known axes and radii."""
 import numpy as np
 import pytest
+from scipy.sparse import diags
 
 from tubemesh.extraction import (ExtractionError, boundary_loops, cap_boundary_loops, clean_triangles,
                                  contract_mesh, cotangent_laplacian, skeleton_from_triangles, surface_genus)
@@ -136,3 +137,25 @@ def test_inside_closed_surface_tube():
     assert ins[clear_in].all() and not ins[clear_out].any()
     # orientation does not matter
     assert (inside_closed_surface(p, v, f[:, ::-1]) == ins).all()
+
+
+def test_scaled_cotangents_keep_the_obtuse_sliver_weight():
+    """Planar mesh whose two interior vertices C, D sit on obtuse slivers (173 degrees, the
+    kind quadric decimation leaves on a vessel wall). The exact cotangent Laplacian of a linear
+    function vanishes at interior vertices; clamping the negative cotangent to 0 (the default
+    rule) breaks that and pulls C and D off their place, the scaled rule keeps it."""
+    v = np.array([[-5, 0, 0], [5, 0, 0], [0, 0.3, 0], [0, -0.3, 0],  # A B C D
+                  [-5, 1, 0], [5, 1, 0], [-5, -1, 0], [5, -1, 0]], float)  # E F G H
+    A, B, C, D, E, F, G, H = range(8)
+    f = np.array([[A, B, C], [B, F, C], [F, E, C], [E, A, C],
+                  [B, A, D], [H, B, D], [G, H, D], [A, G, D]])
+    interior = [C, D]
+    exact = cotangent_laplacian(v, f, obtuse="scale", max_cot=1000.0) @ v
+    clamped = cotangent_laplacian(v, f) @ v
+    assert np.abs(exact[interior]).max() < 1e-9
+    assert np.abs(clamped[interior]).max() > 1.0
+    # the scaled rule bounds each cotangent (an edge weight sums two); rows still sum to zero
+    lap = cotangent_laplacian(v, f, obtuse="scale", max_cot=5.0)
+    off = lap - diags(lap.diagonal())
+    assert 5.0 < np.abs(off.data).max() <= 2 * 5.0 + 1e-9
+    assert np.allclose(np.asarray(lap.sum(axis=1)).ravel(), 0)

@@ -282,3 +282,90 @@ def test_progress_events_on_the_demo_bifurcation_surface():
     sk = polydata_to_skeleton(f.GetOutputDataObject(0), merge_tol=0.0)
     assert len(sk.junctions) == 1 and len(sk.endpoints) == 3
     assert len(seen) >= 4 and seen == sorted(seen) and seen[-1] == pytest.approx(1.0), seen
+
+
+# ------------------------------------------------------------------ short, fat tubes (no case data)
+def vtk_tube(length, capped=True, radius=1.0, sides=32):
+    """vtkTubeFilter cylinder along z, triangulated (the surfaces users make in ParaView)."""
+    from vtkmodules.vtkFiltersCore import vtkTriangleFilter, vtkTubeFilter
+    from vtkmodules.vtkFiltersSources import vtkLineSource
+    ls = vtkLineSource()
+    ls.SetPoint1(0, 0, 0)
+    ls.SetPoint2(0, 0, length)
+    ls.SetResolution(int(4 * length))
+    tf = vtkTubeFilter()
+    tf.SetInputConnection(ls.GetOutputPort())
+    tf.SetRadius(radius)
+    tf.SetNumberOfSides(sides)
+    tf.SetCapping(capped)
+    tr = vtkTriangleFilter()
+    tr.SetInputConnection(tf.GetOutputPort())
+    tr.Update()
+    return tr.GetOutput()
+
+
+# (length in radii, TargetTriangles): the filter subdivides small surfaces and decimates them
+# back, which leaves obtuse slivers up to 8 radii long on the wall; every case here raised
+# "fell into a single cluster" before (aspect 12 at 3000 gave a skeleton 0.14 radii off axis)
+@pytest.mark.parametrize("length,target", [(2, 3000), (4, 3000), (6, 10000), (12, 3000)])
+def test_short_capped_tube_has_one_branch_on_its_axis(length, target):
+    info = {}
+    sk = extract_skeleton(vtk_tube(length), target_triangles=target, info=info)
+    assert (len(sk.junctions), len(sk.endpoints), sk.n_components) == (0, 2, 1)
+    assert np.abs(sk.points[:, :2]).max() < 0.02  # on the axis (radius 1)
+    # the 32-gon's inscribed radius is cos(pi/32) = 0.995
+    assert np.abs(sk.radii / np.cos(np.pi / 32) - 1).max() < 0.02, sk.radii
+    # closed ends end where the inscribed sphere touches the cap (VMTK): about a radius in,
+    # both at the middle for a tube as long as wide
+    lo, hi = np.sort(sk.points[sk.endpoints, 2])
+    inner = min(0.9, length / 2)
+    assert inner - 0.05 <= lo <= 1.5 and length - 1.5 <= hi <= length - inner + 0.05, (lo, hi)
+
+
+def test_short_open_tube_ends_at_its_rims():
+    sk = extract_skeleton(vtk_tube(4, capped=False), target_triangles=3000)  # raised before
+    assert (len(sk.junctions), len(sk.endpoints)) == (0, 2)
+    assert np.allclose(np.sort(sk.points[sk.endpoints, 2]), [0.0, 4.0], atol=1e-6)
+    assert np.abs(sk.points[:, :2]).max() < 0.02
+    assert np.abs(sk.radii / np.cos(np.pi / 32) - 1).max() < 0.02, sk.radii
+
+
+@pytest.mark.parametrize("length", [4, 6])
+def test_short_tube_skeleton_does_not_depend_on_the_unit(length):
+    """The same decimated surface in mm and in m (x 1000, x 0.001) gives the same skeleton up
+    to the scale (aspect 4 takes the re-contraction with scaled cotangents, aspect 6 not).
+    Scaled after VTK: VTK keeps the tube in float32 and its decimation of a scaled tube
+    differs at round-off, which moves the ends by up to 0.1 radii."""
+    from tubemesh.extraction import skeleton_from_triangles
+    from tubemesh.vtkio.surface_io import decimate, polydata_to_triangles
+    surf = vtk_tube(length)
+    full = polydata_to_triangles(surf)
+    v, f = polydata_to_triangles(decimate(surf, 3000))
+    ref = skeleton_from_triangles(v, f, distance_surface=full)
+    assert (len(ref.junctions), len(ref.endpoints)) == (0, 2)
+    for scale in (1e3, 1e-3):
+        sk = skeleton_from_triangles(v * scale, f, distance_surface=(full[0] * scale, full[1]))
+        assert len(sk.points) == len(ref.points)
+        d, i = cKDTree(ref.points).query(sk.points / scale)
+        assert d.max() < 2e-3, (scale, d.max())
+        assert np.abs(sk.radii / scale - ref.radii[i]).max() < 1e-4, scale
+
+
+def test_short_bifurcation_keeps_its_three_branches():
+    """The bundled Y with its branches shortened to 2.4-2.8 radii (0.25 x their length), as the
+    boundary of our own mesh: 1 junction / 3 ends (0 / 2 before: 1.5-radius clusters swallowed
+    the branches whole)."""
+    from tubemesh.cli.demo import example_path
+    from tubemesh.pipeline import mesh_skeleton
+    from tubemesh.skeleton import Skeleton, read_csv
+    from tubemesh.vtkio.hexmesh import boundary_to_vtk
+    y = read_csv(example_path("bifurcation_demo"))
+    jn = y.points[y.junctions[0]]
+    short = Skeleton(jn + 0.25 * (y.points - jn), y.radii, y.edges)
+    mesh, *_ = mesh_skeleton(short, order=2, elements=2)
+    sk = extract_skeleton(boundary_to_vtk(mesh))
+    assert (len(sk.junctions), len(sk.endpoints)) == (1, 3)
+    pts, rad = dense(short, 40)
+    d, i = cKDTree(pts).query(sk.points)
+    assert np.mean(d / rad[i]) < 0.05 and np.max(d / rad[i]) < 0.15
+    assert np.linalg.norm(sk.points[sk.junctions[0]] - jn) < 0.3 * y.radii[y.junctions[0]]
