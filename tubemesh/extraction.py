@@ -7,9 +7,15 @@ Pipeline (paper §2.1 and §4.1; Au et al. 2008, "Skeleton extraction by mesh co
 2. :func:`cap_boundary_loops` closes every open end with a fan around the loop centroid.
 3. :func:`contract_mesh` — implicit Laplacian contraction with (clamped) cotangent weights and
    attraction weights, in coordinates normalised by the bounding-box diagonal (unit-free),
-   until the area has collapsed or stops falling (the best iterate is kept).
+   until the area has collapsed or stops falling (the best iterate is kept). If it kept less
+   than half the surface's length or fell into a single cluster (obtuse slivers, e.g. a short
+   tube subdivided and decimated back by the filter: clamping their negative cotangent makes
+   the wall contract along the vessel), it is redone with each triangle's exact cotangents,
+   scaled (``obtuse="scale"``). A tube about as long as wide that still gives one cluster gets
+   a piece of its long axis.
 4. Connectivity surgery: the contracted vertices are clustered at 1.5 local radii (a thick
-   vessel's cluster does not swallow a thin branch), clusters sharing mesh edges are joined and
+   vessel's cluster does not swallow a thin branch; at 1 radius if that gives fewer than 6
+   clusters: a short Y's branches), clusters sharing mesh edges are joined and
    the cluster graph is reduced to a minimum spanning tree (plus genus-many cycles). Points are
    pushed onto the medial axis (monotone ascent of the distance to the surface, never leaving
    the surface: :class:`InsideTest`), junctions go to the largest inscribed sphere nearby,
