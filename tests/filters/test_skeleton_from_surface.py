@@ -336,11 +336,24 @@ def test_short_tube_skeleton_does_not_depend_on_the_unit(length):
     to the scale (aspect 4 takes the re-contraction with scaled cotangents, aspect 6 not).
     Scaled after VTK: VTK keeps the tube in float32 and its decimation of a scaled tube
     differs at round-off, which moves the ends by up to 0.1 radii."""
+    from vtkmodules.vtkFiltersCore import vtkQuadricDecimation
+    from vtkmodules.vtkFiltersModeling import vtkLinearSubdivisionFilter
     from tubemesh.extraction import skeleton_from_triangles
-    from tubemesh.vtkio.surface_io import decimate, polydata_to_triangles
+    from tubemesh.vtkio.surface_io import polydata_to_triangles, triangulate
     surf = vtk_tube(length)
     full = polydata_to_triangles(surf)
-    v, f = polydata_to_triangles(decimate(surf, 3000))
+    # subdivided past 3000 triangles and decimated back: the obtuse slivers the re-contraction
+    # is for (surface_io.decimate no longer makes them, a user's decimated surface may)
+    sub = vtkLinearSubdivisionFilter()
+    sub.SetInputData(surf)
+    sub.SetNumberOfSubdivisions(int(np.ceil(np.log(3000 / surf.GetNumberOfPolys()) / np.log(4))))
+    sub.Update()
+    dec = vtkQuadricDecimation()
+    dec.SetInputData(triangulate(sub.GetOutput()))
+    dec.SetTargetReduction(1.0 - 3000 / sub.GetOutput().GetNumberOfPolys())
+    dec.VolumePreservationOn()
+    dec.Update()
+    v, f = polydata_to_triangles(triangulate(dec.GetOutput()))
     ref = skeleton_from_triangles(v, f, distance_surface=full)
     assert (len(ref.junctions), len(ref.endpoints)) == (0, 2)
     for scale in (1e3, 1e-3):

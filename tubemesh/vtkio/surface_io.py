@@ -82,8 +82,9 @@ def read_surface(path) -> vtkPolyData:
 
 def decimate(poly, target_triangles: int) -> vtkPolyData:
     """Quadric decimation down to about target_triangles; surfaces with fewer than half that
-    many triangles are first subdivided (linear, x4) so that the contraction has enough
-    vertices. target_triangles <= 0 keeps the surface as it is."""
+    many triangles are subdivided instead (linear, x4 per level, as many levels as stay within
+    the target) so that the contraction has enough vertices. target_triangles <= 0 keeps the
+    surface as it is."""
     n = poly.GetNumberOfPolys()
     if target_triangles <= 0:
         return poly
@@ -91,10 +92,11 @@ def decimate(poly, target_triangles: int) -> vtkPolyData:
         from vtkmodules.vtkFiltersModeling import vtkLinearSubdivisionFilter
         sub = vtkLinearSubdivisionFilter()
         sub.SetInputData(poly)
-        sub.SetNumberOfSubdivisions(max(1, int(np.ceil(np.log(target_triangles / n) / np.log(4)))))
+        # round down: subdividing past the target and decimating back costs seconds and
+        # leaves obtuse slivers that upset the contraction's cotangent weights
+        sub.SetNumberOfSubdivisions(max(1, int(np.floor(np.log(target_triangles / n) / np.log(4)))))
         sub.Update()
-        poly = triangulate(sub.GetOutput())
-        n = poly.GetNumberOfPolys()
+        return triangulate(sub.GetOutput())
     if n <= target_triangles:
         return poly
     d = vtkQuadricDecimation()
