@@ -117,3 +117,19 @@ def test_wall_self_intersections_warn_and_fail_strict(tmp_path, monkeypatch, cap
     out, err = capsys.readouterr()
     assert json.loads(out)["wall_self_intersections"] == n and "warning: boundary self-intersections" in err
     assert main(args[:-1]) == 0                                             # without --strict: warn only
+
+
+def test_mesh_curved_placement_flag(tmp_path):
+    """--curved-placement reaches the builder: the bundled bifurcation meshes valid with it and
+    the blocks differ from the default ones."""
+    from tubemesh.cli.demo import example_path
+    outs = {}
+    for flag in ([], ["--curved-placement"]):
+        out = tmp_path / f"m{len(flag)}.vtu"
+        code, text, err = run("mesh", str(example_path("bifurcation_demo")), "-o", str(out), "--order", "2",
+                              "--json", "-q", "--strict", *flag)
+        assert code == 0, err
+        outs[len(flag)] = json.loads(text)
+    assert outs[0]["elements"] == outs[1]["elements"]
+    assert outs[1]["invalid_elements"] == 0
+    assert outs[0]["min_scaled_jacobian"] != outs[1]["min_scaled_jacobian"]

@@ -127,3 +127,24 @@ def test_real_centerlines(path):
     bs = block_structure(sk)
     check_conforming(bs)
     assert bs.corner_scaled_jacobian().min() >= MIN_SJ
+
+
+def test_curved_placement_makes_the_3to1_side_branch_valid_without_the_fallback():
+    """The opt-in curved placement re-places interior vertices for the curved order-2 blocks:
+    the 3:1 side branch goes from 8 invalid curved elements (p = 2, n = 2, no fallback) to none,
+    min scaled Jacobian -0.10 -> 0.34 (measured); deterministic; the default stays untouched."""
+    from tubemesh import pipeline
+    from tubemesh.mesher import mesh_blocks
+    from tubemesh.quality import element_quality
+    from .blockcases import side_branch
+    sk = side_branch(3.0)
+    surf = pipeline.convolution_surface(sk)
+    plain = pipeline.block_structure(sk, surf)
+    q0 = element_quality(mesh_blocks(plain, surf, order=2, elements=2, fallback=False))
+    bs = pipeline.block_structure(sk, surf, curved_placement={})
+    assert "curved_placement" not in plain.info and bs.info["curved_placement"]["kept"]
+    q = element_quality(mesh_blocks(bs, surf, order=2, elements=2, fallback=False))
+    assert q0.n_invalid > 0 and q.n_invalid == 0 and q.scaled_jacobian.min() > 0.25, q.scaled_jacobian.min()
+    assert bs.corner_scaled_jacobian().min() > 0.15
+    again = pipeline.block_structure(sk, surf, curved_placement={})
+    assert np.array_equal(again.vertices, bs.vertices)

@@ -538,13 +538,19 @@ def build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = 
     return _build_block_structure(skeleton, surface, **options)
 
 
+#: settings of the curved placement (builder option curved_placement={} uses these; measured
+#: best on SynthAorta, see blocks/curved_placement.py)
+CURVED_DEFAULTS = {"penalty": "softplus", "beta": 20.0, "target": 0.3, "accept": "count", "linear_floor": 0.15,
+                   "active_below": None, "samples": "nodes"}
+
+
 def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = None, *,
                           core_ratio: float = 0.55, min_spacing: float = 0.5, separation: float = 1.05,
                           inlet: int | None = None, project: bool = True, validate: bool = True,
                           smooth_iterations: int = 20, min_angle: float = 60.0,
                           optimise: bool = True, junction_spacing: float = 0.05,
                           slide_corners: bool = False, nested_ports: bool = False,
-                          merge_clusters: bool = True) -> BlockStructure:
+                          merge_clusters: bool = True, curved_placement: dict | None = None) -> BlockStructure:
     """Coarse conforming hex blocks of a skeleton.
 
     skeleton: validated Skeleton (junctions of 3..6 branches, cycles allowed).
@@ -570,6 +576,14 @@ def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None =
         curved mesh folds less (cases 1-12, n = p = 2: 117 instead of 271 invalid curved
         elements before the mesher's fallback, 4.2 % instead of 9.9 % of the wall nodes moved
         by it; min linear block SJ over all 50 cases 0.200 instead of 0.178).
+    curved_placement: None (default) or a dict of blocks.curved_placement.optimise_curved
+        options over CURVED_DEFAULTS ({} = those): after the linear optimisation, place the same
+        movable vertices for the curved order-2 blocks (an exact affine model of their
+        Jacobians). SynthAorta 1,4,..,49 at p = n = 2 without the fallback: 36 -> 27 invalid
+        curved blocks (all 50: 142 -> 108), side branches 5:1 / 3:1 valid without the fallback
+        (3:1: min SJ -0.10 -> 0.34). Costs seconds: SynthAorta 1,8,..,50 block_structure mean
+        0.65 -> 5.7 s (max 11.9 s) on a loaded 2-core machine (benchmarks/bench_curved_placement.py),
+        ~0.4 s more per case with one BLAS thread on an idle one.
     block_point / block_segment refer to the input skeleton.
     """
     skeleton.validate()
@@ -692,10 +706,20 @@ def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None =
             near = d <= 3.0 * sk.radii[sk.junctions][j]
         poor = bs.corner_scaled_jacobian() < 0.35
         near[bs.blocks[poor].ravel()] = True
+        bs.info["movable"] = near & ~bs.wall_vertex
         if near.any():
             bs.info["optimisation"] = optimise_vertices(bs, near & ~bs.wall_vertex)
         if slide_corners and surface is not None and project and B.junction_corners:
             _slide_corners(bs, B, surface, near & ~bs.wall_vertex)
+        if curved_placement is not None and surface is not None and project and near.any():
+            # opt-in: re-place the movable vertices for the curved order-2 blocks
+            # (blocks/curved_placement.py; off by default: seconds per junction-rich case)
+            from .curved_placement import optimise_curved
+            try:
+                bs.info["curved_placement"] = optimise_curved(bs, surface, near & ~bs.wall_vertex,
+                                                              **{**CURVED_DEFAULTS, **curved_placement})
+            except Exception as exc:              # the curved mesh cannot be built: keep the linear placement
+                bs.info["curved_placement"] = {"error": str(exc)[:200]}
     if validate:
         bs.validate()
     return bs

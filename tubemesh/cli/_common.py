@@ -21,10 +21,16 @@ def add_block_args(p):
                    help="minimum cross-section spacing along a branch, in radii (default 0.5)")
     p.add_argument("--min-angle", type=float, default=60.0,
                    help="branches closer than this angle (degrees) at a junction get a split junction (default 60)")
+    p.add_argument("--curved-placement", action="store_true",
+                   help="place the interior block vertices near junctions for the curved (order-2) blocks, "
+                        "so fewer blocks need the mesher's validity fallback (slower: seconds per junction-rich case)")
 
 
 def block_options(args) -> dict:
-    return {"inlet": args.inlet, "min_spacing": args.min_spacing, "min_angle": args.min_angle}
+    opts = {"inlet": args.inlet, "min_spacing": args.min_spacing, "min_angle": args.min_angle}
+    if getattr(args, "curved_placement", False):
+        opts["curved_placement"] = {}
+    return opts
 
 
 def load_skeleton(args, progress):
