@@ -14,6 +14,21 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = ROOT.parent / "shared" / "cases"
+
+
+def parse_range(text, default=()):
+    """'1-3,7' -> [1, 2, 3, 7] (the --cases / --n / --p syntax of the benchmark scripts);
+    empty text -> list(default)."""
+    if not text:
+        return list(default)
+    out = []
+    for part in text.split(","):
+        if "-" in part:
+            a, b = part.split("-")
+            out += list(range(int(a), int(b) + 1))
+        else:
+            out.append(int(part))
+    return out
 SYNTHAORTA = CASES / "synthaorta"
 AORTA1_SKELETON = SYNTHAORTA / "aorta_001_skeleton.vtp"
 ILIAC_CENTERLINE = CASES / "iliac_bifurcation_vmtk" / "aorta-centerline.vtp"

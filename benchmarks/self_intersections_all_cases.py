@@ -17,17 +17,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 CASES = ROOT.parent / "shared" / "cases"
-
-
-def _range(text):
-    out = []
-    for part in text.split(","):
-        if "-" in part:
-            a, b = part.split("-")
-            out += list(range(int(a), int(b) + 1))
-        else:
-            out.append(int(part))
-    return out
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from _common import parse_range  # noqa: E402
 
 
 def main(argv=None):
@@ -40,8 +31,8 @@ def main(argv=None):
     from tubemesh.intersections import self_intersections
     from tubemesh.pipeline import mesh_skeleton
     from tubemesh.vtkio.skeleton_io import read_skeleton
-    ns, ss = _range(args.n), _range(args.samples)
-    items = [(f"aorta_{c:03d}", CASES / "synthaorta" / f"aorta_{c:03d}_skeleton.vtp") for c in _range(args.cases)]
+    ns, ss = parse_range(args.n), parse_range(args.samples)
+    items = [(f"aorta_{c:03d}", CASES / "synthaorta" / f"aorta_{c:03d}_skeleton.vtp") for c in parse_range(args.cases)]
     items.append(("iliac_vmtk", CASES / "iliac_bifurcation_vmtk" / "aorta-centerline.vtp"))
     tot = {}
     for name, path in items:

@@ -21,19 +21,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 CASES = ROOT.parent / "shared" / "cases"
-
-
-def _range(text, default):
-    if not text:
-        return default
-    out = []
-    for part in text.split(","):
-        if "-" in part:
-            a, b = part.split("-")
-            out += list(range(int(a), int(b) + 1))
-        else:
-            out.append(int(part))
-    return out
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from _common import parse_range  # noqa: E402
 
 
 def run_case(name, sk, ns, ps, stats, floor=None):
@@ -109,12 +98,12 @@ def main():
     ap.add_argument("--no-aorta", action="store_true")
     ap.add_argument("--floor", type=float, default=None, help="mesh_blocks quality_floor (default: its default)")
     a = ap.parse_args()
-    ns, ps = _range(a.n, [1, 2, 4]), _range(a.p, [1, 2, 3])
+    ns, ps = parse_range(a.n, [1, 2, 4]), parse_range(a.p, [1, 2, 3])
     from tubemesh.vtkio.skeleton_io import read_skeleton
     header(ns, ps)
     if not a.no_aorta:
         files = sorted(glob.glob(str(CASES / "synthaorta" / "aorta_*_skeleton.vtp")))
-        want = set(_range(a.cases, []))
+        want = set(parse_range(a.cases, []))
         stats = {}
         for f in files:
             k = int(Path(f).name.split("_")[1])
