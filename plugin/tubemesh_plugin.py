@@ -142,6 +142,31 @@ if _SkeletonReader is not None:
     AVAILABLE["Tubemesh Skeleton Reader"] = "TubemeshSkeletonReader"
 
 
+# ======================================================================= Tubemesh Image Reader
+_IMAGE_EXT = ["mha", "mhd", "nrrd", "nhdr", "nii", "nii.gz"]
+_ImageReader = _base("Tubemesh Image Reader", "image_reader", "ImageReader")
+if _ImageReader is not None:
+    @smproxy.reader(name="TubemeshImageReader", label="Tubemesh Image Reader", extensions=_IMAGE_EXT,
+                    file_description="segmentation image with orientation (tubemesh)")
+    @_proxy_doc("Reads a segmentation image with its orientation, for Skeleton From Surface.",
+                """MetaImage (.mha/.mhd: TransformMatrix applied), NRRD (.nrrd/.nhdr: space origin
+                and directions, gzip, 3D Slicer segment layers as their union) or NIfTI (sform,
+                else qform) -> vtkImageData placed where tubemesh's command line puts it.
+                ParaView 5.11's own readers drop the MetaImage and NRRD orientation.""")
+    class TubemeshImageReader(_ImageReader):
+        """ParaView proxy of tubemesh.filters.image_reader.ImageReader."""
+
+        @smproperty.stringvector(name="FileName", panel_visibility="never")
+        @smdomain.filelist()
+        @_documented
+        @smhint.filechooser(extensions=_IMAGE_EXT, file_description="segmentation image with orientation (tubemesh)")
+        def SetFileName(self, name):
+            """Image file: .mha, .mhd, .nrrd, .nhdr, .nii or .nii.gz."""
+            return _ImageReader.SetFileName(self, name)
+
+    AVAILABLE["Tubemesh Image Reader"] = "TubemeshImageReader"
+
+
 # ========================================================================= Convolution Surface
 _Convolution = _base("Convolution Surface", "convolution_source", "ConvolutionSurfaceSource")
 if _Convolution is not None:

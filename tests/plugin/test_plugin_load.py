@@ -8,8 +8,9 @@ from tests.plugin.pvrun import LIMIT, PLUGIN, ROOT, run
 
 pytestmark = pytest.mark.paraview
 
-ALL_LABELS = {"Tubemesh Skeleton Reader", "Skeleton From Surface", "Convolution Surface",
-              "Block Structure", "High Order Hex Mesher", "Quality Metrics"}
+READERS = {"Tubemesh Skeleton Reader", "Tubemesh Image Reader"}
+ALL_LABELS = READERS | {"Skeleton From Surface", "Convolution Surface", "Block Structure",
+                        "High Order Hex Mesher", "Quality Metrics"}
 
 
 def test_plugin_loads_and_reads_demo_skeletons(tmp_path):
@@ -114,7 +115,10 @@ def test_proxy_defaults_match_the_filters(tmp_path):
         reader = TubemeshSkeletonReader(FileName=DATA + "/aorta_demo.csv")
         out, checked = {}, 0
         for label, name in tubemesh_plugin.AVAILABLE.items():
-            proxy = reader if name == "TubemeshSkeletonReader" else globals()[label.replace(" ", "")](Input=reader)
+            if name == "TubemeshImageReader":
+                proxy = TubemeshImageReader()         # no property but FileName
+            else:
+                proxy = reader if name == "TubemeshSkeletonReader" else globals()[label.replace(" ", "")](Input=reader)
             cls = getattr(tubemesh_plugin, name)
             cls = getattr(cls, "_pv_original_func", cls)
             base = cls.__mro__[1]()
@@ -150,7 +154,7 @@ def test_filters_are_in_the_tubemesh_menu(tmp_path):
         pxm = servermanager.ProxyManager().SMProxyManager
         out = {}
         for label, name in tubemesh_plugin.AVAILABLE.items():
-            group = "sources" if name == "TubemeshSkeletonReader" else "filters"
+            group = "sources" if name in ("TubemeshSkeletonReader", "TubemeshImageReader") else "filters"
             proto = pxm.GetPrototypeProxy(group, name)
             hints = proto.GetHints()
             menu = hints.FindNestedElementByName("ShowInMenu") if hints else None
@@ -162,6 +166,7 @@ def test_filters_are_in_the_tubemesh_menu(tmp_path):
     ''', tmp_path)
     res.pop("seconds")
     assert res.pop("Tubemesh Skeleton Reader") == ["Tubemesh Skeleton Reader", None, "swc csv json", True]
+    assert res.pop("Tubemesh Image Reader") == ["Tubemesh Image Reader", None, "mha mhd nrrd nhdr nii nii.gz", True]
     assert len(res) == 5
     for label, (xml_label, category, _, documented) in res.items():
         assert (xml_label, category, documented) == (label, "tubemesh", True), label
@@ -173,8 +178,8 @@ def test_gui_autoloads_the_plugin(tmp_path):
     import subprocess
     from tests.plugin.pvrun import pv_env, require
     require("paraview", xvfb=True)
-    wanted = [("sources", "TubemeshSkeletonReader")] + [
-        ("filters", "Tubemesh" + label.replace(" ", "")) for label in sorted(ALL_LABELS - {"Tubemesh Skeleton Reader"})]
+    wanted = [("sources", label.replace(" ", "")) for label in sorted(READERS)] + [
+        ("filters", "Tubemesh" + label.replace(" ", "")) for label in sorted(ALL_LABELS - READERS)]
     out = tmp_path / "gui.json"
     script = tmp_path / "gui.py"
     script.write_text(
@@ -214,3 +219,42 @@ def test_a_broken_filter_module_is_skipped_the_rest_loads(tmp_path):
     assert set(res["available"]) == ALL_LABELS - {"Block Structure"}
     assert not res["has_blocks"] and res["cells"] > 50
     assert "'Block Structure' skipped" in proc.stderr
+
+
+def test_image_reader_keeps_the_orientation_paraview_drops(tmp_path):
+    """Tubemesh Image Reader in pvpython (VTK 9.2): a MetaImage whose TransformMatrix negates x
+    and y comes out with that direction (ParaView's own MetaImage reader: identity), and chains
+    into Skeleton From Surface."""
+    import numpy as np
+    n, h = 28, 0.5
+    D = np.diag([-1.0, -1.0, 1.0])
+    origin = np.array([5.0, -3.0, 2.0])
+    ijk = np.stack(np.meshgrid(*(np.arange(n),) * 3, indexing="ij"), -1).reshape(-1, 3)
+    xyz = origin + (ijk * h) @ D.T
+    centre = origin + D @ np.array([(n - 1) / 2 * h, (n - 1) / 2 * h, (n - 1) / 2 * h])
+    # a capsule along z: level set of the distance to a segment, radius 3
+    z = np.clip(xyz[:, 2], centre[2] - 3.0, centre[2] + 3.0)
+    lev = np.linalg.norm(xyz - np.c_[np.full(len(z), centre[0]), np.full(len(z), centre[1]), z], axis=1) - 3.0
+    vol = lev.reshape(n, n, n).transpose(2, 1, 0).astype("<f4")
+    head = ("ObjectType = Image\nNDims = 3\nBinaryData = True\nBinaryDataByteOrderMSB = False\n"
+            "CompressedData = False\nTransformMatrix = -1 0 0 0 -1 0 0 0 1\n"
+            f"Offset = {origin[0]:g} {origin[1]:g} {origin[2]:g}\nElementSpacing = {h} {h} {h}\n"
+            f"DimSize = {n} {n} {n}\nElementType = MET_FLOAT\nElementDataFile = LOCAL\n")
+    (tmp_path / "capsule.mha").write_bytes(head.encode() + vol.tobytes())
+    res, proc, _ = run('''
+        r = TubemeshImageReader(FileName="capsule.mha")
+        r.UpdatePipeline()
+        from paraview import servermanager as sm
+        img = sm.Fetch(r)
+        m = img.GetDirectionMatrix()
+        sk = SkeletonFromSurface(Input=r, Threshold=0.0)
+        sk.UpdatePipeline()
+        p = sm.Fetch(sk)
+        import numpy as np
+        from vtkmodules.util.numpy_support import vtk_to_numpy
+        pts = vtk_to_numpy(p.GetPoints().GetData())
+        report(direction=[m.GetElement(i, i) for i in range(3)], mean=pts.mean(0).tolist(), n=len(pts))
+    ''', tmp_path)
+    assert res["direction"] == [-1.0, -1.0, 1.0], proc.stderr[-2000:]
+    assert res["n"] >= 2
+    assert np.linalg.norm(np.array(res["mean"]) - centre) < 0.5, (res["mean"], centre.tolist())

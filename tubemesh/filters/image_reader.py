@@ -1,0 +1,76 @@
+"""ImageReader: a VTK source that reads a segmentation image with its orientation.
+
+Formats (by extension): ``.mha`` / ``.mhd`` (MetaImage: TransformMatrix applied, which VTK 9.2 /
+ParaView 5.11 drop), ``.nrrd`` / ``.nhdr`` (space origin and directions, gzip, segment layers as
+their union; VTK's reader drops the directions), ``.nii`` / ``.nii.gz`` (sform, else qform:
+NIfTI world coordinates), ``.vti``. The reading is :func:`tubemesh.vtkio.surface_io.read_image`;
+this class is the pipeline glue, so that an image opened in ParaView lands where the CLI puts
+it (and where surfaces made from it by other tools are).
+
+Output (port 0): vtkImageData with origin, spacing and direction matrix set, point scalars as
+stored (the first layer/component combination for multi-layer NRRD).
+
+Usage with plain VTK::
+
+    r = ImageReader(); r.SetFileName("segmentation.nrrd"); r.Update(); image = r.GetOutputDataObject(0)
+"""
+from __future__ import annotations
+
+from vtkmodules.util.vtkAlgorithm import VTKPythonAlgorithmBase
+from vtkmodules.vtkCommonDataModel import vtkDataObject, vtkImageData
+from vtkmodules.vtkCommonExecutionModel import vtkStreamingDemandDrivenPipeline
+
+from ..vtkio.surface_io import read_image
+
+#: File extensions the reader accepts (lower case, without the dot).
+EXTENSIONS = ("mha", "mhd", "nrrd", "nhdr", "nii", "nii.gz", "vti")
+
+
+class ImageReader(VTKPythonAlgorithmBase):
+    """Image file -> vtkImageData with its orientation.
+
+    Properties:
+      FileName (str): the file to read; required.
+    """
+
+    def __init__(self):
+        VTKPythonAlgorithmBase.__init__(self, nInputPorts=0, nOutputPorts=1, outputType="vtkImageData")
+        self._file_name = ""
+        self._image = None            # cached for the file name it was read from
+        self._read_name = None
+
+    def SetFileName(self, name):
+        name = "" if name is None else str(name)
+        if name != self._file_name:
+            self._file_name = name
+            self.Modified()
+
+    def GetFileName(self):
+        return self._file_name
+
+    def _read(self):
+        if not self._file_name:
+            raise ValueError("ImageReader: FileName is not set")
+        if self._image is None or self._read_name != (self._file_name, self.GetMTime()):
+            self._image = read_image(self._file_name)
+            self._read_name = (self._file_name, self.GetMTime())
+        return self._image
+
+    def FillOutputPortInformation(self, port, info):
+        info.Set(vtkDataObject.DATA_TYPE_NAME(), "vtkImageData")
+        return 1
+
+    def RequestInformation(self, request, inInfo, outInfo):
+        img = self._read()
+        info = outInfo.GetInformationObject(0)
+        info.Set(vtkStreamingDemandDrivenPipeline.WHOLE_EXTENT(), img.GetExtent(), 6)
+        info.Set(vtkDataObject.SPACING(), img.GetSpacing(), 3)
+        info.Set(vtkDataObject.ORIGIN(), img.GetOrigin(), 3)
+        m = img.GetDirectionMatrix()
+        info.Set(vtkDataObject.DIRECTION(), [m.GetElement(i, j) for i in range(3) for j in range(3)], 9)
+        return 1
+
+    def RequestData(self, request, inInfo, outInfo):
+        out = vtkImageData.GetData(outInfo, 0)
+        out.ShallowCopy(self._read())
+        return 1
