@@ -23,4 +23,4 @@ def test_image_reader_keeps_the_metaimage_direction(tmp_path):
     with pytest.raises(Exception):
         bad = ImageReader()
         bad.SetFileName(str(tmp_path / "missing.mha"))
-        bad._read()
+        bad.read()

@@ -27,7 +27,8 @@ def register(subparsers):
     p.add_argument("--grading-kind", choices=("quadratic", "cubic"), default="quadratic")
     p.add_argument("--geometry-order", type=int, default=None, help="order of the surface representation "
                    "(default max(order, 4))")
-    p.add_argument("--wall-nodes", choices=("gauss-lobatto", "equispaced"), default="gauss-lobatto",
+    from ..mesher.core import WALL_NODES
+    p.add_argument("--wall-nodes", choices=WALL_NODES, default=WALL_NODES[0],
                    help="each element's wall interpolates the surface at its Gauss-Lobatto points (default; "
                         "volume error h^(2p)) or at its equispaced nodes (the nodes on the surface); "
                         "same for order <= 2")

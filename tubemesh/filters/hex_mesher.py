@@ -28,11 +28,10 @@ from vtkmodules.util.vtkAlgorithm import VTKPythonAlgorithmBase
 from vtkmodules.vtkCommonCore import vtkDoubleArray
 from vtkmodules.vtkCommonDataModel import vtkDataObject, vtkPolyData, vtkUnstructuredGrid
 
+from ..mesher.core import WALL_NODES
+from ..mesher.grading import KINDS as GRADING_KINDS
 from ..vtkio.hexmesh import boundary_to_vtk, hexmesh_to_vtk
 from ..vtkio.skeleton_io import polydata_to_skeleton
-
-GRADING_KINDS = ("quadratic", "cubic")
-WALL_NODES = ("gauss-lobatto", "equispaced")
 
 
 class HighOrderHexMesher(VTKPythonAlgorithmBase):

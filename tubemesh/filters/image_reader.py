@@ -36,8 +36,7 @@ class ImageReader(VTKPythonAlgorithmBase):
     def __init__(self):
         VTKPythonAlgorithmBase.__init__(self, nInputPorts=0, nOutputPorts=1, outputType="vtkImageData")
         self._file_name = ""
-        self._image = None            # cached for the file name it was read from
-        self._read_name = None
+        self.image = None  #: the last image read (RequestInformation reads, RequestData hands it on)
 
     def SetFileName(self, name):
         name = "" if name is None else str(name)
@@ -48,20 +47,19 @@ class ImageReader(VTKPythonAlgorithmBase):
     def GetFileName(self):
         return self._file_name
 
-    def _read(self):
+    def read(self):
+        """Read FileName into self.image (raises ValueError / FileNotFoundError)."""
         if not self._file_name:
             raise ValueError("ImageReader: FileName is not set")
-        if self._image is None or self._read_name != (self._file_name, self.GetMTime()):
-            self._image = read_image(self._file_name)
-            self._read_name = (self._file_name, self.GetMTime())
-        return self._image
+        self.image = read_image(self._file_name)
+        return self.image
 
     def FillOutputPortInformation(self, port, info):
         info.Set(vtkDataObject.DATA_TYPE_NAME(), "vtkImageData")
         return 1
 
     def RequestInformation(self, request, inInfo, outInfo):
-        img = self._read()
+        img = self.read()
         info = outInfo.GetInformationObject(0)
         info.Set(vtkStreamingDemandDrivenPipeline.WHOLE_EXTENT(), img.GetExtent(), 6)
         info.Set(vtkDataObject.SPACING(), img.GetSpacing(), 3)
@@ -72,5 +70,5 @@ class ImageReader(VTKPythonAlgorithmBase):
 
     def RequestData(self, request, inInfo, outInfo):
         out = vtkImageData.GetData(outInfo, 0)
-        out.ShallowCopy(self._read())
+        out.ShallowCopy(self.image if self.image is not None else self.read())
         return 1
