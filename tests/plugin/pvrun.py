@@ -60,6 +60,17 @@ def require(exe="pvpython", xvfb=False):
         pytest.skip("xvfb-run not installed (apt-get install xvfb)")
 
 
+def run_xvfb(cmd, screen="1920x1080x24", **kw):
+    """subprocess.run(["xvfb-run", "-a", ...] + cmd, **kw), once more if the X server was not
+    up (xvfb-run -a can hand over a display that is not ready: "bad X server connection",
+    rc 134, seen once in about 30 CI runs); any other failure is returned as it is."""
+    full = ["xvfb-run", "-a", "-s", f"-screen 0 {screen}"] + list(cmd)
+    proc = subprocess.run(full, **kw)
+    if proc.returncode != 0 and "bad X server connection" in (proc.stderr or ""):
+        proc = subprocess.run(full, **kw)
+    return proc
+
+
 def run(script: str, tmp_path: Path, exe="pvpython", xvfb=False, prelude=True, pythonpath=None,
         timeout=120, expect_ok=True):
     """Run `script` in pvpython/pvbatch; returns (result dict or None, CompletedProcess, seconds)."""
@@ -70,11 +81,9 @@ def run(script: str, tmp_path: Path, exe="pvpython", xvfb=False, prelude=True, p
     if exe == "pvbatch":
         cmd += ["--force-offscreen-rendering"] if not xvfb else []
     cmd += [str(path)]
-    if xvfb:
-        cmd = ["xvfb-run", "-a", "-s", "-screen 0 1280x1024x24"] + cmd
     t = time.time()
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=tmp_path,
-                          env=pv_env(pythonpath))
+    kw = dict(capture_output=True, text=True, timeout=timeout, cwd=tmp_path, env=pv_env(pythonpath))
+    proc = run_xvfb(cmd, "1280x1024x24", **kw) if xvfb else subprocess.run(cmd, **kw)
     seconds = time.time() - t
     results = [json.loads(l[7:]) for l in proc.stdout.splitlines() if l.startswith("RESULT ")]
     if expect_ok:

@@ -1,17 +1,16 @@
 """state_files/make_pictures.py (README pictures through the plugin in pvbatch) draws every stage."""
 import json
-import subprocess
 
 import pytest
 
-from tests.plugin.pvrun import LIMIT, ROOT, pv_env, require
+from tests.plugin.pvrun import LIMIT, ROOT, pv_env, require, run_xvfb
 
 pytestmark = pytest.mark.paraview
 
 
 def test_make_pictures_draws_every_stage(tmp_path):
     require("pvbatch", xvfb=True)
-    proc = subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 1920x1080x24", "pvbatch",
+    proc = run_xvfb(["pvbatch",
                            str(ROOT / "state_files" / "make_pictures.py"), "--out", str(tmp_path),
                            "--size", "320x360", "--case", "bifurcation_demo", "--no-states"],
                           capture_output=True, text=True, timeout=120, cwd=tmp_path, env=pv_env())

@@ -175,8 +175,7 @@ def test_filters_are_in_the_tubemesh_menu(tmp_path):
 def test_gui_autoloads_the_plugin(tmp_path):
     """The ParaView GUI (paraview --script, under xvfb) loads the plugin from PV_PLUGIN_PATH."""
     import json
-    import subprocess
-    from tests.plugin.pvrun import pv_env, require
+    from tests.plugin.pvrun import pv_env, require, run_xvfb
     require("paraview", xvfb=True)
     wanted = [("sources", label.replace(" ", "")) for label in sorted(READERS)] + [
         ("filters", "Tubemesh" + label.replace(" ", "")) for label in sorted(ALL_LABELS - READERS)]
@@ -189,7 +188,7 @@ def test_gui_autoloads_the_plugin(tmp_path):
         f"open({str(out)!r}, 'w').write(json.dumps(found))\n")
     env = pv_env()
     env["PV_PLUGIN_PATH"] = str(ROOT / "plugin")
-    proc = subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 1600x1200x24", "paraview",
+    proc = run_xvfb(["paraview",
                            f"--script={script}", "--exit"], capture_output=True, text=True,
                           timeout=120, cwd=tmp_path, env=env)
     assert proc.returncode == 0 and out.exists(), proc.stderr[-3000:]

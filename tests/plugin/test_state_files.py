@@ -2,11 +2,10 @@
 script, and the .pvsm with its data in a moved directory (it must render the same picture)."""
 import json
 import shutil
-import subprocess
 
 import pytest
 
-from tests.plugin.pvrun import DATA, LIMIT, ROOT, pv_env, require
+from tests.plugin.pvrun import DATA, LIMIT, ROOT, pv_env, require, run_xvfb
 
 pytestmark = pytest.mark.paraview
 
@@ -23,7 +22,7 @@ def test_state_script_and_pvsm_render(tmp_path, case):
     py_png, pvsm_png = tmp_path / f"{case}_py.png", tmp_path / f"{case}_pvsm.png"
     env = pv_env()
     env["TUBEMESH_DATA"] = str(moved)  # where render.py tells LoadState to look for data
-    proc = subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 1920x1080x24", "pvbatch",
+    proc = run_xvfb(["pvbatch",
                            str(STATES / "render.py"), "--size", "1200x450",
                            str(STATES / f"{case}.pvsm"), str(pvsm_png),
                            str(STATES / f"{case}.py"), str(py_png)],
@@ -66,7 +65,7 @@ def test_states_load_in_the_paraview_gui(tmp_path):
         "sys.stdout.flush()\n")
     env = pv_env()
     env["PV_PLUGIN_PATH"] = str(ROOT / "plugin")
-    proc = subprocess.run(["xvfb-run", "-a", "-s", "-screen 0 1920x1080x24", "paraview", "--dr",
+    proc = run_xvfb(["paraview", "--dr",
                            f"--script={wrapper}", "--exit"], capture_output=True, text=True, timeout=180,
                           cwd=tmp_path, env=env)
     text = out.read_text() if out.exists() else ""
