@@ -1,13 +1,18 @@
-"""Benchmark: quality of 20,000 order-3 Lagrange hexes vs vtkMeshQuality on their linear corners.
+"""Benchmark: quality of 20,000 order-3 Lagrange hexes vs vtkMeshQuality on their linear corners,
+and the throughput of the validity certificate at p = 2, 3, 4.
 
     python benchmarks/bench_quality.py [--elements-per-axis 25 25 32] [--order 3] [--repeat 3]
+                                       [--certify-elements 50000] [--certify-orders 2 3 4]
 
 Prints seconds (best of --repeat) for
-  - tubemesh.quality.element_quality (all metrics, Gauss + nodal samples, skewness) at order p,
+  - tubemesh.quality.element_quality (all metrics with the Bernstein certificate, skewness) at order p,
   - the same at p = 1 on the linearised mesh (corners only),
   - vtkMeshQuality HexScaledJacobian on the linearised mesh (VTK_HEXAHEDRON),
   - the QualityMetrics filter on the order-p VTK grid (conversion included),
-and the ratios, measured side by side in this run.
+and the ratios, measured side by side in this run; then, for each of --certify-orders, a bent
+jittered grid of about --certify-elements elements: seconds and elements/s of
+tubemesh.validity.certify alone and of element_quality, with the verdict counts and the mean
+number of sub-cubes the certificate examined per element.
 """
 from __future__ import annotations
 
@@ -53,6 +58,8 @@ def main(argv=None):
     ap.add_argument("--elements-per-axis", type=int, nargs=3, default=[25, 25, 32])
     ap.add_argument("--order", type=int, default=3)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--certify-elements", type=int, default=50000)
+    ap.add_argument("--certify-orders", type=int, nargs="*", default=[2, 3, 4])
     a = ap.parse_args(argv)
 
     from vtkmodules.vtkFiltersVerdict import vtkMeshQuality
@@ -97,6 +104,21 @@ def main(argv=None):
     print(f"QualityMetrics filter p={mesh.order}:          {t_f:8.3f} s")
     print(f"ratio ours(p={mesh.order}) / vtk(p=1):  {t_p / t_vtk:8.2f}")
     print(f"ratio ours(p=1) / vtk(p=1):      {t_1 / t_vtk:8.2f}")
+    certify_throughput(a.certify_elements, a.certify_orders, a.repeat)
+
+
+def certify_throughput(n_elements, orders, repeat):
+    """Seconds and elements/s of the certificate on ~n_elements bent, jittered elements per order."""
+    from tubemesh.validity import certify
+    k = max(1, round(n_elements ** (1 / 3)))
+    for p in orders:
+        mesh = perturbed_grid((k, k, k), p, seed=p)
+        t_c, b = best(lambda: certify(mesh.points, mesh.cells, p), repeat)
+        t_q, _ = best(lambda: element_quality(mesh), repeat)
+        counts = np.bincount(b.validity + 1, minlength=3)           # uncertain, invalid, valid
+        print(f"certify p={p}: {mesh.n_cells} elements  {t_c:7.3f} s = {mesh.n_cells / t_c:8.0f} el/s  "
+              f"(element_quality {t_q:7.3f} s = {mesh.n_cells / t_q:8.0f} el/s)  valid {counts[2]} invalid "
+              f"{counts[1]} uncertain {counts[0]}  sub-cubes/element {b.boxes.mean():.2f}")
 
 
 if __name__ == "__main__":

@@ -1,14 +1,17 @@
-"""Validity of the curved high-order meshes on every case: invalid elements and min scaled Jacobian.
+"""Certified validity of the curved high-order meshes on every case, and the min scaled Jacobian.
 
-    python benchmarks/validity_all_cases.py                 # 50 SynthAorta x n {1,2,4} x p {1,2,3}
+    python benchmarks/validity_all_cases.py                 # 50 SynthAorta x n {1,2,4} x p {2,3,4}
     python benchmarks/validity_all_cases.py --cases 1-12 --n 1,2 --p 2 --floor 0.2
+    python benchmarks/validity_all_cases.py --plain         # the curved mesh without the fallback
 
 For each case the block structure is built once (default options, iso 0.1) and meshed at every
-(n, p). Printed per case: invalid elements / elements and the min scaled Jacobian (tubemesh.quality:
-Gauss points and nodes) for each (n, p); then totals per (n, p) with the share of blocks the
-validity fallback touched and its largest wall offset (distance of a wall node from the surface)
-relative to the case's largest radius; then the demos (bundled csv) and the synthetic cases of
-tests/core/blockcases.py. Never raises: a failure is printed.
+(n, p). Validity is the Bernstein certificate of det J (tubemesh.validity). Printed per case and
+(n, p): "I/U" = certified invalid / uncertain elements (all others are certified valid) and the
+min scaled Jacobian (tubemesh.quality: Gauss points, nodes, the certificate's refined samples);
+then totals per (n, p) with the share of blocks the validity fallback touched and its largest
+wall offset (distance of a wall node from the surface) relative to the case's largest radius;
+then the demos (bundled csv) and the synthetic cases of tests/core/blockcases.py. Never raises:
+a failure is printed.
 """
 import argparse
 import glob
@@ -25,7 +28,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from _common import parse_range  # noqa: E402
 
 
-def run_case(name, sk, ns, ps, stats, floor=None):
+def run_case(name, sk, ns, ps, stats, floor=None, plain=False):
     from tubemesh.mesher import mesh_blocks
     from tubemesh.pipeline import block_structure, convolution_surface
     from tubemesh.quality import element_quality
@@ -44,16 +47,20 @@ def run_case(name, sk, ns, ps, stats, floor=None):
             try:
                 rep = {}
                 opt = {} if floor is None else {"quality_floor": floor}
+                if plain:
+                    opt["fallback"] = False
                 mesh = mesh_blocks(bs, surf, order=p, elements=n, report=rep, **opt)
                 q = element_quality(mesh)
                 bad, sj = q.n_invalid, float(q.scaled_jacobian.min())
-                nel = q.n_elements
+                inv, unc, nel = q.n_certified_invalid, q.n_uncertain, q.n_elements
             except Exception as exc:  # noqa: BLE001
-                bad, sj, nel, rep = -1, float("nan"), 0, {}
+                bad, inv, unc, sj, nel, rep = -1, -1, -1, float("nan"), 0, {}
                 print(f"  {name} n={n} p={p} FAILED: {str(exc)[:120]}")
             dt = time.perf_counter() - t
             s = stats.setdefault((n, p), {"bad": 0, "cases_bad": 0, "sj": [], "el": 0, "t": 0.0, "fail": 0,
-                                          "off": [], "fb": 0, "nb": 0, "mv": 0, "wn": 0})
+                                          "off": [], "fb": 0, "nb": 0, "mv": 0, "wn": 0, "inv": 0, "unc": 0})
+            s["inv"] += max(inv, 0)
+            s["unc"] += max(unc, 0)
             s["mv"] += rep.get("moved_wall_nodes", 0)
             s["wn"] += rep.get("wall_nodes", 0) or 1
             s["off"].append(rep.get("max_wall_offset", 0.0) / float(sk.radii.max()))
@@ -65,12 +72,12 @@ def run_case(name, sk, ns, ps, stats, floor=None):
             s["sj"].append(sj)
             s["el"] += nel
             s["t"] += dt
-            cols.append(f"{bad:4d} {sj:6.3f}")
+            cols.append(f"{inv:4d}/{unc:<3d} {sj:6.3f}")
     print(f"{name:24s} {bs.n_blocks:4d} blk {tb:5.2f}s | " + " | ".join(cols), flush=True)
 
 
 def header(ns, ps):
-    print(f"{'case':24s} {'':4s}     {'':6s} | " + " | ".join(f"n{n}p{p} bad  minSJ" for n in ns for p in ps))
+    print(f"{'case':24s} {'':4s}     {'':6s} | " + " | ".join(f"n{n}p{p} I/U  minSJ" for n in ns for p in ps))
 
 
 def totals(title, stats, ns, ps):
@@ -81,7 +88,8 @@ def totals(title, stats, ns, ps):
             if not s:
                 continue
             sj = np.array(s["sj"])
-            print(f"n={n} p={p}: invalid elements {s['bad']:6d} / {s['el']:8d}  cases with invalid {s['cases_bad']:3d}"
+            print(f"n={n} p={p}: not certified valid {s['bad']:6d} / {s['el']:8d} (invalid {s['inv']}, uncertain "
+                  f"{s['unc']})  cases with any {s['cases_bad']:3d}"
                   f" (failed {s['fail']})  min SJ {np.nanmin(sj):6.3f}  median of case minima {np.nanmedian(sj):6.3f}"
                   f"  cases SJ<0.2 {(sj < 0.2).sum():3d}  mesh+quality {s['t']:6.1f} s"
                   f"  fallback blocks {100.0 * s['fb'] / max(s['nb'], 1):4.1f} %  wall offset / max r:"
@@ -93,12 +101,13 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--cases", default="", help="SynthAorta case numbers, e.g. 1-12 (default all)")
     ap.add_argument("--n", default="1,2,4")
-    ap.add_argument("--p", default="1,2,3")
+    ap.add_argument("--p", default="2,3,4")
+    ap.add_argument("--plain", action="store_true", help="mesh without the validity fallback")
     ap.add_argument("--no-extra", action="store_true", help="skip the demo and synthetic cases")
     ap.add_argument("--no-aorta", action="store_true")
     ap.add_argument("--floor", type=float, default=None, help="mesh_blocks quality_floor (default: its default)")
     a = ap.parse_args()
-    ns, ps = parse_range(a.n, [1, 2, 4]), parse_range(a.p, [1, 2, 3])
+    ns, ps = parse_range(a.n, [1, 2, 4]), parse_range(a.p, [2, 3, 4])
     from tubemesh.vtkio.skeleton_io import read_skeleton
     header(ns, ps)
     if not a.no_aorta:
@@ -109,16 +118,16 @@ def main():
             k = int(Path(f).name.split("_")[1])
             if want and k not in want:
                 continue
-            run_case(Path(f).name[:9], read_skeleton(f), ns, ps, stats, a.floor)
+            run_case(Path(f).name[:9], read_skeleton(f), ns, ps, stats, a.floor, a.plain)
         totals("SynthAorta", stats, ns, ps)
     if not a.no_extra:
         stats = {}
         sys.path.insert(0, str(ROOT / "tests" / "core"))
         from blockcases import CASES as SYN
         for name in ("aorta_demo", "bifurcation_demo"):
-            run_case(name, read_skeleton(ROOT / "tubemesh" / "data" / f"{name}.csv"), ns, ps, stats, a.floor)
+            run_case(name, read_skeleton(ROOT / "tubemesh" / "data" / f"{name}.csv"), ns, ps, stats, a.floor, a.plain)
         for name, make in SYN.items():
-            run_case(name, make(), ns, ps, stats, a.floor)
+            run_case(name, make(), ns, ps, stats, a.floor, a.plain)
         totals("demo + synthetic", stats, ns, ps)
 
 

@@ -246,7 +246,8 @@ if _Quality is not None:
     @smhint.xml(MENU)  # above the smproperty.input: hints below it go into the Input property
     @_proxy_doc("Scaled Jacobian, det J, Jacobian ratio, validity and skewness of (Lagrange) hexes.",
                 """Hexahedral or Lagrange-hexahedral unstructured grid -> output 0 Mesh: the grid
-                with cell arrays ScaledJacobian, MinDetJ, JacobianRatio, Valid and
+                with cell arrays ScaledJacobian, MinDetJ, JacobianRatio, Validity (certified:
+                1 valid, 0 invalid, -1 uncertain), Valid and
                 EquiangularSkewness, evaluated on the curved map (vtkMeshQuality returns NaN
                 for Lagrange cells); output 1 Histogram: a table per metric (M_BinCenter,
                 M_Count; show it in a Bar Chart View).""")

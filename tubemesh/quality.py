@@ -5,23 +5,31 @@ X(xi) = sum_n N_n(xi) x_n has the Jacobian J(xi) with columns J_r, J_s, J_t = dX
 dX/dt. det J is taken w.r.t. the unit reference cube, so det J = element volume for an affine
 element (units: length^3). Verdict/VTK's ``hex_jacobian`` uses [-1, 1]^3 (8 times smaller).
 
-Sample points (per element, all elements at once):
-- Gauss: the tensor Gauss–Legendre points of order p + 1 ((p+1)^3 points);
-- nodes: the (p+1)^3 equispaced nodes (corners included);
-- p = 1 only: also the cell centre (where VTK evaluates its "principal axes" frame).
+Validity is certified, not sampled (:mod:`tubemesh.validity`): the Bernstein coefficients of
+det J, refined by subdivision, prove det J > 0 on the whole element (``validity`` 1), or a point
+with det J <= 0 is found (0), or neither within the subdivision limits (-1, uncertain).
+
+Samples (per element, all elements at once): the tensor Gauss-Legendre points of order p + 1,
+the (p+1)^3 equispaced nodes, the (3p)^3 Chebyshev-Lobatto points of the certificate and the
+worst corner of its refined sub-cubes; p = 1 also the cell centre.
 
 Metrics (arrays of shape (nc,)):
 - ``scaled_jacobian``: min over samples of det J / (|J_r| |J_s| |J_t|), in [-1, 1]
   (0 where an edge vector has zero length).
   * p = 1: exactly VTK's ``vtkMeshQuality`` HexScaledJacobian (verdict ``hex_scaled_jacobian``):
     the minimum over the 8 corners (edge vectors leaving the corner, i.e. the trilinear
-    Jacobian there) and the centre (principal axes = 4 J(centre)); Gauss points are not used.
-  * p > 1: min over Gauss points and nodes.
-- ``min_det_j``, ``max_det_j``: min / max of det J over Gauss points and nodes (length^3).
-- ``jacobian_ratio``: min_det_j / max_det_j (1 for an affine element; < 0 for a partly
-  inverted one; -inf if max_det_j <= 0, i.e. entirely inverted or degenerate).
-- ``valid``: min_det_j > 0 (at Gauss points and nodes). A sampled test: it can miss a
-  sign change between samples, but never reports a sample with det J <= 0 as valid.
+    Jacobian there) and the centre (principal axes = 4 J(centre)).
+  * p > 1: min over all samples above. The certificate refines where det J is smallest, so the
+    minimum is no longer missed between Gauss points and nodes.
+- ``min_det_j``, ``max_det_j``: smallest / largest det J sampled (length^3).
+- ``det_j_lower``, ``det_j_upper``: certified bounds, det_j_lower <= det J <= det_j_upper
+  everywhere in the element (det_j_lower <= min_det_j, within the certificate's tolerance).
+- ``jacobian_ratio``: det_j_lower / |det J(centre)|, a certified lower bound of the Jacobian
+  ratio (Gmsh's J / J(centre); 1 for an affine element, < 0 for an element inverted somewhere,
+  -1 for a mirrored one; -inf where det J(centre) = 0). ``jacobian_ratio_max``: det_j_upper /
+  |det J(centre)|.
+- ``validity``: int8 1 certified valid / 0 certified invalid / -1 uncertain; ``valid`` is
+  validity == 1, the only verdict a claim of validity may rest on.
 - ``skewness``: equiangular skewness, paper eq. 14,
   S = max((theta_max - 90) / 90, (90 - theta_min) / 90) with angles in degrees, where the
   angles are those between the edges at the corners of every linear sub-cell: the p^3
@@ -37,11 +45,13 @@ from functools import lru_cache
 
 import numpy as np
 
-from .lagrange import gauss_legendre_01, hex_basis, hex_ijk
+from . import validity as _cert
+from .lagrange import equispaced_nodes, gauss_legendre_01, hex_basis, hex_ijk, lagrange_basis
 
 METRICS = ("scaled_jacobian", "min_det_j", "jacobian_ratio", "skewness")
-CHUNK = 4096  # elements per vectorised block (memory ~ 9 (p+1)^3 * 16 bytes per element)
+CHUNK = 4096  # elements per vectorised block of the skewness (memory ~ 20 (p+1)^3 * 8 bytes each)
 _TINY = 1e-300
+VALID, INVALID, UNCERTAIN = _cert.VALID, _cert.INVALID, _cert.UNCERTAIN
 
 
 @dataclass(frozen=True)
@@ -51,23 +61,49 @@ class ElementQuality:
     scaled_jacobian: np.ndarray
     min_det_j: np.ndarray
     max_det_j: np.ndarray
+    det_j_lower: np.ndarray
+    det_j_upper: np.ndarray
     jacobian_ratio: np.ndarray
-    valid: np.ndarray
+    jacobian_ratio_max: np.ndarray
+    validity: np.ndarray
     skewness: np.ndarray
     order: int
 
     @property
+    def valid(self) -> np.ndarray:
+        """(nc,) bool, certified valid (det J > 0 proven on the whole element)."""
+        return self.validity == VALID
+
+    @property
     def n_elements(self) -> int:
-        return len(self.valid)
+        return len(self.validity)
 
     @property
     def n_invalid(self) -> int:
-        return int((~self.valid).sum())
+        """Elements not certified valid: certified invalid or uncertain."""
+        return int((self.validity != VALID).sum())
+
+    @property
+    def n_certified_invalid(self) -> int:
+        return int((self.validity == INVALID).sum())
+
+    @property
+    def n_uncertain(self) -> int:
+        return int((self.validity == UNCERTAIN).sum())
+
+    def validate(self) -> "ElementQuality":
+        for name in ("scaled_jacobian", "min_det_j", "max_det_j", "det_j_lower", "det_j_upper", "jacobian_ratio",
+                     "jacobian_ratio_max", "skewness"):
+            if len(getattr(self, name)) != self.n_elements:
+                raise ValueError(f"ElementQuality.{name} has {len(getattr(self, name))} values for "
+                                 f"{self.n_elements} elements")
+        return self
 
     def as_dict(self) -> dict:
         return {"scaled_jacobian": self.scaled_jacobian, "min_det_j": self.min_det_j,
-                "max_det_j": self.max_det_j, "jacobian_ratio": self.jacobian_ratio,
-                "valid": self.valid, "skewness": self.skewness}
+                "max_det_j": self.max_det_j, "det_j_lower": self.det_j_lower, "det_j_upper": self.det_j_upper,
+                "jacobian_ratio": self.jacobian_ratio, "jacobian_ratio_max": self.jacobian_ratio_max,
+                "validity": self.validity, "valid": self.valid, "skewness": self.skewness}
 
 
 @lru_cache(maxsize=32)
@@ -83,17 +119,6 @@ def sample_points(p: int) -> tuple:
     for a in (gauss, nodes, extra):
         a.setflags(write=False)
     return gauss, nodes, extra
-
-
-@lru_cache(maxsize=32)
-def _dN(p: int) -> tuple:
-    """Stacked basis derivatives at all samples: ((3 m, n) float, m_gauss, m_nodes, m_extra)."""
-    gauss, nodes, extra = sample_points(p)
-    xi = np.vstack([gauss, nodes, extra])
-    _, dN = hex_basis(p, xi, derivative=True)           # (3, m, n)
-    d = np.ascontiguousarray(dN.reshape(3 * len(xi), -1))
-    d.setflags(write=False)
-    return d, len(gauss), len(nodes), len(extra)
 
 
 def _as_arrays(mesh_or_points, cells, order):
@@ -112,23 +137,6 @@ def jacobians(points, cells, order, xi) -> np.ndarray:
     _, dN = hex_basis(int(order), xi, derivative=True)  # (3, m, n)
     X = np.asarray(points, float)[np.asarray(cells)]    # (nc, n, 3)
     return np.einsum("aqn,enx->eqxa", dN, X)
-
-
-def _frames(X, dN2):
-    """X (ne, n, 3); dN2 (3m, n) -> J (3, m, 3, ne): J[a, q, x, e] = dX_x/dxi_a, one BLAS product."""
-    ne, n, _ = X.shape
-    D = dN2 @ X.transpose(1, 2, 0).reshape(n, 3 * ne)   # (3m, 3 ne), contiguous along elements
-    return D.reshape(3, -1, 3, ne)
-
-
-def _det_and_scaled(J):
-    """J (3, m, 3, ne) -> det J (m, ne) and det J / (|J_r| |J_s| |J_t|) (m, ne); 0 where degenerate."""
-    (rx, ry, rz), (sx, sy, sz), (tx, ty, tz) = (J[a].transpose(1, 0, 2) for a in range(3))
-    det = rx * (sy * tz - sz * ty) + ry * (sz * tx - sx * tz) + rz * (sx * ty - sy * tx)
-    scale = np.sqrt((rx * rx + ry * ry + rz * rz) * (sx * sx + sy * sy + sz * sz) * (tx * tx + ty * ty + tz * tz))
-    ok = scale > _TINY
-    sj = np.divide(det, scale, out=np.zeros_like(det), where=ok)
-    return det, sj
 
 
 def _slc(ndim, axis, s):
@@ -169,31 +177,63 @@ def _skewness_block(X, p):
     return np.maximum((th_max - 90.0) / 90.0, (90.0 - th_min) / 90.0)
 
 
-def element_quality(mesh_or_points, cells=None, order=None, chunk: int = CHUNK) -> ElementQuality:
+def _grid_samples(points, cells, p):
+    """det J and the scaled Jacobian at the Gauss points, the nodes and (p = 1) the centre.
+
+    Returns (min det J, max det J, min scaled Jacobian), each (nc,): det over Gauss points and
+    nodes; the scaled Jacobian over those for p > 1 and over the corners and the centre for
+    p = 1 (VTK's definition)."""
+    nc = len(cells)
+    dmin, dmax, sjmin = np.empty(nc), np.empty(nc), np.empty(nc)
+    kinds = ("gauss", "nodes") + (("centre",) if p == 1 else ())
+    step = max(1, _cert.POINTS_PER_CHUNK // (2 * (p + 1) ** 3))
+    for s in range(0, nc, step):
+        L = _cert.local_lattice(points, cells[s:s + step], p)
+        det, sj = {}, {}
+        for kind in kinds:
+            _, V, D = _cert.grid_tables(p, kind)
+            d, j, _ = _cert.det_and_scaled(*_cert.tensor_frames(L, V, D))
+            det[kind], sj[kind] = d.reshape(-1, L.shape[-1]), j.reshape(-1, L.shape[-1])
+        d = np.vstack([det["gauss"], det["nodes"]])
+        j = np.vstack([sj["nodes"], sj["centre"]]) if p == 1 else np.vstack([sj["gauss"], sj["nodes"]])
+        dmin[s:s + step], dmax[s:s + step], sjmin[s:s + step] = d.min(0), d.max(0), j.min(0)
+    return dmin, dmax, sjmin
+
+
+def jacobian_metrics(points, cells, order, **certify_options) -> dict:
+    """Every metric of ElementQuality but the skewness, as a dict of (nc,) arrays.
+
+    points (N, 3) float; cells (nc, (p+1)^3) int, tubemesh order. certify_options: rtol,
+    max_depth, max_boxes of tubemesh.validity.certify.
+    """
+    points, cells, p = np.asarray(points, float), np.asarray(cells), int(order)
+    if cells.ndim != 2 or cells.shape[1] != (p + 1) ** 3:
+        raise ValueError(f"cells have shape {cells.shape}, expected (nc, {(p + 1) ** 3}) for order {p}")
+    b = _cert.certify(points, cells, p, **certify_options)
+    gmin, gmax, sj = _grid_samples(points, cells, p)
+    if p > 1:
+        sj = np.minimum(sj, b.sj_grid)
+    dmin, dmax = np.minimum(gmin, b.det_min), np.maximum(gmax, b.det_max)
+    lower, upper = np.minimum(b.det_lower, dmin), np.maximum(b.det_upper, dmax)
+    validity = b.validity.copy()
+    validity[gmin <= 0] = INVALID                       # a sample is a value of det J
+    c = np.abs(b.det_centre)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(c > 0, lower / np.where(c > 0, c, 1.0), -np.inf)
+        ratio_max = np.where(c > 0, upper / np.where(c > 0, c, 1.0), np.inf)
+    return {"scaled_jacobian": sj, "min_det_j": dmin, "max_det_j": dmax, "det_j_lower": lower,
+            "det_j_upper": upper, "jacobian_ratio": ratio, "jacobian_ratio_max": ratio_max, "validity": validity}
+
+
+def element_quality(mesh_or_points, cells=None, order=None, chunk: int = CHUNK, **certify_options) -> ElementQuality:
     """All metrics of every element: ``element_quality(mesh)`` or ``(points, cells, order)``.
 
     points (N, 3) float; cells (nc, (p+1)^3) int in tubemesh order. Work is done in blocks of
-    ``chunk`` elements (each block is one matrix product plus array work).
+    elements; certify_options go to tubemesh.validity.certify (rtol, max_depth, max_boxes).
     """
     points, cells, p = _as_arrays(mesh_or_points, cells, order)
-    nc = len(cells)
-    if cells.ndim != 2 or cells.shape[1] != (p + 1) ** 3:
-        raise ValueError(f"cells have shape {cells.shape}, expected (nc, {(p + 1) ** 3}) for order {p}")
-    dN2, mg, mn, me = _dN(p)
-    out = {k: np.empty(nc) for k in ("sj", "dmin", "dmax", "skew")}
-    for s in range(0, nc, max(int(chunk), 1)):   # blocks of elements, not points
-        X = points[cells[s:s + chunk]]
-        det, sj = _det_and_scaled(_frames(X, dN2))      # (m, ne)
-        sj_rows = slice(mg, mg + mn + me) if p == 1 else slice(0, mg + mn)
-        out["sj"][s:s + chunk] = sj[sj_rows].min(0)
-        out["dmin"][s:s + chunk] = det[:mg + mn].min(0)
-        out["dmax"][s:s + chunk] = det[:mg + mn].max(0)
-        out["skew"][s:s + chunk] = _skewness_block(X, p)
-    dmin, dmax = out["dmin"], out["dmax"]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = np.where(dmax > 0, dmin / np.where(dmax > 0, dmax, 1.0), -np.inf)
-    return ElementQuality(scaled_jacobian=out["sj"], min_det_j=dmin, max_det_j=dmax, jacobian_ratio=ratio,
-                          valid=dmin > 0, skewness=out["skew"], order=p)
+    metrics = jacobian_metrics(points, cells, p, **certify_options)
+    return ElementQuality(**metrics, skewness=equiangular_skewness(points, cells, p, chunk=chunk), order=p)
 
 
 def scaled_jacobian(mesh_or_points, cells=None, order=None) -> np.ndarray:
@@ -212,14 +252,13 @@ def element_volumes(mesh_or_points, cells=None, order=None, n_gauss: int = None)
     """(nc,) volume of each curved element by tensor Gauss quadrature (default p + 2 points)."""
     points, cells, p = _as_arrays(mesh_or_points, cells, order)
     q, w = gauss_legendre_01(n_gauss or p + 2)
-    xi = np.stack(np.meshgrid(q, q, q, indexing="ij"), -1).reshape(-1, 3)
-    wt = np.einsum("a,b,c->abc", w, w, w).ravel()
-    _, dN = hex_basis(p, xi, derivative=True)
-    dN2 = dN.reshape(3 * len(xi), -1)
+    V, D = lagrange_basis(equispaced_nodes(p), q, derivative=True)
+    wt = np.einsum("a,b,c->abc", w, w, w).reshape(-1, 1)
     vol = np.empty(len(cells))
-    for s in range(0, len(cells), CHUNK):
-        det, _ = _det_and_scaled(_frames(points[cells[s:s + CHUNK]], dN2))
-        vol[s:s + CHUNK] = wt @ det
+    step = max(1, _cert.POINTS_PER_CHUNK // len(q) ** 3)
+    for s in range(0, len(cells), step):
+        det, _, _ = _cert.det_and_scaled(*_cert.tensor_frames(_cert.local_lattice(points, cells[s:s + step], p), V, D))
+        vol[s:s + step] = (wt * det.reshape(len(wt), -1)).sum(0)
     return vol
 
 
@@ -234,16 +273,34 @@ def summarize(values) -> dict:
 
 
 def quality_report(mesh_or_quality, cells=None, order=None) -> dict:
-    """Summary: {"elements", "order", "invalid", metric: {"min", "p5", "median", "max"} ...}.
+    """Summary: {"elements", "order", "certified_valid", "certified_invalid", "uncertain",
+    "invalid" (not certified valid), "jacobian_ratio_min", metric: {"min", "p5", "median", "max"} ...}.
 
     Accepts a HexMesh, (points, cells, order) or an ElementQuality.
     """
     q = mesh_or_quality if isinstance(mesh_or_quality, ElementQuality) else \
         element_quality(mesh_or_quality, cells, order)
-    out = {"elements": q.n_elements, "order": q.order, "invalid": q.n_invalid}
+    out = {"elements": q.n_elements, "order": q.order, **validity_counts(q)}
     for m in METRICS:
         out[m] = summarize(getattr(q, m))
     return out
+
+
+def validity_counts(q: ElementQuality) -> dict:
+    """The certificate's verdict counts: certified_valid, certified_invalid, uncertain, invalid
+    (= not certified valid) and jacobian_ratio_min (certified lower bound over the mesh)."""
+    return {"certified_valid": int(q.valid.sum()), "certified_invalid": q.n_certified_invalid,
+            "uncertain": q.n_uncertain, "invalid": q.n_invalid,
+            "jacobian_ratio_min": float(q.jacobian_ratio.min()) if q.n_elements else float("nan")}
+
+
+def validity_warning(q: ElementQuality) -> str | None:
+    """One line for users when some elements are not certified valid, else None."""
+    if not q.n_invalid:
+        return None
+    return (f"{q.n_invalid} of {q.n_elements} elements are not certified valid "
+            f"({q.n_certified_invalid} invalid: det J <= 0 found; {q.n_uncertain} uncertain: det J > 0 "
+            f"could not be proven)")
 
 
 def histogram(values, bins: int = 20, range=None) -> tuple:

@@ -40,7 +40,10 @@ def test_unit_cube_is_ideal(p):
     assert q.scaled_jacobian[0] == pytest.approx(1.0, abs=1e-13)
     assert q.skewness[0] == pytest.approx(0.0, abs=1e-7)
     assert q.min_det_j[0] == pytest.approx(1.0, abs=1e-12) and q.max_det_j[0] == pytest.approx(1.0, abs=1e-12)
-    assert q.jacobian_ratio[0] == pytest.approx(1.0, abs=1e-12) and q.valid.all()
+    # the certified ratio is a lower bound through the (3p)^3 Bernstein transform, whose
+    # conditioning turns the 1e-15 noise of the samples into ~1e-10 (p = 3) .. 1e-8 (p = 4)
+    assert q.jacobian_ratio[0] == pytest.approx(1.0, abs=1e-7) and q.jacobian_ratio[0] <= 1.0 + 1e-13
+    assert q.valid.all() and q.n_invalid == 0
     assert element_volumes(element(p))[0] == pytest.approx(1.0, abs=1e-13)
 
 
@@ -90,7 +93,11 @@ def test_curved_order2_stretch_has_varying_det():
     q = element_quality(m)
     assert q.scaled_jacobian[0] == pytest.approx(1.0, abs=1e-12)
     assert q.min_det_j[0] == pytest.approx(1.0, abs=1e-12) and q.max_det_j[0] == pytest.approx(1 + 2 * c, abs=1e-12)
-    assert q.jacobian_ratio[0] == pytest.approx(1.0 / (1.0 + 2 * c), abs=1e-12)
+    # certified bounds: det J is linear, so its Bernstein coefficients are its values on the
+    # degree-5 lattice and the bounds are exact; the ratio is to det J(centre) = 1 + c
+    assert q.det_j_lower[0] == pytest.approx(1.0, abs=1e-9) and q.det_j_upper[0] == pytest.approx(1 + 2 * c, abs=1e-9)
+    assert q.jacobian_ratio[0] == pytest.approx(1.0 / (1.0 + c), abs=1e-9)
+    assert q.jacobian_ratio_max[0] == pytest.approx((1.0 + 2 * c) / (1.0 + c), abs=1e-9)
     assert q.skewness[0] == pytest.approx(0.0, abs=1e-7)
     assert element_volumes(m)[0] == pytest.approx(1.0 + c, abs=1e-13)
 
@@ -101,7 +108,8 @@ def test_mirrored_element_is_invalid(p):
     assert not q.valid[0] and q.n_invalid == 1
     assert q.scaled_jacobian[0] == pytest.approx(-1.0, abs=1e-12)
     assert q.min_det_j[0] == pytest.approx(-1.0, abs=1e-12)
-    assert q.jacobian_ratio[0] == -np.inf           # entirely inverted
+    assert q.validity[0] == 0 and q.n_certified_invalid == 1 and q.n_uncertain == 0
+    assert q.jacobian_ratio[0] == pytest.approx(-1.0, abs=1e-8)   # det J / |det J(centre)| = -1 throughout
     assert q.skewness[0] == pytest.approx(0.0, abs=1e-7)   # angles do not see orientation
 
 
@@ -125,10 +133,15 @@ def test_tangled_order3_element_with_fine_corners():
     assert np.allclose(d, [[1 / 8, -27 / 8, 27 / 8, -1 / 8]]) and dxdr[0] == pytest.approx(-3.275)
     J = jacobians(m.points, m.cells, 3, np.array([[0.5, 0.0, 0.0]]))
     assert np.linalg.det(J[0, 0]) == pytest.approx(dxdr[0], abs=1e-12)
-    # min_det_j is the minimum over the samples (Gauss + nodes), here by brute force
+    # the Gauss points and nodes see det J >= -2.8 only; the certificate's samples include the
+    # edge midpoint (-3.275), and its lower bound holds against dense sampling
     g, n, _ = sample_points(3)
     dets = np.linalg.det(jacobians(m.points, m.cells, 3, np.vstack([g, n]))[0])
-    assert q.min_det_j[0] == pytest.approx(dets.min(), abs=1e-12) and dets.min() < -2.0
+    assert dets.min() == pytest.approx(-2.8, abs=1e-12)
+    assert q.min_det_j[0] <= -3.275 + 1e-12 and q.validity[0] == 0
+    t = np.linspace(0, 1, 21)
+    dense = np.linalg.det(jacobians(m.points, m.cells, 3, np.stack(np.meshgrid(t, t, t), -1).reshape(-1, 3))[0])
+    assert q.det_j_lower[0] <= dense.min() <= q.min_det_j[0] + 1e-12
 
 
 def test_sample_points_and_p1_definition():

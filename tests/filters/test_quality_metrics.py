@@ -79,6 +79,7 @@ def test_filter_on_curved_lagrange_grid():
     assert np.allclose(from_vtk_array(cd.GetArray("JacobianRatio")), q.jacobian_ratio, rtol=1e-13)
     assert np.allclose(from_vtk_array(cd.GetArray("EquiangularSkewness")), q.skewness, atol=1e-13)
     assert np.array_equal(from_vtk_array(cd.GetArray("Valid")), q.valid.astype(np.uint8))
+    assert np.array_equal(from_vtk_array(cd.GetArray("Validity")), q.validity)
     assert np.array_equal(from_vtk_array(cd.GetArray("BlockId")), np.arange(27))   # input arrays kept
     assert np.isnan(vtk_hex_scaled_jacobian(grid)).all()      # why this filter exists
     stats = out.GetFieldData().GetArray("ScaledJacobianStatistics")
@@ -86,6 +87,7 @@ def test_filter_on_curved_lagrange_grid():
     assert stats.GetTuple(0)[0] == pytest.approx(q.scaled_jacobian.min())
     assert stats.GetTuple(0)[2] == pytest.approx(np.median(q.scaled_jacobian))
     assert out.GetFieldData().GetArray("InvalidElements").GetValue(0) == q.n_invalid
+    assert out.GetFieldData().GetArray("CertifiedValid").GetValue(0) == 27 - q.n_invalid
     assert out.GetFieldData().GetArray("WallSelfIntersections").GetValue(0) == 0
     assert out.GetFieldData().GetArray("ElementOrder").GetValue(0) == 3
     assert table.GetNumberOfRows() == 12 and table.GetNumberOfColumns() == 16
@@ -129,6 +131,22 @@ def test_cli_quality_json_and_strict(tmp_path, capsys):
     assert main(["quality", str(tmp_path / "bad.vtu"), "-q", "--strict", "--json"]) == 1
     rep = json.loads(capsys.readouterr().out)
     assert rep["invalid"] == 1 and rep["scaled_jacobian"]["min"] < 0
+    assert rep["certified_invalid"] == 1 and rep["certified_valid"] == 7 and rep["uncertain"] == 0
+    assert rep["jacobian_ratio_min"] < 0
+
+
+def test_cli_strict_fails_on_a_fold_between_the_samples(tmp_path, capsys):
+    """An order-2 element with det J > 0 at every Gauss point and node but < 0 between them
+    (tests/core/test_validity.py builds it): the old sampled test passed it."""
+    from tests.core.test_validity import element, hidden_fold, sampled_min
+    m = element(2, hidden_fold(0.3, 1.1, 2.0))
+    assert sampled_min(m)[0] > 0.02
+    write_vtu(m, tmp_path / "fold.vtu")
+    assert main(["quality", str(tmp_path / "fold.vtu"), "-q", "--strict", "--json"]) == 1
+    out = capsys.readouterr()
+    rep = json.loads(out.out)
+    assert rep["certified_invalid"] == 1 and rep["certified_valid"] == 0 and rep["min_det_j"]["min"] < 0
+    assert "not certified valid" in out.err
 
 
 def test_cli_quality_bad_input(tmp_path, capsys):

@@ -54,6 +54,11 @@ class Progress:
         if not self.quiet:
             print(f"[tubemesh] {text}", file=sys.stderr, flush=True)
 
+    @staticmethod
+    def warning(text):
+        """One stderr line, printed even with --quiet: a doubtful mesh is never silent."""
+        print(f"[tubemesh] warning: {text}", file=sys.stderr, flush=True)
+
 
 def emit(summary: dict, as_json: bool):
     """Print the summary: JSON on stdout, or key: value lines."""

@@ -34,7 +34,7 @@ def example_path(name: str) -> Path:
 def run(args):
     from .. import pipeline
     from ..filters.convolution_source import ConvolutionSurfaceSource
-    from ..quality import element_quality, quality_report
+    from ..quality import element_quality, quality_report, validity_counts, validity_warning
     from ..vtkio.blocks_io import blocks_to_vtk
     from ..vtkio.hexmesh import hexmesh_to_vtk, write_vtu
     from ..vtkio.skeleton_io import read_skeleton, skeleton_to_polydata, write_polydata, write_skeleton
@@ -65,7 +65,7 @@ def run(args):
             write_mesh(mesh, out / "mesh.msh")
     with progress.stage("quality"):
         q = element_quality(mesh)
-        report = quality_report(mesh)
+        report = quality_report(q)
         crossings = self_intersections(mesh, blocks=bs)
         report["wall_self_intersections"] = crossings.count
         (out / "quality.json").write_text(json.dumps(report, indent=2, default=float))
@@ -80,11 +80,13 @@ def run(args):
             render_png(picture, [{"data": grid, "array": "ScaledJacobian", "range": (0, 1)}])
     summary = {"output": str(out), "skeleton": sk.summary(), "blocks": bs.n_blocks, "elements": mesh.n_cells,
                "nodes": mesh.n_points, "order": mesh.order, "min_scaled_jacobian": float(q.scaled_jacobian.min()),
-               "invalid_elements": int(q.n_invalid), "wall_self_intersections": crossings.count,
-               "fallback": fallback_summary(fallback),
+               "invalid_elements": int(q.n_invalid), **validity_counts(q),
+               "wall_self_intersections": crossings.count, "fallback": fallback_summary(fallback),
                "picture": str(picture) if picture else None,
                "seconds": progress.seconds}
     emit(summary, args.json)
+    if q.n_invalid:
+        progress.warning(validity_warning(q))
     if crossings.count:
         crossing_warning(crossings)
     return 0

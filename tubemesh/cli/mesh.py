@@ -1,7 +1,6 @@
 """`tubemesh mesh SKELETON -o OUT.vtu`: the graded high-order hex mesh of a skeleton."""
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 from . import InputError, Progress, add_common, emit
@@ -38,7 +37,7 @@ def register(subparsers):
     p.add_argument("--no-fallback", action="store_true",
                    help="keep the full wall curvature even if elements are invalid (then see --strict)")
     p.add_argument("--strict", action="store_true",
-                   help="exit 1 if any element is invalid or the boundary crosses itself")
+                   help="exit 1 if any element is not certified valid (invalid or uncertain) or the boundary crosses itself")
     add_common(p)
     p.set_defaults(func=run)
 
@@ -46,7 +45,7 @@ def register(subparsers):
 def run(args):
     from ..intersections import self_intersections
     from ..mesher import mesh_blocks
-    from ..quality import element_quality
+    from ..quality import element_quality, validity_counts, validity_warning
     progress = Progress(args.quiet)
     if not 1 <= args.order <= 10:
         raise InputError(f"--order must be in 1..10, got {args.order}")
@@ -71,13 +70,14 @@ def run(args):
         write_mesh(mesh, out)
     summary = {"output": str(out), "blocks": bs.n_blocks, "elements": mesh.n_cells, "nodes": mesh.n_points,
                "order": mesh.order, "min_scaled_jacobian": float(q.scaled_jacobian.min()),
-               "invalid_elements": int(q.n_invalid), "wall_self_intersections": crossings.count, **mesh.summary(),
+               "invalid_elements": int(q.n_invalid), **validity_counts(q),
+               "wall_self_intersections": crossings.count, **mesh.summary(),
                "fallback": fallback_summary(fallback), "seconds": progress.seconds}
     emit(summary, args.json)
     if fallback.get("fallback_blocks"):
         progress.message(fallback_message(fallback))
     if q.n_invalid:
-        progress.message(f"warning: {q.n_invalid} of {mesh.n_cells} elements are invalid (min det J <= 0)")
+        progress.warning(validity_warning(q))
     if crossings.count:
         crossing_warning(crossings)
     return 1 if (args.strict and (q.n_invalid or crossings.count)) else 0
@@ -85,7 +85,7 @@ def run(args):
 
 def crossing_warning(crossings):
     """One stderr line, printed even with --quiet: a mesh whose walls cross is never silent."""
-    print(f"[tubemesh] warning: {crossings.message()}", file=sys.stderr, flush=True)
+    Progress.warning(crossings.message())
 
 
 def mesher_options(args) -> dict:

@@ -1,10 +1,12 @@
 """`tubemesh quality MESH.vtu [--json] [--strict]`: element quality of a hex mesh file.
 
 Prints min / p5 / median / max of scaled_jacobian, min_det_j, jacobian_ratio and skewness
-(definitions in tubemesh.quality) and the number of invalid elements (min det J <= 0 at Gauss
-points or nodes). Also checks that the curved boundary does not cross itself between nodes
+(definitions in tubemesh.quality) and the verdicts of the validity certificate (Bernstein
+bounds of det J, tubemesh.validity): certified valid, certified invalid (det J <= 0 found) and
+uncertain. Also checks that the curved boundary does not cross itself between nodes
 (tubemesh.intersections; a warning names the blocks). Exit codes: 0 ok, 1 with --strict if any
-element is invalid, 2 bad input (missing file, not an unstructured grid, non-hex cells).
+element is not certified valid (invalid or uncertain), 2 bad input (missing file, not an
+unstructured grid, non-hex cells).
 """
 from __future__ import annotations
 
@@ -19,7 +21,8 @@ def register(subparsers):
         "quality", help="element quality of a hex / Lagrange-hex mesh (.vtu or legacy .vtk)",
         description=__doc__.split("\n\n", 1)[1])
     p.add_argument("mesh", metavar="MESH.vtu", help="VTK unstructured grid of hexahedra (.vtu, .vtk)")
-    p.add_argument("--strict", action="store_true", help="exit 1 if any element is invalid")
+    p.add_argument("--strict", action="store_true",
+                   help="exit 1 if any element is not certified valid (invalid or uncertain)")
     add_common(p)
     p.set_defaults(func=run)
     return p
@@ -36,7 +39,7 @@ def run(args) -> int:
     progress = Progress(args.quiet)
     from ..hexmesh import MeshError              # vtk is imported only when the command runs
     from ..intersections import self_intersections
-    from ..quality import METRICS, element_quality, quality_report
+    from ..quality import METRICS, element_quality, quality_report, validity_warning
     from ..vtkio.arrays import points_of
     from ..vtkio.hexmesh import read_vtu, vtk_to_hexmesh
     from .mesh import crossing_warning
@@ -54,18 +57,22 @@ def run(args) -> int:
     rep = quality_report(q)
     summary = {"mesh": str(path), **rep, "wall_self_intersections": crossings.count, "seconds": progress.seconds}
     if args.json:
-        summary = {k: ({m: _finite(v) for m, v in val.items()} if isinstance(val, dict) and k != "seconds" else val)
-                   for k, val in summary.items()}   # strict JSON: -inf -> null
+        summary = {k: ({m: _finite(v) for m, v in val.items()} if isinstance(val, dict) and k != "seconds"
+                       else _finite(val)) for k, val in summary.items()}   # strict JSON: -inf -> null
         emit(summary, True)
     else:
-        print(f"mesh: {path}  elements: {rep['elements']}  order: {rep['order']}  invalid: {rep['invalid']}")
+        print(f"mesh: {path}  elements: {rep['elements']}  order: {rep['order']}  certified valid: "
+              f"{rep['certified_valid']}  invalid: {rep['certified_invalid']}  uncertain: {rep['uncertain']}  "
+              f"jacobian_ratio_min: {rep['jacobian_ratio_min']:.6g}")
         print(f"{'metric':<16}{'min':>12}{'p5':>12}{'median':>12}{'max':>12}")
         for m in METRICS:
             s = rep[m]
             print(f"{m:<16}" + "".join(f"{s[k]:>12.6g}" for k in ("min", "p5", "median", "max")))
     if crossings.count:
         crossing_warning(crossings)
+    if q.n_invalid:
+        progress.warning(validity_warning(q))
     if args.strict and rep["invalid"]:
-        progress.message(f"{rep['invalid']} invalid element(s) (--strict)")
+        progress.message(f"{rep['invalid']} element(s) not certified valid (--strict)")
         return 1
     return 0

@@ -8,12 +8,15 @@ Input (port 0): vtkUnstructuredGrid of VTK_HEXAHEDRON, VTK_TRIQUADRATIC_HEXAHEDR
 VTK_LAGRANGE_HEXAHEDRON cells of one order.
 
 Output port 0: the input grid (shallow copy) plus cell arrays
-  ScaledJacobian (float64), MinDetJ (float64, det J on [0,1]^3, length^3), JacobianRatio
-  (float64, min/max det J; -inf if entirely inverted), Valid (uint8, 1 if min det J > 0 at
-  Gauss points and nodes), EquiangularSkewness (float64, paper eq. 14);
-  field data <Array>Statistics (1 tuple, 4 components min, p5, median, max) for each of the
-  four float arrays, InvalidElements (int64), ElementOrder (int64) and WallSelfIntersections
-  (int64, pairs of boundary faces whose curved surfaces cross, tubemesh.intersections).
+  ScaledJacobian (float64), MinDetJ (float64, smallest det J sampled on [0,1]^3, length^3),
+  JacobianRatio (float64, certified lower bound of det J / |det J(centre)|; < 0 where inverted),
+  Validity (int8, the certificate of tubemesh.validity: 1 certified valid, 0 certified invalid,
+  -1 uncertain), Valid (uint8, 1 where certified valid), EquiangularSkewness (float64, paper
+  eq. 14); field data <Array>Statistics (1 tuple, 4 components min, p5, median, max) for each of
+  the four float arrays, CertifiedValid, CertifiedInvalid, UncertainElements and
+  InvalidElements (int64, not certified valid = invalid + uncertain), ElementOrder (int64) and
+  WallSelfIntersections (int64, pairs of boundary faces whose curved surfaces cross,
+  tubemesh.intersections).
 Output port 1: vtkTable histogram, NumberOfBins rows; for each metric M of the four float
   arrays the columns M_BinLower, M_BinUpper, M_BinCenter (float64) and M_Count (int64). In
   ParaView: Bar Chart View, X array M_BinCenter, series M_Count (the paper's Figs. 22-23).
@@ -40,7 +43,7 @@ from ..vtkio.hexmesh import grid_hex_cells
 #: VTK array name -> tubemesh.quality attribute (the histogrammed, summarised metrics).
 ARRAYS = {"ScaledJacobian": "scaled_jacobian", "MinDetJ": "min_det_j", "JacobianRatio": "jacobian_ratio",
           "EquiangularSkewness": "skewness"}
-VALID = "Valid"
+VALID, VALIDITY = "Valid", "Validity"
 
 
 class QualityMetrics(VTKPythonAlgorithmBase):
@@ -96,8 +99,11 @@ class QualityMetrics(VTKPythonAlgorithmBase):
                 stats.SetComponentName(c, label)
             stats.InsertNextTuple([s["min"], s["p5"], s["median"], s["max"]])
             fd.AddArray(stats)
+        cd.AddArray(to_vtk_array(q.validity.astype(np.int8), VALIDITY))
         cd.AddArray(to_vtk_array(q.valid.astype(np.uint8), VALID))
-        fd.AddArray(to_vtk_array(np.array([q.n_invalid], np.int64), "InvalidElements"))
+        for name, count in (("CertifiedValid", int(q.valid.sum())), ("CertifiedInvalid", q.n_certified_invalid),
+                            ("UncertainElements", q.n_uncertain), ("InvalidElements", q.n_invalid)):
+            fd.AddArray(to_vtk_array(np.array([count], np.int64), name))
         fd.AddArray(to_vtk_array(np.array([p], np.int64), "ElementOrder"))
         self.crossings = self_intersections(SimpleNamespace(points=points_of(grid), cells=cells, order=p,
                                                             cell_data={}))

@@ -18,8 +18,8 @@ Stages (paper Sec. 3.2-3.4), all vectorised over edges / faces / blocks:
              quad transfinite map of the face's 4 node rows (eq. 12), once per unique face
 6. volume    block interiors from the hex transfinite map of the 6 face grids (eq. 13)
 7. cells     element connectivity, cell data, tagged boundary quads; then the validity fallback:
-             where curved elements are invalid (det J <= 0 at a Gauss point or node) or below
-             quality_floor, the failing block's most strongly bending wall edges (and its wall
+             where curved elements are not certified valid (tubemesh.validity: Bernstein bounds
+             of det J) or below quality_floor, the failing block's most strongly bending wall edges (and its wall
              faces) keep only a share of their curvature, straight + share (curved - straight),
              lowered in steps of 0.1 and refilled by the same transfinite maps until every
              element is valid. Those wall nodes leave the surface (report: max_wall_offset,
@@ -67,19 +67,12 @@ WALL_NODES = ("gauss-lobatto", "equispaced")
 TARGETED_EDGES = True
 
 
-def _element_minima(points, cells, p, chunk=4096):
-    """(min det J, min scaled Jacobian) per element over the Gauss points and nodes, as
-    tubemesh.quality defines them (p = 1: scaled Jacobian at the corners and the centre)."""
-    from ..quality import _det_and_scaled, _dN, _frames
-    dN2, mg, mn, me = _dN(p)
-    nc = len(cells)
-    dmin, sjmin = np.empty(nc), np.empty(nc)
-    rows = slice(mg, mg + mn + me) if p == 1 else slice(0, mg + mn)
-    for s in range(0, nc, chunk):
-        det, sj = _det_and_scaled(_frames(points[cells[s:s + chunk]], dN2))
-        dmin[s:s + chunk] = det[:mg + mn].min(0)
-        sjmin[s:s + chunk] = sj[rows].min(0)
-    return dmin, sjmin
+def _element_checks(points, cells, p):
+    """(certified valid (nc,) bool, min scaled Jacobian (nc,)) per element, as tubemesh.quality
+    defines them: validity by the Bernstein certificate of det J (uncertain counts as not valid)."""
+    from ..quality import VALID, jacobian_metrics
+    m = jacobian_metrics(points, cells, p)
+    return m["validity"] == VALID, m["scaled_jacobian"]
 
 
 class MeshingError(MeshError):
@@ -318,7 +311,7 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
     geometry_order: order G of the surface representation (default max(order, 4)).
     progress: optional callable(stage: str, fraction: float) called after each stage.
     timings: optional dict, filled with seconds per stage.
-    fallback: where curved elements are invalid (det J <= 0 at a Gauss point or node) or their
+    fallback: where curved elements are not certified valid (Bernstein bounds of det J) or their
         scaled Jacobian is below quality_floor, the block keeps only a share (FALLBACK_SHARES) of
         its wall's curvature, the largest that works, so its wall nodes leave the surface there;
         False: the plain curved mesh (may be invalid at junctions).
@@ -696,7 +689,7 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
     if fallback and nb:
         level = np.zeros(nb, dtype=np.int64)                  # index into FALLBACK_SHARES per block
         shares = np.asarray(FALLBACK_SHARES, float)
-        dmin, sj = _element_minima(points, cells, p)
+        ok, sj = _element_checks(points, cells, p)
         a_edge = a_edge0
         floor = np.full(nb, float(quality_floor))
         low = np.unique(block_id[sj < quality_floor]) if quality_floor > 0 else np.empty(0, np.int64)
@@ -705,7 +698,7 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
             # (measured on the blocks below the floor now)
             fill(np.zeros(nE), np.zeros(nF), False)
             el = np.flatnonzero(np.isin(block_id, low))
-            _, sj0 = _element_minima(points, cells[el], p)
+            _, sj0 = _element_checks(points, cells[el], p)
             f0 = np.full(nb, np.inf)
             np.minimum.at(f0, block_id[el], sj0)
             floor = np.minimum(floor, 0.999 * f0)
@@ -716,7 +709,7 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
         if wall_edges.size:
             dev[wall_edges] = np.linalg.norm(Ge - chord, axis=2).max(1)
         for rnd in range(MAX_FALLBACK_ROUNDS):
-            weak = (dmin <= 0) | (sj < floor[block_id])
+            weak = ~ok | (sj < floor[block_id])
             if not weak.any():
                 break
             bad = np.unique(block_id[weak])
@@ -743,7 +736,7 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
             hit[bad] = True
             fill(a_edge, a_face, False, only=hit)
             el = np.flatnonzero(hit[block_id])
-            dmin[el], sj[el] = _element_minima(points, cells[el], p)
+            ok[el], sj[el] = _element_checks(points, cells[el], p)
             info["fallback_rounds"] = rnd + 1
         info["straight_edges"] = int((a_edge0 < 1).sum())
         touched = (level > 0) | (a_edge < 1)[block_edge].any(1)     # blocks with a softened edge

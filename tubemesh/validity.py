@@ -1,0 +1,282 @@
+"""Certified validity of Lagrange hexahedra: Bernstein bounds of det J (numpy only).
+
+Johnen, Remacle & Geuzaine, *Geometrical validity of curvilinear finite elements*, JCP 233
+(2013); Gmsh's AnalyseMeshQuality plugin does the same for its elements.
+
+Reference cell [0, 1]^3, nodes in tubemesh order (i fastest). Each column of the Jacobian of an
+order-p hex has degree p - 1 in its own direction and p in the others, so det J is a tensor
+polynomial of degree d = 3p - 1 per direction. Its (3p)^3 Bernstein coefficients are exact
+(up to rounding): det J is sampled on the (3p)^3 Chebyshev-Lobatto grid and transformed per axis
+(:mod:`tubemesh.bernstein`). min coefficient <= det J <= max coefficient on the cube, and the
+corner coefficients are values of det J.
+
+Subdivision (branch and bound, per element, all elements at once): a sub-cube is split into its
+8 octants (de Casteljau, exact coefficients, no resampling) while its smallest coefficient is
+not positive (sign not settled) or lies more than ``rtol`` x (largest |det J| sampled) below the
+smallest value of det J found so far (the bound not yet tight), up to ``max_depth`` levels and
+``max_boxes`` sub-cubes per element. Sub-cubes of an element proven invalid are not refined.
+
+Verdicts (``validity``, int8 per element):
+  1  certified valid: every coefficient of every leaf sub-cube exceeds the rounding allowance;
+  0  certified invalid: det J <= 0 at a point (a sample, or a sub-cube corner whose value is
+     below minus the rounding allowance);
+  -1 uncertain: neither within the limits (det J touches 0, or is within rounding of it).
+
+Rounding allowance: each axis transform amplifies the sample errors by at most
+||M||_inf (M = bernstein.from_samples), so a coefficient is trusted to
+``ROUNDING_ULPS * eps * ||M||^3 * S`` with S the largest |J_r| |J_s| |J_t| sampled (det J is a
+sum of such products). Elements are shifted to their first node before any arithmetic, so the
+allowance does not grow with the distance from the origin. p = 1: 2e-14 S; p = 2: 7e-12 S;
+p = 3: 1e-9 S; p = 4: 6e-7 S.
+
+Also returned: the certified bounds det_lower <= det J <= det_upper, the smallest and largest
+det J sampled (the grid, the Gauss points and nodes, the refined sub-cube corners), det J at the
+centre, and the scaled Jacobian det J / (|J_r| |J_s| |J_t|) at the samples (see
+:mod:`tubemesh.quality` for which samples each order uses).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from . import bernstein
+from .lagrange import equispaced_nodes, gauss_legendre_01, lagrange_basis
+
+#: verdicts of ``JacobianBounds.validity``
+VALID, INVALID, UNCERTAIN = 1, 0, -1
+#: default relative tightness of the lower bound (Gmsh: 1e-3), largest depth and sub-cubes
+RTOL, MAX_DEPTH, MAX_BOXES = 1e-3, 6, 2000
+#: safety factor of the rounding allowance (units of eps ||M||^3 S, module docstring)
+ROUNDING_ULPS = 64.0
+#: grid points evaluated at once (memory ~ 100 bytes per point)
+POINTS_PER_CHUNK = 2_000_000
+#: sub-cube coefficients held at once during refinement (8 bytes each)
+COEFFS_PER_BATCH = 20_000_000
+_TINY = 1e-300
+
+
+@dataclass(frozen=True)
+class JacobianBounds:
+    """Per-element det J certificate, every array (nc,). Units of det J: length^3 on [0,1]^3.
+
+    validity: int8, VALID / INVALID / UNCERTAIN (module docstring).
+    det_lower, det_upper: certified bounds of det J over the element.
+    det_min, det_max: smallest / largest det J sampled (det_lower <= det_min).
+    det_centre: det J at the centre (0.5, 0.5, 0.5).
+    sj_grid: smallest scaled Jacobian over the Bernstein grid and the refined sub-cube corners.
+    boxes: sub-cubes examined (1 = the element's own coefficients settled it).
+    """
+
+    validity: np.ndarray
+    det_lower: np.ndarray
+    det_upper: np.ndarray
+    det_min: np.ndarray
+    det_max: np.ndarray
+    det_centre: np.ndarray
+    sj_grid: np.ndarray
+    boxes: np.ndarray
+
+    def validate(self) -> "JacobianBounds":
+        n = len(self.validity)
+        for name in ("det_lower", "det_upper", "det_min", "det_max", "det_centre", "sj_grid", "boxes"):
+            if len(getattr(self, name)) != n:
+                raise ValueError(f"JacobianBounds.{name} has {len(getattr(self, name))} values for {n} elements")
+        bad = np.flatnonzero(self.det_lower > self.det_min)
+        if bad.size:
+            raise ValueError(f"element {bad[0]}: certified lower bound {self.det_lower[bad[0]]} above a sample "
+                             f"{self.det_min[bad[0]]}")
+        return self
+
+
+@lru_cache(maxsize=64)
+def grid_tables(p: int, kind: str) -> tuple:
+    """1D Lagrange values and derivatives of order p at a tensor grid: (t (m,), V (m,p+1), D (m,p+1)).
+
+    kind: "bernstein" (the (3p) Chebyshev-Lobatto certificate points), "gauss" (p + 1 Gauss-
+    Legendre points), "nodes" (the p + 1 equispaced nodes), "centre" (0.5).
+    """
+    t = {"bernstein": lambda: bernstein.sample_nodes(3 * p - 1), "gauss": lambda: gauss_legendre_01(p + 1)[0],
+         "nodes": lambda: equispaced_nodes(p), "centre": lambda: np.array([0.5])}[kind]()
+    V, D = lagrange_basis(equispaced_nodes(p), t, derivative=True)
+    for a in (V, D):
+        a.setflags(write=False)
+    return np.asarray(t), V, D
+
+
+def local_lattice(points: np.ndarray, cells: np.ndarray, p: int) -> np.ndarray:
+    """(p+1, p+1, p+1, 3, ne) float: element nodes relative to each element's first node, axes
+    (k, j, i, xyz, element). Shifting first keeps rounding relative to the element's size; the
+    element axis last makes every 1D contraction below one batched matrix product."""
+    X = points[cells]                                       # (ne, n, 3)
+    X = X - X[:, :1]
+    n1 = p + 1
+    return np.ascontiguousarray(X.transpose(1, 2, 0)).reshape(n1, n1, n1, 3, len(cells))
+
+
+def _contract(A: np.ndarray, L: np.ndarray, axis: int) -> np.ndarray:
+    """Apply A (m, q) to axis 0, 1 or 2 (length q) of L (a, b, c, ...) by one matmul."""
+    sh = L.shape
+    if axis == 0:
+        return (A @ L.reshape(sh[0], -1)).reshape((len(A),) + sh[1:])
+    if axis == 1:
+        return (A @ L.reshape(sh[0], sh[1], -1)).reshape(sh[:1] + (len(A),) + sh[2:])
+    return (A @ L.reshape(sh[0] * sh[1], sh[2], -1)).reshape(sh[:2] + (len(A),) + sh[3:])
+
+
+def tensor_frames(L: np.ndarray, V: np.ndarray, D: np.ndarray) -> tuple:
+    """Columns J_r, J_s, J_t of the Jacobian on a tensor grid, by sum factorisation.
+
+    L: (p+1, p+1, p+1, 3, ne) from local_lattice; V, D: (m, p+1) from grid_tables.
+    Returns three (m, m, m, 3, ne) arrays over grid axes (k, j, i) = (t, s, r).
+    """
+    Vi, Di = _contract(V, L, 2), _contract(D, L, 2)
+    ViVj = _contract(V, Vi, 1)
+    Jr = _contract(V, _contract(V, Di, 1), 0)
+    Js = _contract(V, _contract(D, Vi, 1), 0)
+    Jt = _contract(D, ViVj, 0)
+    return Jr, Js, Jt
+
+
+def det_and_scaled(Jr: np.ndarray, Js: np.ndarray, Jt: np.ndarray) -> tuple:
+    """Columns (..., 3, ne) -> det J, scaled Jacobian, |J_r||J_s||J_t|, each (..., ne).
+
+    The scaled Jacobian is 0 where an edge vector has zero length."""
+    (rx, ry, rz), (sx, sy, sz), (tx, ty, tz) = (np.moveaxis(J, -2, 0) for J in (Jr, Js, Jt))
+    det = rx * (sy * tz - sz * ty) + ry * (sz * tx - sx * tz) + rz * (sx * ty - sy * tx)
+    scale = np.sqrt((rx * rx + ry * ry + rz * rz) * (sx * sx + sy * sy + sz * sz) * (tx * tx + ty * ty + tz * tz))
+    sj = np.divide(det, scale, out=np.zeros_like(det), where=scale > _TINY)
+    return det, sj, scale
+
+
+@lru_cache(maxsize=32)
+def rounding_factor(p: int) -> float:
+    """ROUNDING_ULPS * eps * ||M||_inf^3 for the degree 3p - 1 transform (module docstring)."""
+    M = bernstein.from_samples(3 * p - 1)
+    return float(ROUNDING_ULPS * np.finfo(float).eps * np.abs(M).sum(1).max() ** 3)
+
+
+def frames_at(L: np.ndarray, owner: np.ndarray, xi: np.ndarray) -> tuple:
+    """Jacobian columns at one reference point per row: L (p+1, p+1, p+1, 3, ne) from
+    local_lattice, owner (m,) elements of L, xi (m, 3) -> J_r, J_s, J_t each (3, m)."""
+    p = L.shape[0] - 1
+    nodes = equispaced_nodes(p)
+    (vr, dr), (vs, ds), (vt, dt) = (lagrange_basis(nodes, xi[:, a], derivative=True) for a in range(3))
+    X = L[..., owner]                                        # (k, j, i, 3, m)
+
+    def contract(wi, wj, wk):
+        return np.einsum("kjixm,mi,mj,mk->xm", X, wi, wj, wk, optimize=True)
+    return contract(dr, vs, vt), contract(vr, ds, vt), contract(vr, vs, dt)
+
+
+def certify(points, cells, order: int, rtol: float = RTOL, max_depth: int = MAX_DEPTH,
+            max_boxes: int = MAX_BOXES) -> JacobianBounds:
+    """Certificate of det J > 0 for every element (module docstring), vectorised over elements.
+
+    points: (N, 3) float; cells: (nc, (p+1)^3) int, tubemesh order; order: p >= 1.
+    rtol: relative tightness of det_lower; max_depth, max_boxes: subdivision limits per element.
+    """
+    points = np.asarray(points, float)
+    cells = np.asarray(cells)
+    p = int(order)
+    nc = len(cells)
+    out = {k: np.empty(nc) for k in ("lo", "hi", "dmin", "dmax", "centre", "sj", "boxes")}
+    validity = np.empty(nc, np.int8)
+    step = max(1, POINTS_PER_CHUNK // (3 * p) ** 3)
+    for s in range(0, nc, step):
+        part = _certify_chunk(local_lattice(points, cells[s:s + step], p), p, rtol, max_depth, max_boxes)
+        validity[s:s + step] = part.pop("validity")
+        for k, v in part.items():
+            out[k][s:s + step] = v
+    return JacobianBounds(validity=validity, det_lower=out["lo"], det_upper=out["hi"], det_min=out["dmin"],
+                          det_max=out["dmax"], det_centre=out["centre"], sj_grid=out["sj"],
+                          boxes=out["boxes"].astype(np.int64))
+
+
+def _certify_chunk(L, p, rtol, max_depth, max_boxes) -> dict:
+    """Certificate of the elements of one chunk (L from local_lattice): arrays for certify."""
+    ne = L.shape[-1]
+    _, V, D = grid_tables(p, "bernstein")
+    det, sj, scale = det_and_scaled(*tensor_frames(L, V, D))       # (m, m, m, ne)
+    B = bernstein.to_bernstein(det)                                   # (n, n, n, ne)
+    flat = det.reshape(-1, ne)
+    sample = flat.min(0)
+    margin = rounding_factor(p) * scale.reshape(-1, ne).max(0)
+    _, Vc, Dc = grid_tables(p, "centre")
+    centre = det_and_scaled(*tensor_frames(L, Vc, Dc))[0].reshape(ne)
+    state = {"sample": sample.copy(), "direct": sample.copy(), "lower": np.full(ne, np.inf),
+             "boxes": np.ones(ne), "margin": margin, "tol": rtol * np.abs(flat).max(0),
+             "best_xi": np.full((ne, 3), np.nan)}
+    _refine(np.ascontiguousarray(np.moveaxis(B, -1, 0)), np.zeros((ne, 3)), np.arange(ne), 0, state,
+            max_depth, max_boxes)
+    sj_min = sj.reshape(-1, ne).min(0)
+    refined = np.flatnonzero(np.isfinite(state["best_xi"][:, 0]))
+    if refined.size:                     # the worst refined corner, evaluated directly
+        d_at, sj_at, _ = det_and_scaled(*frames_at(L, refined, state["best_xi"][refined]))
+        state["direct"][refined] = np.minimum(state["direct"][refined], d_at)
+        state["sample"][refined] = np.minimum(state["sample"][refined], d_at)
+        sj_min[refined] = np.minimum(sj_min[refined], sj_at)
+    validity = np.full(ne, UNCERTAIN, np.int8)
+    validity[state["lower"] > margin] = VALID
+    validity[(state["direct"] <= 0) | (state["sample"] < -margin)] = INVALID
+    return {"validity": validity, "lo": np.minimum(state["lower"], state["sample"]),
+            "hi": B.reshape(-1, ne).max(0), "dmin": state["sample"], "dmax": flat.max(0), "centre": centre,
+            "sj": sj_min, "boxes": state["boxes"]}
+
+
+_OCTANT = np.array([[c & 1, (c >> 1) & 1, (c >> 2) & 1] for c in range(8)], float)   # (r, s, t) halves
+_CORNERS = np.array([[c & 1, (c >> 1) & 1, (c >> 2) & 1] for c in range(8)])
+
+
+def _refine(B, origin, owner, depth, state, max_depth, max_boxes):
+    """Branch and bound on sub-cubes (module docstring); updates ``state`` in place.
+
+    B (m, n, n, n) coefficients over axes (t, s, r); origin (m, 3) lower corner (r, s, t) of each
+    sub-cube of edge 2^-depth; owner (m,) element of each. state: per element "sample" (smallest
+    det J value found), "lower" (smallest coefficient of the sub-cubes settled), "boxes",
+    "margin", "tol", "best_xi" (where "sample" was found, NaN if only on the grid).
+    """
+    m, n = len(B), B.shape[-1]
+    bmin = B.reshape(m, -1).min(1)
+    own_sample = state["sample"][owner]
+    split = ((bmin <= state["margin"][owner]) | (bmin < own_sample - state["tol"][owner])) \
+        & (own_sample > -state["margin"][owner]) & (state["direct"][owner] > 0) & (depth < max_depth)
+    if split.any():
+        # a sub-cube splits only while its element stays within max_boxes
+        cnt = np.bincount(owner[split], minlength=len(state["boxes"]))
+        room = state["boxes"] + 8 * cnt <= max_boxes
+        split &= room[owner]
+    keep = ~split
+    np.minimum.at(state["lower"], owner[keep], bmin[keep])
+    if not split.any():
+        return
+    B, origin, owner = B[split], origin[split], owner[split]
+    np.add.at(state["boxes"], owner, 8)
+    h = 0.5 ** (depth + 1)
+    per_batch = max(1, COEFFS_PER_BATCH // (8 * n ** 3))
+    for s in range(0, len(B), per_batch):
+        C = bernstein.split_octants(B[s:s + per_batch])                       # (mb, 8, n, n, n)
+        o = (origin[s:s + per_batch, None, :] + h * _OCTANT[None]).reshape(-1, 3)
+        w = np.repeat(owner[s:s + per_batch], 8)
+        C = C.reshape(-1, n, n, n)
+        # corner coefficients are values of det J at the sub-cube corners
+        idx = (_CORNERS * (n - 1))
+        corner = C[:, idx[:, 2], idx[:, 1], idx[:, 0]]                         # (8 mb, 8)
+        k = corner.argmin(1)
+        val = corner[np.arange(len(C)), k]
+        xi = o + h * _CORNERS[k]
+        _record_samples(state, w, val, xi)
+        _refine(C, o, w, depth + 1, state, max_depth, max_boxes)
+
+
+def _record_samples(state, owner, val, xi):
+    """Keep per element the smallest sampled det J (val (m,), at xi (m, 3)) and where it is."""
+    order = np.lexsort((val, owner))
+    first = np.unique(owner[order], return_index=True)[1]
+    rows = order[first]
+    e = owner[rows]
+    better = val[rows] < state["sample"][e]
+    e, rows = e[better], rows[better]
+    state["sample"][e] = val[rows]
+    state["best_xi"][e] = xi[rows]
