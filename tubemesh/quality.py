@@ -22,9 +22,10 @@ Metrics (arrays of shape (nc,)):
   * p > 1: min over all samples above. The certificate refines where det J is smallest, so the
     minimum is no longer missed between Gauss points and nodes.
 - ``min_det_j``, ``max_det_j``: smallest / largest det J sampled (length^3).
-- ``det_j_lower``, ``det_j_upper``: certified bounds, det_j_lower <= det J <= det_j_upper
-  everywhere in the element (det_j_lower <= min_det_j, within the certificate's tolerance).
-- ``jacobian_ratio``: det_j_lower / |det J(centre)|, a certified lower bound of the Jacobian
+- ``det_j_lower``, ``det_j_upper``: Bernstein bounds, det_j_lower <= det J <= det_j_upper
+  everywhere in the element up to rounding (det_j_lower <= min_det_j; the gap is below the
+  certificate's rtol of max |det J| where it refined; validity alone takes rounding off).
+- ``jacobian_ratio``: det_j_lower / |det J(centre)|, a lower bound of the Jacobian
   ratio (Gmsh's J / J(centre); 1 for an affine element, < 0 for an element inverted somewhere,
   -1 for a mirrored one; -inf where det J(centre) = 0). ``jacobian_ratio_max``: det_j_upper /
   |det J(centre)|.
@@ -52,6 +53,7 @@ METRICS = ("scaled_jacobian", "min_det_j", "jacobian_ratio", "skewness")
 CHUNK = 4096  # elements per vectorised block of the skewness (memory ~ 20 (p+1)^3 * 8 bytes each)
 _TINY = 1e-300
 VALID, INVALID, UNCERTAIN = _cert.VALID, _cert.INVALID, _cert.UNCERTAIN
+certify = _cert.certify   #: the certificate alone: tubemesh.validity.certify -> JacobianBounds
 
 
 @dataclass(frozen=True)

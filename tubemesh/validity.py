@@ -17,17 +17,21 @@ smallest value of det J found so far (the bound not yet tight), up to ``max_dept
 ``max_boxes`` sub-cubes per element. Sub-cubes of an element proven invalid are not refined.
 
 Verdicts (``validity``, int8 per element):
-  1  certified valid: every coefficient of every leaf sub-cube exceeds the rounding allowance;
+  1  certified valid: every coefficient of every leaf sub-cube exceeds its rounding allowance;
   0  certified invalid: det J <= 0 at a point (a sample, or a sub-cube corner whose value is
-     below minus the rounding allowance);
+     below minus its rounding allowance);
   -1 uncertain: neither within the limits (det J touches 0, or is within rounding of it).
 
-Rounding allowance: each axis transform amplifies the sample errors by at most
-||M||_inf (M = bernstein.from_samples), so a coefficient is trusted to
-``ROUNDING_ULPS * eps * ||M||^3 * S`` with S the largest |J_r| |J_s| |J_t| sampled (det J is a
-sum of such products). Elements are shifted to their first node before any arithmetic, so the
-allowance does not grow with the distance from the origin. p = 1: 2e-14 S; p = 2: 7e-12 S;
-p = 3: 1e-9 S; p = 4: 6e-7 S.
+Rounding allowance: the samples are trusted to ``ROUNDING_ULPS * eps * S``, S the largest
+|J_r| |J_s| |J_t| sampled in the element (det J is a sum of such products; measured against
+long-double arithmetic on SynthAorta elements: <= 25 eps S). Each axis transform moves
+coefficient a by at most (row sum a of |M|) times the sample error (M = bernstein.from_samples),
+so coefficient (a, b, c) carries the allowance E = ROUNDING_ULPS eps S r_a r_b r_c
+(``rounding_table``: 1 at the corners, whose coefficients are samples; at most 2e-12 S at p = 2,
+9e-8 S at p = 3 and 4e-5 S at p = 4 in the middle of the cube). Splits carry E along (their
+matrices are non-negative with unit row sums) plus their own rounding. Valid means B - E > 0 on
+every leaf; invalid, a value B + E < 0 at a sub-cube corner or a sample <= 0. Elements are shifted
+to their first node before any arithmetic, so nothing grows with the distance from the origin.
 
 Also returned: the certified bounds det_lower <= det J <= det_upper, the smallest and largest
 det J sampled (the grid, the Gauss points and nodes, the refined sub-cube corners), det J at the
@@ -51,7 +55,7 @@ RTOL, MAX_DEPTH, MAX_BOXES = 1e-3, 6, 2000
 #: safety factor of the rounding allowance (units of eps ||M||^3 S, module docstring)
 ROUNDING_ULPS = 64.0
 #: grid points evaluated at once (memory ~ 100 bytes per point)
-POINTS_PER_CHUNK = 2_000_000
+POINTS_PER_CHUNK = 1_000_000
 #: sub-cube coefficients held at once during refinement (8 bytes each)
 COEFFS_PER_BATCH = 20_000_000
 _TINY = 1e-300
@@ -62,7 +66,9 @@ class JacobianBounds:
     """Per-element det J certificate, every array (nc,). Units of det J: length^3 on [0,1]^3.
 
     validity: int8, VALID / INVALID / UNCERTAIN (module docstring).
-    det_lower, det_upper: certified bounds of det J over the element.
+    det_lower, det_upper: Bernstein bounds of det J over the element (the smallest coefficient of
+        the leaf sub-cubes, the largest of the element), exact up to the rounding allowance,
+        which the verdict alone takes off.
     det_min, det_max: smallest / largest det J sampled (det_lower <= det_min).
     det_centre: det J at the centre (0.5, 0.5, 0.5).
     sj_grid: smallest scaled Jacobian over the Bernstein grid and the refined sub-cube corners.
@@ -151,10 +157,17 @@ def det_and_scaled(Jr: np.ndarray, Js: np.ndarray, Jt: np.ndarray) -> tuple:
 
 
 @lru_cache(maxsize=32)
-def rounding_factor(p: int) -> float:
-    """ROUNDING_ULPS * eps * ||M||_inf^3 for the degree 3p - 1 transform (module docstring)."""
-    M = bernstein.from_samples(3 * p - 1)
-    return float(ROUNDING_ULPS * np.finfo(float).eps * np.abs(M).sum(1).max() ** 3)
+def rounding_table(p: int) -> np.ndarray:
+    """(n, n, n) float, n = 3p: the rounding allowance of each Bernstein coefficient per unit S.
+
+    ROUNDING_ULPS * eps * r_a r_b r_c with r = row sums of |M| (M = bernstein.from_samples): a
+    sample error of at most ROUNDING_ULPS * eps * S moves coefficient (a, b, c) by at most that.
+    The corner rows of M are unit vectors (corner coefficients are corner samples), so the
+    allowance is smallest where the coefficient is a value of det J."""
+    r = np.abs(bernstein.from_samples(3 * p - 1)).sum(1)
+    t = ROUNDING_ULPS * np.finfo(float).eps * np.einsum("a,b,c->abc", r, r, r)
+    t.setflags(write=False)
+    return t
 
 
 def frames_at(L: np.ndarray, owner: np.ndarray, xi: np.ndarray) -> tuple:
@@ -199,17 +212,17 @@ def _certify_chunk(L, p, rtol, max_depth, max_boxes) -> dict:
     ne = L.shape[-1]
     _, V, D = grid_tables(p, "bernstein")
     det, sj, scale = det_and_scaled(*tensor_frames(L, V, D))       # (m, m, m, ne)
-    B = bernstein.to_bernstein(det)                                   # (n, n, n, ne)
+    B = np.ascontiguousarray(np.moveaxis(bernstein.to_bernstein(det), -1, 0))   # (ne, n, n, n)
     flat = det.reshape(-1, ne)
     sample = flat.min(0)
-    margin = rounding_factor(p) * scale.reshape(-1, ne).max(0)
+    # per-coefficient rounding allowance (module docstring): (ne, n, n, n)
+    E = rounding_table(p)[None] * scale.reshape(-1, ne).max(0)[:, None, None, None]
     _, Vc, Dc = grid_tables(p, "centre")
     centre = det_and_scaled(*tensor_frames(L, Vc, Dc))[0].reshape(ne)
     state = {"sample": sample.copy(), "direct": sample.copy(), "lower": np.full(ne, np.inf),
-             "boxes": np.ones(ne), "margin": margin, "tol": rtol * np.abs(flat).max(0),
+             "bound": np.full(ne, np.inf), "negative": np.zeros(ne, bool), "boxes": np.ones(ne), "tol": rtol * np.abs(flat).max(0),
              "best_xi": np.full((ne, 3), np.nan)}
-    _refine(np.ascontiguousarray(np.moveaxis(B, -1, 0)), np.zeros((ne, 3)), np.arange(ne), 0, state,
-            max_depth, max_boxes)
+    _refine(B, E, np.zeros((ne, 3)), np.arange(ne), 0, state, max_depth, max_boxes)
     sj_min = sj.reshape(-1, ne).min(0)
     refined = np.flatnonzero(np.isfinite(state["best_xi"][:, 0]))
     if refined.size:                     # the worst refined corner, evaluated directly
@@ -218,10 +231,10 @@ def _certify_chunk(L, p, rtol, max_depth, max_boxes) -> dict:
         state["sample"][refined] = np.minimum(state["sample"][refined], d_at)
         sj_min[refined] = np.minimum(sj_min[refined], sj_at)
     validity = np.full(ne, UNCERTAIN, np.int8)
-    validity[state["lower"] > margin] = VALID
-    validity[(state["direct"] <= 0) | (state["sample"] < -margin)] = INVALID
-    return {"validity": validity, "lo": np.minimum(state["lower"], state["sample"]),
-            "hi": B.reshape(-1, ne).max(0), "dmin": state["sample"], "dmax": flat.max(0), "centre": centre,
+    validity[state["lower"] > 0] = VALID
+    validity[(state["direct"] <= 0) | state["negative"]] = INVALID
+    return {"validity": validity, "lo": np.minimum(state["bound"], state["sample"]),
+            "hi": B.reshape(ne, -1).max(1), "dmin": state["sample"], "dmax": flat.max(0), "centre": centre,
             "sj": sj_min, "boxes": state["boxes"]}
 
 
@@ -229,45 +242,52 @@ _OCTANT = np.array([[c & 1, (c >> 1) & 1, (c >> 2) & 1] for c in range(8)], floa
 _CORNERS = np.array([[c & 1, (c >> 1) & 1, (c >> 2) & 1] for c in range(8)])
 
 
-def _refine(B, origin, owner, depth, state, max_depth, max_boxes):
+def _refine(B, E, origin, owner, depth, state, max_depth, max_boxes):
     """Branch and bound on sub-cubes (module docstring); updates ``state`` in place.
 
-    B (m, n, n, n) coefficients over axes (t, s, r); origin (m, 3) lower corner (r, s, t) of each
-    sub-cube of edge 2^-depth; owner (m,) element of each. state: per element "sample" (smallest
-    det J value found), "lower" (smallest coefficient of the sub-cubes settled), "boxes",
-    "margin", "tol", "best_xi" (where "sample" was found, NaN if only on the grid).
+    B (m, n, n, n) coefficients over axes (t, s, r) and E (m, n, n, n) their rounding allowance;
+    origin (m, 3) lower corner (r, s, t) of each sub-cube of edge 2^-depth; owner (m,) element
+    of each. state, per element: "sample" (smallest det J value found), "negative" (a value
+    proven < 0), "lower" / "bound" (smallest B - E / B of the sub-cubes settled), "boxes", "tol",
+    "best_xi" (where "sample" was found, NaN if only on the grid).
     """
     m, n = len(B), B.shape[-1]
     bmin = B.reshape(m, -1).min(1)
-    own_sample = state["sample"][owner]
-    split = ((bmin <= state["margin"][owner]) | (bmin < own_sample - state["tol"][owner])) \
-        & (own_sample > -state["margin"][owner]) & (state["direct"][owner] > 0) & (depth < max_depth)
+    lower = (B - E).reshape(m, -1).min(1)
+    split = ((lower <= 0) | (bmin < state["sample"][owner] - state["tol"][owner])) \
+        & ~state["negative"][owner] & (state["direct"][owner] > 0) & (depth < max_depth)
     if split.any():
         # a sub-cube splits only while its element stays within max_boxes
         cnt = np.bincount(owner[split], minlength=len(state["boxes"]))
         room = state["boxes"] + 8 * cnt <= max_boxes
         split &= room[owner]
     keep = ~split
-    np.minimum.at(state["lower"], owner[keep], bmin[keep])
+    np.minimum.at(state["lower"], owner[keep], lower[keep])
+    np.minimum.at(state["bound"], owner[keep], bmin[keep])
     if not split.any():
         return
-    B, origin, owner = B[split], origin[split], owner[split]
+    B, E, origin, owner = B[split], E[split], origin[split], owner[split]
     np.add.at(state["boxes"], owner, 8)
     h = 0.5 ** (depth + 1)
-    per_batch = max(1, COEFFS_PER_BATCH // (8 * n ** 3))
+    idx = _CORNERS * (n - 1)
+    per_batch = max(1, COEFFS_PER_BATCH // (16 * n ** 3))
     for s in range(0, len(B), per_batch):
-        C = bernstein.split_octants(B[s:s + per_batch])                       # (mb, 8, n, n, n)
+        mb = len(B[s:s + per_batch])
+        # L, R >= 0 with unit row sums: the allowance splits like the coefficients, plus the
+        # rounding of the split itself (3 axes x n terms x eps x the largest |coefficient|)
+        CE = bernstein.split_octants(np.concatenate([B[s:s + per_batch], E[s:s + per_batch]]))
+        C, CE = CE[:mb].reshape(-1, n, n, n), CE[mb:].reshape(-1, n, n, n)
+        big = np.abs(B[s:s + per_batch]).reshape(mb, -1).max(1)
+        CE += np.repeat(3 * n * np.finfo(float).eps * big, 8)[:, None, None, None]
         o = (origin[s:s + per_batch, None, :] + h * _OCTANT[None]).reshape(-1, 3)
         w = np.repeat(owner[s:s + per_batch], 8)
-        C = C.reshape(-1, n, n, n)
         # corner coefficients are values of det J at the sub-cube corners
-        idx = (_CORNERS * (n - 1))
         corner = C[:, idx[:, 2], idx[:, 1], idx[:, 0]]                         # (8 mb, 8)
+        neg = (corner + CE[:, idx[:, 2], idx[:, 1], idx[:, 0]] < 0).any(1)
+        state["negative"][w[neg]] = True
         k = corner.argmin(1)
-        val = corner[np.arange(len(C)), k]
-        xi = o + h * _CORNERS[k]
-        _record_samples(state, w, val, xi)
-        _refine(C, o, w, depth + 1, state, max_depth, max_boxes)
+        _record_samples(state, w, corner[np.arange(len(C)), k], o + h * _CORNERS[k])
+        _refine(C, CE, o, w, depth + 1, state, max_depth, max_boxes)
 
 
 def _record_samples(state, owner, val, xi):

@@ -69,9 +69,11 @@ TARGETED_EDGES = True
 
 def _element_checks(points, cells, p):
     """(certified valid (nc,) bool, min scaled Jacobian (nc,)) per element, as tubemesh.quality
-    defines them: validity by the Bernstein certificate of det J (uncertain counts as not valid)."""
+    defines them: validity by the Bernstein certificate of det J (uncertain counts as not valid).
+    Sub-cubes are split only to settle the sign (rtol = inf): the floor test needs no tight
+    minimum, and the final quality check refines anyway."""
     from ..quality import VALID, jacobian_metrics
-    m = jacobian_metrics(points, cells, p)
+    m = jacobian_metrics(points, cells, p, rtol=np.inf)
     return m["validity"] == VALID, m["scaled_jacobian"]
 
 
