@@ -113,10 +113,15 @@ def test_wall_self_intersections_warn_and_fail_strict(tmp_path, monkeypatch, cap
     real = ti.self_intersections
     monkeypatch.setattr(ti, "self_intersections", lambda m, **kw: real(_two_tubes([1.5, 0.0, 3.0], 4, 4.0)[0]))
     capsys.readouterr()
+    good = (tmp_path / "tube.vtu").read_bytes()
+    (tmp_path / "tube.vtu").write_bytes(good[:-1] + b" ")                   # mark the earlier file
     assert main(args) == 1
     out, err = capsys.readouterr()
     assert json.loads(out)["wall_self_intersections"] == n and "warning: boundary self-intersections" in err
+    assert json.loads(out)["output"] is None and "not written" in err       # --strict writes no failing mesh
+    assert (tmp_path / "tube.vtu").read_bytes() == good[:-1] + b" "
     assert main(args[:-1]) == 0                                             # without --strict: warn only
+    assert (tmp_path / "tube.vtu").read_bytes() != good[:-1] + b" "
 
 
 def test_mesh_curved_placement_flag(tmp_path):

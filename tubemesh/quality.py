@@ -217,8 +217,7 @@ def jacobian_metrics(points, cells, order, **certify_options) -> dict:
         sj = np.minimum(sj, b.sj_grid)
     dmin, dmax = np.minimum(gmin, b.det_min), np.maximum(gmax, b.det_max)
     lower, upper = np.minimum(b.det_lower, dmin), np.maximum(b.det_upper, dmax)
-    validity = b.validity.copy()
-    validity[gmin <= 0] = INVALID                       # a sample is a value of det J
+    validity = b.validity
     c = np.abs(b.det_centre)
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where(c > 0, lower / np.where(c > 0, c, 1.0), -np.inf)
@@ -282,17 +281,17 @@ def quality_report(mesh_or_quality, cells=None, order=None) -> dict:
     """
     q = mesh_or_quality if isinstance(mesh_or_quality, ElementQuality) else \
         element_quality(mesh_or_quality, cells, order)
-    out = {"elements": q.n_elements, "order": q.order, **validity_counts(q)}
+    out = {"elements": q.n_elements, "order": q.order, "invalid": q.n_invalid, **validity_counts(q)}
     for m in METRICS:
         out[m] = summarize(getattr(q, m))
     return out
 
 
 def validity_counts(q: ElementQuality) -> dict:
-    """The certificate's verdict counts: certified_valid, certified_invalid, uncertain, invalid
-    (= not certified valid) and jacobian_ratio_min (certified lower bound over the mesh)."""
+    """The certificate's verdict counts: certified_valid, certified_invalid, uncertain, and
+    jacobian_ratio_min (the lower bound over the mesh)."""
     return {"certified_valid": int(q.valid.sum()), "certified_invalid": q.n_certified_invalid,
-            "uncertain": q.n_uncertain, "invalid": q.n_invalid,
+            "uncertain": q.n_uncertain,
             "jacobian_ratio_min": float(q.jacobian_ratio.min()) if q.n_elements else float("nan")}
 
 

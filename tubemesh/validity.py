@@ -22,16 +22,22 @@ Verdicts (``validity``, int8 per element):
      below minus its rounding allowance);
   -1 uncertain: neither within the limits (det J touches 0, or is within rounding of it).
 
-Rounding allowance: the samples are trusted to ``ROUNDING_ULPS * eps * S``, S the largest
-|J_r| |J_s| |J_t| sampled in the element (det J is a sum of such products; measured against
-long-double arithmetic on SynthAorta elements: <= 25 eps S). Each axis transform moves
-coefficient a by at most (row sum a of |M|) times the sample error (M = bernstein.from_samples),
-so coefficient (a, b, c) carries the allowance E = ROUNDING_ULPS eps S r_a r_b r_c
-(``rounding_table``: 1 at the corners, whose coefficients are samples; at most 2e-12 S at p = 2,
-9e-8 S at p = 3 and 4e-5 S at p = 4 in the middle of the cube). Splits carry E along (their
-matrices are non-negative with unit row sums) plus their own rounding. Valid means B - E > 0 on
-every leaf; invalid, a value B + E < 0 at a sub-cube corner or a sample <= 0. Elements are shifted
-to their first node before any arithmetic, so nothing grows with the distance from the origin.
+Rounding allowance (``sample_error_bound``, ``coefficient_error_bound``): each sample of det J
+carries a bound of its rounding error from first principles (the Jacobian entries are sums
+x_n w_n with x relative to the element's first node, so the bound grows with the element's
+extent and the weights, not only with |J|: stretched elements, where the entries cancel, get a
+larger allowance). Each axis transform moves coefficient a by at most (row a of |M|) times the
+sample errors (M = bernstein.from_samples), so each coefficient has its own allowance E: the
+corner coefficients are samples (their rows of M are unit vectors) and keep the sample's bound.
+Splits carry E along (their matrices are non-negative with unit row sums) plus their own
+rounding. Valid means B - E > 0 on every leaf; invalid, a sample or sub-cube corner value below
+minus its allowance. Sub-cubes whose coefficients are all positive but within their allowance
+are not split for the sign (E does not shrink); such elements are uncertain. The transform's
+amplification grows with p (max row sum of |M| cubed: 6e6 at p = 3, 3e9 at p = 4, 1e11 at p = 5):
+bricks of aspect 1e4 are certified at p <= 3, of aspect 100 but not 1000 at p = 4, and not even
+of aspect 10 at p = 5. Beyond MAX_CERTIFIED_ORDER = 4 every element is uncertain, with its bounds.
+(Coefficients built from the Bernstein control points of X, products of non-negative tables,
+would not amplify rounding at all: the way to certify higher orders.)
 
 Also returned: the certified bounds det_lower <= det J <= det_upper, the smallest and largest
 det J sampled (the grid, the Gauss points and nodes, the refined sub-cube corners), det J at the
@@ -52,8 +58,10 @@ from .lagrange import equispaced_nodes, gauss_legendre_01, lagrange_basis
 VALID, INVALID, UNCERTAIN = 1, 0, -1
 #: default relative tightness of the lower bound (Gmsh: 1e-3), largest depth and sub-cubes
 RTOL, MAX_DEPTH, MAX_BOXES = 1e-3, 6, 2000
-#: safety factor of the rounding allowance (units of eps ||M||^3 S, module docstring)
-ROUNDING_ULPS = 64.0
+#: highest order certified: beyond it the (3p)^3 collocation amplifies rounding past use (row
+#: sums of |M| cubed 3e9 at p = 4, 1e11 at p = 5: a p = 5 brick of aspect 10 is not provable),
+#: so elements of order > 4 are reported uncertain
+MAX_CERTIFIED_ORDER = 4
 #: grid points evaluated at once (memory ~ 100 bytes per point)
 POINTS_PER_CHUNK = 1_000_000
 #: sub-cube coefficients held at once during refinement (8 bytes each)
@@ -157,17 +165,45 @@ def det_and_scaled(Jr: np.ndarray, Js: np.ndarray, Jt: np.ndarray) -> tuple:
 
 
 @lru_cache(maxsize=32)
-def rounding_table(p: int) -> np.ndarray:
-    """(n, n, n) float, n = 3p: the rounding allowance of each Bernstein coefficient per unit S.
+def _abs_tables(p: int) -> tuple:
+    """|V|, |D| on the certificate grid and |M| of its transform (for the rounding bounds)."""
+    _, V, D = grid_tables(p, "bernstein")
+    out = (np.abs(V), np.abs(D), np.abs(bernstein.from_samples(3 * p - 1)))
+    for a in out:
+        a.setflags(write=False)
+    return out
 
-    ROUNDING_ULPS * eps * r_a r_b r_c with r = row sums of |M| (M = bernstein.from_samples): a
-    sample error of at most ROUNDING_ULPS * eps * S moves coefficient (a, b, c) by at most that.
-    The corner rows of M are unit vectors (corner coefficients are corner samples), so the
-    allowance is smallest where the coefficient is a value of det J."""
-    r = np.abs(bernstein.from_samples(3 * p - 1)).sum(1)
-    t = ROUNDING_ULPS * np.finfo(float).eps * np.einsum("a,b,c->abc", r, r, r)
-    t.setflags(write=False)
-    return t
+
+def sample_error_bound(L: np.ndarray, p: int, Jr, Js, Jt, det) -> np.ndarray:
+    """(m, m, m, ne) bound of the rounding error of det J at the certificate's samples.
+
+    Each Jacobian entry is a sum over nodes of x_n w_n (x relative to the element's first node,
+    w the basis derivative weights): its error is at most gamma * sum |x_n| |w_n| with
+    gamma = (4 (p + 1) + 4) eps (the contractions, the tables' own rounding). That bound per column
+    (A_r, A_s, A_t from the same contractions on |x|, |V|, |D|) enters det J = J_r . (J_s x J_t)
+    to first order as |A_r| |J_s| |J_t| + |J_r| |A_s| |J_t| + |J_r| |J_s| |A_t|; the determinant's
+    own arithmetic adds 8 eps |J_r| |J_s| |J_t|. Unlike a bound in |J| alone this holds for
+    stretched elements, where the entries cancel."""
+    aV, aD, _ = _abs_tables(p)
+    eps = np.finfo(float).eps
+    gamma = (4 * (p + 1) + 4) * eps
+    Ar, As, At = tensor_frames(np.abs(L), aV, aD)
+    n = [np.sqrt((J * J).sum(-2)) for J in (Jr, Js, Jt)]
+    a = [gamma * np.sqrt((A * A).sum(-2)) for A in (Ar, As, At)]
+    return a[0] * n[1] * n[2] + n[0] * a[1] * n[2] + n[0] * n[1] * a[2] + 8 * eps * n[0] * n[1] * n[2] \
+        + 4 * eps * np.abs(det)
+
+
+def coefficient_error_bound(err: np.ndarray, det: np.ndarray, p: int) -> np.ndarray:
+    """(n, n, n, ne) rounding allowance of each Bernstein coefficient: |M| per axis applied to
+    the sample error bound, plus the transform's own rounding (3 axes x n terms x eps)."""
+    _, _, aM = _abs_tables(p)
+    n = aM.shape[0]
+    total = err + 3 * n * np.finfo(float).eps * np.abs(det)
+    sh = total.shape
+    out = (aM @ total.reshape(n, -1)).reshape(sh)
+    out = (aM @ out.reshape(n, n, -1)).reshape(sh)
+    return 2.0 * (aM @ out.reshape(n * n, n, -1)).reshape(sh)
 
 
 def frames_at(L: np.ndarray, owner: np.ndarray, xi: np.ndarray) -> tuple:
@@ -211,28 +247,33 @@ def _certify_chunk(L, p, rtol, max_depth, max_boxes) -> dict:
     """Certificate of the elements of one chunk (L from local_lattice): arrays for certify."""
     ne = L.shape[-1]
     _, V, D = grid_tables(p, "bernstein")
-    det, sj, scale = det_and_scaled(*tensor_frames(L, V, D))       # (m, m, m, ne)
+    frames = tensor_frames(L, V, D)
+    det, sj, _ = det_and_scaled(*frames)                              # (m, m, m, ne)
+    err = sample_error_bound(L, p, *frames, det)
     B = np.ascontiguousarray(np.moveaxis(bernstein.to_bernstein(det), -1, 0))   # (ne, n, n, n)
+    E = np.ascontiguousarray(np.moveaxis(coefficient_error_bound(err, det, p), -1, 0))
     flat = det.reshape(-1, ne)
     sample = flat.min(0)
-    # per-coefficient rounding allowance (module docstring): (ne, n, n, n)
-    E = rounding_table(p)[None] * scale.reshape(-1, ne).max(0)[:, None, None, None]
+    # a sample below minus its own error bound is a point with det J < 0
+    negative = ((det + err).reshape(-1, ne) < 0).any(0)
     _, Vc, Dc = grid_tables(p, "centre")
     centre = det_and_scaled(*tensor_frames(L, Vc, Dc))[0].reshape(ne)
-    state = {"sample": sample.copy(), "direct": sample.copy(), "lower": np.full(ne, np.inf),
-             "bound": np.full(ne, np.inf), "negative": np.zeros(ne, bool), "boxes": np.ones(ne), "tol": rtol * np.abs(flat).max(0),
+    state = {"sample": sample.copy(), "lower": np.full(ne, np.inf), "bound": np.full(ne, np.inf),
+             "negative": negative, "boxes": np.ones(ne), "tol": rtol * np.abs(flat).max(0),
              "best_xi": np.full((ne, 3), np.nan)}
+    if p > MAX_CERTIFIED_ORDER:
+        max_depth = 0                                                  # bounds only, no verdict
     _refine(B, E, np.zeros((ne, 3)), np.arange(ne), 0, state, max_depth, max_boxes)
     sj_min = sj.reshape(-1, ne).min(0)
     refined = np.flatnonzero(np.isfinite(state["best_xi"][:, 0]))
     if refined.size:                     # the worst refined corner, evaluated directly
         d_at, sj_at, _ = det_and_scaled(*frames_at(L, refined, state["best_xi"][refined]))
-        state["direct"][refined] = np.minimum(state["direct"][refined], d_at)
         state["sample"][refined] = np.minimum(state["sample"][refined], d_at)
         sj_min[refined] = np.minimum(sj_min[refined], sj_at)
     validity = np.full(ne, UNCERTAIN, np.int8)
-    validity[state["lower"] > 0] = VALID
-    validity[(state["direct"] <= 0) | state["negative"]] = INVALID
+    if p <= MAX_CERTIFIED_ORDER:
+        validity[state["lower"] > 0] = VALID
+        validity[state["negative"]] = INVALID
     return {"validity": validity, "lo": np.minimum(state["bound"], state["sample"]),
             "hi": B.reshape(ne, -1).max(1), "dmin": state["sample"], "dmax": flat.max(0), "centre": centre,
             "sj": sj_min, "boxes": state["boxes"]}
@@ -254,8 +295,12 @@ def _refine(B, E, origin, owner, depth, state, max_depth, max_boxes):
     m, n = len(B), B.shape[-1]
     bmin = B.reshape(m, -1).min(1)
     lower = (B - E).reshape(m, -1).min(1)
-    split = ((lower <= 0) | (bmin < state["sample"][owner] - state["tol"][owner])) \
-        & ~state["negative"][owner] & (state["direct"][owner] > 0) & (depth < max_depth)
+    # split to settle the sign where a coefficient is not positive (where all are positive but
+    # within their allowance, splitting cannot help: the allowance does not shrink), or to
+    # tighten the bound; never once the element is proven invalid
+    sign = (lower <= 0) & (bmin <= 0)
+    tight = bmin < state["sample"][owner] - state["tol"][owner]
+    split = (sign | tight) & ~state["negative"][owner] & (depth < max_depth)
     if split.any():
         # a sub-cube splits only while its element stays within max_boxes
         cnt = np.bincount(owner[split], minlength=len(state["boxes"]))

@@ -105,6 +105,27 @@ def test_bounds_bracket_dense_samples_of_random_curved_elements(p, noise):
     assert (q.min_det_j[ok] - d.min(1)[ok] <= 2e-3 * scale[ok]).all()
 
 
+@pytest.mark.parametrize("p,aspect,verdict", [(1, 1e4, VALID), (3, 1e4, VALID), (4, 1e2, VALID),
+                                              (4, 1e4, UNCERTAIN)])
+def test_stretched_rotated_brick(p, aspect, verdict):
+    """Rotated bricks: the Jacobian entries cancel, and the rounding bound follows them; at
+    p = 4 the transform's amplification leaves aspect 1e4 unprovable (uncertain, not valid)."""
+    rng = np.random.default_rng(7)
+    R, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    R *= np.sign(np.linalg.det(R))
+    m = element(p, lambda x: (x * [aspect, 1.0, 0.5]) @ R.T + 3 * aspect)
+    q = element_quality(m)
+    assert q.validity[0] == verdict and q.min_det_j[0] == pytest.approx(aspect / 2, rel=1e-9)
+
+
+@pytest.mark.parametrize("p", [5, 6])
+def test_orders_above_four_are_uncertain_quickly(p):
+    """The collocation amplifies rounding too much for a proof; no refinement is tried."""
+    b = certify(hex_ijk(p) / float(p), np.arange((p + 1) ** 3)[None], p)
+    assert b.validity[0] == UNCERTAIN and b.boxes[0] == 1
+    assert b.det_min[0] == pytest.approx(1.0, abs=1e-9)
+
+
 def test_validity_survives_a_far_origin():
     """Rounding is relative to the element (shifted to its first node): a unit cube at 1e8."""
     m = element(3, lambda x: x + 1e8)

@@ -37,7 +37,8 @@ def register(subparsers):
     p.add_argument("--no-fallback", action="store_true",
                    help="keep the full wall curvature even if elements are invalid (then see --strict)")
     p.add_argument("--strict", action="store_true",
-                   help="exit 1 if any element is not certified valid (invalid or uncertain) or the boundary crosses itself")
+                   help="exit 1 and write nothing if any element is not certified valid (invalid or uncertain) "
+                        "or the boundary crosses itself")
     add_common(p)
     p.set_defaults(func=run)
 
@@ -66,9 +67,11 @@ def run(args):
     with progress.stage("intersections"):
         crossings = self_intersections(mesh, blocks=bs)
     out = Path(args.output)
-    with progress.stage("write"):
-        write_mesh(mesh, out)
-    summary = {"output": str(out), "blocks": bs.n_blocks, "elements": mesh.n_cells, "nodes": mesh.n_points,
+    failed = args.strict and bool(q.n_invalid or crossings.count)
+    if not failed:               # --strict never writes a mesh it fails (an earlier file is kept)
+        with progress.stage("write"):
+            write_mesh(mesh, out)
+    summary = {"output": None if failed else str(out), "blocks": bs.n_blocks, "elements": mesh.n_cells, "nodes": mesh.n_points,
                "order": mesh.order, "min_scaled_jacobian": float(q.scaled_jacobian.min()),
                "invalid_elements": int(q.n_invalid), **validity_counts(q),
                "wall_self_intersections": crossings.count, **mesh.summary(),
@@ -80,7 +83,9 @@ def run(args):
         progress.warning(validity_warning(q))
     if crossings.count:
         crossing_warning(crossings)
-    return 1 if (args.strict and (q.n_invalid or crossings.count)) else 0
+    if failed:
+        progress.warning(f"--strict: {out} not written")
+    return 1 if failed else 0
 
 
 def crossing_warning(crossings):
