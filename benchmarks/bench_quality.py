@@ -5,12 +5,13 @@ and the throughput of the validity certificate at p = 2, 3, 4.
                                        [--certify-elements 50000] [--certify-orders 2 3 4]
 
 Prints seconds (best of --repeat) for
-  - tubemesh.quality.element_quality (all metrics with the Bernstein certificate, skewness) at order p,
+  - tubemesh.quality.element_quality (all metrics with the Bernstein certificate, skewness) at order p
+    (the jittered grid makes every element wavy, so the certificate refines far more than on meshes),
   - the same at p = 1 on the linearised mesh (corners only),
   - vtkMeshQuality HexScaledJacobian on the linearised mesh (VTK_HEXAHEDRON),
   - the QualityMetrics filter on the order-p VTK grid (conversion included),
-and the ratios, measured side by side in this run; then, for each of --certify-orders, a bent
-jittered grid of about --certify-elements elements: seconds and elements/s of
+and the ratios, measured side by side in this run; then, for each of --certify-orders, the
+SynthAorta 1 mesh (or a bent grid) of about --certify-elements elements: seconds and elements/s of
 tubemesh.validity.certify alone and of element_quality, with the verdict counts and the mean
 number of sub-cubes the certificate examined per element.
 """
@@ -30,14 +31,14 @@ from tubemesh.lagrange import hex_ijk  # noqa: E402
 from tubemesh.quality import element_quality, quality_report  # noqa: E402
 
 
-def perturbed_grid(n, p, seed=0):
+def perturbed_grid(n, p, seed=0, jitter=0.015):
     """n = (nx, ny, nz) order-p elements on a smoothly bent, jittered structured grid."""
     m = np.array(n) * p + 1
     g = np.stack(np.meshgrid(*[np.arange(k) for k in m], indexing="ij"), -1).reshape(-1, 3) / float(p)
     rng = np.random.default_rng(seed)
     x, y, z = g.T
     g = np.c_[x + 0.15 * np.sin(0.3 * y), y + 0.15 * np.sin(0.25 * z), z + 0.1 * np.sin(0.2 * x)]
-    g += rng.uniform(-0.015, 0.015, g.shape)
+    g += rng.uniform(-jitter, jitter, g.shape)
     e = np.stack(np.meshgrid(*[np.arange(k) for k in n], indexing="ij"), -1).reshape(-1, 3) * p
     c = e[:, None, :] + hex_ijk(p)[None]
     cells = (c[..., 0] * m[1] + c[..., 1]) * m[2] + c[..., 2]
@@ -108,17 +109,35 @@ def main(argv=None):
 
 
 def certify_throughput(n_elements, orders, repeat):
-    """Seconds and elements/s of the certificate on ~n_elements bent, jittered elements per order."""
+    """Seconds and elements/s of the certificate per order on a real curved mesh: SynthAorta 1
+    (default options) at the element count nearest n_elements, or, without ../shared/cases, the
+    smoothly bent grid without jitter (jitter makes every element wavy: not what meshes are)."""
     from tubemesh.validity import certify
+    case = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared", "cases", "synthaorta",
+                        "aorta_001_skeleton.vtp")
+    bs = surf = None
+    if os.path.exists(case):
+        from tubemesh import pipeline
+        from tubemesh.mesher import mesh_blocks
+        from tubemesh.vtkio.skeleton_io import read_skeleton
+        sk = read_skeleton(case)
+        surf = pipeline.convolution_surface(sk)
+        bs = pipeline.block_structure(sk, surf)
+        n = max(1, round((n_elements / bs.n_blocks) ** (1 / 3)))
     k = max(1, round(n_elements ** (1 / 3)))
     for p in orders:
-        mesh = perturbed_grid((k, k, k), p, seed=p)
+        if bs is not None:
+            mesh = mesh_blocks(bs, surf, order=p, elements=n)
+            what = f"SynthAorta 1, n = {n}"
+        else:
+            mesh = perturbed_grid((k, k, k), p, seed=p, jitter=0.0)
+            what = "bent grid"
         t_c, b = best(lambda: certify(mesh.points, mesh.cells, p), repeat)
         t_q, _ = best(lambda: element_quality(mesh), repeat)
         counts = np.bincount(b.validity + 1, minlength=3)           # uncertain, invalid, valid
-        print(f"certify p={p}: {mesh.n_cells} elements  {t_c:7.3f} s = {mesh.n_cells / t_c:8.0f} el/s  "
+        print(f"certify p={p} ({what}): {mesh.n_cells} elements  {t_c:7.3f} s = {mesh.n_cells / t_c:8.0f} el/s  "
               f"(element_quality {t_q:7.3f} s = {mesh.n_cells / t_q:8.0f} el/s)  valid {counts[2]} invalid "
-              f"{counts[1]} uncertain {counts[0]}  sub-cubes/element {b.boxes.mean():.2f}")
+              f"{counts[1]} uncertain {counts[0]}  sub-cubes/element {b.boxes.mean():.2f}", flush=True)
 
 
 if __name__ == "__main__":

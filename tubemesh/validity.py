@@ -12,9 +12,10 @@ corner coefficients are values of det J.
 
 Subdivision (branch and bound, per element, all elements at once): a sub-cube is split into its
 8 octants (de Casteljau, exact coefficients, no resampling) while its smallest coefficient is
-not positive (sign not settled) or lies more than ``rtol`` x (largest |det J| sampled) below the
-smallest value of det J found so far (the bound not yet tight), up to ``max_depth`` levels and
-``max_boxes`` sub-cubes per element. Sub-cubes of an element proven invalid are not refined.
+not positive (sign not settled) or, where it is below TIGHTEN_BELOW x (largest |det J|
+sampled), lies more than ``rtol`` x that largest value below the smallest value of det J found
+so far (the bound not yet tight), up to ``max_depth`` levels and ``max_boxes`` sub-cubes per
+element. Sub-cubes of an element proven invalid are not refined.
 
 Verdicts (``validity``, int8 per element):
   1  certified valid: every coefficient of every leaf sub-cube exceeds its rounding allowance;
@@ -58,6 +59,10 @@ from .lagrange import equispaced_nodes, gauss_legendre_01, lagrange_basis
 VALID, INVALID, UNCERTAIN = 1, 0, -1
 #: default relative tightness of the lower bound (Gmsh: 1e-3), largest depth and sub-cubes
 RTOL, MAX_DEPTH, MAX_BOXES = 1e-3, 6, 2000
+#: the bound is tightened only in sub-cubes whose coefficients reach below this share of the
+#: element's max |det J|: where the element's minimum matters (its Jacobian ratio is low);
+#: tightening every wavy but good element cost 19-47 sub-cubes each
+TIGHTEN_BELOW = 0.2
 #: highest order certified: beyond it the (3p)^3 collocation amplifies rounding past use (row
 #: sums of |M| cubed 3e9 at p = 4, 1e11 at p = 5: a p = 5 brick of aspect 10 is not provable),
 #: so elements of order > 4 are reported uncertain
@@ -260,6 +265,7 @@ def _certify_chunk(L, p, rtol, max_depth, max_boxes) -> dict:
     centre = det_and_scaled(*tensor_frames(L, Vc, Dc))[0].reshape(ne)
     state = {"sample": sample.copy(), "lower": np.full(ne, np.inf), "bound": np.full(ne, np.inf),
              "negative": negative, "boxes": np.ones(ne), "tol": rtol * np.abs(flat).max(0),
+             "tighten_below": TIGHTEN_BELOW * np.abs(flat).max(0),
              "best_xi": np.full((ne, 3), np.nan)}
     if p > MAX_CERTIFIED_ORDER:
         max_depth = 0                                                  # bounds only, no verdict
@@ -299,7 +305,7 @@ def _refine(B, E, origin, owner, depth, state, max_depth, max_boxes):
     # within their allowance, splitting cannot help: the allowance does not shrink), or to
     # tighten the bound; never once the element is proven invalid
     sign = (lower <= 0) & (bmin <= 0)
-    tight = bmin < state["sample"][owner] - state["tol"][owner]
+    tight = (bmin < state["sample"][owner] - state["tol"][owner]) & (bmin < state["tighten_below"][owner])
     split = (sign | tight) & ~state["negative"][owner] & (depth < max_depth)
     if split.any():
         # a sub-cube splits only while its element stays within max_boxes

@@ -100,9 +100,10 @@ def test_bounds_bracket_dense_samples_of_random_curved_elements(p, noise):
     assert not ((q.validity == INVALID) & (q.min_det_j > 0)).any()  # invalid only with a sample <= 0
     assert (q.validity != UNCERTAIN).mean() >= 0.95
     assert 0.05 < q.valid.mean() < 0.95                             # the sample really is mixed
-    # the refined minimum overestimates the worst spot by at most the subdivision tolerance
-    ok = q.valid
-    assert (q.min_det_j[ok] - d.min(1)[ok] <= 2e-3 * scale[ok]).all()
+    # where det J falls low (below TIGHTEN_BELOW = 0.2 of its max), the refined minimum
+    # overestimates the worst spot by at most the subdivision tolerance
+    low = q.valid & (d.min(1) < 0.15 * scale)
+    assert low.sum() >= 5 and (q.min_det_j[low] - d.min(1)[low] <= 2e-3 * scale[low]).all()
 
 
 @pytest.mark.parametrize("p,aspect,verdict", [(1, 1e4, VALID), (3, 1e4, VALID), (4, 1e2, VALID),
