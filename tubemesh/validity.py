@@ -37,13 +37,14 @@ are not split for the sign (E does not shrink); such elements are uncertain. The
 amplification grows with p (max row sum of |M| cubed: 6e6 at p = 3, 3e9 at p = 4, 1e11 at p = 5):
 bricks of aspect 1e4 are certified at p <= 3, of aspect 100 but not 1000 at p = 4, and not even
 of aspect 10 at p = 5. Beyond MAX_CERTIFIED_ORDER = 4 every element is uncertain, with its bounds.
-(Coefficients built from the Bernstein control points of X, products of non-negative tables,
-would not amplify rounding at all: the way to certify higher orders.)
+(Coefficients built from the Bernstein control points of X, with products of non-negative
+tables, would hardly amplify rounding: the way to certify higher orders.)
 
-Also returned: the certified bounds det_lower <= det J <= det_upper, the smallest and largest
-det J sampled (the grid, the Gauss points and nodes, the refined sub-cube corners), det J at the
-centre, and the scaled Jacobian det J / (|J_r| |J_s| |J_t|) at the samples (see
-:mod:`tubemesh.quality` for which samples each order uses).
+Also returned: the Bernstein bounds det_lower <= det J <= det_upper (exact up to rounding; the
+verdict alone takes the allowance off), the smallest and largest det J sampled (the grid and the
+refined sub-cube corners), det J at the centre, and the smallest scaled Jacobian
+det J / (|J_r| |J_s| |J_t|) at those samples (:mod:`tubemesh.quality` adds the Gauss points and
+nodes).
 """
 from __future__ import annotations
 
