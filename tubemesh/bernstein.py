@@ -65,15 +65,26 @@ def split(d: int) -> np.ndarray:
     return LR
 
 
+def along(A: np.ndarray, X: np.ndarray, axis: int) -> np.ndarray:
+    """Apply A (m, q) to axis 0, 1 or 2 (length q) of X (a, b, c, ...) by one matmul; trailing
+    axes (e.g. xyz, elements) are a contiguous batch."""
+    sh = X.shape
+    if axis == 0:
+        return (A @ X.reshape(sh[0], -1)).reshape((len(A),) + sh[1:])
+    if axis == 1:
+        return (A @ X.reshape(sh[0], sh[1], -1)).reshape(sh[:1] + (len(A),) + sh[2:])
+    return (A @ X.reshape(sh[0] * sh[1], sh[2], -1)).reshape(sh[:2] + (len(A),) + sh[3:])
+
+
+def per_axis(A: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """The same (n, n) matrix A applied to each of the leading three axes of X (n, n, n, ...)."""
+    return along(A, along(A, along(A, X, 0), 1), 2)
+
+
 def to_bernstein(samples: np.ndarray) -> np.ndarray:
     """(n, n, n, ...) values on the sample_nodes(n - 1)^3 grid -> (n, n, n, ...) coefficients
     (the leading three axes transformed; trailing axes, e.g. elements, are a batch)."""
-    n = samples.shape[0]
-    M = from_samples(n - 1)
-    sh = samples.shape
-    out = (M @ samples.reshape(n, -1)).reshape(sh)
-    out = (M @ out.reshape(n, n, -1)).reshape(sh)
-    return (M @ out.reshape(n * n, n, -1)).reshape(sh)
+    return per_axis(from_samples(samples.shape[0] - 1), samples)
 
 
 def split_octants(B: np.ndarray) -> np.ndarray:

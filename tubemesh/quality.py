@@ -51,7 +51,7 @@ from .lagrange import equispaced_nodes, gauss_legendre_01, hex_basis, hex_ijk, l
 
 METRICS = ("scaled_jacobian", "min_det_j", "jacobian_ratio", "skewness")
 CHUNK = 4096  # elements per vectorised block of the skewness (memory ~ 20 (p+1)^3 * 8 bytes each)
-_TINY = 1e-300
+_TINY = _cert._TINY
 VALID, INVALID, UNCERTAIN = _cert.VALID, _cert.INVALID, _cert.UNCERTAIN
 certify = _cert.certify   #: the certificate alone: tubemesh.validity.certify -> JacobianBounds
 
@@ -234,7 +234,7 @@ def element_quality(mesh_or_points, cells=None, order=None, chunk: int = CHUNK, 
     """
     points, cells, p = _as_arrays(mesh_or_points, cells, order)
     metrics = jacobian_metrics(points, cells, p, **certify_options)
-    return ElementQuality(**metrics, skewness=equiangular_skewness(points, cells, p, chunk=chunk), order=p)
+    return ElementQuality(**metrics, skewness=equiangular_skewness(points, cells, p, chunk=chunk), order=p).validate()
 
 
 def scaled_jacobian(mesh_or_points, cells=None, order=None) -> np.ndarray:

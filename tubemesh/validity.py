@@ -135,27 +135,18 @@ def local_lattice(points: np.ndarray, cells: np.ndarray, p: int) -> np.ndarray:
     return np.ascontiguousarray(X.transpose(1, 2, 0)).reshape(n1, n1, n1, 3, len(cells))
 
 
-def _contract(A: np.ndarray, L: np.ndarray, axis: int) -> np.ndarray:
-    """Apply A (m, q) to axis 0, 1 or 2 (length q) of L (a, b, c, ...) by one matmul."""
-    sh = L.shape
-    if axis == 0:
-        return (A @ L.reshape(sh[0], -1)).reshape((len(A),) + sh[1:])
-    if axis == 1:
-        return (A @ L.reshape(sh[0], sh[1], -1)).reshape(sh[:1] + (len(A),) + sh[2:])
-    return (A @ L.reshape(sh[0] * sh[1], sh[2], -1)).reshape(sh[:2] + (len(A),) + sh[3:])
-
-
 def tensor_frames(L: np.ndarray, V: np.ndarray, D: np.ndarray) -> tuple:
     """Columns J_r, J_s, J_t of the Jacobian on a tensor grid, by sum factorisation.
 
     L: (p+1, p+1, p+1, 3, ne) from local_lattice; V, D: (m, p+1) from grid_tables.
     Returns three (m, m, m, 3, ne) arrays over grid axes (k, j, i) = (t, s, r).
     """
-    Vi, Di = _contract(V, L, 2), _contract(D, L, 2)
-    ViVj = _contract(V, Vi, 1)
-    Jr = _contract(V, _contract(V, Di, 1), 0)
-    Js = _contract(V, _contract(D, Vi, 1), 0)
-    Jt = _contract(D, ViVj, 0)
+    along = bernstein.along
+    Vi, Di = along(V, L, 2), along(D, L, 2)
+    ViVj = along(V, Vi, 1)
+    Jr = along(V, along(V, Di, 1), 0)
+    Js = along(V, along(D, Vi, 1), 0)
+    Jt = along(D, ViVj, 0)
     return Jr, Js, Jt
 
 
@@ -204,12 +195,7 @@ def coefficient_error_bound(err: np.ndarray, det: np.ndarray, p: int) -> np.ndar
     """(n, n, n, ne) rounding allowance of each Bernstein coefficient: |M| per axis applied to
     the sample error bound, plus the transform's own rounding (3 axes x n terms x eps)."""
     _, _, aM = _abs_tables(p)
-    n = aM.shape[0]
-    total = err + 3 * n * np.finfo(float).eps * np.abs(det)
-    sh = total.shape
-    out = (aM @ total.reshape(n, -1)).reshape(sh)
-    out = (aM @ out.reshape(n, n, -1)).reshape(sh)
-    return 2.0 * (aM @ out.reshape(n * n, n, -1)).reshape(sh)
+    return 2.0 * bernstein.per_axis(aM, err + 3 * len(aM) * np.finfo(float).eps * np.abs(det))
 
 
 def frames_at(L: np.ndarray, owner: np.ndarray, xi: np.ndarray) -> tuple:
@@ -246,7 +232,7 @@ def certify(points, cells, order: int, rtol: float = RTOL, max_depth: int = MAX_
             out[k][s:s + step] = v
     return JacobianBounds(validity=validity, det_lower=out["lo"], det_upper=out["hi"], det_min=out["dmin"],
                           det_max=out["dmax"], det_centre=out["centre"], sj_grid=out["sj"],
-                          boxes=out["boxes"].astype(np.int64))
+                          boxes=out["boxes"].astype(np.int64)).validate()
 
 
 def _certify_chunk(L, p, rtol, max_depth, max_boxes) -> dict:
@@ -286,7 +272,7 @@ def _certify_chunk(L, p, rtol, max_depth, max_boxes) -> dict:
             "sj": sj_min, "boxes": state["boxes"]}
 
 
-_OCTANT = np.array([[c & 1, (c >> 1) & 1, (c >> 2) & 1] for c in range(8)], float)   # (r, s, t) halves
+#: (8, 3) int: corner / octant c of a cube as its (r, s, t) halves, c = h_r + 2 h_s + 4 h_t
 _CORNERS = np.array([[c & 1, (c >> 1) & 1, (c >> 2) & 1] for c in range(8)])
 
 
@@ -331,7 +317,7 @@ def _refine(B, E, origin, owner, depth, state, max_depth, max_boxes):
         C, CE = CE[:mb].reshape(-1, n, n, n), CE[mb:].reshape(-1, n, n, n)
         big = np.abs(B[s:s + per_batch]).reshape(mb, -1).max(1)
         CE += np.repeat(3 * n * np.finfo(float).eps * big, 8)[:, None, None, None]
-        o = (origin[s:s + per_batch, None, :] + h * _OCTANT[None]).reshape(-1, 3)
+        o = (origin[s:s + per_batch, None, :] + h * _CORNERS[None]).reshape(-1, 3)
         w = np.repeat(owner[s:s + per_batch], 8)
         # corner coefficients are values of det J at the sub-cube corners
         corner = C[:, idx[:, 2], idx[:, 1], idx[:, 0]]                         # (8 mb, 8)

@@ -9,7 +9,7 @@ VTK_LAGRANGE_HEXAHEDRON cells of one order.
 
 Output port 0: the input grid (shallow copy) plus cell arrays
   ScaledJacobian (float64), MinDetJ (float64, smallest det J sampled on [0,1]^3, length^3),
-  JacobianRatio (float64, certified lower bound of det J / |det J(centre)|; < 0 where inverted),
+  JacobianRatio (float64, Bernstein lower bound of det J / |det J(centre)|; < 0 where inverted),
   Validity (int8, the certificate of tubemesh.validity: 1 certified valid, 0 certified invalid,
   -1 uncertain), Valid (uint8, 1 where certified valid), EquiangularSkewness (float64, paper
   eq. 14); field data <Array>Statistics (1 tuple, 4 components min, p5, median, max) for each of
