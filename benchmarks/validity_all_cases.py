@@ -3,6 +3,7 @@
     python benchmarks/validity_all_cases.py                 # 50 SynthAorta x n {1,2,4} x p {2,3,4}
     python benchmarks/validity_all_cases.py --cases 1-12 --n 1,2 --p 2 --floor 0.2
     python benchmarks/validity_all_cases.py --plain         # the curved mesh without the fallback
+    python benchmarks/validity_all_cases.py --plain --cases 1-6 --n 2 --p 2,3 --no-extra
 
 For each case the block structure is built once (default options, iso 0.1) and meshed at every
 (n, p). Validity is the Bernstein certificate of det J (tubemesh.validity). Printed per case and
@@ -10,8 +11,10 @@ For each case the block structure is built once (default options, iso 0.1) and m
 min scaled Jacobian (tubemesh.quality: Gauss points, nodes, the certificate's refined samples);
 then totals per (n, p) with the share of blocks the validity fallback touched and its largest
 wall offset (distance of a wall node from the surface) relative to the case's largest radius;
-then the demos (bundled csv) and the synthetic cases of tests/core/blockcases.py. Never raises:
-a failure is printed.
+then the demos (bundled csv) and the synthetic cases of tests/core/blockcases.py. With --plain
+the totals also count "missed": certified invalid elements with det J > 0 at every Gauss point
+and node, which the sampled test used before the certificate called valid. Never raises: a
+failure is printed.
 """
 import argparse
 import glob
@@ -31,7 +34,7 @@ from _common import parse_range  # noqa: E402
 def run_case(name, sk, ns, ps, stats, floor=None, plain=False):
     from tubemesh.mesher import mesh_blocks
     from tubemesh.pipeline import block_structure, convolution_surface
-    from tubemesh.quality import element_quality
+    from tubemesh.quality import INVALID, _grid_samples, element_quality
     t0 = time.perf_counter()
     try:
         surf = convolution_surface(sk)
@@ -53,12 +56,16 @@ def run_case(name, sk, ns, ps, stats, floor=None, plain=False):
                 q = element_quality(mesh)
                 bad, sj = q.n_invalid, float(q.scaled_jacobian.min())
                 inv, unc, nel = q.n_certified_invalid, q.n_uncertain, q.n_elements
+                missed = int(((_grid_samples(mesh.points, mesh.cells, p)[0] > 0) & (q.validity == INVALID)).sum()) \
+                    if plain else 0
             except Exception as exc:  # noqa: BLE001
-                bad, inv, unc, sj, nel, rep = -1, -1, -1, float("nan"), 0, {}
+                bad, inv, unc, sj, nel, rep, missed = -1, -1, -1, float("nan"), 0, {}, 0
                 print(f"  {name} n={n} p={p} FAILED: {str(exc)[:120]}")
             dt = time.perf_counter() - t
             s = stats.setdefault((n, p), {"bad": 0, "cases_bad": 0, "sj": [], "el": 0, "t": 0.0, "fail": 0,
-                                          "off": [], "fb": 0, "nb": 0, "mv": 0, "wn": 0, "inv": 0, "unc": 0})
+                                          "off": [], "fb": 0, "nb": 0, "mv": 0, "wn": 0, "inv": 0, "unc": 0,
+                                          "missed": 0})
+            s["missed"] += missed
             s["inv"] += max(inv, 0)
             s["unc"] += max(unc, 0)
             s["mv"] += rep.get("moved_wall_nodes", 0)
@@ -89,7 +96,7 @@ def totals(title, stats, ns, ps):
                 continue
             sj = np.array(s["sj"])
             print(f"n={n} p={p}: not certified valid {s['bad']:6d} / {s['el']:8d} (invalid {s['inv']}, uncertain "
-                  f"{s['unc']})  cases with any {s['cases_bad']:3d}"
+                  f"{s['unc']}, missed by samples {s['missed']})  cases with any {s['cases_bad']:3d}"
                   f" (failed {s['fail']})  min SJ {np.nanmin(sj):6.3f}  median of case minima {np.nanmedian(sj):6.3f}"
                   f"  cases SJ<0.2 {(sj < 0.2).sum():3d}  mesh+quality {s['t']:6.1f} s"
                   f"  fallback blocks {100.0 * s['fb'] / max(s['nb'], 1):4.1f} %  wall offset / max r:"
