@@ -23,7 +23,7 @@ def invalid_curved_blocks(bs, surf):
     from tubemesh.mesher import mesh_blocks
     from tubemesh.quality import element_quality
     try:
-        mesh = mesh_blocks(bs, surf, order=2, elements=2, fallback=False)
+        mesh = mesh_blocks(bs, surf, order=2, elements=2, optimise=False)
     except Exception:  # noqa: BLE001 - a node that cannot be placed: counted apart
         return None
     q = element_quality(mesh)

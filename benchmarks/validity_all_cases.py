@@ -51,7 +51,7 @@ def run_case(name, sk, ns, ps, stats, floor=None, plain=False):
                 rep = {}
                 opt = {} if floor is None else {"quality_floor": floor}
                 if plain:
-                    opt["fallback"] = False
+                    opt["optimise"] = False
                 mesh = mesh_blocks(bs, surf, order=p, elements=n, report=rep, **opt)
                 q = element_quality(mesh)
                 bad, sj = q.n_invalid, float(q.scaled_jacobian.min())

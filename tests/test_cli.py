@@ -77,16 +77,17 @@ def test_missing_radius_array(tmp_path):
 
 
 def test_mesh_reports_the_validity_fallback(tmp_path):
+    """--fallback softens blocks (reported); --no-optimise is the plain curved mesh."""
     from tubemesh.cli.demo import example_path
     code, out, err = run("mesh", str(example_path("aorta_demo")), "-o", str(tmp_path / "m.vtu"),
-                         "--order", "3", "--elements", "2", "--json", "-q", "--strict")
+                         "--order", "3", "--elements", "2", "--json", "-q", "--strict", "--fallback")
     assert code == 0, err
     s = json.loads(out)
     assert s["invalid_elements"] == 0
     fb = s["fallback"]
     assert fb["fallback_blocks"] > 0 and 0 < fb["moved_wall_nodes"] < 0.2 * fb["wall_nodes"]
     code, out, err = run("mesh", str(example_path("aorta_demo")), "-o", str(tmp_path / "m.vtu"),
-                         "--order", "3", "--elements", "2", "--json", "-q", "--no-fallback")
+                         "--order", "3", "--elements", "2", "--json", "-q", "--no-optimise")
     s2 = json.loads(out)
     assert s2["fallback"].get("fallback_blocks", 0) == 0 and s2["elements"] == s["elements"]
 

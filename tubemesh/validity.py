@@ -87,6 +87,8 @@ class JacobianBounds:
     det_centre: det J at the centre (0.5, 0.5, 0.5).
     sj_grid: smallest scaled Jacobian over the Bernstein grid and the refined sub-cube corners.
     boxes: sub-cubes examined (1 = the element's own coefficients settled it).
+    det_min_at: (nc, 3) reference point (r, s, t) in [0, 1]^3 where det_min was found: a witness
+        of an invalid element, where an optimiser must push det J up.
     """
 
     validity: np.ndarray
@@ -97,12 +99,15 @@ class JacobianBounds:
     det_centre: np.ndarray
     sj_grid: np.ndarray
     boxes: np.ndarray
+    det_min_at: np.ndarray
 
     def validate(self) -> "JacobianBounds":
         n = len(self.validity)
         for name in ("det_lower", "det_upper", "det_min", "det_max", "det_centre", "sj_grid", "boxes"):
             if len(getattr(self, name)) != n:
                 raise ValueError(f"JacobianBounds.{name} has {len(getattr(self, name))} values for {n} elements")
+        if self.det_min_at.shape != (n, 3):
+            raise ValueError(f"JacobianBounds.det_min_at has shape {self.det_min_at.shape}, expected ({n}, 3)")
         bad = np.flatnonzero(self.det_lower > self.det_min)
         if bad.size:
             raise ValueError(f"element {bad[0]}: certified lower bound {self.det_lower[bad[0]]} above a sample "
@@ -223,6 +228,7 @@ def certify(points, cells, order: int, rtol: float = RTOL, max_depth: int = MAX_
     p = int(order)
     nc = len(cells)
     out = {k: np.empty(nc) for k in ("lo", "hi", "dmin", "dmax", "centre", "sj", "boxes")}
+    out["at"] = np.empty((nc, 3))
     validity = np.empty(nc, np.int8)
     step = max(1, POINTS_PER_CHUNK // (3 * p) ** 3)
     for s in range(0, nc, step):
@@ -232,7 +238,7 @@ def certify(points, cells, order: int, rtol: float = RTOL, max_depth: int = MAX_
             out[k][s:s + step] = v
     return JacobianBounds(validity=validity, det_lower=out["lo"], det_upper=out["hi"], det_min=out["dmin"],
                           det_max=out["dmax"], det_centre=out["centre"], sj_grid=out["sj"],
-                          boxes=out["boxes"].astype(np.int64)).validate()
+                          boxes=out["boxes"].astype(np.int64), det_min_at=out["at"]).validate()
 
 
 def _certify_chunk(L, p, rtol, max_depth, max_boxes) -> dict:
@@ -246,6 +252,9 @@ def _certify_chunk(L, p, rtol, max_depth, max_boxes) -> dict:
     E = np.ascontiguousarray(np.moveaxis(coefficient_error_bound(err, det, p), -1, 0))
     flat = det.reshape(-1, ne)
     sample = flat.min(0)
+    t = bernstein.sample_nodes(3 * p - 1)
+    k, j, i = np.unravel_index(flat.argmin(0), det.shape[:3])
+    at = np.c_[t[i], t[j], t[k]]                                      # where the grid minimum is
     # a sample below minus its own error bound is a point with det J < 0
     negative = ((det + err).reshape(-1, ne) < 0).any(0)
     _, Vc, Dc = grid_tables(p, "centre")
@@ -263,13 +272,15 @@ def _certify_chunk(L, p, rtol, max_depth, max_boxes) -> dict:
         d_at, sj_at, _ = det_and_scaled(*frames_at(L, refined, state["best_xi"][refined]))
         state["sample"][refined] = np.minimum(state["sample"][refined], d_at)
         sj_min[refined] = np.minimum(sj_min[refined], sj_at)
+    found = np.isfinite(state["best_xi"][:, 0])
+    at[found] = state["best_xi"][found]
     validity = np.full(ne, UNCERTAIN, np.int8)
     if p <= MAX_CERTIFIED_ORDER:
         validity[state["lower"] > 0] = VALID
         validity[state["negative"]] = INVALID
     return {"validity": validity, "lo": np.minimum(state["bound"], state["sample"]),
             "hi": B.reshape(ne, -1).max(1), "dmin": state["sample"], "dmax": flat.max(0), "centre": centre,
-            "sj": sj_min, "boxes": state["boxes"]}
+            "sj": sj_min, "boxes": state["boxes"], "at": at}
 
 
 #: (8, 3) int: corner / octant c of a cube as its (r, s, t) halves, c = h_r + 2 h_s + 4 h_t

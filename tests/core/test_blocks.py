@@ -140,10 +140,10 @@ def test_curved_placement_makes_the_3to1_side_branch_valid_without_the_fallback(
     sk = side_branch(3.0)
     surf = pipeline.convolution_surface(sk)
     plain = pipeline.block_structure(sk, surf)
-    q0 = element_quality(mesh_blocks(plain, surf, order=2, elements=2, fallback=False))
+    q0 = element_quality(mesh_blocks(plain, surf, order=2, elements=2, optimise=False))
     bs = pipeline.block_structure(sk, surf, curved_placement={})
     assert "curved_placement" not in plain.info and bs.info["curved_placement"]["kept"]
-    q = element_quality(mesh_blocks(bs, surf, order=2, elements=2, fallback=False))
+    q = element_quality(mesh_blocks(bs, surf, order=2, elements=2, optimise=False))
     assert q0.n_invalid > 0 and q.n_invalid == 0 and q.scaled_jacobian.min() > 0.25, q.scaled_jacobian.min()
     assert bs.corner_scaled_jacobian().min() > 0.15
     again = pipeline.block_structure(sk, surf, curved_placement={})

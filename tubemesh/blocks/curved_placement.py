@@ -62,7 +62,7 @@ def curved_model(bs, surface, order: int = 2, elements: int = 2, blocks=None, sa
     from ..quality import sample_points
     t0 = time.perf_counter()
     p = int(order)
-    curved = mesh_blocks(bs, surface, order=p, elements=elements, fallback=False)
+    curved = mesh_blocks(bs, surface, order=p, elements=elements, optimise=False)
     bid = np.asarray(curved.cell_data["BlockId"])
     nb = bs.n_blocks
     n_el = np.bincount(bid, minlength=nb)
@@ -89,7 +89,7 @@ def curved_model(bs, surface, order: int = 2, elements: int = 2, blocks=None, sa
     JD = np.ascontiguousarray(np.einsum("asn,benx->xabes", dN, Dc).reshape(3, 3, len(sel), E * S))
     err = 0.0
     if check:
-        straight = mesh_blocks(bs, _Everywhere(), order=p, elements=elements, fallback=False)
+        straight = mesh_blocks(bs, _Everywhere(), order=p, elements=elements, optimise=False)
         err = float(np.abs(straight.points[cells] - Xt).max()) if len(sel) else 0.0
     return {"blocks": sel, "W": W, "JD": JD, "S": S, "E": E, "model_error": err,
             "seconds": time.perf_counter() - t0}

@@ -39,7 +39,7 @@ def run(args):
     from ..vtkio.hexmesh import hexmesh_to_vtk, write_vtu
     from ..vtkio.skeleton_io import read_skeleton, skeleton_to_polydata, write_polydata, write_skeleton
     from ..intersections import self_intersections
-    from .mesh import crossing_warning, fallback_summary, write_mesh
+    from .mesh import crossing_warning, optimisation_summary, write_mesh
     progress = Progress(args.quiet)
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
@@ -81,7 +81,7 @@ def run(args):
     summary = {"output": str(out), "skeleton": sk.summary(), "blocks": bs.n_blocks, "elements": mesh.n_cells,
                "nodes": mesh.n_points, "order": mesh.order, "min_scaled_jacobian": float(q.scaled_jacobian.min()),
                "invalid_elements": int(q.n_invalid), **validity_counts(q),
-               "wall_self_intersections": crossings.count, "fallback": fallback_summary(fallback),
+               "wall_self_intersections": crossings.count, "optimisation": optimisation_summary(fallback),
                "picture": str(picture) if picture else None,
                "seconds": progress.seconds}
     emit(summary, args.json)

@@ -31,11 +31,17 @@ def register(subparsers):
                    help="each element's wall interpolates the surface at its Gauss-Lobatto points (default; "
                         "volume error h^(2p)) or at its equispaced nodes (the nodes on the surface); "
                         "same for order <= 2")
+    from ..mesher.core import OPTIMISE_BELOW
+    p.add_argument("--optimise-below", type=float, default=OPTIMISE_BELOW,
+                   help="scaled Jacobian below which the node optimisation works on an element's neighbourhood "
+                        f"(default {OPTIMISE_BELOW}; elements not certified valid always are)")
+    p.add_argument("--fallback", action="store_true",
+                   help="instead of optimising the nodes, let blocks whose elements are not valid keep only part "
+                        "of their wall curvature (their wall nodes leave the surface; see --quality-floor)")
     p.add_argument("--quality-floor", type=float, default=None,
-                   help="minimum scaled Jacobian the validity fallback aims for (default 0.05): a block whose "
-                        "curved elements fall below it keeps only part of its wall curvature")
-    p.add_argument("--no-fallback", action="store_true",
-                   help="keep the full wall curvature even if elements are invalid (then see --strict)")
+                   help="with --fallback: the minimum scaled Jacobian it aims for (default 0.05)")
+    p.add_argument("--no-optimise", action="store_true",
+                   help="the plain curved mesh, wall on the surface, even if elements are invalid (then see --strict)")
     p.add_argument("--strict", action="store_true",
                    help="exit 1 and write nothing if any element is not certified valid (invalid or uncertain) "
                         "or the boundary crosses itself")
@@ -46,6 +52,7 @@ def register(subparsers):
 def run(args):
     from ..intersections import self_intersections
     from ..mesher import mesh_blocks
+    from ..mesher.core import ValidityError
     from ..quality import element_quality, validity_counts, validity_warning
     progress = Progress(args.quiet)
     if not 1 <= args.order <= 10:
@@ -59,9 +66,15 @@ def run(args):
     surface, bs = surface_and_blocks(sk, args, progress)
     fallback = {}
     with progress.stage("mesh"):
-        mesh = mesh_blocks(bs, surface, order=args.order, elements=elements, grading=args.grading,
-                           grading_kind=args.grading_kind, geometry_order=args.geometry_order,
-                           **mesher_options(args), report=fallback)
+        try:
+            mesh = mesh_blocks(bs, surface, order=args.order, elements=elements, grading=args.grading,
+                               grading_kind=args.grading_kind, geometry_order=args.geometry_order,
+                               **mesher_options(args), report=fallback)
+        except ValidityError as exc:
+            # a refusal, not a usage error: the block and skeleton point, and nothing written
+            Progress.warning(f"tubemesh mesh: {exc}")
+            emit({"output": None, "error": str(exc), "seconds": progress.seconds}, args.json)
+            return 1
     with progress.stage("quality"):
         q = element_quality(mesh)
     with progress.stage("intersections"):
@@ -75,7 +88,8 @@ def run(args):
                "order": mesh.order, "min_scaled_jacobian": float(q.scaled_jacobian.min()),
                "invalid_elements": int(q.n_invalid), **validity_counts(q),
                "wall_self_intersections": crossings.count, **mesh.summary(),
-               "fallback": fallback_summary(fallback), "seconds": progress.seconds}
+               "optimisation": optimisation_summary(fallback), "fallback": fallback_summary(fallback),
+               "seconds": progress.seconds}
     emit(summary, args.json)
     if fallback.get("fallback_blocks"):
         progress.message(fallback_message(fallback))
@@ -94,23 +108,35 @@ def crossing_warning(crossings):
 
 
 def mesher_options(args) -> dict:
-    opts = {"fallback": not getattr(args, "no_fallback", False),
+    opts = {"fallback": bool(getattr(args, "fallback", False)),
+            "optimise": not getattr(args, "no_optimise", False),
             "wall_nodes": getattr(args, "wall_nodes", "gauss-lobatto")}
+    if getattr(args, "optimise_below", None) is not None:
+        opts["optimise_below"] = args.optimise_below
     if getattr(args, "quality_floor", None) is not None:
         opts["quality_floor"] = args.quality_floor
     return opts
 
 
+def optimisation_summary(report: dict) -> dict:
+    """The node optimisation's part of the mesher report: rounds, elements in the patches, nodes
+    moved, largest move, iterations, worst element (JSON-friendly)."""
+    keys = ("optimise_rounds", "optimised_elements", "optimise_moved_nodes", "optimise_max_move",
+            "optimise_iterations", "worst_element")
+    return {k[9:] if k.startswith("optimise_") else k: report[k] for k in keys if k in report}
+
+
 def fallback_summary(report: dict) -> dict:
-    """The validity fallback's report without per-block arrays (JSON-friendly)."""
-    return {k: v for k, v in report.items() if not hasattr(v, "__len__")}
+    """The validity fallback's part of the mesher report without per-block arrays (JSON-friendly)."""
+    return {k: v for k, v in report.items()
+            if not hasattr(v, "__len__") and not k.startswith("optimise") and k != "worst_element"}
 
 
 def fallback_message(report: dict) -> str:
     return (f"note: {report['fallback_blocks']} blocks keep only part of their wall curvature to stay valid; "
             f"{report.get('moved_wall_nodes', 0)} of {report.get('wall_nodes', 0)} wall nodes are off the surface "
             f"by up to {report.get('max_wall_offset', 0):.3g} (use --quality-floor 0 for the least, "
-            "--no-fallback for none)")
+            "or leave out --fallback: the node optimisation keeps the wall on the surface)")
 
 
 def write_mesh(mesh, out: Path):

@@ -47,6 +47,8 @@ from .transfinite import eval_curve, eval_patch, quad_tfi, tfi_fill
 #: diagonal of the block vertices), i.e. a distance of about REL_TOL * L.
 REL_TOL = 1e-12
 MAX_ITER = 40
+#: in-plane projection steps allowed to the few points that did not converge in MAX_ITER
+SLOW_MAX_ITER = 400
 #: cos of the largest turn of the surface normal along a wall edge for which the edge is a
 #: planar section (chord x mean normal); beyond it the projection is normal to the local tangent.
 GENTLE_TURN = 0.35
@@ -65,24 +67,37 @@ QUALITY_FLOOR = 0.05
 WALL_NODES = ("gauss-lobatto", "equispaced")
 #: the fallback softens first the wall edges of a block that bend most (>= half its largest)
 TARGETED_EDGES = True
+#: default optimise_below of mesh_blocks: elements with a smaller scaled Jacobian seed an
+#: optimisation patch (so do all elements not certified valid)
+OPTIMISE_BELOW = 0.3
+#: per optimisation round (while any element is still not certified valid): node-neighbour layers
+#: of the patches and sample points per axis of the objective as p + this (a fold that hides
+#: between the samples of one round, e.g. on a wall edge between two nodes, is seen by a later one)
+PATCH_LAYERS = (1, 2, 2, 3)
+ROUND_SAMPLES = (1, 2, 2, 2)
 
 
-def _element_checks(points, cells, p):
+def _element_checks(points, cells, p, witness=False):
     """(certified valid (nc,) bool, min scaled Jacobian (nc,)) per element, as tubemesh.quality
     defines them: validity by the Bernstein certificate of det J (uncertain counts as not valid).
     Sub-cubes are split only to settle the sign (rtol = inf): the floor test needs no tight
     minimum, and the final quality check refines anyway. Beyond the certified orders
     (tubemesh.validity.MAX_CERTIFIED_ORDER) every element is uncertain, so the fallback goes by
-    the sign of det J at the samples there (Gauss points, nodes, the (3p)^3 grid): not a proof."""
+    the sign of det J at the samples there (Gauss points, nodes, the (3p)^3 grid): not a proof.
+    witness: also return (nc, 3) where the certificate found det J smallest."""
     from ..quality import VALID, jacobian_metrics
     from ..validity import MAX_CERTIFIED_ORDER
-    m = jacobian_metrics(points, cells, p, rtol=np.inf)
+    m = jacobian_metrics(points, cells, p, rtol=np.inf, witness=witness)
     ok = m["validity"] == VALID if p <= MAX_CERTIFIED_ORDER else m["min_det_j"] > 0
-    return ok, m["scaled_jacobian"]
+    return (ok, m["scaled_jacobian"], m["det_min_at"]) if witness else (ok, m["scaled_jacobian"])
 
 
 class MeshingError(MeshError):
     """The mesher failed; the message names the block (and its skeleton point)."""
+
+
+class ValidityError(MeshingError):
+    """The node optimisation could not make every element certified valid (names the block)."""
 
 
 def _block_name(bs, b) -> str:
@@ -135,6 +150,13 @@ class _Projector:
         if cidx.size:
             ms = None if max_step is None else np.broadcast_to(np.asarray(max_step, float), (len(X),))[cidx]
             x, ok, res = project_in_plane(self.surface, X[cidx], normals[cidx], self.tol, max_step=ms)
+            if not ok.all():
+                # slow convergence where the plane runs along a saddle of the field (between two
+                # branches that merge): more damped steps for those few points
+                sub = np.flatnonzero(~ok)
+                y, good, r = project_in_plane(self.surface, X[cidx[sub]], normals[cidx[sub]], self.tol,
+                                              max_iter=SLOW_MAX_ITER, max_step=None if ms is None else ms[sub])
+                x[sub[good]], ok[sub[good]], res[sub[good]] = y[good], True, r[good]
             if free_ok is not None and not ok.all():
                 # the plane is nearly tangent to the surface there, or leads out of the field:
                 # project those points without the plane (allowed only where free_ok)
@@ -301,11 +323,62 @@ def _geometry_edges(P0, P1, G, project, plane, owner, step, levels, free_ok, cen
     return Ge
 
 
+def _optimise(points, cells, p, qf, qi, surface, tol, lobatto, below, bs, block_id, progress) -> dict:
+    """Optimise the nodes around elements that are not certified valid or below `below` (in
+    place in points), growing the patch (PATCH_LAYERS) while any element stays not valid.
+    Returns the report entries; raises MeshingError naming the block of an element that stays
+    not valid."""
+    from .optimise import boundary_constraints, optimise_nodes, patch_of
+    ok, sj = _element_checks(points, cells, p)
+    seeds = ~ok | (sj < below)
+    info = {"optimise_rounds": 0, "optimised_elements": 0, "optimise_moved_nodes": 0,
+            "optimise_max_move": 0.0, "optimise_iterations": 0}
+    if not seeds.any():
+        return info
+    con = boundary_constraints(len(points), qf, qi, points)
+    touched = np.zeros(len(cells), bool)
+    moved = np.zeros(len(points), bool)
+    dense = np.empty(0, np.int64)
+    for rnd, layers in enumerate(PATCH_LAYERS):
+        patch = np.flatnonzero(patch_of(cells, len(points), np.flatnonzero(seeds), layers))
+        new, rep = optimise_nodes(points, cells, p, con, surface, patch, tol, lobatto=lobatto,
+                                  samples=p + ROUND_SAMPLES[rnd], dense=dense)
+        moved |= np.linalg.norm(new - points, axis=1) > 0
+        info["optimise_max_move"] = max(info["optimise_max_move"], rep.max_move)
+        info["optimise_iterations"] += rep.iterations
+        points[:] = new
+        touched[patch] = True
+        ok[patch], sj[patch] = _element_checks(points, cells[patch], p)
+        info["optimise_rounds"] = rnd + 1
+        if progress is not None:
+            progress("optimise", (rnd + 1) / len(PATCH_LAYERS))
+        if ok.all():
+            break
+        # elements still not valid are sampled densely from now on (a fold between the samples
+        # of one round cannot hide there again)
+        dense = np.union1d(dense, np.flatnonzero(~ok))
+        seeds = ~ok
+    info["optimised_elements"] = int(touched.sum())
+    info["optimise_moved_nodes"] = int(moved.sum())
+    if not ok.all():
+        e = int(np.flatnonzero(~ok)[np.argmin(sj[~ok])])
+        raise ValidityError(
+            f"{int((~ok).sum())} element(s) stay not certified valid after {len(PATCH_LAYERS)} optimisation "
+            f"rounds; the worst (element {e}, scaled Jacobian {sj[e]:.3g}) is in "
+            f"{_block_name(bs, block_id[e])}. Try more elements per block there, or fallback=True "
+            f"(its wall leaves the surface).")
+    w = int(np.argmin(sj))
+    info["worst_element"] = {"element": w, "scaled_jacobian": float(sj[w]), "block": int(block_id[w]),
+                             "skeleton_point": int(bs.block_point[block_id[w]]) if bs.block_point is not None else -1}
+    return info
+
+
 def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.0,
                 grading_kind: str = "quadratic", geometry_order: int | None = None,
-                progress=None, timings: dict | None = None, fallback: bool = True,
+                progress=None, timings: dict | None = None, fallback: bool = False,
                 quality_floor: float = QUALITY_FLOOR, report: dict | None = None,
-                wall_nodes: str = "gauss-lobatto") -> HexMesh:
+                wall_nodes: str = "gauss-lobatto", optimise: bool = True,
+                optimise_below: float = OPTIMISE_BELOW) -> HexMesh:
     """Build the conforming order-p hex mesh of a block structure on an implicit surface.
 
     blocks: BlockStructure (wall vertices on the surface, faces tagged 0 wall / 1 inlet / 1+k).
@@ -317,10 +390,17 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
     geometry_order: order G of the surface representation (default max(order, 4)).
     progress: optional callable(stage: str, fraction: float) called after each stage.
     timings: optional dict, filled with seconds per stage.
-    fallback: where curved elements are not certified valid (Bernstein bounds of det J) or their
+    optimise: (default) where curved elements are not certified valid (Bernstein bounds of det J)
+        or their scaled Jacobian is below optimise_below, the nodes of a patch around them move
+        (tubemesh.mesher.optimise: interior nodes freely, wall nodes on the surface, cap nodes in
+        their plane) until every element is certified valid; MeshingError naming the block if
+        that fails. The whole wall stays on the surface.
+    optimise_below: scaled Jacobian below which an element seeds an optimisation patch
+        (OPTIMISE_BELOW).
+    fallback: instead of optimising, where curved elements are not certified valid or their
         scaled Jacobian is below quality_floor, the block keeps only a share (FALLBACK_SHARES) of
-        its wall's curvature, the largest that works, so its wall nodes leave the surface there;
-        False: the plain curved mesh (may be invalid at junctions).
+        its wall's curvature, the largest that works, so its wall nodes leave the surface there.
+        With neither: the plain curved mesh (may be invalid at junctions).
     quality_floor: scaled Jacobian below which a block's curvature is reduced (default
         QUALITY_FLOOR = 0.05; 0: validity only;
         a block whose straight version is below the floor is softened only down to that value).
@@ -328,7 +408,9 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
         surface at their Gauss-Lobatto points (the nodes, equispaced in the element, lie within
         the geometric error of it); "equispaced": the nodes themselves are projected. Same mesh
         for order <= 2. See WALL_NODES.
-    report: optional dict, filled with fallback_blocks (count; fallback_block_ids: their ids),
+    report: optional dict, filled with optimise_rounds, optimised_elements (in the patches),
+        optimise_moved_nodes, optimise_max_move (length), optimise_iterations and worst_element
+        (element, scaled_jacobian, block, skeleton_point) when optimising; fallback_blocks (count; fallback_block_ids: their ids),
         fallback_rounds, straight_edges (wall edges left straight because a node could not be
         placed on the surface; only with fallback, otherwise that raises), min_wall_share and
         moved_wall_nodes (wall nodes the fallback moved, of wall_nodes), max_wall_offset and
@@ -337,7 +419,8 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
     Returns HexMesh (cells (nc, (p+1)^3) tubemesh order, cell_data BlockId / BranchId /
     WallCurvatureShare (float32: 1 where the wall follows the surface, else the share of its
     curvature the fallback kept in the element's block), boundary_faces (nq, (p+1)^2) outward, boundary_ids, boundary_names).
-    Raises MeshingError naming the block where a surface node cannot be placed.
+    Raises MeshingError naming the block where a surface node cannot be placed, ValidityError
+    (a MeshingError) naming the block of an element the optimisation could not make valid.
     """
     p = int(order)
     if not 1 <= p <= 10:
@@ -685,13 +768,17 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
     qf = np.concatenate(q_faces) if q_faces else np.empty((0, (p + 1) ** 2), np.int64)
     qi = np.concatenate(q_ids) if q_ids else np.empty(0, np.int64)
     order_q = np.argsort(qi, kind="stable")
+    info = {}
+    if optimise and not fallback and nb:
+        info = _optimise(points, cells, p, qf, qi, surface, tol, lobatto,
+                         optimise_below, bs, block_id, progress)
     # ------------------------------------------------------------ validity fallback
     # A block whose curved elements are invalid (or below quality_floor) keeps a smaller share
     # of its wall's curvature: straight + share (curved - straight) on its wall edges and faces
     # (not projected; edges take the smallest share of their blocks, so the mesh stays
     # conforming), refilled by the same transfinite maps, until every element is valid.
-    info = {"fallback_blocks": 0, "fallback_rounds": 0, "straight_edges": 0, "min_wall_share": 1.0,
-            "max_wall_offset": 0.0, "mean_wall_offset": 0.0, "moved_wall_nodes": 0, "wall_nodes": 0}
+    info.update({"fallback_blocks": 0, "fallback_rounds": 0, "straight_edges": 0, "min_wall_share": 1.0,
+                 "max_wall_offset": 0.0, "mean_wall_offset": 0.0, "moved_wall_nodes": 0, "wall_nodes": 0})
     if fallback and nb:
         level = np.zeros(nb, dtype=np.int64)                  # index into FALLBACK_SHARES per block
         shares = np.asarray(FALLBACK_SHARES, float)

@@ -1,0 +1,166 @@
+"""High-order node optimisation (tubemesh.mesher.optimise): the objective's maths, the box
+minimiser, and the mesher's default path: junctions made certified valid with the wall on the
+surface and the caps in their planes."""
+import numpy as np
+import pytest
+
+from tubemesh.mesher import mesh_blocks
+from tubemesh.mesher import optimise as opt
+from tubemesh.mesher.core import REL_TOL, ValidityError
+from tubemesh.quality import element_quality
+
+
+def test_shape_energy_is_zero_for_target_shapes_and_its_gradient_is_exact():
+    rng = np.random.default_rng(3)
+    m = 50
+    lengths = rng.uniform(0.5, 2.0, (3, m))
+    # rotations times the target lengths: orthogonal with the target aspect ratio -> mu = 0
+    Q, _ = np.linalg.qr(rng.normal(size=(m, 3, 3)))
+    Q *= np.sign(np.linalg.det(Q))[:, None, None]
+    A = np.einsum("mxa,am->xam", Q, lengths) * 1.7                     # any scale
+    mu, _, tau = opt.shape_energy(A, 1.0 / lengths, 1e-9)
+    np.testing.assert_allclose(mu, 0.0, atol=1e-9)
+    np.testing.assert_allclose(tau, 1.7 ** 3, rtol=1e-12)
+    # random (also inverted) Jacobians: analytic derivative against central differences
+    A = rng.normal(size=(3, 3, m))
+    for delta in (0.3, 1e-3):
+        mu, dA, tau = opt.shape_energy(A, 1.0 / lengths, delta)
+        assert np.isfinite(mu).all() and (mu >= -1).all()
+        if delta < 1e-2:        # sigma ~ tau where tau > 0: mu >= 0 (AM-GM), 0 only for the target
+            assert (mu[tau > 0.1] >= -1e-6).all()
+        np.testing.assert_allclose(tau, np.linalg.det(np.moveaxis(A, -1, 0)) / lengths.prod(0), rtol=1e-10)
+        dX = rng.normal(size=A.shape)
+        h = 1e-6
+        fd = (opt.shape_energy(A + h * dX, 1.0 / lengths, delta)[0]
+              - opt.shape_energy(A - h * dX, 1.0 / lengths, delta)[0]) / (2 * h)
+        np.testing.assert_allclose(np.einsum("xam,xam->m", dA, dX), fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
+
+
+def test_shape_energy_stays_finite_for_strongly_inverted_samples():
+    """The regularised determinant must not cancel to 0 for tau << -delta (sigma = 2 delta^2 /
+    (root - tau)), or the barrier phase's line search sees inf / nan."""
+    A = np.diag([-100.0, 1.0, 1.0])[:, :, None]
+    mu, dA, _ = opt.shape_energy(A, np.ones((3, 1)), 1e-6)
+    assert np.isfinite(mu).all() and np.isfinite(dA).all() and mu[0] > 1e10
+
+
+def test_minimise_in_box_finds_the_constrained_minimum_of_a_quadratic():
+    rng = np.random.default_rng(0)
+    n = 40
+    M = rng.normal(size=(n, n))
+    H = M @ M.T + n * np.eye(n)
+    b = rng.normal(size=n) * 300                                   # minimum outside the box
+    lo, hi = -np.ones(n), np.ones(n)
+    lo[:5] = hi[:5] = 0.0                                           # fixed variables
+
+    def fun(x):
+        return 0.5 * x @ H @ x - b @ x, H @ x - b
+    res = opt.minimise_in_box(fun, np.zeros(n), lo, hi, 500, 1e-14)
+    x = res.x
+    assert (x >= lo).all() and (x <= hi).all() and (x[:5] == 0).all()
+    g = H @ x - b
+    # KKT: zero gradient where free, pointing outward where on a bound
+    free = (x > lo + 1e-9) & (x < hi - 1e-9)
+    assert np.abs(g[free]).max() < 1e-4 * np.abs(b).max()
+    box = hi > lo
+    assert (g[(x >= hi - 1e-9) & box] <= 1e-6).all() and (g[(x <= lo + 1e-9) & box] >= -1e-6).all()
+    assert ((x >= hi - 1e-9) & box).any()                             # the box matters here
+
+
+def test_patch_of_grows_by_node_neighbours():
+    # a row of 5 linear hexes sharing faces: 0 1 2 3 4
+    cells = np.array([[4 * i + k for k in (0, 1, 2, 3, 4, 5, 6, 7)] for i in range(5)])
+    cells = np.array([[2 * i, 2 * i + 2, 2 * i + 1, 2 * i + 3, 12 + 2 * i, 12 + 2 * i + 2, 12 + 2 * i + 1,
+                       12 + 2 * i + 3] for i in range(5)])
+    n = cells.max() + 1
+    assert opt.patch_of(cells, n, np.array([2]), 0).nonzero()[0].tolist() == [2]
+    assert opt.patch_of(cells, n, np.array([2]), 1).nonzero()[0].tolist() == [1, 2, 3]
+    assert opt.patch_of(cells, n, np.array([0]), 2).nonzero()[0].tolist() == [0, 1, 2]
+
+
+def _case(name):
+    from tubemesh import pipeline
+    from .blockcases import CASES, side_branch
+    sk = side_branch(3.0) if name == "side3" else CASES[name]()
+    surf = pipeline.convolution_surface(sk)
+    return sk, surf, pipeline.block_structure(sk, surf)
+
+
+@pytest.fixture(scope="module")
+def y60():
+    return _case("Y60")
+
+
+def _wall_and_cap_errors(mesh, surf, p):
+    """(largest |f - iso| at the wall interpolation points, largest distance of a cap node from
+    its cap's plane) of a mesh; the interpolation points are the Gauss-Lobatto points for p >= 3."""
+    Y = opt.to_interpolation_nodes(mesh.points, mesh.cells, p, True)
+    wall = np.unique(mesh.boundary_faces[mesh.boundary_ids == 0])
+    f = np.abs(surf.value(Y[wall]) - surf.iso)
+    worst_cap = 0.0
+    for b in np.unique(mesh.boundary_ids[mesh.boundary_ids > 0]):
+        X = mesh.points[np.unique(mesh.boundary_faces[mesh.boundary_ids == b])]
+        c = X.mean(0)
+        normal = np.linalg.svd(X - c)[2][-1]
+        worst_cap = max(worst_cap, float(np.abs((X - c) @ normal).max()))
+    return float(f.max()), worst_cap
+
+
+@pytest.mark.parametrize("name, p", [("Y60", 3), ("side3", 2)])
+def test_optimisation_makes_junctions_valid_with_the_wall_on_the_surface(name, p):
+    """Y60 (p = 3) and a 3:1 side branch (p = 2), n = 2: the plain curved mesh folds at the
+    junction; the default mesh is certified valid everywhere, its wall interpolates the surface
+    at the projection tolerance, its caps stay planar, and elements away from the patches are
+    exactly the plain ones."""
+    sk, surf, bs = _case(name)
+    raw = mesh_blocks(bs, surf, order=p, elements=2, optimise=False)
+    q0 = element_quality(raw)
+    assert q0.n_certified_invalid > 0
+    rep = {}
+    mesh = mesh_blocks(bs, surf, order=p, elements=2, report=rep).validate()
+    q = element_quality(mesh)
+    assert q.n_invalid == 0 and q.n_uncertain == 0
+    assert q.scaled_jacobian.min() > 0.2 > q0.scaled_jacobian.min()
+    assert rep["optimise_rounds"] >= 1 and 0 < rep["optimised_elements"] < 0.5 * mesh.n_cells
+    assert rep["worst_element"]["scaled_jacobian"] == pytest.approx(q.scaled_jacobian.min(), abs=0.05)
+    f_err, cap_err = _wall_and_cap_errors(mesh, surf, p)
+    _, g = surf.value_and_gradient(mesh.points[:1000])
+    L = float(np.linalg.norm(np.ptp(np.asarray(bs.vertices), axis=0)))
+    assert f_err <= 10 * REL_TOL * L * np.median(np.linalg.norm(g, axis=1))
+    assert cap_err < 1e-9 * L
+    moved = np.linalg.norm(mesh.points - raw.points, axis=1) > 0
+    untouched = ~moved[mesh.cells].any(1)
+    assert untouched.mean() > 0.5
+    np.testing.assert_array_equal(mesh.points[mesh.cells[untouched]], raw.points[raw.cells[untouched]])
+
+
+def test_a_junction_the_optimisation_cannot_fix_is_refused_naming_the_block(y60, monkeypatch):
+    """If the optimisation leaves an element not certified valid, mesh_blocks raises
+    ValidityError naming the block and its skeleton point (never a silently invalid mesh)."""
+    sk, surf, bs = y60
+    import tubemesh.mesher.optimise as mod
+
+    def no_move(points, cells, order, constraints, surface, elements, tol, **kw):
+        return np.array(points, float), mod.OptimisationReport(patch_elements=len(elements))
+    monkeypatch.setattr(mod, "optimise_nodes", no_move)
+    with pytest.raises(ValidityError, match=r"block \d+ \(skeleton point \d+\)"):
+        mesh_blocks(bs, surf, order=3, elements=2)
+
+
+def test_boundary_constraints_kinds_and_cap_normals():
+    from tubemesh.skeleton import straight_tube
+    from tubemesh import pipeline
+    sk = straight_tube(length=6.0, radius=1.0, n_segments=3)
+    surf = pipeline.convolution_surface(sk)
+    mesh = mesh_blocks(pipeline.block_structure(sk, surf), surf, order=2, elements=1)
+    con = opt.boundary_constraints(mesh.n_points, mesh.boundary_faces, mesh.boundary_ids, mesh.points)
+    kind = con.kind
+    wall = np.unique(mesh.boundary_faces[mesh.boundary_ids == 0])
+    caps = np.unique(mesh.boundary_faces[mesh.boundary_ids > 0])
+    assert set(kind[np.setdiff1d(wall, caps)]) == {opt.WALL}
+    assert set(kind[np.setdiff1d(caps, wall)]) == {opt.CAP}
+    assert set(kind[np.intersect1d(wall, caps)]) == {opt.RIM}
+    inner = np.setdiff1d(np.arange(mesh.n_points), np.union1d(wall, caps))
+    assert set(kind[inner]) == {opt.FREE}
+    # the tube runs along z: both caps' normals are +-z
+    np.testing.assert_allclose(np.abs(con.normal[caps, 2]), 1.0, atol=1e-9)

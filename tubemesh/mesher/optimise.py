@@ -1,0 +1,548 @@
+"""High-order node optimisation: untangle and improve curved elements with the wall kept on the surface.
+
+Method (after Toulorge et al. JCP 2013 / Gmsh's HighOrderMeshOptimizer for the patches and the
+fixed patch boundary, NekMesh's regularised determinant for inverted starts, TMOP's shape
+metric 303 for the distortion measure):
+
+- Patches: the elements to fix (not certified valid, or below a scaled-Jacobian target) and
+  `layers` rings of node neighbours. Nodes shared with elements outside the patch are fixed, so
+  every element outside keeps its exact geometry.
+- Unknowns: every other node of the patch moves in its own frame: interior nodes freely, wall
+  nodes in the tangent plane of the surface, cap nodes in their cap plane, rim nodes (wall and
+  cap) along the tangent of the rim curve. After each solve the wall nodes are projected back
+  onto the surface (rim nodes within their cap plane) and the frames rebuilt; a box bound on
+  each move keeps that correction second order.
+- The element is written in its interpolation nodes (`nodes_1d`: the Gauss-Lobatto points the
+  mesher puts on the surface for p >= 3), so "the wall is on the surface" is a constraint on
+  unknowns, not on a derived quantity; the same polynomial, re-expressed at the equispaced
+  nodes at the end.
+- Objective: sum over the patch's elements and sample points (p + 2 Gauss-Lobatto points per
+  axis) of mu^2, mu = |T|_F^2 / (3 sigma^(2/3)) - 1 (TMOP 303), T = A W^-1 with A = dx/dxi and
+  W = diag of the straight (trilinear) element's column lengths at that point: 0 exactly where
+  the curved element is orthogonal with the straight element's aspect ratio (scaled Jacobian 1),
+  so graded wall layers are not pushed toward cubes. sigma = (tau + sqrt(tau^2 + 4 delta^2)) / 2
+  with tau = det T keeps the energy finite for inverted starts (untangling phase, delta from the
+  worst tau) and becomes a barrier (delta tiny) once every sample is positive.
+- Analytic gradient, vectorised over elements and samples; scipy's L-BFGS-B with the move box.
+  Acceptance is the caller's: the Bernstein certificate (tubemesh.validity).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..lagrange import equispaced_nodes, gauss_lobatto_nodes, hex_ijk, lagrange_basis
+from ..surface import project_in_plane
+
+#: node kinds of NodeConstraints.kind
+FIXED, FREE, WALL, CAP, RIM = 0, 1, 2, 3, 4
+#: L-BFGS-B iterations per solve, solves (projection rounds) per optimisation
+MAX_ITER = int(__import__("os").environ.get("MI", "100"))
+SOLVES = int(__import__("os").environ.get("SO", "2"))
+#: largest move of a node per solve, in units of its local element size / p
+MOVE_BOX = float(__import__("os").environ.get("MB", "3.0"))
+#: relative energy decrease below which a solve stops (L-BFGS-B ftol)
+FTOL = float(__import__("os").environ.get("FT", "1e-5"))
+#: largest component of the first step of minimise_in_box (units of the scaled unknowns)
+FIRST_STEP = float(__import__("os").environ.get("FS", "1.0"))
+#: iterations over which minimise_in_box measures the progress it stops on
+STALL = 10
+#: sample points per axis of the objective: p + this (Gauss-Lobatto, the element's corners included)
+SAMPLES_BEYOND_ORDER = int(__import__("os").environ.get("SB", "1"))
+#: samples per call of shape_energy: its ~100 temporaries then stay in cache (3x faster than
+#: one call over a whole patch of 40k samples)
+SAMPLE_CHUNK = 8192
+#: Gauss-Lobatto points per axis of the dense samples, times p
+DENSE_SAMPLES = 3
+#: delta of the regularised determinant once every sample is positive (barrier phase)
+BARRIER_DELTA = 1e-6
+
+
+@dataclass
+class NodeConstraints:
+    """How each node may move.
+
+    kind: (N,) int8, FIXED / FREE / WALL (on the surface) / CAP (in its cap plane) / RIM (on the
+        surface and in its cap plane).
+    normal: (N, 3) float, unit cap-plane normal of CAP and RIM nodes (zero rows elsewhere).
+    """
+
+    kind: np.ndarray
+    normal: np.ndarray
+
+    def validate(self) -> "NodeConstraints":
+        k = np.asarray(self.kind)
+        if k.ndim != 1 or self.normal.shape != (len(k), 3):
+            raise ValueError(f"constraints: kind {k.shape} and normal {self.normal.shape} do not match")
+        bad = np.flatnonzero((k < FIXED) | (k > RIM))
+        if bad.size:
+            raise ValueError(f"constraints: node {bad[0]} has unknown kind {k[bad[0]]}")
+        plane = np.isin(k, (CAP, RIM))
+        ln = np.linalg.norm(self.normal[plane], axis=1)
+        if plane.any() and np.abs(ln - 1.0).max() > 1e-6:
+            raise ValueError(f"constraints: cap node {np.flatnonzero(plane)[np.argmax(np.abs(ln - 1))]} "
+                             f"has no unit plane normal")
+        return self
+
+
+@dataclass
+class OptimisationReport:
+    """What an optimisation did: elements in the patches, nodes moved, largest move (length),
+    L-BFGS-B iterations, and the worst sampled tau = det T (see module docstring) before/after."""
+
+    patch_elements: int = 0
+    moved_nodes: int = 0
+    max_move: float = 0.0
+    iterations: int = 0
+    worst_before: float = np.nan
+    worst_after: float = np.nan
+    log: list = field(default_factory=list)
+
+
+def sample_axis(p: int, samples: int) -> np.ndarray:
+    """1-D sample points of the objective: `samples` Gauss-Lobatto points and the p + 1
+    equispaced nodes (where tubemesh.quality measures the scaled Jacobian), sorted, unique."""
+    t = np.concatenate([gauss_lobatto_nodes(samples - 1), equispaced_nodes(p)])
+    t = np.sort(t)
+    return t[np.concatenate([[True], np.diff(t) > 1e-12])]
+
+
+@lru_cache(maxsize=32)
+def _tables(p: int, lobatto: bool, samples: int) -> tuple:
+    """Derivative tables of the order-p hex written in its interpolation nodes.
+
+    Returns D (3, Q, n) (dN_n/dxi_a at the Q sample points of sample_axis), C (3, Q, 8)
+    (the same for the trilinear corner element), to_nodes (n, n) (interpolation-node values ->
+    equispaced-node values) and its inverse, n = (p+1)^3 in tubemesh order."""
+    nodes = gauss_lobatto_nodes(p) if lobatto else equispaced_nodes(p)
+    t = sample_axis(p, samples)
+    k, j, i = np.meshgrid(t, t, t, indexing="ij")
+    xi = np.c_[i.ravel(), j.ravel(), k.ravel()]
+
+    def tensor(nd, deg):
+        ijk = hex_ijk(deg)
+        vd = [lagrange_basis(nd, xi[:, a], derivative=True) for a in range(3)]
+        v = [vd[a][0][:, ijk[:, a]] for a in range(3)]
+        d = [vd[a][1][:, ijk[:, a]] for a in range(3)]
+        return np.stack([d[0] * v[1] * v[2], v[0] * d[1] * v[2], v[0] * v[1] * d[2]])
+
+    D = tensor(nodes, p)
+    C = tensor(np.array([0.0, 1.0]), 1)
+    ijk = hex_ijk(p)
+    m = lagrange_basis(nodes, equispaced_nodes(p))                    # (p+1, p+1): at equispaced
+    to_nodes = m[ijk[:, None, 0], ijk[None, :, 0]] * m[ijk[:, None, 1], ijk[None, :, 1]] \
+        * m[ijk[:, None, 2], ijk[None, :, 2]]
+    out = (D, C, to_nodes, np.linalg.inv(to_nodes))
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
+def corner_index(p: int) -> np.ndarray:
+    """(8,) positions of the corner nodes in the tubemesh order, trilinear order (i fastest)."""
+    ijk = hex_ijk(p)
+    want = np.array([[c & 1, (c >> 1) & 1, (c >> 2) & 1] for c in range(8)]) * p
+    return np.array([np.flatnonzero((ijk == w).all(1))[0] for w in want])
+
+
+def shape_energy(A: np.ndarray, inv_lengths: np.ndarray, delta: float) -> tuple:
+    """Shape distortion of Jacobians against diagonal targets, and its derivative.
+
+    A: (3, 3, m) dx/dxi, A[x, a] = dx_x/dxi_a; inv_lengths: (3, m) inverse target column
+    lengths; delta: regularisation of the determinant.
+    Returns mu (m,) = |T|^2 / (3 sigma^(2/3)) - 1, dmu/dA (3, 3, m), tau = det T (m,).
+    """
+    T = A * inv_lengths[None]
+    (a0, b0, c0), (a1, b1, c1), (a2, b2, c2) = T                   # columns t0 = a, t1 = b, t2 = c
+    # cofactor columns: d det / d t0 = t1 x t2, d det / d t1 = t2 x t0, d det / d t2 = t0 x t1
+    k0 = (b1 * c2 - b2 * c1, b2 * c0 - b0 * c2, b0 * c1 - b1 * c0)
+    k1 = (c1 * a2 - c2 * a1, c2 * a0 - c0 * a2, c0 * a1 - c1 * a0)
+    k2 = (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
+    tau = a0 * k0[0] + a1 * k0[1] + a2 * k0[2]
+    root = np.sqrt(tau * tau + 4.0 * delta * delta)
+    # sigma = (tau + root) / 2 without the cancellation for tau << -delta (= 2 delta^2 / (root - tau) for tau < 0)
+    sigma = np.where(tau >= 0, 0.5 * (tau + root), 2.0 * delta * delta / (root + np.abs(tau)))
+    I1 = (T * T).reshape(9, -1).sum(0)
+    s23 = np.cbrt(sigma)
+    s23 = 1.0 / (s23 * s23)
+    mu = I1 * s23 * (1.0 / 3.0) - 1.0
+    c_t = (2.0 / 3.0) * s23
+    c_k = (1.0 / 9.0) * I1 * s23 / sigma * (1.0 + tau / root)
+    dT = np.empty_like(T)
+    for x in range(3):
+        dT[x, 0] = (c_t * T[x, 0] - c_k * k0[x]) * inv_lengths[0]
+        dT[x, 1] = (c_t * T[x, 1] - c_k * k1[x]) * inv_lengths[1]
+        dT[x, 2] = (c_t * T[x, 2] - c_k * k2[x]) * inv_lengths[2]
+    return mu, dT, tau
+
+
+def patch_of(cells: np.ndarray, n_points: int, seeds: np.ndarray, layers: int) -> np.ndarray:
+    """(nc,) bool: the seed elements and `layers` rings of elements sharing a node with them."""
+    nc, nn = cells.shape
+    inc = sp.csr_matrix((np.ones(cells.size, bool), (np.repeat(np.arange(nc), nn), cells.ravel())),
+                        shape=(nc, n_points))
+    on = np.zeros(nc, bool)
+    on[seeds] = True
+    for _ in range(layers):
+        nodes = inc.T @ on
+        on = (inc @ nodes) > 0
+    return on
+
+
+class _Samples:
+    """Sample points of the objective in a set of the patch's elements, all with one table:
+    one matrix product per evaluation for all of them."""
+
+    def __init__(self, cells, D, C, corner, Y, slot, weight):
+        """cells (k, n) local ids; D (3, Q, n), C (3, Q, 8) from _tables; Y local positions;
+        slot (n_local,) index of each moving node (-1: fixed); weight per sample."""
+        k, n = cells.shape
+        Q = D.shape[1]
+        self.Q, self.weight = Q, weight
+        self.cellsT = np.ascontiguousarray(cells.T)                     # (n, k)
+        self.Dm = np.ascontiguousarray(D.reshape(3 * Q, n))             # rows (a, q)
+        self.DmT = np.ascontiguousarray(self.Dm.T)
+        # straight element's column lengths at the samples: the target W
+        Lc = np.einsum("ecx,aqc->xaqe", Y[cells[:, corner]], C)
+        self.inv_lengths = 1.0 / np.maximum(np.linalg.norm(Lc, axis=0), 1e-300).reshape(3, Q * k)
+        s = slot[self.cellsT].ravel()                                   # (node, element) order
+        keep = s >= 0
+        self.scatter = sp.csr_matrix((np.ones(int(keep.sum())), (s[keep], np.flatnonzero(keep))),
+                                     shape=(int(slot.max()) + 1, n * k))
+
+    def sensitivity(self):
+        """(m,) sum over the samples of |dT/dx|^2 per moving node (for the Jacobi scaling)."""
+        n, k = self.cellsT.shape
+        D2 = self.Dm * self.Dm
+        il2 = (self.inv_lengths ** 2).reshape(3 * self.Q, k)
+        return self.scatter @ (D2.T @ il2).reshape(n * k)
+
+    def jacobians(self, Y):
+        """(3, 3, Q k) dx/dxi at every sample, A[x, a], samples in (q, element) order."""
+        n, k = self.cellsT.shape
+        A = self.Dm @ Y[self.cellsT].reshape(n, 3 * k)        # (3Q, 3k): [(a, q), (e, x)]
+        return A.reshape(3, self.Q, k, 3).transpose(3, 0, 1, 2).reshape(3, 3, self.Q * k)
+
+    def energy(self, Y, delta):
+        """Sum of weight mu^2, its gradient (m, 3) on the moving nodes, the worst tau."""
+        A = self.jacobians(Y)
+        mu, dA, tau = np.empty(A.shape[-1]), np.empty_like(A), np.empty(A.shape[-1])
+        for s in range(0, A.shape[-1], SAMPLE_CHUNK):
+            c = slice(s, s + SAMPLE_CHUNK)
+            mu[c], dA[..., c], tau[c] = shape_energy(A[..., c], self.inv_lengths[:, c], delta)
+        f = self.weight * float((mu * mu).sum())
+        dA *= 2.0 * self.weight * mu
+        n, k = self.cellsT.shape
+        dA = dA.reshape(3, 3, self.Q, k).transpose(1, 2, 3, 0).reshape(3 * self.Q, k * 3)
+        gX = self.DmT @ dA                                   # (n, 3k): [node, (e, x)]
+        return f, self.scatter @ gX.reshape(n * k, 3), float(tau.min())
+
+
+class _Problem:
+    """The unknowns of one optimisation: moving nodes, their frames and move boxes, on the
+    patch's own node numbering (so no evaluation touches the rest of the mesh)."""
+
+    def __init__(self, Y, cells, elems, kind, normal, tables, dense_tables, corner, h, dense=None):
+        ids, local = np.unique(cells[elems], return_inverse=True)
+        self.ids = ids                                      # global id of each local node
+        self.cells = local.reshape(len(elems), -1)          # (ne, n) local ids
+        ne = len(elems)
+        # nodes of the patch that also belong to an element outside it are fixed
+        outside = np.ones(len(cells), bool)
+        outside[elems] = False
+        touch = np.zeros(len(Y), bool)
+        touch[cells[outside].ravel()] = True
+        mv = (kind[ids] != FIXED) & ~touch[ids]
+        self.move = np.flatnonzero(mv)                      # local ids of the moving nodes
+        g = ids[self.move]
+        self.kind, self.normal, self.h = kind[g], normal[g], h[g]
+        self.Y = Y[ids].copy()
+        slot = np.full(len(ids), -1, np.int64)
+        slot[self.move] = np.arange(len(self.move))
+        D, C = tables
+        weight = 1.0 / (ne * D.shape[1])
+        self.sets = [_Samples(self.cells, D, C, corner, self.Y, slot, weight)]
+        # dense samples in the elements that an earlier round left not certified valid
+        if dense is not None and len(dense):
+            pos = np.full(len(cells), -1, np.int64)
+            pos[elems] = np.arange(ne)
+            de = pos[np.asarray(dense)]
+            de = np.unique(de[de >= 0])
+            if de.size:
+                self.sets.append(_Samples(self.cells[de], *dense_tables, corner, self.Y, slot, weight))
+        # Jacobi scaling of the unknowns: a node's move in units of 1 / |dT/dx| (how strongly the
+        # samples around it react), so nodes shared by many elements and interior nodes step alike
+        self.scale = 1.0 / np.sqrt(np.maximum(self.sets[0].sensitivity(), 1e-300))
+
+    def frames(self, surface):
+        """(m, 3, 3) orthonormal move frames (rows e_0, e_1, e_2) and (m, 3) bounds per row."""
+        m = len(self.move)
+        E = np.tile(np.eye(3), (m, 1, 1))
+        free = np.ones((m, 3))
+        wall = np.isin(self.kind, (WALL, RIM))
+        if wall.any():
+            _, g = surface.value_and_gradient(self.Y[self.move[wall]])
+            n = g / np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-300)
+            E[wall] = _frame_with_normal(n)
+            free[wall, 2] = 0.0                             # no move along the surface normal
+        cap = self.kind == CAP
+        if cap.any():
+            E[cap] = _frame_with_normal(self.normal[cap])
+            free[cap, 2] = 0.0
+        rim = self.kind == RIM
+        if rim.any():
+            # the rim tangent: in the cap plane and in the tangent plane of the surface
+            t = np.cross(self.normal[rim], E[rim, 2])
+            t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-300)
+            E[rim, 0] = t
+            E[rim, 1] = np.cross(E[rim, 2], t)
+            free[rim, 1] = 0.0
+        return E, free
+
+    def positions(self, E, v, surface=None, tol=None):
+        """Local node positions with the moving nodes at Y + scale v E (v (m, 3)); with a surface,
+        the wall nodes then projected onto it (rim nodes within their cap plane), so the
+        objective sees them where they will be (a move in the tangent plane alone leaves the
+        surface by |v|^2 / 2R, enough to fold a thin wall layer)."""
+        Y = self.Y.copy()
+        Y[self.move] += self.scale[:, None] * np.einsum("ma,max->mx", v, E)
+        if surface is not None:
+            Y, _ = _restore(self, Y, surface, tol)
+        return Y
+
+    def energy(self, Y, delta, E):
+        """Objective, its gradient in the frame variables (m, 3), and the worst tau."""
+        f, g, worst = 0.0, 0.0, np.inf
+        for part in self.sets:
+            fp, gp, wp = part.energy(Y, delta)
+            f, g, worst = f + fp, g + gp, min(worst, wp)
+        gv = self.scale[:, None] * np.einsum("max,mx->ma", E, g)
+        return f, gv, worst
+
+
+@dataclass
+class MinimiseResult:
+    """x: the minimiser found; fun: its value; nit: iterations."""
+
+    x: np.ndarray
+    fun: float
+    nit: int
+
+
+def minimise_in_box(fun, x0, lo, hi, max_iter, ftol, memory=10) -> MinimiseResult:
+    """Projected L-BFGS with Armijo backtracking for smooth objectives in a box.
+
+    fun: x (n,) -> (f, gradient (n,)); x0, lo, hi: (n,) start and bounds (lo == hi fixes a
+    variable); stops after max_iter iterations or when the last STALL iterations together lowered
+    f by less than STALL * ftol * |f| (single iterations can stall while the worst samples turn). Replaces scipy's L-BFGS-B here: its Fortran bound handling costs
+    more per iteration than the whole objective on these problems (benchmarks/README.md)."""
+    x = np.clip(x0, lo, hi)
+    f, g = fun(x)
+    S, Yv, R = [], [], []
+    history = [f]
+    it = 0
+    for it in range(1, max_iter + 1):
+        q = g.copy()
+        alpha = []
+        for s, y, r in zip(reversed(S), reversed(Yv), reversed(R)):
+            a = r * (s @ q)
+            q -= a * y
+            alpha.append(a)
+        if S:
+            q *= (S[-1] @ Yv[-1]) / (Yv[-1] @ Yv[-1])
+        else:
+            q /= max(float(np.abs(g).max()), 1e-300)        # first step: at most one unit
+            q *= FIRST_STEP
+        for (s, y, r), a in zip(zip(S, Yv, R), reversed(alpha)):
+            q += s * (a - r * (y @ q))
+        d = -q
+        d[((x <= lo) & (d < 0)) | ((x >= hi) & (d > 0))] = 0.0    # stay on active bounds
+        if g @ d >= 0:
+            S, Yv, R = [], [], []
+            d = -FIRST_STEP * g / max(float(np.abs(g).max()), 1e-300)
+            d[((x <= lo) & (d < 0)) | ((x >= hi) & (d > 0))] = 0.0
+        t = 1.0
+        for _ in range(30):
+            xn = np.clip(x + t * d, lo, hi)
+            fn, gn = fun(xn)
+            if fn <= f + 1e-4 * (g @ (xn - x)):
+                break
+            t *= 0.5
+        else:
+            break                                            # no descent: converged or stuck
+        s, y = xn - x, gn - g
+        sy = s @ y
+        if sy > 1e-12 * (y @ y):
+            S.append(s), Yv.append(y), R.append(1.0 / sy)
+            if len(S) > memory:
+                S.pop(0), Yv.pop(0), R.pop(0)
+        x, f, g = xn, fn, gn
+        history.append(f)
+        if len(history) > STALL and history[-STALL - 1] - f <= STALL * ftol * max(abs(f), 1e-300):
+            break
+    return MinimiseResult(x=x, fun=float(f), nit=it)
+
+
+def _frame_with_normal(n: np.ndarray) -> np.ndarray:
+    """(m, 3, 3) orthonormal rows (t1, t2, n) for unit normals n (m, 3)."""
+    a = np.where(np.abs(n[:, :1]) < 0.9, np.array([[1.0, 0.0, 0.0]]), np.array([[0.0, 1.0, 0.0]]))
+    t1 = np.cross(n, a)
+    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
+    return np.stack([t1, np.cross(n, t1), n], axis=1)
+
+
+def _restore(problem, Y, surface, tol):
+    """Project the moving wall nodes back onto the surface (rim nodes within their cap plane).
+    Returns the positions and (m,) bool: nodes that reached it."""
+    ok = np.ones(len(problem.move), bool)
+    wall = problem.kind == WALL
+    if wall.any():
+        idx = problem.move[wall]
+        pr = surface.project_to_surface(Y[idx], tol=tol, max_iter=40, strict=False)
+        Y[idx] = pr.points
+        ok[wall] = pr.converged
+    rim = problem.kind == RIM
+    if rim.any():
+        idx = problem.move[rim]
+        x, good, _ = project_in_plane(surface, Y[idx], problem.normal[rim], tol, max_step=problem.h[rim])
+        Y[idx] = x
+        ok[rim] = good
+    return Y, ok
+
+
+def to_interpolation_nodes(points, cells, p, lobatto):
+    """Node positions re-expressed at the interpolation nodes of each element (same polynomial):
+    (N, 3), consistent across elements because the 1-D maps fix the end points."""
+    if not lobatto or p < 3:
+        return np.array(points, float)
+    _, _, to_nodes, from_nodes = _tables(p, True, p + 2)
+    Y = np.array(points, float)
+    Y[cells] = np.einsum("mn,enx->emx", from_nodes, Y[cells])
+    return Y
+
+
+def from_interpolation_nodes(Y, cells, p, lobatto, nodes):
+    """Inverse of to_interpolation_nodes, written only for the given node ids."""
+    if not lobatto or p < 3:
+        return Y[nodes]
+    _, _, to_nodes, _ = _tables(p, True, p + 2)
+    X = np.empty_like(Y)
+    X[cells] = np.einsum("mn,enx->emx", to_nodes, Y[cells])
+    return X[nodes]
+
+
+def node_sizes(points, cells, p) -> np.ndarray:
+    """(N,) local length per node: the smallest mean edge length / p of the straight elements
+    around it (0 for nodes of no given cell). The mean, not the shortest edge: blocks at a
+    junction can have a nearly collapsed edge, which must not freeze their other nodes."""
+    corner = corner_index(p)
+    X = points[cells[:, corner]]
+    edges = np.linalg.norm(X[:, [1, 3, 5, 7, 2, 3, 6, 7, 4, 5, 6, 7]] - X[:, [0, 2, 4, 6, 0, 1, 4, 5, 0, 1, 2, 3]],
+                           axis=2)
+    size = edges.mean(1) / p
+    h = np.full(len(points), np.inf)
+    np.minimum.at(h, cells.ravel(), np.repeat(size, cells.shape[1]))
+    return np.where(np.isfinite(h), h, 0.0)
+
+
+def optimise_nodes(points, cells, order, constraints: NodeConstraints, surface, elements, tol,
+                   lobatto=True, samples=None, max_iter=MAX_ITER, solves=SOLVES, progress=None,
+                   dense=None):
+    """Move the free nodes of the given patch elements to untangle them and improve their shape.
+
+    points: (N, 3) equispaced node positions; cells: (nc, (p+1)^3) tubemesh order; order: p;
+    constraints: NodeConstraints; surface: ImplicitSurface (value_and_gradient,
+    project_to_surface, iso); elements: (ne,) int, the patch; tol: |f - iso| projection
+    tolerance; lobatto: the wall interpolates the surface at Gauss-Lobatto points (p >= 3);
+    samples: Gauss-Lobatto sample points per axis (default p + SAMPLES_BEYOND_ORDER; the
+    equispaced nodes are sampled too); dense: None or (k,) elements sampled densely besides
+    (DENSE_SAMPLES per axis, e.g. those an earlier round left not certified valid: a fold that
+    hides between the samples of one round is seen by the next).
+    Returns (points (N, 3), OptimisationReport). Nodes outside the patch are untouched.
+    """
+    p = int(order)
+    cells = np.asarray(cells)
+    elements = np.asarray(elements, np.int64)
+    rep = OptimisationReport(patch_elements=int(len(elements)))
+    if len(elements) == 0:
+        return np.array(points, float), rep
+    lob = bool(lobatto and p >= 3)
+    D, C, _, _ = _tables(p, lob, int(samples or p + SAMPLES_BEYOND_ORDER))
+    Dd, Cd, _, _ = _tables(p, lob, DENSE_SAMPLES * p)
+    Y = to_interpolation_nodes(np.asarray(points, float), cells[elements], p, lobatto)
+    h = MOVE_BOX * node_sizes(Y, cells[elements], p)
+    pr = _Problem(Y, cells, elements, constraints.kind, constraints.normal, (D, C), (Dd, Cd), corner_index(p), h,
+                  dense)
+    if len(pr.move) == 0:
+        return np.array(points, float), rep
+    Y0 = pr.Y.copy()
+    for solve in range(solves):
+        E, free = pr.frames(surface)
+        _, _, worst = pr.energy(pr.Y, BARRIER_DELTA, E)
+        if solve == 0:
+            rep.worst_before = worst
+        delta = BARRIER_DELTA if worst > 0 else float(np.sqrt(1e-8 + 0.04 * worst * worst))
+        m = len(pr.move)
+        bounds = np.stack([-free.ravel(), free.ravel()], 1)
+
+        def fun(v, E=E, delta=delta):
+            f, g, _ = pr.energy(pr.positions(E, v.reshape(m, 3), surface, tol), delta, E)
+            return f, g.ravel()
+
+        box = (free * (pr.h / pr.scale)[:, None]).ravel()
+        res = minimise_in_box(fun, np.zeros(3 * m), -box, box, max_iter, FTOL)
+        rep.iterations += int(res.nit)
+        Yn, ok = _restore(pr, pr.positions(E, res.x.reshape(m, 3)), surface, tol)
+        if not ok.all():
+            # keep the nodes that could not be put back on the surface where they were
+            bad = pr.move[~ok]
+            Yn[bad] = pr.Y[bad]
+        _, _, worst = pr.energy(Yn, BARRIER_DELTA, E)
+        rep.log.append({"solve": solve, "delta": delta, "energy": float(res.fun), "worst_tau": worst,
+                        "iterations": int(res.nit)})
+        step = np.linalg.norm(Yn[pr.move] - pr.Y[pr.move], axis=1)
+        pr.Y = Yn
+        if progress is not None:
+            progress(solve + 1, solves)
+        if worst > 0 and step.max() < 1e-3 * max(pr.h.min(), 1e-300):
+            break
+    rep.worst_after = worst
+    moved = np.linalg.norm(pr.Y[pr.move] - Y0[pr.move], axis=1)
+    rep.moved_nodes = int((moved > 0).sum())
+    rep.max_move = float(moved.max())
+    out = np.array(points, float)
+    out[pr.ids[pr.move]] = from_interpolation_nodes(pr.Y, pr.cells, p, lobatto, pr.move)
+    return out, rep
+
+
+def boundary_constraints(n_points, boundary_faces, boundary_ids, points) -> NodeConstraints:
+    """NodeConstraints of a mesh from its tagged boundary quads: nodes of wall quads (id 0) WALL,
+    of cap quads (id > 0) CAP with the cap's plane normal (mean of its quads' corner normals),
+    on both RIM; all others FREE."""
+    bf = np.asarray(boundary_faces)
+    bid = np.asarray(boundary_ids)
+    kind = np.full(n_points, FREE, np.int8)
+    normal = np.zeros((n_points, 3))
+    wall = np.zeros(n_points, bool)
+    wall[bf[bid == 0].ravel()] = True
+    cap = bid > 0
+    on_cap = np.zeros(n_points, bool)
+    if cap.any():
+        q = int(round(np.sqrt(bf.shape[1]))) - 1
+        c = bf[cap][:, [0, q, q * (q + 1) + q, q * (q + 1)]]
+        X = points[c]
+        nq = np.cross(X[:, 2] - X[:, 0], X[:, 3] - X[:, 1])
+        tags = bid[cap]
+        acc = np.zeros((tags.max() + 1, 3))
+        np.add.at(acc, tags, nq)
+        acc /= np.maximum(np.linalg.norm(acc, axis=1, keepdims=True), 1e-300)
+        ids = bf[cap]
+        on_cap[ids.ravel()] = True
+        normal[ids.ravel()] = np.repeat(acc[tags], ids.shape[1], axis=0)
+    kind[wall] = WALL
+    kind[on_cap] = CAP
+    kind[wall & on_cap] = RIM
+    return NodeConstraints(kind=kind, normal=normal).validate()
