@@ -80,6 +80,7 @@ def test_patch_of_grows_by_node_neighbours():
 
 def _case(name):
     from tubemesh import pipeline
+
     from .blockcases import CASES, side_branch
     sk = side_branch(3.0) if name == "side3" else CASES[name]()
     surf = pipeline.convolution_surface(sk)
@@ -112,7 +113,7 @@ def test_optimisation_makes_junctions_valid_with_the_wall_on_the_surface(name, p
     junction; the default mesh is certified valid everywhere, its wall interpolates the surface
     at the projection tolerance, its caps stay planar, and elements away from the patches are
     exactly the plain ones."""
-    sk, surf, bs = _case(name)
+    _, surf, bs = _case(name)
     raw = mesh_blocks(bs, surf, order=p, elements=2, optimise=False)
     q0 = element_quality(raw)
     assert q0.n_certified_invalid > 0
@@ -137,7 +138,7 @@ def test_optimisation_makes_junctions_valid_with_the_wall_on_the_surface(name, p
 def test_a_junction_the_optimisation_cannot_fix_is_refused_naming_the_block(y60, monkeypatch):
     """If the optimisation leaves an element not certified valid, mesh_blocks raises
     ValidityError naming the block and its skeleton point (never a silently invalid mesh)."""
-    sk, surf, bs = y60
+    _, surf, bs = y60
     import tubemesh.mesher.optimise as mod
 
     def no_move(points, cells, order, constraints, surface, elements, tol, **kw):
@@ -148,8 +149,8 @@ def test_a_junction_the_optimisation_cannot_fix_is_refused_naming_the_block(y60,
 
 
 def test_boundary_constraints_kinds_and_cap_normals():
-    from tubemesh.skeleton import straight_tube
     from tubemesh import pipeline
+    from tubemesh.skeleton import straight_tube
     sk = straight_tube(length=6.0, radius=1.0, n_segments=3)
     surf = pipeline.convolution_surface(sk)
     mesh = mesh_blocks(pipeline.block_structure(sk, surf), surf, order=2, elements=1)

@@ -8,7 +8,8 @@ Input (port 0): skeleton vtkPolyData (polylines or 2-point lines) with a radius 
 
 Output port 0: vtkUnstructuredGrid of VTK_LAGRANGE_HEXAHEDRON (72) cells in VTK node order
 (VTK_HEXAHEDRON at order 1), cell data BlockId, BranchId, WallCurvatureShare (1 where the wall
-follows the surface; below 1 where the validity fallback softened the block), HigherOrderDegrees.
+follows the surface, always on the default path; below 1 only where the optional validity
+fallback softened the block), HigherOrderDegrees.
 Output port 1: vtkUnstructuredGrid of the boundary quads (VTK_LAGRANGE_QUADRILATERAL, VTK_QUAD
 at order 1), cell data BoundaryId (0 wall, 1 inlet, 1 + k outlet k), point data MeshNodeId,
 field data BoundaryNames. Both outputs carry field data StageSeconds (seconds per stage,
@@ -229,8 +230,11 @@ class HighOrderHexMesher(VTKPythonAlgorithmBase):
                 arr.SetComponentName(c, name)
             arr.InsertNextTuple(list(seconds.values()))
             out.GetFieldData().AddArray(arr)
-            # the validity fallback: how many blocks lost part of their wall curvature, and how far
-            for name, key in (("FallbackBlocks", "fallback_blocks"), ("MovedWallNodes", "moved_wall_nodes"),
+            # the node optimisation (elements in its patches, rounds, nodes moved) and the validity
+            # fallback (only if asked for: blocks that lost part of their wall curvature, how far)
+            for name, key in (("OptimisedElements", "optimised_elements"), ("OptimiseRounds", "optimise_rounds"),
+                              ("OptimiseMovedNodes", "optimise_moved_nodes"),
+                              ("FallbackBlocks", "fallback_blocks"), ("MovedWallNodes", "moved_wall_nodes"),
                               ("MaxWallOffset", "max_wall_offset")):
                 a = vtkDoubleArray()
                 a.SetName(name)

@@ -17,16 +17,20 @@ Stages (paper Sec. 3.2-3.4), all vectorised over edges / faces / blocks:
 5. faces     mesh nodes inside block faces: G-patches evaluated + projected (wall faces) or the
              quad transfinite map of the face's 4 node rows (eq. 12), once per unique face
 6. volume    block interiors from the hex transfinite map of the 6 face grids (eq. 13)
-7. cells     element connectivity, cell data, tagged boundary quads; then the validity fallback:
-             where curved elements are not certified valid (tubemesh.validity: Bernstein bounds
-             of det J) or below quality_floor, the failing block's most strongly bending wall edges (and its wall
-             faces) keep only a share of their curvature, straight + share (curved - straight),
-             lowered in steps of 0.1 and refilled by the same transfinite maps until every
-             element is valid. Those wall nodes leave the surface (report: max_wall_offset,
-             moved_wall_nodes); all other nodes are exactly as without the fallback. The typical
-             case is a thin branch whose first blocks after a junction port span the crease
-             where it meets the trunk: the curved wall edge dips several block depths below the
-             straight one, beyond the opposite block face.
+7. cells     element connectivity, cell data, tagged boundary quads.
+8. optimise  where curved elements are not certified valid (tubemesh.validity: Bernstein bounds
+             of det J) or their scaled Jacobian is below optimise_below, the nodes of a patch
+             around them move (optimise.py): interior nodes freely, wall nodes on the surface,
+             cap nodes in their plane; the patch grows and the samples get denser while any
+             element stays not valid (PATCH_LAYERS, ROUND_SAMPLES), and ValidityError names the
+             block if one still is. The typical case is a thin branch whose first blocks after a
+             junction port span the crease where it meets the trunk: the curved wall edge dips
+             below the straight one, beyond the opposite block face.
+             Optional instead (fallback=True): the failing block's most strongly bending wall
+             edges (and its wall faces) keep only a share of their curvature, straight + share
+             (curved - straight), lowered in steps of 0.1 and refilled by the same transfinite
+             maps until every element is valid; those wall nodes leave the surface (report:
+             max_wall_offset, moved_wall_nodes).
 """
 from __future__ import annotations
 
@@ -34,13 +38,21 @@ import time
 
 import numpy as np
 
-from ..blocks.structure import CORNERS, EDGES, FACES
+from ..blocks.structure import EDGES
 from ..hexmesh import HexMesh, MeshError
 from ..lagrange import equispaced_nodes, gauss_lobatto_nodes, lagrange_basis
 from ..surface import ProjectionError, project_in_plane, ray_to_surface
 from .grading import check_grading, edge_parameters
-from .numbering import (AXIS_EDGES, EdgeLookup, edge_counts, edge_grid_ids, element_template,
-                        face_grid_ids, face_template, number_nodes)
+from .numbering import (
+    AXIS_EDGES,
+    EdgeLookup,
+    edge_counts,
+    edge_grid_ids,
+    element_template,
+    face_grid_ids,
+    face_template,
+    number_nodes,
+)
 from .transfinite import eval_curve, eval_patch, quad_tfi, tfi_fill
 
 #: Relative surface tolerance: |f - iso| <= REL_TOL * L * median|grad f| (L = bounding-box

@@ -9,22 +9,25 @@ metric 303 for the distortion measure):
   every element outside keeps its exact geometry.
 - Unknowns: every other node of the patch moves in its own frame: interior nodes freely, wall
   nodes in the tangent plane of the surface, cap nodes in their cap plane, rim nodes (wall and
-  cap) along the tangent of the rim curve. After each solve the wall nodes are projected back
-  onto the surface (rim nodes within their cap plane) and the frames rebuilt; a box bound on
-  each move keeps that correction second order.
+  cap) along the tangent of the rim curve. Every evaluation projects the moved wall nodes onto
+  the surface (rim nodes within their cap plane), so the objective sees them where they will be;
+  after each solve the frames are rebuilt at the new positions (a box bounds each move).
 - The element is written in its interpolation nodes (`nodes_1d`: the Gauss-Lobatto points the
   mesher puts on the surface for p >= 3), so "the wall is on the surface" is a constraint on
   unknowns, not on a derived quantity; the same polynomial, re-expressed at the equispaced
   nodes at the end.
-- Objective: sum over the patch's elements and sample points (p + 2 Gauss-Lobatto points per
-  axis) of mu^2, mu = |T|_F^2 / (3 sigma^(2/3)) - 1 (TMOP 303), T = A W^-1 with A = dx/dxi and
-  W = diag of the straight (trilinear) element's column lengths at that point: 0 exactly where
-  the curved element is orthogonal with the straight element's aspect ratio (scaled Jacobian 1),
-  so graded wall layers are not pushed toward cubes. sigma = (tau + sqrt(tau^2 + 4 delta^2)) / 2
-  with tau = det T keeps the energy finite for inverted starts (untangling phase, delta from the
-  worst tau) and becomes a barrier (delta tiny) once every sample is positive.
-- Analytic gradient, vectorised over elements and samples; scipy's L-BFGS-B with the move box.
-  Acceptance is the caller's: the Bernstein certificate (tubemesh.validity).
+- Objective: sum over the patch's elements and sample points of mu^2, mu = |T|_F^2 /
+  (3 sigma^(2/3)) - 1 (TMOP 303), T = A W^-1 with A = dx/dxi and W = diag of the straight
+  (trilinear) element's column lengths at that point: 0 exactly where the curved element is
+  orthogonal with the straight element's aspect ratio (scaled Jacobian 1), so graded wall layers
+  are not pushed toward cubes. sigma = (tau + sqrt(tau^2 + 4 delta^2)) / 2 with tau = det T keeps
+  the energy finite for inverted starts (untangling phase, delta from the worst tau) and becomes
+  a barrier (delta tiny) once every sample is positive. Samples: p + 1 Gauss-Lobatto points per
+  axis in a first round; more, with the equispaced nodes, in later ones; and a dense grid in the
+  elements an earlier round left not certified valid (a fold that hid between the samples).
+- Analytic gradient, vectorised over elements and samples (one matrix product per sample set);
+  a projected L-BFGS in the box of allowed moves, unknowns Jacobi-scaled. Acceptance is the
+  caller's: the Bernstein certificate (tubemesh.validity).
 """
 from __future__ import annotations
 
@@ -40,18 +43,18 @@ from ..surface import project_in_plane
 #: node kinds of NodeConstraints.kind
 FIXED, FREE, WALL, CAP, RIM = 0, 1, 2, 3, 4
 #: L-BFGS-B iterations per solve, solves (projection rounds) per optimisation
-MAX_ITER = int(__import__("os").environ.get("MI", "100"))
-SOLVES = int(__import__("os").environ.get("SO", "2"))
+MAX_ITER = 100
+SOLVES = 2
 #: largest move of a node per solve, in units of its local element size / p
-MOVE_BOX = float(__import__("os").environ.get("MB", "3.0"))
+MOVE_BOX = 3.0
 #: relative energy decrease below which a solve stops (L-BFGS-B ftol)
-FTOL = float(__import__("os").environ.get("FT", "1e-5"))
+FTOL = 1e-5
 #: largest component of the first step of minimise_in_box (units of the scaled unknowns)
-FIRST_STEP = float(__import__("os").environ.get("FS", "1.0"))
+FIRST_STEP = 1.0
 #: iterations over which minimise_in_box measures the progress it stops on
 STALL = 10
 #: sample points per axis of the objective: p + this (Gauss-Lobatto, the element's corners included)
-SAMPLES_BEYOND_ORDER = int(__import__("os").environ.get("SB", "1"))
+SAMPLES_BEYOND_ORDER = 1
 #: samples per call of shape_energy: its ~100 temporaries then stay in cache (3x faster than
 #: one call over a whole patch of 40k samples)
 SAMPLE_CHUNK = 8192
@@ -73,7 +76,7 @@ class NodeConstraints:
     kind: np.ndarray
     normal: np.ndarray
 
-    def validate(self) -> "NodeConstraints":
+    def validate(self) -> NodeConstraints:
         k = np.asarray(self.kind)
         if k.ndim != 1 or self.normal.shape != (len(k), 3):
             raise ValueError(f"constraints: kind {k.shape} and normal {self.normal.shape} do not match")
@@ -103,9 +106,12 @@ class OptimisationReport:
 
 
 def sample_axis(p: int, samples: int) -> np.ndarray:
-    """1-D sample points of the objective: `samples` Gauss-Lobatto points and the p + 1
-    equispaced nodes (where tubemesh.quality measures the scaled Jacobian), sorted, unique."""
-    t = np.concatenate([gauss_lobatto_nodes(samples - 1), equispaced_nodes(p)])
+    """1-D sample points of the objective: `samples` Gauss-Lobatto points, with samples > p + 1
+    also the p + 1 equispaced nodes (where tubemesh.quality measures the scaled Jacobian),
+    sorted, unique. (p + 1 points alone: the cheapest set, a first round's.)"""
+    t = gauss_lobatto_nodes(samples - 1)
+    if samples > p + 1:
+        t = np.concatenate([t, equispaced_nodes(p)])
     t = np.sort(t)
     return t[np.concatenate([[True], np.diff(t) > 1e-12])]
 
@@ -418,7 +424,7 @@ def to_interpolation_nodes(points, cells, p, lobatto):
     (N, 3), consistent across elements because the 1-D maps fix the end points."""
     if not lobatto or p < 3:
         return np.array(points, float)
-    _, _, to_nodes, from_nodes = _tables(p, True, p + 2)
+    from_nodes = _tables(p, True, p + 2)[3]
     Y = np.array(points, float)
     Y[cells] = np.einsum("mn,enx->emx", from_nodes, Y[cells])
     return Y
@@ -466,7 +472,7 @@ def optimise_nodes(points, cells, order, constraints: NodeConstraints, surface, 
     p = int(order)
     cells = np.asarray(cells)
     elements = np.asarray(elements, np.int64)
-    rep = OptimisationReport(patch_elements=int(len(elements)))
+    rep = OptimisationReport(patch_elements=len(elements))
     if len(elements) == 0:
         return np.array(points, float), rep
     lob = bool(lobatto and p >= 3)
@@ -486,9 +492,8 @@ def optimise_nodes(points, cells, order, constraints: NodeConstraints, surface, 
             rep.worst_before = worst
         delta = BARRIER_DELTA if worst > 0 else float(np.sqrt(1e-8 + 0.04 * worst * worst))
         m = len(pr.move)
-        bounds = np.stack([-free.ravel(), free.ravel()], 1)
 
-        def fun(v, E=E, delta=delta):
+        def fun(v, E=E, delta=delta, m=m):
             f, g, _ = pr.energy(pr.positions(E, v.reshape(m, 3), surface, tol), delta, E)
             return f, g.ravel()
 
@@ -531,7 +536,7 @@ def boundary_constraints(n_points, boundary_faces, boundary_ids, points) -> Node
     cap = bid > 0
     on_cap = np.zeros(n_points, bool)
     if cap.any():
-        q = int(round(np.sqrt(bf.shape[1]))) - 1
+        q = round(np.sqrt(bf.shape[1])) - 1
         c = bf[cap][:, [0, q, q * (q + 1) + q, q * (q + 1)]]
         X = points[c]
         nq = np.cross(X[:, 2] - X[:, 0], X[:, 3] - X[:, 1])
