@@ -80,7 +80,7 @@ def test_mesh_reports_the_validity_fallback(tmp_path):
     """--fallback softens blocks (reported); --no-optimise is the plain curved mesh."""
     from tubemesh.cli.demo import example_path
     code, out, err = run("mesh", str(example_path("aorta_demo")), "-o", str(tmp_path / "m.vtu"),
-                         "--order", "3", "--elements", "2", "--json", "-q", "--strict", "--fallback")
+                         "--order", "3", "--elements", "2", "--json", "-q", "--strict", "--fallback", "always")
     assert code == 0, err
     s = json.loads(out)
     assert s["invalid_elements"] == 0

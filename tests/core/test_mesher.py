@@ -261,7 +261,7 @@ def test_synthaorta_mesh_properties(case):
     # with the validity fallback every element is valid; blocks left alone keep their
     # wall nodes on the surface, the softened ones (junction ports) move by a bounded amount
     rep = {}
-    fb = mesh_blocks(bs, surf, order=p, elements=n, grading=0.5, report=rep, fallback=True).validate()
+    fb = mesh_blocks(bs, surf, order=p, elements=n, grading=0.5, report=rep, fallback="always").validate()
     qf = element_quality(fb)
     assert qf.n_invalid == 0 and q.n_invalid > 0
     assert 0 < rep["fallback_blocks"] < 0.35 * bs.n_blocks
@@ -305,13 +305,13 @@ def test_validity_fallback_and_quality_floor_y_bifurcation():
     raw = mesh_blocks(bs, surf, order=3, elements=2, optimise=False)
     assert element_quality(raw).n_invalid > 0
     rep = {}
-    fb = mesh_blocks(bs, surf, order=3, elements=2, report=rep, fallback=True)
+    fb = mesh_blocks(bs, surf, order=3, elements=2, report=rep, fallback="always")
     q = element_quality(fb)
     assert q.n_invalid == 0 and q.scaled_jacobian.min() > 0
     assert rep["fallback_blocks"] > 0 and 0 < rep["min_wall_share"] < 1
     assert 0 < rep["max_wall_offset"] < 0.5 * sk.radii.max()
     hi = {}
-    fq = mesh_blocks(bs, surf, order=3, elements=2, quality_floor=0.2, report=hi, fallback=True)
+    fq = mesh_blocks(bs, surf, order=3, elements=2, quality_floor=0.2, report=hi, fallback="always")
     assert element_quality(fq).scaled_jacobian.min() >= 0.2
     assert hi["fallback_blocks"] >= rep["fallback_blocks"]
     # blocks the fallback did not touch are identical to the plain mesh
@@ -323,14 +323,14 @@ def test_wall_curvature_share_marks_the_softened_blocks():
     """WallCurvatureShare is 1 on a straight tube; on a 3:1 side branch the softened blocks (and
     only they) carry a share below 1, the same blocks the report names."""
     bs, surf = straight_tube(3)
-    assert (mesh_blocks(bs, surf, order=3, elements=2, fallback=True).cell_data["WallCurvatureShare"] == 1).all()
+    assert (mesh_blocks(bs, surf, order=3, elements=2, fallback="always").cell_data["WallCurvatureShare"] == 1).all()
     from tubemesh import pipeline
     from tests.core.blockcases import side_branch
     sk = side_branch(3.0)
     surf = pipeline.convolution_surface(sk)
     bs = pipeline.block_structure(sk, surf)
     rep = {}
-    mesh = mesh_blocks(bs, surf, order=2, elements=2, report=rep, fallback=True)
+    mesh = mesh_blocks(bs, surf, order=2, elements=2, report=rep, fallback="always")
     share = mesh.cell_data["WallCurvatureShare"]
     soft = np.unique(mesh.cell_data["BlockId"][share < 1])
     assert rep["fallback_blocks"] > 0 and soft.tolist() == np.asarray(rep["fallback_block_ids"]).tolist()

@@ -136,8 +136,9 @@ def test_optimisation_makes_junctions_valid_with_the_wall_on_the_surface(name, p
 
 
 def test_a_junction_the_optimisation_cannot_fix_is_refused_naming_the_block(y60, monkeypatch):
-    """If the optimisation leaves an element not certified valid, mesh_blocks raises
-    ValidityError naming the block and its skeleton point (never a silently invalid mesh)."""
+    """If the optimisation leaves an element not certified valid, mesh_blocks(fallback="never")
+    raises ValidityError naming the block and its skeleton point; the default falls back to
+    softening, and says so (never a silently invalid or silently softened mesh)."""
     _, surf, bs = y60
     import tubemesh.mesher.optimise as mod
 
@@ -145,7 +146,12 @@ def test_a_junction_the_optimisation_cannot_fix_is_refused_naming_the_block(y60,
         return np.array(points, float), mod.OptimisationReport(patch_elements=len(elements))
     monkeypatch.setattr(mod, "optimise_nodes", no_move)
     with pytest.raises(ValidityError, match=r"block \d+ \(skeleton point \d+\)"):
-        mesh_blocks(bs, surf, order=3, elements=2)
+        mesh_blocks(bs, surf, order=3, elements=2, fallback="never")
+    # if-needed (default): the softening fallback's mesh instead, valid, and the report says why
+    rep = {}
+    mesh = mesh_blocks(bs, surf, order=3, elements=2, report=rep)
+    assert "not certified valid" in rep["optimisation_failed"] and rep["fallback_blocks"] > 0
+    assert element_quality(mesh).n_invalid == 0
 
 
 def test_boundary_constraints_kinds_and_cap_normals():

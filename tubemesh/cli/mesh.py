@@ -35,11 +35,14 @@ def register(subparsers):
     p.add_argument("--optimise-below", type=float, default=OPTIMISE_BELOW,
                    help="scaled Jacobian below which the node optimisation works on an element's neighbourhood "
                         f"(default {OPTIMISE_BELOW}; elements not certified valid always are)")
-    p.add_argument("--fallback", action="store_true",
-                   help="instead of optimising the nodes, let blocks whose elements are not valid keep only part "
-                        "of their wall curvature (their wall nodes leave the surface; see --quality-floor)")
+    from ..mesher.core import FALLBACK_MODES
+    p.add_argument("--fallback", choices=FALLBACK_MODES, default=FALLBACK_MODES[0],
+                   help="the softening fallback, where blocks keep only part of their wall curvature to stay valid "
+                        "(their wall nodes leave the surface; reported): if-needed (default: only when the node "
+                        "optimisation cannot certify every element, with a warning), always (instead of optimising), "
+                        "never (exit 1 naming the block instead)")
     p.add_argument("--quality-floor", type=float, default=None,
-                   help="with --fallback: the minimum scaled Jacobian it aims for (default 0.05)")
+                   help="for the fallback: the minimum scaled Jacobian it aims for (default 0.05)")
     p.add_argument("--no-optimise", action="store_true",
                    help="the plain curved mesh, wall on the surface, even if elements are invalid (then see --strict)")
     p.add_argument("--strict", action="store_true",
@@ -91,7 +94,12 @@ def run(args):
                "optimisation": optimisation_summary(fallback), "fallback": fallback_summary(fallback),
                "seconds": progress.seconds}
     emit(summary, args.json)
-    if fallback.get("fallback_blocks"):
+    if fallback.get("optimisation_failed"):
+        Progress.warning(f"warning: the node optimisation could not certify every element "
+                         f"({fallback['optimisation_failed'].splitlines()[0]}); this mesh uses the softening "
+                         f"fallback instead ({fallback.get('fallback_blocks', 0)} blocks, wall nodes off the surface by up "
+                         f"to {fallback.get('max_wall_offset', 0):.3g}); --fallback never refuses instead")
+    elif fallback.get("fallback_blocks"):
         progress.message(fallback_message(fallback))
     if q.n_invalid:
         progress.warning(validity_warning(q))
@@ -108,7 +116,7 @@ def crossing_warning(crossings):
 
 
 def mesher_options(args) -> dict:
-    opts = {"fallback": bool(getattr(args, "fallback", False)),
+    opts = {"fallback": getattr(args, "fallback", "if-needed"),
             "optimise": not getattr(args, "no_optimise", False),
             "wall_nodes": getattr(args, "wall_nodes", "gauss-lobatto")}
     if getattr(args, "optimise_below", None) is not None:
@@ -136,7 +144,7 @@ def fallback_message(report: dict) -> str:
     return (f"note: {report['fallback_blocks']} blocks keep only part of their wall curvature to stay valid; "
             f"{report.get('moved_wall_nodes', 0)} of {report.get('wall_nodes', 0)} wall nodes are off the surface "
             f"by up to {report.get('max_wall_offset', 0):.3g} (use --quality-floor 0 for the least, "
-            "or leave out --fallback: the node optimisation keeps the wall on the surface)")
+            "or --fallback if-needed: the node optimisation keeps the wall on the surface)")
 
 
 def write_mesh(mesh, out: Path):

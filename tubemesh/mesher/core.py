@@ -26,7 +26,7 @@ Stages (paper Sec. 3.2-3.4), all vectorised over edges / faces / blocks:
              block if one still is. The typical case is a thin branch whose first blocks after a
              junction port span the crease where it meets the trunk: the curved wall edge dips
              below the straight one, beyond the opposite block face.
-             Optional instead (fallback=True): the failing block's most strongly bending wall
+             Optional instead (fallback="always"; "if-needed", the default, when the optimisation fails): the failing block's most strongly bending wall
              edges (and its wall faces) keep only a share of their curvature, straight + share
              (curved - straight), lowered in steps of 0.1 and refilled by the same transfinite
              maps until every element is valid; those wall nodes leave the surface (report:
@@ -77,6 +77,8 @@ QUALITY_FLOOR = 0.05
 #: order: torus volume error h^5 instead of h^4 at p = 3) or "equispaced" (the nodes themselves
 #: on the surface, the paper's choice). Identical for p <= 2, where both point sets coincide.
 WALL_NODES = ("gauss-lobatto", "equispaced")
+#: values of mesh_blocks' fallback, the default first (True = "always", False = "never")
+FALLBACK_MODES = ("if-needed", "always", "never")
 #: the fallback softens first the wall edges of a block that bend most (>= half its largest)
 TARGETED_EDGES = True
 #: default optimise_below of mesh_blocks: elements with a smaller scaled Jacobian seed an
@@ -377,8 +379,8 @@ def _optimise(points, cells, p, qf, qi, surface, tol, lobatto, below, bs, block_
         raise ValidityError(
             f"{int((~ok).sum())} element(s) stay not certified valid after {len(PATCH_LAYERS)} optimisation "
             f"rounds; the worst (element {e}, scaled Jacobian {sj[e]:.3g}) is in "
-            f"{_block_name(bs, block_id[e])}. Try more elements per block there, or fallback=True "
-            f"(its wall leaves the surface).")
+            f"{_block_name(bs, block_id[e])}. Try more elements per block there, or the softening "
+            f"fallback (its wall leaves the surface there).")
     w = int(np.argmin(sj))
     info["worst_element"] = {"element": w, "scaled_jacobian": float(sj[w]), "block": int(block_id[w]),
                              "skeleton_point": int(bs.block_point[block_id[w]]) if bs.block_point is not None else -1}
@@ -387,7 +389,7 @@ def _optimise(points, cells, p, qf, qi, surface, tol, lobatto, below, bs, block_
 
 def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.0,
                 grading_kind: str = "quadratic", geometry_order: int | None = None,
-                progress=None, timings: dict | None = None, fallback: bool = False,
+                progress=None, timings: dict | None = None, fallback: bool | str = FALLBACK_MODES[0],
                 quality_floor: float = QUALITY_FLOOR, report: dict | None = None,
                 wall_nodes: str = "gauss-lobatto", optimise: bool = True,
                 optimise_below: float = OPTIMISE_BELOW) -> HexMesh:
@@ -409,10 +411,14 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
         that fails. The whole wall stays on the surface.
     optimise_below: scaled Jacobian below which an element seeds an optimisation patch
         (OPTIMISE_BELOW).
-    fallback: instead of optimising, where curved elements are not certified valid or their
-        scaled Jacobian is below quality_floor, the block keeps only a share (FALLBACK_SHARES) of
-        its wall's curvature, the largest that works, so its wall nodes leave the surface there.
-        With neither: the plain curved mesh (may be invalid at junctions).
+    fallback: "if-needed" (default), "always" (True) or "never" (False). The softening fallback:
+        where curved elements are not certified valid or their scaled Jacobian is below
+        quality_floor, the block keeps only a share (FALLBACK_SHARES) of its wall's curvature,
+        the largest that works, so its wall nodes leave the surface there. "always": instead of
+        optimising; "if-needed": only when the optimisation cannot certify every element (the
+        whole mesh is then built the softening way; report["optimisation_failed"] says why);
+        "never": ValidityError instead. optimise=False (with "if-needed" or "never"): the plain
+        curved mesh (may be invalid at junctions).
     quality_floor: scaled Jacobian below which a block's curvature is reduced (default
         QUALITY_FLOOR = 0.05; 0: validity only;
         a block whose straight version is below the floor is softened only down to that value).
@@ -422,7 +428,8 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
         for order <= 2. See WALL_NODES.
     report: optional dict, filled with optimise_rounds, optimised_elements (in the patches),
         optimise_moved_nodes, optimise_max_move (length), optimise_iterations and worst_element
-        (element, scaled_jacobian, block, skeleton_point) when optimising; fallback_blocks (count; fallback_block_ids: their ids),
+        (element, scaled_jacobian, block, skeleton_point) when optimising, optimisation_failed
+        (the reason) when "if-needed" took over; fallback_blocks (count; fallback_block_ids: their ids),
         fallback_rounds, straight_edges (wall edges left straight because a node could not be
         placed on the surface; only with fallback, otherwise that raises), min_wall_share and
         moved_wall_nodes (wall nodes the fallback moved, of wall_nodes), max_wall_offset and
@@ -437,6 +444,12 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
     p = int(order)
     if not 1 <= p <= 10:
         raise ValueError(f"order {order} is outside 1..10")
+    mode = {True: "always", False: "never"}.get(fallback, fallback)
+    if mode not in FALLBACK_MODES:
+        raise ValueError(f"fallback {fallback!r} is not one of {FALLBACK_MODES} (or True / False)")
+    if not optimise and mode == "if-needed":
+        mode = "never"                                   # nothing can fail: the plain curved mesh
+    fallback = mode != "never"                           # softened edges / curvature kept for it
     if wall_nodes not in WALL_NODES:
         raise ValueError(f"wall_nodes {wall_nodes!r} is not one of {WALL_NODES}")
     lobatto = wall_nodes == "gauss-lobatto" and p >= 3
@@ -781,9 +794,23 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
     qi = np.concatenate(q_ids) if q_ids else np.empty(0, np.int64)
     order_q = np.argsort(qi, kind="stable")
     info = {}
-    if optimise and not fallback and nb:
-        info = _optimise(points, cells, p, qf, qi, surface, tol, lobatto,
-                         optimise_below, bs, block_id, progress)
+    soften = mode == "always"
+    if optimise and mode != "always" and nb:
+        try:
+            if (a_edge0 < 1).any():
+                b = int(edge_owner[np.flatnonzero(a_edge0 < 1)[0]])
+                raise ValidityError(f"{int((a_edge0 < 1).sum())} wall edge(s) could not be placed on the surface; "
+                                    f"the first in {_block_name(bs, b)}")
+            info = _optimise(points, cells, p, qf, qi, surface, tol, lobatto,
+                             optimise_below, bs, block_id, progress)
+        except ValidityError as exc:
+            if mode == "never":
+                raise
+            # if-needed: the whole mesh the softening way, from the full-curvature nodes (a
+            # mesh, not a refusal; the report and the CLI say so)
+            points[:] = full_curvature
+            info = {"optimisation_failed": str(exc)}
+            soften = True
     # ------------------------------------------------------------ validity fallback
     # A block whose curved elements are invalid (or below quality_floor) keeps a smaller share
     # of its wall's curvature: straight + share (curved - straight) on its wall edges and faces
@@ -791,7 +818,7 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
     # conforming), refilled by the same transfinite maps, until every element is valid.
     info.update({"fallback_blocks": 0, "fallback_rounds": 0, "straight_edges": 0, "min_wall_share": 1.0,
                  "max_wall_offset": 0.0, "mean_wall_offset": 0.0, "moved_wall_nodes": 0, "wall_nodes": 0})
-    if fallback and nb:
+    if soften and nb:
         level = np.zeros(nb, dtype=np.int64)                  # index into FALLBACK_SHARES per block
         shares = np.asarray(FALLBACK_SHARES, float)
         ok, sj = _element_checks(points, cells, p)
@@ -872,7 +899,7 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
     # per block, the smallest share of wall curvature the fallback left on its edges and faces
     # (1: the wall follows the surface; straight wall edges count as 0), for users to see where
     share = np.ones(nb)
-    if fallback and nb:
+    if soften and nb:
         share = np.minimum(a_edge[block_edge].min(1), shares[level])
     branch = np.asarray(bs.block_branch)
     mesh = HexMesh(points=points, cells=cells, order=p,
