@@ -8,7 +8,9 @@
 For each case the block structure is built once (default options, iso 0.1) and meshed at every
 (n, p). Validity is the Bernstein certificate of det J (tubemesh.validity). Printed per case and
 (n, p): "I/U" = certified invalid / uncertain elements (all others are certified valid) and the
-min scaled Jacobian (tubemesh.quality: Gauss points, nodes, the certificate's refined samples);
+min scaled Jacobian (tubemesh.quality: Gauss points, nodes, the certificate's refined samples),
+marked "s" where blocks were softened (the fallback took over from the node optimisation);
+then per (n, p) how many meshes the optimisation certified with the wall on the surface;
 then totals per (n, p) with the share of blocks the validity fallback touched and its largest
 wall offset (distance of a wall node from the surface) relative to the case's largest radius;
 then the demos (bundled csv) and the synthetic cases of tests/core/blockcases.py. With --plain
@@ -31,7 +33,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from _common import parse_range  # noqa: E402
 
 
-def run_case(name, sk, ns, ps, stats, floor=None, plain=False):
+def run_case(name, sk, ns, ps, stats, floor=None, plain=False, fallback=None):
     from tubemesh.mesher import mesh_blocks
     from tubemesh.pipeline import block_structure, convolution_surface
     from tubemesh.quality import INVALID, _grid_samples, element_quality
@@ -52,6 +54,8 @@ def run_case(name, sk, ns, ps, stats, floor=None, plain=False):
                 opt = {} if floor is None else {"quality_floor": floor}
                 if plain:
                     opt["optimise"] = False
+                if fallback is not None:
+                    opt["fallback"] = fallback
                 mesh = mesh_blocks(bs, surf, order=p, elements=n, report=rep, **opt)
                 q = element_quality(mesh)
                 bad, sj = q.n_invalid, float(q.scaled_jacobian.min())
@@ -64,8 +68,16 @@ def run_case(name, sk, ns, ps, stats, floor=None, plain=False):
             dt = time.perf_counter() - t
             s = stats.setdefault((n, p), {"bad": 0, "cases_bad": 0, "sj": [], "el": 0, "t": 0.0, "fail": 0,
                                           "off": [], "fb": 0, "nb": 0, "mv": 0, "wn": 0, "inv": 0, "unc": 0,
-                                          "missed": 0})
+                                          "missed": 0, "opt_ok": 0, "opt_fail": 0, "p5": [], "med": [], "tt": []})
             s["missed"] += missed
+            # the node optimisation: certified everything with the wall on the surface, or the
+            # softening fallback took over (if-needed)
+            s["opt_ok"] += int(bad >= 0 and "optimise_rounds" in rep and "optimisation_failed" not in rep)
+            s["opt_fail"] += int("optimisation_failed" in rep)
+            if bad >= 0:
+                s["p5"].append(float(np.percentile(q.scaled_jacobian, 5)))
+                s["med"].append(float(np.median(q.scaled_jacobian)))
+                s["tt"].append(dt)
             s["inv"] += max(inv, 0)
             s["unc"] += max(unc, 0)
             s["mv"] += rep.get("moved_wall_nodes", 0)
@@ -79,7 +91,8 @@ def run_case(name, sk, ns, ps, stats, floor=None, plain=False):
             s["sj"].append(sj)
             s["el"] += nel
             s["t"] += dt
-            cols.append(f"{inv:4d}/{unc:<3d} {sj:6.3f}")
+            tag = "s" if "optimisation_failed" in rep or rep.get("fallback_blocks") else " "
+            cols.append(f"{inv:4d}/{unc:<3d} {sj:6.3f}{tag}")
     print(f"{name:24s} {bs.n_blocks:4d} blk {tb:5.2f}s | " + " | ".join(cols), flush=True)
 
 
@@ -102,6 +115,11 @@ def totals(title, stats, ns, ps):
                   f"  fallback blocks {100.0 * s['fb'] / max(s['nb'], 1):4.1f} %  wall offset / max r:"
                   f" max {np.max(s['off']):.3f} median {np.median(s['off']):.3f}"
                   f"  wall nodes moved {100.0 * s['mv'] / max(s['wn'], 1):4.1f} %")
+            if s["p5"]:
+                print(f"    optimisation: wall on the surface in {s['opt_ok']} meshes, softening fallback (if-needed) in "
+                      f"{s['opt_fail']}; p5 of SJ: min {min(s['p5']):.3f} median {np.median(s['p5']):.3f}; median SJ: "
+                      f"min {min(s['med']):.3f} median {np.median(s['med']):.3f}; seconds per mesh+quality: median "
+                      f"{np.median(s['tt']):.1f} max {max(s['tt']):.1f}")
 
 
 def main():
@@ -109,7 +127,8 @@ def main():
     ap.add_argument("--cases", default="", help="SynthAorta case numbers, e.g. 1-12 (default all)")
     ap.add_argument("--n", default="1,2,4")
     ap.add_argument("--p", default="2,3,4")
-    ap.add_argument("--plain", action="store_true", help="mesh without the validity fallback")
+    ap.add_argument("--plain", action="store_true", help="the plain curved mesh (no optimisation, no fallback)")
+    ap.add_argument("--fallback", default=None, help="mesh_blocks fallback: if-needed (default), always, never")
     ap.add_argument("--no-extra", action="store_true", help="skip the demo and synthetic cases")
     ap.add_argument("--no-aorta", action="store_true")
     ap.add_argument("--floor", type=float, default=None, help="mesh_blocks quality_floor (default: its default)")
@@ -125,16 +144,17 @@ def main():
             k = int(Path(f).name.split("_")[1])
             if want and k not in want:
                 continue
-            run_case(Path(f).name[:9], read_skeleton(f), ns, ps, stats, a.floor, a.plain)
+            run_case(Path(f).name[:9], read_skeleton(f), ns, ps, stats, a.floor, a.plain, a.fallback)
         totals("SynthAorta", stats, ns, ps)
     if not a.no_extra:
         stats = {}
         sys.path.insert(0, str(ROOT / "tests" / "core"))
         from blockcases import CASES as SYN
         for name in ("aorta_demo", "bifurcation_demo"):
-            run_case(name, read_skeleton(ROOT / "tubemesh" / "data" / f"{name}.csv"), ns, ps, stats, a.floor, a.plain)
+            run_case(name, read_skeleton(ROOT / "tubemesh" / "data" / f"{name}.csv"), ns, ps, stats, a.floor, a.plain,
+                     a.fallback)
         for name, make in SYN.items():
-            run_case(name, make(), ns, ps, stats, a.floor, a.plain)
+            run_case(name, make(), ns, ps, stats, a.floor, a.plain, a.fallback)
         totals("demo + synthetic", stats, ns, ps)
 
 
