@@ -202,12 +202,11 @@ def _grid_samples(points, cells, p):
     return dmin, dmax, sjmin
 
 
-def jacobian_metrics(points, cells, order, witness: bool = False, **certify_options) -> dict:
+def jacobian_metrics(points, cells, order, **certify_options) -> dict:
     """Every metric of ElementQuality but the skewness, as a dict of (nc,) arrays.
 
     points (N, 3) float; cells (nc, (p+1)^3) int, tubemesh order. certify_options: rtol,
-    max_depth, max_boxes of tubemesh.validity.certify. witness: also "det_min_at" (nc, 3), the
-    reference point of the certificate's smallest det J (JacobianBounds.det_min_at).
+    max_depth, max_boxes of tubemesh.validity.certify.
     """
     points, cells, p = np.asarray(points, float), np.asarray(cells), int(order)
     if cells.ndim != 2 or cells.shape[1] != (p + 1) ** 3:
@@ -223,11 +222,8 @@ def jacobian_metrics(points, cells, order, witness: bool = False, **certify_opti
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where(c > 0, lower / np.where(c > 0, c, 1.0), -np.inf)
         ratio_max = np.where(c > 0, upper / np.where(c > 0, c, 1.0), np.inf)
-    out = {"scaled_jacobian": sj, "min_det_j": dmin, "max_det_j": dmax, "det_j_lower": lower,
-           "det_j_upper": upper, "jacobian_ratio": ratio, "jacobian_ratio_max": ratio_max, "validity": validity}
-    if witness:
-        out["det_min_at"] = b.det_min_at
-    return out
+    return {"scaled_jacobian": sj, "min_det_j": dmin, "max_det_j": dmax, "det_j_lower": lower,
+            "det_j_upper": upper, "jacobian_ratio": ratio, "jacobian_ratio_max": ratio_max, "validity": validity}
 
 
 def element_quality(mesh_or_points, cells=None, order=None, chunk: int = CHUNK, **certify_options) -> ElementQuality:

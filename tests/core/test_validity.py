@@ -52,6 +52,11 @@ def test_fold_between_gauss_points_and_nodes_is_certified_invalid(p, peak, c, k)
     assert q.validity[0] == INVALID and not q.valid[0] and q.n_invalid == 1 and q.n_certified_invalid == 1
     assert q.min_det_j[0] < 0 and q.scaled_jacobian[0] < 0        # a point with det J < 0 was found
     assert q.det_j_lower[0] <= 1.0 - c + 1e-9
+    # the certificate says where: its smallest det J lies on the fold (t = 1, r = s near the peak)
+    b = certify(m.points, m.cells, p)
+    assert b.det_min[0] < 0
+    at = b.det_min_at[0]
+    assert at[2] > 0.9 and np.abs(at[:2] - peak).max() < 0.2
 
 
 def test_barely_valid_element_is_certified_only_after_subdivision():

@@ -91,19 +91,18 @@ PATCH_LAYERS = (1, 2, 2, 3)
 ROUND_SAMPLES = (1, 2, 2, 2)
 
 
-def _element_checks(points, cells, p, witness=False):
+def _element_checks(points, cells, p):
     """(certified valid (nc,) bool, min scaled Jacobian (nc,)) per element, as tubemesh.quality
     defines them: validity by the Bernstein certificate of det J (uncertain counts as not valid).
     Sub-cubes are split only to settle the sign (rtol = inf): the floor test needs no tight
     minimum, and the final quality check refines anyway. Beyond the certified orders
     (tubemesh.validity.MAX_CERTIFIED_ORDER) every element is uncertain, so the fallback goes by
-    the sign of det J at the samples there (Gauss points, nodes, the (3p)^3 grid): not a proof.
-    witness: also return (nc, 3) where the certificate found det J smallest."""
+    the sign of det J at the samples there (Gauss points, nodes, the (3p)^3 grid): not a proof."""
     from ..quality import VALID, jacobian_metrics
     from ..validity import MAX_CERTIFIED_ORDER
-    m = jacobian_metrics(points, cells, p, rtol=np.inf, witness=witness)
+    m = jacobian_metrics(points, cells, p, rtol=np.inf)
     ok = m["validity"] == VALID if p <= MAX_CERTIFIED_ORDER else m["min_det_j"] > 0
-    return (ok, m["scaled_jacobian"], m["det_min_at"]) if witness else (ok, m["scaled_jacobian"])
+    return ok, m["scaled_jacobian"]
 
 
 class MeshingError(MeshError):
