@@ -95,7 +95,7 @@ def run(args):
                "seconds": progress.seconds}
     emit(summary, args.json)
     if fallback.get("optimisation_failed"):
-        Progress.warning(f"warning: the node optimisation could not certify every element "
+        Progress.warning(f"the node optimisation could not certify every element "
                          f"({fallback['optimisation_failed'].splitlines()[0]}); this mesh uses the softening "
                          f"fallback instead ({fallback.get('fallback_blocks', 0)} blocks, wall nodes off the surface by up "
                          f"to {fallback.get('max_wall_offset', 0):.3g}); --fallback never refuses instead")
