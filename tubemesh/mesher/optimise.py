@@ -42,18 +42,18 @@ from ..surface import project_in_plane
 
 #: node kinds of NodeConstraints.kind
 FIXED, FREE, WALL, CAP, RIM = 0, 1, 2, 3, 4
-#: L-BFGS-B iterations per solve, solves (projection rounds) per optimisation
+#: minimise_in_box iterations per solve, solves (frames rebuilt at the new positions) per call
 MAX_ITER = 100
 SOLVES = 2
 #: largest move of a node per solve, in units of its local element size / p
 MOVE_BOX = 3.0
-#: relative energy decrease below which a solve stops (L-BFGS-B ftol)
+#: relative energy decrease per iteration (over STALL iterations) below which a solve stops
 FTOL = 1e-5
 #: largest component of the first step of minimise_in_box (units of the scaled unknowns)
 FIRST_STEP = 1.0
 #: iterations over which minimise_in_box measures the progress it stops on
 STALL = 10
-#: sample points per axis of the objective: p + this (Gauss-Lobatto, the element's corners included)
+#: default sample points per axis of the objective: p + this Gauss-Lobatto points (corners included)
 SAMPLES_BEYOND_ORDER = 1
 #: samples per call of shape_energy: its ~100 temporaries then stay in cache (3x faster than
 #: one call over a whole patch of 40k samples)
