@@ -1,5 +1,6 @@
 """The `tubemesh` command: demo outputs, summaries, exit code 2 with a one-line reason."""
 import json
+import re
 import subprocess
 import sys
 
@@ -139,3 +140,30 @@ def test_mesh_curved_placement_flag(tmp_path):
     assert outs[0]["elements"] == outs[1]["elements"]
     assert outs[1]["invalid_elements"] == 0
     assert outs[0]["min_scaled_jacobian"] != outs[1]["min_scaled_jacobian"]
+
+
+def test_mesh_fallback_never_refuses_naming_the_block(tmp_path, monkeypatch, capsys):
+    """When the node optimisation cannot certify every element: --fallback never exits 1, names
+    the block and skeleton point and writes nothing; the default (if-needed) writes the softened
+    mesh, warns, and says why in --json."""
+    import tubemesh.mesher.optimise as mod
+    from tests.core.blockcases import CASES
+    from tubemesh.cli import main
+    from tubemesh.skeleton import write_csv
+
+    def no_move(points, cells, order, constraints, surface, elements, tol, **kw):
+        return np.array(points, float), mod.OptimisationReport(patch_elements=len(elements))
+    monkeypatch.setattr(mod, "optimise_nodes", no_move)
+    write_csv(CASES["Y60"](), tmp_path / "y.csv")
+    out = tmp_path / "m.vtu"
+    args = ["mesh", str(tmp_path / "y.csv"), "-o", str(out), "--order", "3", "--elements", "2", "--json", "-q"]
+    assert main(args + ["--fallback", "never"]) == 1
+    cap = capsys.readouterr()
+    assert not out.exists()
+    assert re.search(r"block \d+ \(skeleton point \d+\)", cap.err) and json.loads(cap.out)["output"] is None
+    assert main(args) == 0
+    cap = capsys.readouterr()
+    s = json.loads(cap.out)
+    assert out.exists() and s["invalid_elements"] == 0 and s["fallback"]["fallback_blocks"] > 0
+    assert "not certified valid" in s["optimisation"]["optimisation_failed"]
+    assert "could not certify every element" in cap.err

@@ -128,10 +128,11 @@ def mesher_options(args) -> dict:
 
 def optimisation_summary(report: dict) -> dict:
     """The node optimisation's part of the mesher report: rounds, elements in the patches, nodes
-    moved, largest move, iterations, worst element (JSON-friendly)."""
+    moved, largest move, iterations, worst element, and why it failed if the fallback took over
+    (JSON-friendly)."""
     keys = ("optimise_rounds", "optimised_elements", "optimise_moved_nodes", "optimise_max_move",
-            "optimise_iterations", "worst_element")
-    return {k[9:] if k.startswith("optimise_") else k: report[k] for k in keys if k in report}
+            "optimise_iterations", "worst_element", "optimisation_failed")
+    return {k.removeprefix("optimise_"): report[k] for k in keys if k in report}
 
 
 def fallback_summary(report: dict) -> dict:
