@@ -80,14 +80,14 @@ def quad_ij(p: int) -> np.ndarray:
     return np.c_[i.ravel(), j.ravel()]
 
 
-def hex_basis(p: int, xi: np.ndarray, derivative: bool = False):
+def hex_basis(p: int, xi: np.ndarray, derivative: bool = False, nodes: np.ndarray | None = None):
     """Tensor Lagrange basis of a hex of order p at reference points.
 
-    xi: (m, 3) float in [0, 1]^3. Returns N (m, (p+1)^3) and, if derivative,
-    dN (3, m, (p+1)^3) with dN[a] = dN/dxi_a.
+    xi: (m, 3) float in [0, 1]^3; nodes: the (p + 1,) 1D nodes (default equispaced_nodes(p)).
+    Returns N (m, (p+1)^3) and, if derivative, dN (3, m, (p+1)^3) with dN[a] = dN/dxi_a.
     """
     xi = np.asarray(xi, float).reshape(-1, 3)
-    nodes = equispaced_nodes(p)
+    nodes = equispaced_nodes(p) if nodes is None else np.asarray(nodes, float)
     ijk = hex_ijk(p)
     out = [lagrange_basis(nodes, xi[:, a], derivative=True) for a in range(3)]
     v = [o[0][:, ijk[:, a]] for a, o in enumerate(out)]

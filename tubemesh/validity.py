@@ -272,8 +272,7 @@ def _certify_chunk(L, p, rtol, max_depth, max_boxes) -> dict:
         d_at, sj_at, _ = det_and_scaled(*frames_at(L, refined, state["best_xi"][refined]))
         state["sample"][refined] = np.minimum(state["sample"][refined], d_at)
         sj_min[refined] = np.minimum(sj_min[refined], sj_at)
-    found = np.isfinite(state["best_xi"][:, 0])
-    at[found] = state["best_xi"][found]
+    at[refined] = state["best_xi"][refined]
     validity = np.full(ne, UNCERTAIN, np.int8)
     if p <= MAX_CERTIFIED_ORDER:
         validity[state["lower"] > 0] = VALID

@@ -795,20 +795,24 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
     info = {}
     soften = mode == "always"
     if optimise and mode != "always" and nb:
-        try:
-            if (a_edge0 < 1).any():
-                b = int(edge_owner[np.flatnonzero(a_edge0 < 1)[0]])
-                raise ValidityError(f"{int((a_edge0 < 1).sum())} wall edge(s) could not be placed on the surface; "
-                                    f"the first in {_block_name(bs, b)}")
-            info = _optimise(points, cells, p, qf, qi, surface, tol, lobatto,
-                             optimise_below, bs, block_id, progress)
-        except ValidityError as exc:
-            if mode == "never":
-                raise
+        # wall edges left straight (only possible when the fallback may follow) keep the wall off
+        # the surface whatever the optimisation does: the softening way from the start
+        straight = np.flatnonzero(a_edge0 < 1)
+        failed = (f"{straight.size} wall edge(s) could not be placed on the surface; the first in "
+                  f"{_block_name(bs, int(edge_owner[straight[0]]))}") if straight.size else None
+        if failed is None:
+            try:
+                info = _optimise(points, cells, p, qf, qi, surface, tol, lobatto,
+                                 optimise_below, bs, block_id, progress)
+            except ValidityError as exc:
+                if mode == "never":
+                    raise
+                failed = str(exc)
+        if failed is not None:
             # if-needed: the whole mesh the softening way, from the full-curvature nodes (a
             # mesh, not a refusal; the report and the CLI say so)
             points[:] = full_curvature
-            info = {"optimisation_failed": str(exc)}
+            info = {"optimisation_failed": failed}
             soften = True
     # ------------------------------------------------------------ validity fallback
     # A block whose curved elements are invalid (or below quality_floor) keeps a smaller share

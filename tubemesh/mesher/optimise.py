@@ -31,13 +31,20 @@ metric 303 for the distortion measure):
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 import scipy.sparse as sp
 
-from ..lagrange import equispaced_nodes, gauss_lobatto_nodes, hex_ijk, lagrange_basis
+from ..blocks.structure import CORNERS, EDGES
+from ..lagrange import (
+    equispaced_nodes,
+    gauss_lobatto_nodes,
+    hex_basis,
+    hex_ijk,
+    lagrange_basis,
+)
 from ..surface import project_in_plane
 
 #: node kinds of NodeConstraints.kind
@@ -49,8 +56,6 @@ SOLVES = 2
 MOVE_BOX = 3.0
 #: relative energy decrease per iteration (over STALL iterations) below which a solve stops
 FTOL = 1e-5
-#: largest component of the first step of minimise_in_box (units of the scaled unknowns)
-FIRST_STEP = 1.0
 #: iterations over which minimise_in_box measures the progress it stops on
 STALL = 10
 #: default sample points per axis of the objective: p + this Gauss-Lobatto points (corners included)
@@ -94,7 +99,7 @@ class NodeConstraints:
 @dataclass
 class OptimisationReport:
     """What an optimisation did: elements in the patches, nodes moved, largest move (length),
-    L-BFGS-B iterations, and the worst sampled tau = det T (see module docstring) before/after."""
+    minimise_in_box iterations, and the worst sampled tau = det T (module docstring) before/after."""
 
     patch_elements: int = 0
     moved_nodes: int = 0
@@ -102,7 +107,6 @@ class OptimisationReport:
     iterations: int = 0
     worst_before: float = np.nan
     worst_after: float = np.nan
-    log: list = field(default_factory=list)
 
 
 def sample_axis(p: int, samples: int) -> np.ndarray:
@@ -118,40 +122,38 @@ def sample_axis(p: int, samples: int) -> np.ndarray:
 
 @lru_cache(maxsize=32)
 def _tables(p: int, lobatto: bool, samples: int) -> tuple:
-    """Derivative tables of the order-p hex written in its interpolation nodes.
-
-    Returns D (3, Q, n) (dN_n/dxi_a at the Q sample points of sample_axis), C (3, Q, 8)
-    (the same for the trilinear corner element), to_nodes (n, n) (interpolation-node values ->
-    equispaced-node values) and its inverse, n = (p+1)^3 in tubemesh order."""
-    nodes = gauss_lobatto_nodes(p) if lobatto else equispaced_nodes(p)
+    """Derivative tables of the order-p hex written in its interpolation nodes: D (3, Q, n)
+    (dN_n/dxi_a at the Q sample points of sample_axis, n = (p+1)^3 in tubemesh order) and C
+    (3, Q, 8), the same for the trilinear corner element (corners in corner_index order)."""
     t = sample_axis(p, samples)
     k, j, i = np.meshgrid(t, t, t, indexing="ij")
     xi = np.c_[i.ravel(), j.ravel(), k.ravel()]
+    D = hex_basis(p, xi, derivative=True, nodes=gauss_lobatto_nodes(p) if lobatto else None)[1]
+    C = hex_basis(1, xi, derivative=True)[1]
+    for a in (D, C):
+        a.setflags(write=False)
+    return D, C
 
-    def tensor(nd, deg):
-        ijk = hex_ijk(deg)
-        vd = [lagrange_basis(nd, xi[:, a], derivative=True) for a in range(3)]
-        v = [vd[a][0][:, ijk[:, a]] for a in range(3)]
-        d = [vd[a][1][:, ijk[:, a]] for a in range(3)]
-        return np.stack([d[0] * v[1] * v[2], v[0] * d[1] * v[2], v[0] * v[1] * d[2]])
 
-    D = tensor(nodes, p)
-    C = tensor(np.array([0.0, 1.0]), 1)
+@lru_cache(maxsize=16)
+def _node_maps(p: int) -> tuple:
+    """(n, n) matrices between an order-p hex's values at the Gauss-Lobatto nodes and at the
+    equispaced nodes (to_nodes: Gauss-Lobatto -> equispaced; from_nodes: its inverse)."""
     ijk = hex_ijk(p)
-    m = lagrange_basis(nodes, equispaced_nodes(p))                    # (p+1, p+1): at equispaced
+    m = lagrange_basis(gauss_lobatto_nodes(p), equispaced_nodes(p))     # (p+1, p+1)
     to_nodes = m[ijk[:, None, 0], ijk[None, :, 0]] * m[ijk[:, None, 1], ijk[None, :, 1]] \
         * m[ijk[:, None, 2], ijk[None, :, 2]]
-    out = (D, C, to_nodes, np.linalg.inv(to_nodes))
+    out = (to_nodes, np.linalg.inv(to_nodes))
     for a in out:
         a.setflags(write=False)
     return out
 
 
 def corner_index(p: int) -> np.ndarray:
-    """(8,) positions of the corner nodes in the tubemesh order, trilinear order (i fastest)."""
-    ijk = hex_ijk(p)
-    want = np.array([[c & 1, (c >> 1) & 1, (c >> 2) & 1] for c in range(8)]) * p
-    return np.array([np.flatnonzero((ijk == w).all(1))[0] for w in want])
+    """(8,) positions of the corner nodes in the tubemesh order, in the order of the trilinear
+    element's nodes (hex_ijk(1): i fastest)."""
+    c = hex_ijk(1) * p
+    return c[:, 0] + (p + 1) * (c[:, 1] + (p + 1) * c[:, 2])
 
 
 def shape_energy(A: np.ndarray, inv_lengths: np.ndarray, delta: float) -> tuple:
@@ -361,14 +363,13 @@ def minimise_in_box(fun, x0, lo, hi, max_iter, ftol, memory=10) -> MinimiseResul
             q *= (S[-1] @ Yv[-1]) / (Yv[-1] @ Yv[-1])
         else:
             q /= max(float(np.abs(g).max()), 1e-300)        # first step: at most one unit
-            q *= FIRST_STEP
         for (s, y, r), a in zip(zip(S, Yv, R), reversed(alpha)):
             q += s * (a - r * (y @ q))
         d = -q
         d[((x <= lo) & (d < 0)) | ((x >= hi) & (d > 0))] = 0.0    # stay on active bounds
         if g @ d >= 0:
             S, Yv, R = [], [], []
-            d = -FIRST_STEP * g / max(float(np.abs(g).max()), 1e-300)
+            d = -g / max(float(np.abs(g).max()), 1e-300)
             d[((x <= lo) & (d < 0)) | ((x >= hi) & (d > 0))] = 0.0
         t = 1.0
         for _ in range(30):
@@ -424,7 +425,7 @@ def to_interpolation_nodes(points, cells, p, lobatto):
     (N, 3), consistent across elements because the 1-D maps fix the end points."""
     if not lobatto or p < 3:
         return np.array(points, float)
-    from_nodes = _tables(p, True, p + 2)[3]
+    from_nodes = _node_maps(p)[1]
     Y = np.array(points, float)
     Y[cells] = np.einsum("mn,enx->emx", from_nodes, Y[cells])
     return Y
@@ -434,7 +435,7 @@ def from_interpolation_nodes(Y, cells, p, lobatto, nodes):
     """Inverse of to_interpolation_nodes, written only for the given node ids."""
     if not lobatto or p < 3:
         return Y[nodes]
-    _, _, to_nodes, _ = _tables(p, True, p + 2)
+    to_nodes = _node_maps(p)[0]
     X = np.empty_like(Y)
     X[cells] = np.einsum("mn,enx->emx", to_nodes, Y[cells])
     return X[nodes]
@@ -444,10 +445,10 @@ def node_sizes(points, cells, p) -> np.ndarray:
     """(N,) local length per node: the smallest mean edge length / p of the straight elements
     around it (0 for nodes of no given cell). The mean, not the shortest edge: blocks at a
     junction can have a nearly collapsed edge, which must not freeze their other nodes."""
-    corner = corner_index(p)
-    X = points[cells[:, corner]]
-    edges = np.linalg.norm(X[:, [1, 3, 5, 7, 2, 3, 6, 7, 4, 5, 6, 7]] - X[:, [0, 2, 4, 6, 0, 1, 4, 5, 0, 1, 2, 3]],
-                           axis=2)
+    X = points[cells[:, corner_index(p)]]
+    # the 12 block edges (VTK corner order) as pairs of trilinear (i fastest) corners
+    tri = CORNERS @ np.array([1, 2, 4])
+    edges = np.linalg.norm(X[:, tri[EDGES[:, 1]]] - X[:, tri[EDGES[:, 0]]], axis=2)
     size = edges.mean(1) / p
     h = np.full(len(points), np.inf)
     np.minimum.at(h, cells.ravel(), np.repeat(size, cells.shape[1]))
@@ -455,8 +456,7 @@ def node_sizes(points, cells, p) -> np.ndarray:
 
 
 def optimise_nodes(points, cells, order, constraints: NodeConstraints, surface, elements, tol,
-                   lobatto=True, samples=None, max_iter=MAX_ITER, solves=SOLVES, progress=None,
-                   dense=None):
+                   lobatto=True, samples=None, max_iter=MAX_ITER, solves=SOLVES, dense=None):
     """Move the free nodes of the given patch elements to untangle them and improve their shape.
 
     points: (N, 3) equispaced node positions; cells: (nc, (p+1)^3) tubemesh order; order: p;
@@ -476,8 +476,8 @@ def optimise_nodes(points, cells, order, constraints: NodeConstraints, surface, 
     if len(elements) == 0:
         return np.array(points, float), rep
     lob = bool(lobatto and p >= 3)
-    D, C, _, _ = _tables(p, lob, int(samples or p + SAMPLES_BEYOND_ORDER))
-    Dd, Cd, _, _ = _tables(p, lob, DENSE_SAMPLES * p)
+    D, C = _tables(p, lob, int(samples or p + SAMPLES_BEYOND_ORDER))
+    Dd, Cd = _tables(p, lob, DENSE_SAMPLES * p)
     Y = to_interpolation_nodes(np.asarray(points, float), cells[elements], p, lobatto)
     h = MOVE_BOX * node_sizes(Y, cells[elements], p)
     pr = _Problem(Y, cells, elements, constraints.kind, constraints.normal, (D, C), (Dd, Cd), corner_index(p), h,
@@ -506,12 +506,8 @@ def optimise_nodes(points, cells, order, constraints: NodeConstraints, surface, 
             bad = pr.move[~ok]
             Yn[bad] = pr.Y[bad]
         _, _, worst = pr.energy(Yn, BARRIER_DELTA, E)
-        rep.log.append({"solve": solve, "delta": delta, "energy": float(res.fun), "worst_tau": worst,
-                        "iterations": int(res.nit)})
         step = np.linalg.norm(Yn[pr.move] - pr.Y[pr.move], axis=1)
         pr.Y = Yn
-        if progress is not None:
-            progress(solve + 1, solves)
         if worst > 0 and step.max() < 1e-3 * max(pr.h.min(), 1e-300):
             break
     rep.worst_after = worst
