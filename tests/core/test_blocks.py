@@ -106,16 +106,41 @@ def test_corner_quality_gradient_matches_finite_differences():
 
 
 def test_synthaorta_skeletons():
-    """Every fifth SynthAorta case (all 50: benchmarks/blocks_all_cases.py)."""
+    """All 50 SynthAorta cases: the linear block structure has min corner scaled Jacobian
+    >= 0.3 (issue 13 item 2; it was 0.198 and case 21 refused, two corners of a port block
+    meeting, before the vertex optimiser kept vertex pairs apart)."""
     from tubemesh.vtkio.skeleton_io import read_skeleton
-    files = sorted(glob.glob(str(case_path("synthaorta") / "aorta_*_skeleton.vtp")))[::5]
+    files = sorted(glob.glob(str(case_path("synthaorta") / "aorta_*_skeleton.vtp")))
+    assert len(files) == 50
     worst = []
     for f in files:
         bs = block_structure(read_skeleton(f))
         check_conforming(bs)
         worst.append(bs.corner_scaled_jacobian().min())
         assert bs.summary()["boundary"]["inlet"] == 5 and len(bs.boundary_names) == 6
-    assert min(worst) >= 0.19, sorted(worst)[:5]   # all 50: 0.200 (benchmarks/blocks_all_cases.py)
+    assert min(worst) >= 0.3, sorted(worst)[:5]   # measured 0.347 (benchmarks/blocks_all_cases.py)
+
+
+def test_pair_shrink_penalty_gradient_and_barrier():
+    """The vertex-pair barrier: exact gradient, and it grows as a pair closes."""
+    from tubemesh.blocks.smoothing import PAIR_FLOOR, pair_shrink_penalty
+    rng = np.random.default_rng(3)
+    V = rng.normal(size=(6, 3))
+    pairs = np.array([[0, 1], [2, 3], [1, 4], [0, 5]])
+    L0 = np.linalg.norm(V[pairs[:, 1]] - V[pairs[:, 0]], axis=1) * 1.3
+    f, g = pair_shrink_penalty(V, L0, pairs, 12.0)
+    h = 1e-6
+    for k, end, ax in [(0, 0, 0), (1, 1, 2), (3, 1, 1)]:
+        v = pairs[k, end]
+        Vp, Vm = V.copy(), V.copy()
+        Vp[v, ax] += h
+        Vm[v, ax] -= h
+        fd = (pair_shrink_penalty(Vp, L0, pairs, 12.0)[0] - pair_shrink_penalty(Vm, L0, pairs, 12.0)[0]) / (2 * h)
+        grad = sum(g[i, e, ax] for i in range(len(pairs)) for e in range(2) if pairs[i, e] == v)
+        assert np.isclose(grad, fd, rtol=1e-5, atol=1e-9)
+    far = pair_shrink_penalty(np.array([[0, 0, 0], [1.0, 0, 0]]), np.array([1.0]), np.array([[0, 1]]), 12.0)[0]
+    near = pair_shrink_penalty(np.array([[0, 0, 0], [0.1, 0, 0]]), np.array([1.0]), np.array([[0, 1]]), 12.0)[0]
+    assert near > 50 * far and np.isclose(far, np.exp(-12.0 * (1 - PAIR_FLOOR)) / 12.0)
 
 
 @pytest.mark.parametrize("path", [("iliac_bifurcation_vmtk", "aorta-centerline.vtp"),

@@ -53,12 +53,34 @@ def corner_quality(V: np.ndarray, blocks: np.ndarray, gradient: bool = False):
     return sj, out
 
 
+#: all 28 vertex pairs of a hexahedron (edges, face and body diagonals): corner scaled
+#: Jacobians cannot see two corners of a face meet (each corner's own three edges stay
+#: fine), so the optimiser also keeps every pair from shrinking below PAIR_FLOOR of its start
+_PAIRS = np.array([(a, b) for a in range(8) for b in range(a + 1, 8)])
+PAIR_FLOOR = 0.5
+
+
+def pair_shrink_penalty(V: np.ndarray, L0: np.ndarray, pairs: np.ndarray, beta: float):
+    """Soft barrier against collapsing vertex pairs.
+
+    V: (nv, 3) positions; pairs: (m, 2) vertex ids; L0: (m,) their starting distances.
+    Returns (f float, dV (m, 2, 3) d f / d pair ends) of sum exp(-beta (L/L0 - PAIR_FLOOR)) / beta.
+    """
+    d = V[pairs[:, 1]] - V[pairs[:, 0]]
+    L = np.maximum(np.linalg.norm(d, axis=1), 1e-300)
+    w = np.exp(-beta * (L / L0 - PAIR_FLOOR))
+    gL = -w / L0                                        # d f / d L
+    g1 = (gL / L)[:, None] * d
+    return float(w.sum() / beta), np.stack([-g1, g1], axis=1)
+
+
 def optimise_vertices(bs: BlockStructure, movable: np.ndarray, target: float = 0.6, beta: float = 12.0,
                       max_iter: int = 200) -> dict:
     """Raise the minimum corner scaled Jacobian by moving the `movable` vertices (in place).
 
-    Objective: sum over block corners of exp(-beta (sj - target)) / beta, a soft minimum.
-    Only blocks that touch a movable vertex are evaluated. Returns before/after minima.
+    Objective: sum over block corners of exp(-beta (sj - target)) / beta, a soft minimum, plus
+    pair_shrink_penalty over the vertex pairs of the blocks (no two corners of a block may
+    meet). Only blocks that touch a movable vertex are evaluated. Returns before/after minima.
     """
     idx = np.flatnonzero(movable)
     if idx.size == 0:
@@ -67,9 +89,10 @@ def optimise_vertices(bs: BlockStructure, movable: np.ndarray, target: float = 0
     touch = np.isin(bs.blocks, idx).any(1)
     blocks = bs.blocks[touch]
     scale = float(np.median(np.linalg.norm(V0[blocks[:, 0]] - V0[blocks[:, 6]], axis=1)))
-    pos = np.full(bs.n_vertices, -1)
-    pos[idx] = np.arange(idx.size)
     flat_c = blocks[:, _C]                              # (nb, 8, 4) vertex ids
+    pairs = np.unique(np.sort(blocks[:, _PAIRS].reshape(-1, 2), axis=1), axis=0)
+    L0 = np.linalg.norm(V0[pairs[:, 1]] - V0[pairs[:, 0]], axis=1)
+    pairs, L0 = pairs[L0 > 0], L0[L0 > 0]
     before = corner_quality(V0, blocks).min()
 
     def fun(z):
@@ -77,10 +100,12 @@ def optimise_vertices(bs: BlockStructure, movable: np.ndarray, target: float = 0
         V[idx] = z.reshape(-1, 3) * scale
         sj, g = corner_quality(V, blocks, gradient=True)
         w = np.exp(-beta * (sj - target))
-        f = w.sum() / beta
+        fp, gp = pair_shrink_penalty(V, L0, pairs, beta)
+        f = w.sum() / beta + fp
         dv = -(w[..., None, None] * g)                  # d f / d corner positions
         grad = np.zeros((bs.n_vertices, 3))
         np.add.at(grad, flat_c.reshape(-1), dv.reshape(-1, 3))
+        np.add.at(grad, pairs.reshape(-1), gp.reshape(-1, 3))
         return f, grad[idx].ravel() * scale
 
     res = minimize(fun, V0[idx].ravel() / scale, jac=True, method="L-BFGS-B", options={"maxiter": max_iter})
