@@ -74,24 +74,46 @@ def block_structure(skeleton: Skeleton, surface=None, iso: float = DEFAULT_ISO, 
     return merge_block_structures(parts, maps).validate()
 
 
+def local_surface_and_blocks(skeleton: Skeleton, iso: float = DEFAULT_ISO, seconds: dict | None = None,
+                             **block_options):
+    """(frame, surface, blocks) of a skeleton, computed in its local frame (tubemesh.frame).
+
+    surface and blocks are in local coordinates (mesh them with mesher.mesh_blocks, then
+    frame.mesh_to_world the result); block options are dimensionless (radii, degrees) and pass
+    unchanged. Results are invariant to translating and uniformly scaling the skeleton.
+    seconds: optional dict, filled with the seconds of the "surface" and "blocks" stages.
+    """
+    from .frame import LocalFrame
+    seconds = {} if seconds is None else seconds
+    t = time.perf_counter()
+    frame = LocalFrame.of(skeleton)
+    local = frame.skeleton(skeleton)
+    surface = convolution_surface(local, iso)
+    seconds["surface"] = time.perf_counter() - t
+    t = time.perf_counter()
+    blocks = block_structure(local, surface, **block_options)
+    seconds["blocks"] = time.perf_counter() - t
+    return frame, surface, blocks
+
+
 def mesh_skeleton(skeleton: Skeleton, order: int = 2, elements=1, grading: float = 0.0,
                   grading_kind: str = "quadratic", geometry_order=None, iso: float = DEFAULT_ISO,
                   block_options: dict | None = None, progress=None, **mesh_options):
-    """Skeleton -> (HexMesh, BlockStructure, surface, seconds per stage).
+    """Skeleton -> (HexMesh, BlockStructure, surface, seconds per stage), all in world coordinates.
 
-    mesh_options: further keywords of mesh_blocks (wall_nodes, fallback, quality_floor, report)."""
+    Computed in the skeleton's local frame (local_surface_and_blocks); the surface returned is a
+    frame.WorldSurface (its .local is the ConvolutionSurface). mesh_options: further keywords
+    of mesh_blocks (wall_nodes, fallback, quality_floor, report; report lengths in world units)."""
+    from .frame import WorldSurface
     from .mesher import mesh_blocks
     seconds = {}
-    t = time.perf_counter()
     skeleton.validate()
-    surface = convolution_surface(skeleton, iso)
-    seconds["surface"] = time.perf_counter() - t
-    t = time.perf_counter()
-    blocks = block_structure(skeleton, surface, **(block_options or {}))
-    seconds["blocks"] = time.perf_counter() - t
+    frame, surface, blocks = local_surface_and_blocks(skeleton, iso, seconds, **(block_options or {}))
     t = time.perf_counter()
     mesh = mesh_blocks(blocks, surface, order=order, elements=elements, grading=grading,
                        grading_kind=grading_kind, geometry_order=geometry_order, progress=progress,
                        **mesh_options)
     seconds["mesh"] = time.perf_counter() - t
-    return mesh, blocks, surface, seconds
+    if mesh_options.get("report") is not None:
+        frame.report_to_world(mesh_options["report"])
+    return frame.mesh_to_world(mesh), frame.mesh_to_world(blocks), WorldSurface(surface, frame), seconds

@@ -238,6 +238,14 @@ class Skeleton:
         points = np.asarray(points, float).reshape(-1, 3)
         radii = np.asarray(radii, float).reshape(-1)
         n = len(points)
+        bad = np.flatnonzero(~np.isfinite(points).all(1))
+        if bad.size:
+            raise SkeletonError(f"skeleton point {bad[0]} has a non-finite coordinate {points[bad[0]].tolist()}")
+        for k, line in enumerate(lines):
+            line = np.asarray(line, dtype=np.int64)
+            if line.size and (line.min() < 0 or line.max() >= n):
+                bad = line[(line < 0) | (line >= n)][0]
+                raise SkeletonError(f"polyline {k} refers to point {bad}, but there are {n} points (0..{n - 1})")
         # 1) points that coincide (as Skeleton.validate defines it) are one point
         rep = np.arange(n)
         pos_r = radii[radii > 0]
@@ -314,17 +322,52 @@ class Skeleton:
 def read_swc(path) -> Skeleton:
     """SWC: `id type x y z radius parent` per line, '#' comments, parent -1 for roots."""
     rows = []
-    for line in Path(path).read_text().splitlines():
+    for lineno, line in enumerate(Path(path).read_text().splitlines(), 1):
         line = line.strip()
         if line and not line.startswith("#"):
-            rows.append([float(v) for v in line.split()[:7]])
+            vals = _numbers(line.split(), path, lineno)
+            if len(vals) < 7:
+                raise SkeletonError(f"{path}: line {lineno}: an SWC row needs 7 columns "
+                                    f"(id type x y z radius parent), got {len(vals)}")
+            rows.append(vals[:7])
     if not rows:
         raise SkeletonError(f"{path}: no SWC rows")
     a = np.asarray(rows)
-    ids = a[:, 0].astype(np.int64)
+    ids = _indices(a[:, 0], f"{path}: SWC row")
+    parents = _indices(a[:, 6], f"{path}: SWC row")
     index = {int(i): k for k, i in enumerate(ids)}
-    edges = [(index[int(par)], k) for k, par in enumerate(a[:, 6]) if par >= 0 and int(par) in index]
+    edges = [(index[int(par)], k) for k, par in enumerate(parents) if par >= 0 and int(par) in index]
     return Skeleton(a[:, 2:5], a[:, 5], np.asarray(edges, np.int64).reshape(-1, 2), name=Path(path).stem)
+
+
+def _numbers(fields, path, lineno) -> list:
+    """The floats of one text row; SkeletonError naming the file, line and field otherwise."""
+    try:
+        return [float(v) for v in fields if v.strip() != ""]
+    except ValueError:
+        bad = next(v for v in fields if v.strip() and not _is_float(v))
+        raise SkeletonError(f"{path}: line {lineno}: {bad.strip()!r} is not a number") from None
+
+
+def _is_float(v) -> bool:
+    try:
+        float(v)
+        return True
+    except ValueError:
+        return False
+
+
+def _indices(values, what: str) -> np.ndarray:
+    """Point indices as int64, refusing non-integers (an edge 0.5 is an error, not point 0).
+
+    values: (m,) or (m, k) numbers; what names the rows in the message ("x.csv: CSV edge")."""
+    a = np.asarray(values, dtype=float)
+    flat = a.ravel()
+    bad = np.flatnonzero(~np.isfinite(flat) | (flat != np.round(flat)))
+    if bad.size:
+        row = bad[0] // a.shape[1] if a.ndim == 2 else bad[0]
+        raise SkeletonError(f"{what} {row}: {flat[bad[0]]:g} is not an integer point index")
+    return a.astype(np.int64)
 
 
 def write_swc(skeleton: Skeleton, path) -> None:
@@ -345,12 +388,31 @@ def write_swc(skeleton: Skeleton, path) -> None:
 
 
 def read_json(path) -> Skeleton:
-    """JSON object with keys points (n,3), radii (n,), edges (m,2)."""
-    d = json.loads(Path(path).read_text())
+    """JSON object with keys points (n,3), radii (n,), edges (m,2) (integers)."""
     try:
-        return Skeleton(d["points"], d["radii"], d["edges"], name=Path(path).stem)
-    except KeyError as exc:
-        raise SkeletonError(f"{path}: JSON skeleton needs keys points, radii, edges; missing {exc}") from None
+        d = json.loads(Path(path).read_text())
+    except json.JSONDecodeError as exc:
+        raise SkeletonError(f"{path}: not valid JSON ({exc})") from None
+    if not isinstance(d, dict):
+        raise SkeletonError(f"{path}: the JSON top level is a {type(d).__name__}; a skeleton is an object "
+                            "with keys points, radii, edges")
+    missing = [k for k in ("points", "radii", "edges") if k not in d]
+    if missing:
+        raise SkeletonError(f"{path}: JSON skeleton needs keys points, radii, edges; missing {missing}")
+    shapes = {"points": (-1, 3), "radii": (-1,), "edges": (-1, 2)}
+    arrays = {}
+    for key, shape in shapes.items():
+        try:
+            a = np.asarray(d[key], dtype=float)
+        except (TypeError, ValueError):
+            raise SkeletonError(f"{path}: JSON {key} must be an array of numbers of shape "
+                                f"{'(n, ' + str(shape[1]) + ')' if len(shape) > 1 else '(n,)'}") from None
+        if a.ndim != len(shape) or (len(shape) > 1 and a.shape[1] != shape[1]):
+            raise SkeletonError(f"{path}: JSON {key} has shape {a.shape}, expected "
+                                f"{'(n, ' + str(shape[1]) + ')' if len(shape) > 1 else '(n,)'}")
+        arrays[key] = a
+    edges = _indices(arrays["edges"], f"{path}: JSON edge").reshape(-1, 2)
+    return Skeleton(arrays["points"], arrays["radii"], edges, name=Path(path).stem)
 
 
 def write_json(skeleton: Skeleton, path) -> None:
@@ -359,30 +421,36 @@ def write_json(skeleton: Skeleton, path) -> None:
 
 def read_csv(path) -> Skeleton:
     """CSV with a header. Point rows: `x,y,z,radius[,parent]`; or two files' worth in one:
-    rows with columns `x,y,z,radius` and, after a line `edges`, rows `a,b` (0-based)."""
+    rows with columns `x,y,z,radius` and, after a line `edges`, rows `a,b` (0-based integers)."""
     text = Path(path).read_text().splitlines()
     pts, edges, parents = [], [], []
     mode = "points"
-    for row in csv.reader(text):
+    for lineno, row in enumerate(csv.reader(text), 1):
         if not row or row[0].strip().startswith("#"):
             continue
         head = row[0].strip().lower()
         if head in ("x", "edges", "a", "source"):
             mode = "edges" if head in ("edges", "a", "source") else "points"
             continue
-        vals = [float(v) for v in row if v.strip() != ""]
+        vals = _numbers(row, path, lineno)
+        if mode == "points" and len(vals) < 4:
+            raise SkeletonError(f"{path}: line {lineno}: a point row needs x,y,z,radius, got {len(vals)} columns")
+        if mode == "edges" and len(vals) != 2:
+            raise SkeletonError(f"{path}: line {lineno}: an edge row needs 2 columns a,b, got {len(vals)}")
         if mode == "points":
             pts.append(vals[:4])
             if len(vals) > 4:
-                parents.append(int(vals[4]))
+                parents.append(vals[4])
         else:
-            edges.append([int(vals[0]), int(vals[1])])
+            edges.append(vals)
     a = np.asarray(pts, float)
     if a.ndim != 2 or a.shape[1] < 4:
         raise SkeletonError(f"{path}: CSV skeleton needs columns x,y,z,radius")
-    if not edges and parents:
-        edges = [[p, k] for k, p in enumerate(parents) if p >= 0]
-    return Skeleton(a[:, :3], a[:, 3], np.asarray(edges, np.int64).reshape(-1, 2), name=Path(path).stem)
+    edges = _indices(edges, f"{path}: CSV edge").reshape(-1, 2)
+    if not len(edges) and parents:
+        parents = _indices(parents, f"{path}: CSV point")
+        edges = np.asarray([[p, k] for k, p in enumerate(parents) if p >= 0], np.int64).reshape(-1, 2)
+    return Skeleton(a[:, :3], a[:, 3], edges, name=Path(path).stem)
 
 
 def write_csv(skeleton: Skeleton, path) -> None:

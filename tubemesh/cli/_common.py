@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ..safety import one_line
 from . import InputError
 
 
@@ -45,10 +46,16 @@ def load_skeleton(args, progress):
         try:
             sk = read_skeleton(path, radius_array=args.radius_array).validate()
         except SkeletonError as exc:
-            raise InputError(f"{path}: {exc}") from None
+            raise InputError(prefixed(path, exc)) from None
     if sk.n_components > 1:
         progress.message(f"{path}: {sk.n_components} disconnected parts, meshed one by one into one mesh")
     return sk
+
+
+def prefixed(path, exc) -> str:
+    """The exception's line, prefixed by the file unless it already names it."""
+    msg = one_line(exc)
+    return msg if msg.startswith(str(path)) else f"{path}: {msg}"
 
 
 def surface_and_blocks(sk, args, progress):

@@ -34,6 +34,7 @@ from vtkmodules.vtkIOXML import vtkXMLUnstructuredGridReader, vtkXMLUnstructured
 
 from ..hexmesh import HexMesh, MeshError
 from ..lagrange import hex_ijk, quad_ij
+from .errors import run_vtk
 from .arrays import from_vtk_array, points_of, to_cell_array, to_vtk_array, to_vtk_points
 
 HIGHER_ORDER_DEGREES = "HigherOrderDegrees"
@@ -316,8 +317,7 @@ def write_vtu(grid_or_mesh, path, legacy=None, binary=True):
             w.SetDataModeToAscii()
     w.SetFileName(str(path))
     w.SetInputData(grid)
-    if w.Write() != 1:
-        raise OSError(f"could not write {path}")
+    run_vtk(w, f"could not write {path}", "Write")
     return path
 
 
@@ -339,7 +339,7 @@ def read_vtu(path) -> vtkUnstructuredGrid:
         if not r.CanReadFile(str(path)):
             raise ValueError(f"{path} is not a VTK XML unstructured grid file")
         r.SetFileName(str(path))
-    r.Update()
+    run_vtk(r, str(path))
     grid = vtkUnstructuredGrid()
     grid.ShallowCopy(r.GetOutput())
     return grid

@@ -76,7 +76,8 @@ def render_png(path, layers, size=(900, 700), view=None, background=(1, 1, 1)):
     w = vtkPNGWriter()
     w.SetFileName(str(path))
     w.SetInputConnection(grab.GetOutputPort())
-    w.Write()
+    from .errors import run_vtk
+    run_vtk(w, f"could not write {path}", "Write")
     img = vtk_to_numpy(grab.GetOutput().GetPointData().GetScalars())[:, :3].astype(float)
     bg = np.asarray(background) * 255
     return float((np.abs(img - bg).sum(1) > 30).mean())

@@ -7,6 +7,7 @@ import numpy as np
 from vtkmodules.vtkCommonDataModel import vtkPolyData
 
 from ..skeleton import RADIUS_ARRAY_NAMES, Skeleton, SkeletonError, read_plain, write_csv, write_json, write_swc
+from .errors import run_vtk
 from .arrays import cells_of, points_of, to_cell_array, to_vtk_array, to_vtk_points, from_vtk_array
 
 
@@ -64,7 +65,7 @@ def read_polydata(path) -> vtkPolyData:
         raise ValueError(f"{path}: unknown polydata format '{suffix}'")
     r = R()
     r.SetFileName(str(path))
-    r.Update()
+    run_vtk(r, str(path))                 # the parse error, not VTK's log, names the cause
     out = r.GetOutput()
     if out is None or out.GetNumberOfPoints() == 0:
         raise ValueError(f"{path}: no points could be read")
@@ -85,8 +86,7 @@ def write_polydata(poly, path) -> None:
         w.SetDataModeToBinary()
     w.SetFileName(str(path))
     w.SetInputData(poly)
-    if not w.Write():
-        raise OSError(f"{path}: could not be written")
+    run_vtk(w, f"{path}: could not be written", "Write")
 
 
 def read_skeleton(path, radius_array: str | None = None, merge_tol: float = 1e-2) -> Skeleton:

@@ -17,6 +17,7 @@ from vtkmodules.vtkCommonDataModel import vtkImageData, vtkPolyData
 from vtkmodules.vtkFiltersCore import (vtkCleanPolyData, vtkPolyDataConnectivityFilter, vtkQuadricDecimation,
                                        vtkTriangleFilter, vtkWindowedSincPolyDataFilter)
 
+from .errors import run_vtk
 from .arrays import cells_of, points_of, to_cell_array, to_vtk_points
 from .skeleton_io import read_polydata
 
@@ -75,7 +76,7 @@ def read_surface(path) -> vtkPolyData:
         from vtkmodules.vtkIOXML import vtkXMLUnstructuredGridReader
         r = vtkXMLUnstructuredGridReader()
         r.SetFileName(str(path))
-        r.Update()
+        run_vtk(r, str(path))
         return dataset_surface(r.GetOutput())
     return triangulate(read_polydata(path))
 
@@ -156,7 +157,7 @@ def read_image(path) -> vtkImageData:
         raise ValueError(f"{path}: unknown image format '{s}' (use .mha, .mhd, .nii, .nii.gz, .nrrd, .vti)")
     r = R()
     r.SetFileName(str(path))
-    r.Update()
+    run_vtk(r, str(path))
     img = r.GetOutput()
     if img is None or img.GetNumberOfPoints() == 0 or img.GetPointData().GetScalars() is None:
         raise ValueError(f"{path}: no image scalars could be read")
