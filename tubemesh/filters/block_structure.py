@@ -12,6 +12,7 @@ from vtkmodules.vtkCommonDataModel import vtkDataObject, vtkPolyData, vtkUnstruc
 
 from ..vtkio.blocks_io import block_boundary_to_vtk, blocks_to_vtk
 from ..vtkio.skeleton_io import polydata_to_skeleton
+from ._errors import fails_cleanly
 
 
 class BlockStructure(VTKPythonAlgorithmBase):
@@ -86,13 +87,15 @@ class BlockStructure(VTKPythonAlgorithmBase):
         info.Set(vtkDataObject.DATA_TYPE_NAME(), "vtkUnstructuredGrid")
         return 1
 
+    @fails_cleanly
     def RequestData(self, request, inInfo, outInfo):
         from .. import pipeline
         p = self._p
         skeleton = polydata_to_skeleton(vtkPolyData.GetData(inInfo[0], 0), p["RadiusArrayName"] or None)
-        self.blocks = pipeline.block_structure(
-            skeleton, iso=p["IsoValue"], core_ratio=p["CoreRatio"], min_spacing=p["MinSpacing"],
+        frame, _, blocks = pipeline.local_surface_and_blocks(      # local frame: see tubemesh.frame
+            skeleton.validate(), iso=p["IsoValue"], core_ratio=p["CoreRatio"], min_spacing=p["MinSpacing"],
             min_angle=p["MinAngle"], inlet=None if p["Inlet"] < 0 else p["Inlet"])
+        self.blocks = frame.mesh_to_world(blocks)
         vtkUnstructuredGrid.GetData(outInfo, 0).ShallowCopy(blocks_to_vtk(self.blocks))
         vtkUnstructuredGrid.GetData(outInfo, 1).ShallowCopy(block_boundary_to_vtk(self.blocks))
         return 1

@@ -31,6 +31,8 @@ from vtkmodules.vtkCommonDataModel import vtkDataObject, vtkImageData, vtkPolyDa
 from vtkmodules.vtkCommonExecutionModel import vtkStreamingDemandDrivenPipeline
 
 from ..convolution import RADIUS_CONVENTIONS, ConvolutionSurface
+from ..frame import WorldSurface
+from ._errors import fails_cleanly
 from ..vtkio.arrays import points_of, to_vtk_array, to_vtk_points
 from ..vtkio.image import FIELD_NAME, contour_image, grid_for_bounds, grid_points, to_image_data
 from ..vtkio.skeleton_io import polydata_to_skeleton
@@ -86,8 +88,24 @@ class ConvolutionSurfaceSource(VTKPythonAlgorithmBase):
     def _grid(self, skeleton, cs):
         return self.sample_grid(skeleton, cs)
 
-    def sample_grid(self, skeleton, surface=None):
-        """(origin (3,), spacing (3,), dims (3,)) of the grid the source samples for skeleton.
+    def _local_surface(self, skeleton):
+        """(frame, local skeleton, ConvolutionSurface in the local frame): sampling and contouring
+        run relative to the skeleton's centre and radius (tubemesh.frame), so a skeleton offset
+        by 1e9 or in micrometres gives the same surface as at the origin in millimetres."""
+        from ..frame import LocalFrame
+        frame = LocalFrame.of(skeleton)
+        local = frame.skeleton(skeleton)
+        if self._open_ends:
+            from .. import pipeline
+            cs = pipeline.convolution_surface(local, self._iso, self._order, branch_radius=self._branch)
+        else:
+            cs = ConvolutionSurface(local, iso=self._iso, quadrature_order=self._order, branch_radius=self._branch)
+        return frame, local, cs
+
+    def sample_grid(self, skeleton, surface=None, length_scale: float = 1.0):
+        """(origin (3,), spacing (3,), dims (3,)) of the grid the source samples for skeleton,
+        in the skeleton's coordinates. surface: its ConvolutionSurface, in units of
+        length_scale (a local frame's scale; 1: the skeleton's own).
 
         Raises tubemesh.vtkio.image.GridTooLargeError above MAX_SAMPLES points.
         """
@@ -95,18 +113,24 @@ class ConvolutionSurfaceSource(VTKPythonAlgorithmBase):
                                            branch_radius=self._branch)
         h = self._spacing if self._spacing > 0 else 0.25 * float(skeleton.radii.min())
         b = np.array([skeleton.points.min(0), skeleton.points.max(0)])
-        pad = float(cs.seg_lam_max.max()) + 2.0 * h
+        pad = float(cs.seg_lam_max.max()) * length_scale + 2.0 * h
         return grid_for_bounds(b, h, pad=pad, max_points=MAX_SAMPLES)
 
+    def _world_grid(self, skeleton):
+        """(frame, local skeleton, local surface, world grid, local grid), each grid (origin,
+        spacing, dims). The grid is chosen in world units (SampleSpacing is a world length, and
+        GridTooLargeError's advice must be one), then sampled in local ones."""
+        frame, local, cs = self._local_surface(skeleton)
+        origin, h, dims = self.sample_grid(skeleton, cs, frame.scale)
+        return frame, local, cs, (origin, h, dims), (frame.to_local(origin[None])[0], h / frame.scale, dims)
+
+    @fails_cleanly
     def RequestInformation(self, request, inInfo, outInfo):
         # The image port needs its WHOLE_EXTENT before any downstream request; the extent
         # depends on the skeleton, so the input is brought up to date here.
         if self.GetNumberOfInputConnections(0) == 0:
             return 1
-        skeleton = self._input_skeleton()
-        cs = ConvolutionSurface(skeleton, iso=self._iso, quadrature_order=self._order,
-                                branch_radius=self._branch)
-        origin, spacing, dims = self._grid(skeleton, cs)
+        origin, spacing, dims = self._world_grid(self._input_skeleton())[3]
         info = outInfo.GetInformationObject(1)
         info.Set(vtkStreamingDemandDrivenPipeline.WHOLE_EXTENT(),
                  (0, int(dims[0]) - 1, 0, int(dims[1]) - 1, 0, int(dims[2]) - 1), 6)
@@ -114,23 +138,17 @@ class ConvolutionSurfaceSource(VTKPythonAlgorithmBase):
         info.Set(vtkDataObject.SPACING(), tuple(float(v) for v in spacing), 3)
         return 1
 
+    @fails_cleanly
     def RequestData(self, request, inInfo, outInfo):
         poly = vtkPolyData.GetData(inInfo[0], 0)
         if poly is None or poly.GetNumberOfPoints() == 0:
             raise ValueError("ConvolutionSurfaceSource: the input has no skeleton points")
         skeleton = polydata_to_skeleton(poly, self._radius_name or None)
         skeleton.validate()
-        if self._open_ends:
-            from .. import pipeline
-            cs = pipeline.convolution_surface(skeleton, self._iso, self._order, branch_radius=self._branch)
-        else:
-            cs = ConvolutionSurface(skeleton, iso=self._iso, quadrature_order=self._order,
-                                    branch_radius=self._branch)
-        self._surface = cs
-        origin, spacing, dims = self._grid(skeleton, cs)
+        frame, local, cs, world, (origin, spacing, dims) = self._world_grid(skeleton)
+        self._surface = WorldSurface(cs, frame)
         f = cs.value(grid_points(origin, spacing, dims))
-        image = to_image_data(f, origin, spacing, dims, name=FIELD_NAME)
-        surf = contour_image(image, self._iso, FIELD_NAME)
+        surf = contour_image(to_image_data(f, origin, spacing, dims, name=FIELD_NAME), self._iso, FIELD_NAME)
         if surf.GetNumberOfPoints():
             p = points_of(surf)
             if self._project:
@@ -139,16 +157,19 @@ class ConvolutionSurfaceSource(VTKPythonAlgorithmBase):
                 surf.SetPoints(to_vtk_points(p))
             g = cs.gradient(p)
             n = -g / np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-300)
-            normals = to_vtk_array(n, "Normals")
-            surf.GetPointData().SetNormals(normals)
+            surf.GetPointData().SetNormals(to_vtk_array(n, "Normals"))
         if self._open_ends and surf.GetNumberOfPoints():
-            surf = _clip_at_caps(surf, skeleton, self._iso)
+            surf = _clip_at_caps(surf, local, self._iso)
+        if surf.GetNumberOfCells() == 0:
+            raise ValueError(f"the convolution surface of {skeleton.name} is empty (no grid point inside the "
+                             f"vessel: spacing {world[1][0]:.3g} vs smallest radius {skeleton.radii.min():.3g}); "
+                             "use a smaller SampleSpacing / --spacing")
+        surf.SetPoints(to_vtk_points(frame.to_world(points_of(surf))))    # float64 world points
+        image = to_image_data(f, *world, name=FIELD_NAME)
         for d in (surf, image):
             self._tag(d)
-        out0 = vtkPolyData.GetData(outInfo, 0)
-        out0.ShallowCopy(surf)
-        out1 = vtkImageData.GetData(outInfo, 1)
-        out1.ShallowCopy(image)
+        vtkPolyData.GetData(outInfo, 0).ShallowCopy(surf)
+        vtkImageData.GetData(outInfo, 1).ShallowCopy(image)
         return 1
 
     def _tag(self, data):
@@ -165,8 +186,9 @@ class ConvolutionSurfaceSource(VTKPythonAlgorithmBase):
         for a in (iso, order, branch):
             fd.AddArray(a)
 
-    def GetSurface(self) -> ConvolutionSurface | None:
-        """The ConvolutionSurface of the last update (None before the first)."""
+    def GetSurface(self):
+        """The surface of the last update in world coordinates (a frame.WorldSurface; its .local is the
+        ConvolutionSurface of the skeleton in its local frame), None before the first."""
         return self._surface
 
     # ----------------------------------------------------------- properties

@@ -29,10 +29,12 @@ from vtkmodules.util.vtkAlgorithm import VTKPythonAlgorithmBase
 from vtkmodules.vtkCommonCore import vtkDoubleArray
 from vtkmodules.vtkCommonDataModel import vtkDataObject, vtkPolyData, vtkUnstructuredGrid
 
+from ..frame import WorldSurface
 from ..mesher.core import WALL_NODES
 from ..mesher.grading import KINDS as GRADING_KINDS
 from ..vtkio.hexmesh import boundary_to_vtk, hexmesh_to_vtk
 from ..vtkio.skeleton_io import polydata_to_skeleton
+from ._errors import fails_cleanly
 
 
 class HighOrderHexMesher(VTKPythonAlgorithmBase):
@@ -193,20 +195,16 @@ class HighOrderHexMesher(VTKPythonAlgorithmBase):
         info.Set(vtkDataObject.DATA_TYPE_NAME(), "vtkUnstructuredGrid")
         return 1
 
+    @fails_cleanly
     def RequestData(self, request, inInfo, outInfo):
         from .. import pipeline
         from ..mesher import mesh_blocks
         poly = vtkPolyData.GetData(inInfo[0], 0)
-        skeleton = polydata_to_skeleton(poly, self._radius_name or None)
+        skeleton = polydata_to_skeleton(poly, self._radius_name or None).validate()
         seconds = {}
-        t = time.perf_counter()
-        surface = pipeline.convolution_surface(skeleton, self._iso)
-        seconds["surface"] = time.perf_counter() - t
-        self.UpdateProgress(0.05)
-        t = time.perf_counter()
-        blocks = pipeline.block_structure(skeleton, surface, core_ratio=self._core, min_spacing=self._spacing,
-                                          min_angle=self._angle, inlet=None if self._inlet < 0 else self._inlet)
-        seconds["blocks"] = time.perf_counter() - t
+        frame, surface, blocks = pipeline.local_surface_and_blocks(     # local frame: see tubemesh.frame
+            skeleton, self._iso, seconds, core_ratio=self._core, min_spacing=self._spacing,
+            min_angle=self._angle, inlet=None if self._inlet < 0 else self._inlet)
         self.UpdateProgress(0.15)
         stages, fallback = {}, {}
         mesh = mesh_blocks(blocks, surface, order=self._order, elements=self._elements,
@@ -214,6 +212,10 @@ class HighOrderHexMesher(VTKPythonAlgorithmBase):
                            geometry_order=self._geometry_order or None, timings=stages, report=fallback,
                            wall_nodes=self._wall_nodes,
                            progress=lambda stage, f: self.UpdateProgress(0.15 + 0.75 * min(f, 1.0)))
+        if mesh.n_cells == 0:
+            raise ValueError(f"{skeleton.name}: the mesh has no elements")
+        mesh, blocks, surface = frame.mesh_to_world(mesh), frame.mesh_to_world(blocks), WorldSurface(surface, frame)
+        frame.report_to_world(fallback)
         self.fallback = fallback
         seconds.update({f"mesh_{k}": v for k, v in stages.items()})
         t = time.perf_counter()

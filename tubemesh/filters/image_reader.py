@@ -21,6 +21,7 @@ from vtkmodules.vtkCommonDataModel import vtkDataObject, vtkImageData
 from vtkmodules.vtkCommonExecutionModel import vtkStreamingDemandDrivenPipeline
 
 from ..vtkio.surface_io import read_image
+from ._errors import fails_cleanly
 
 #: File extensions the reader accepts (lower case, without the dot).
 EXTENSIONS = ("mha", "mhd", "nrrd", "nhdr", "nii", "nii.gz", "vti")
@@ -68,6 +69,7 @@ class ImageReader(VTKPythonAlgorithmBase):
         info.Set(vtkDataObject.DIRECTION(), [m.GetElement(i, j) for i in range(3) for j in range(3)], 9)
         return 1
 
+    @fails_cleanly
     def RequestData(self, request, inInfo, outInfo):
         out = vtkImageData.GetData(outInfo, 0)
         out.ShallowCopy(self.image if self.image is not None else self.read())

@@ -39,6 +39,7 @@ from ..intersections import self_intersections
 from ..quality import element_quality, histogram, quality_report, summarize
 from ..vtkio.arrays import points_of, to_vtk_array
 from ..vtkio.hexmesh import grid_hex_cells
+from ._errors import fails_cleanly
 
 #: VTK array name -> tubemesh.quality attribute (the histogrammed, summarised metrics).
 ARRAYS = {"ScaledJacobian": "scaled_jacobian", "MinDetJ": "min_det_j", "JacobianRatio": "jacobian_ratio",
@@ -79,6 +80,7 @@ class QualityMetrics(VTKPythonAlgorithmBase):
         info.Set(vtkDataObject.DATA_TYPE_NAME(), "vtkTable" if port == 1 else "vtkUnstructuredGrid")
         return 1
 
+    @fails_cleanly
     def RequestData(self, request, inInfo, outInfo):
         grid = vtkUnstructuredGrid.GetData(inInfo[0], 0)
         cells, p = grid_hex_cells(grid)

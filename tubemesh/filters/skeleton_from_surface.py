@@ -14,6 +14,7 @@ from ..extraction import ExtractionOptions, skeleton_from_triangles
 from ..skeleton import RADIUS_ARRAY_NAMES
 from ..vtkio.skeleton_io import polydata_to_skeleton, skeleton_to_polydata
 from ..vtkio.surface_io import dataset_surface, decimate, image_to_surface, polydata_to_triangles
+from ._errors import fails_cleanly
 
 
 def is_centerline(poly) -> bool:
@@ -99,6 +100,7 @@ class SkeletonFromSurface(VTKPythonAlgorithmBase):
     def GetLabel(self):
         return self._label
 
+    @fails_cleanly
     def RequestData(self, request, inInfo, outInfo):
         data = vtkDataObject.GetData(inInfo[0], 0)
         if data is None or data.GetNumberOfPoints() == 0:

@@ -20,6 +20,7 @@ from vtkmodules.vtkCommonCore import vtkStringArray
 from vtkmodules.vtkCommonDataModel import vtkPolyData
 
 from ..vtkio.skeleton_io import read_skeleton, skeleton_to_polydata
+from ._errors import fails_cleanly
 
 #: File extensions the reader accepts (lower case, without the dot).
 EXTENSIONS = ("swc", "csv", "json", "vtp", "vtk")
@@ -96,6 +97,7 @@ class SkeletonReader(VTKPythonAlgorithmBase):
             skeleton.validate()
         return skeleton
 
+    @fails_cleanly
     def RequestData(self, request, inInfo, outInfo):
         self.skeleton = self.read()
         poly = skeleton_to_polydata(self.skeleton)
