@@ -75,23 +75,28 @@ def block_structure(skeleton: Skeleton, surface=None, iso: float = DEFAULT_ISO, 
 
 
 def local_surface_and_blocks(skeleton: Skeleton, iso: float = DEFAULT_ISO, seconds: dict | None = None,
-                             **block_options):
+                             stage=None, **block_options):
     """(frame, surface, blocks) of a skeleton, computed in its local frame (tubemesh.frame).
 
     surface and blocks are in local coordinates (mesh them with mesher.mesh_blocks, then
     frame.mesh_to_world the result); block options are dimensionless (radii, degrees) and pass
     unchanged. Results are invariant to translating and uniformly scaling the skeleton.
     seconds: optional dict, filled with the seconds of the "surface" and "blocks" stages.
+    stage: optional callable name -> context manager wrapped around each stage (CLI progress).
     """
+    from contextlib import nullcontext
     from .frame import LocalFrame
     seconds = {} if seconds is None else seconds
-    t = time.perf_counter()
+    stage = stage or (lambda name: nullcontext())
     frame = LocalFrame.of(skeleton)
     local = frame.skeleton(skeleton)
-    surface = convolution_surface(local, iso)
+    t = time.perf_counter()
+    with stage("surface"):
+        surface = convolution_surface(local, iso)
     seconds["surface"] = time.perf_counter() - t
     t = time.perf_counter()
-    blocks = block_structure(local, surface, **block_options)
+    with stage("blocks"):
+        blocks = block_structure(local, surface, **block_options)
     seconds["blocks"] = time.perf_counter() - t
     return frame, surface, blocks
 

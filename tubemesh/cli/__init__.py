@@ -22,8 +22,8 @@ EPILOG = """examples:
 """
 
 
-class InputError(Exception):
-    """Bad user input: reported as one line, exit code 2."""
+from ..safety import InputError, one_line  # noqa: F401  (InputError: re-exported for the subcommands)
+from ..surface import ProjectionError
 
 
 class Progress:
@@ -82,6 +82,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def add_common(p):
     p.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
+    p.add_argument("-v", "--verbose", action="store_true",
+                   help="also print VTK's own messages (captured and summed up in one line otherwise)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
 
 
@@ -91,11 +93,15 @@ def main(argv=None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    if getattr(args, "verbose", False):
+        from ..vtkio import errors
+        errors.VERBOSE = True
     try:
         return int(args.func(args) or 0)
-    except (InputError, FileNotFoundError, ValueError) as exc:
-        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        print(f"tubemesh {args.command}: error: {msg}", file=sys.stderr)
+    except (ValueError, OSError, ProjectionError) as exc:
+        # InputError, SkeletonError, MeshError, VTK reader errors (ValueError); a write that
+        # failed (OSError: disk full, permissions; the earlier file is kept, see safety.atomic_outputs)
+        print(f"tubemesh {args.command}: error: {one_line(exc)}", file=sys.stderr)
         return 2
 
 

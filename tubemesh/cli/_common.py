@@ -1,10 +1,17 @@
-"""Helpers shared by the skeleton-based subcommands."""
+"""Helpers shared by the skeleton-based subcommands: arguments, their checks (run before any
+work), reading the skeleton, the surface and blocks in the local frame, and atomic writes."""
 from __future__ import annotations
 
 from pathlib import Path
 
-from ..safety import one_line
+from ..safety import atomic_outputs, check_number, check_output_path, one_line
 from . import InputError
+
+#: extensions the writers know, by what is written
+SKELETON_SUFFIXES = (".vtp", ".vtk", ".swc", ".csv", ".json")
+SURFACE_SUFFIXES = (".vtp", ".stl", ".vtk")
+GRID_SUFFIXES = (".vtu", ".vtk")                 # blocks, and meshes written by VTK
+MESH_SUFFIXES = (".vtu", ".vtk", ".msh")
 
 
 def add_skeleton_args(p):
@@ -19,12 +26,30 @@ def add_block_args(p):
     p.add_argument("--inlet", type=int, default=None, help="skeleton endpoint that is the inlet "
                    "(default: the endpoint with the largest radius)")
     p.add_argument("--min-spacing", type=float, default=0.5,
-                   help="minimum cross-section spacing along a branch, in radii (default 0.5)")
+                   help="minimum cross-section spacing along a branch, in radii, >= 0 (default 0.5)")
     p.add_argument("--min-angle", type=float, default=60.0,
-                   help="branches closer than this angle (degrees) at a junction get a split junction (default 60)")
+                   help="branches closer than this angle (degrees, in [0, 180)) at a junction get a split "
+                        "junction (default 60)")
     p.add_argument("--curved-placement", action="store_true",
                    help="place the interior block vertices near junctions for the curved (order-2) blocks, "
                         "so fewer blocks need the mesher's validity fallback (slower: seconds per junction-rich case)")
+
+
+def check_skeleton_args(args):
+    """Refuse bad skeleton-reading options (exit 2) before anything is read."""
+    if not Path(args.skeleton).is_file():
+        raise InputError(f"{args.skeleton}: no such file")
+    if args.radius_array is not None and not args.radius_array.strip():
+        raise InputError("--radius-array must name a point array, got an empty string")
+    check_number("--iso", args.iso, 0, 2, lo_open=True, hi_open=True)
+
+
+def check_block_args(args):
+    """Refuse bad block options (exit 2). --min-spacing is in radii: dimensionless, so it keeps its
+    meaning in the local frame."""
+    check_number("--inlet", args.inlet, 0, integer=True)
+    check_number("--min-spacing", args.min_spacing, 0)
+    check_number("--min-angle", args.min_angle, 0, 180, hi_open=True)
 
 
 def block_options(args) -> dict:
@@ -34,14 +59,25 @@ def block_options(args) -> dict:
     return opts
 
 
+def output_paths(args, suffixes, what, boundary=False) -> list:
+    """The output file (and its <stem>_boundary.vtu if boundary) checked before any work: known
+    extension, writable directory, not the input."""
+    out = check_output_path(args.output, suffixes, inputs=[args.skeleton], what=what)
+    if not boundary:
+        return [out]
+    return [out, check_output_path(boundary_path(out), (".vtu",), inputs=[args.skeleton], what="boundary grid")]
+
+
+def boundary_path(out) -> Path:
+    out = Path(out)
+    return out.with_name(out.stem + "_boundary.vtu")
+
+
 def load_skeleton(args, progress):
     from ..skeleton import SkeletonError
     from ..vtkio.skeleton_io import read_skeleton
     path = Path(args.skeleton)
-    if not path.exists():
-        raise InputError(f"{path}: no such file")
-    if not 0 < args.iso < 2:
-        raise InputError(f"--iso must be in (0, 2), got {args.iso}")
+    check_skeleton_args(args)
     with progress.stage("read skeleton"):
         try:
             sk = read_skeleton(path, radius_array=args.radius_array).validate()
@@ -59,14 +95,24 @@ def prefixed(path, exc) -> str:
 
 
 def surface_and_blocks(sk, args, progress):
-    """Convolution surface and block structure, as stages; builder errors -> InputError."""
+    """(frame, surface, blocks) in the skeleton's local frame (pipeline.local_surface_and_blocks),
+    as stages; builder errors -> InputError. frame.mesh_to_world gives world coordinates."""
     from .. import pipeline
     from ..blocks import BlockStructureError
-    with progress.stage("surface"):
-        surface = pipeline.convolution_surface(sk, args.iso)
-    with progress.stage("blocks"):
-        try:
-            bs = pipeline.block_structure(sk, surface, **block_options(args))
-        except BlockStructureError as exc:
-            raise InputError(str(exc)) from None
-    return surface, bs
+    try:
+        frame, surface, bs = pipeline.local_surface_and_blocks(sk, args.iso, stage=progress.stage,
+                                                               **block_options(args))
+    except BlockStructureError as exc:
+        raise InputError(str(exc)) from None
+    if bs.n_blocks == 0:
+        raise InputError(f"{args.skeleton}: the block structure is empty")
+    return frame, surface, bs
+
+
+def write_all(writers):
+    """writers: [(path, write(tmp_path))]. Every file is written to a temporary in its folder
+    first; only when all are complete are they renamed into place (safety.atomic_outputs), so a
+    failed run leaves every earlier file as it was."""
+    with atomic_outputs(*[path for path, _ in writers]) as temps:
+        for (_, write), tmp in zip(writers, temps):
+            write(tmp)

@@ -1,10 +1,9 @@
 """`tubemesh blocks SKELETON -o BLOCKS.vtu`: the coarse hex block structure."""
 from __future__ import annotations
 
-from pathlib import Path
-
-from . import InputError, Progress, add_common, emit
-from ._common import add_block_args, add_skeleton_args, load_skeleton, surface_and_blocks
+from . import Progress, add_common, emit
+from ._common import (GRID_SUFFIXES, add_block_args, add_skeleton_args, check_block_args, check_skeleton_args,
+                      load_skeleton, output_paths, surface_and_blocks, write_all)
 
 
 def register(subparsers):
@@ -14,7 +13,7 @@ def register(subparsers):
                                           "their tagged boundary quads (<output>_boundary.vtu).")
     add_skeleton_args(p)
     add_block_args(p)
-    p.add_argument("-o", "--output", required=True, help="block file (.vtu)")
+    p.add_argument("-o", "--output", required=True, help="block file (.vtu, or legacy .vtk)")
     add_common(p)
     p.set_defaults(func=run)
 
@@ -23,12 +22,15 @@ def run(args):
     from ..vtkio.blocks_io import block_boundary_to_vtk, blocks_to_vtk
     from ..vtkio.hexmesh import write_vtu
     progress = Progress(args.quiet)
+    check_skeleton_args(args)
+    check_block_args(args)
+    out, boundary = output_paths(args, GRID_SUFFIXES, "block structure", boundary=True)
     sk = load_skeleton(args, progress)
-    surface, bs = surface_and_blocks(sk, args, progress)
-    out = Path(args.output)
-    with progress.stage("write"):
-        write_vtu(blocks_to_vtk(bs), out)
-        write_vtu(block_boundary_to_vtk(bs), out.with_name(out.stem + "_boundary.vtu"))
+    frame, _, bs = surface_and_blocks(sk, args, progress)
+    bs = frame.mesh_to_world(bs)
+    with progress.stage("write"):                # blocks and their boundary land together
+        write_all([(out, lambda tmp: write_vtu(blocks_to_vtk(bs), tmp)),
+                   (boundary, lambda tmp: write_vtu(block_boundary_to_vtk(bs), tmp))])
     sj = bs.corner_scaled_jacobian()
     emit({"output": str(out), **bs.summary(), "min_scaled_jacobian": float(sj.min()),
           "seconds": progress.seconds}, args.json)

@@ -4,7 +4,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from ..safety import check_number, check_writable_dir
 from . import InputError, Progress, add_common, emit
+from ._common import write_all
 
 
 def register(subparsers):
@@ -31,53 +33,48 @@ def example_path(name: str) -> Path:
     return path
 
 
+def check_demo_args(args) -> Path:
+    """Options and the output folder before any work (exit 2): the folder may exist (a
+    directory) or be created under a writable one."""
+    check_number("--order", args.order, 1, 10, integer=True)
+    check_number("--elements", args.elements, 1, integer=True)
+    check_number("--grading", args.grading, -1, 1, lo_open=True, hi_open=True)
+    out = Path(args.output)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"-o {out}: is a file, not a folder")
+    existing = next(p for p in [out, *out.parents] if p.exists() or p == Path("."))
+    check_writable_dir(existing, option=f"-o {out}")
+    return out
+
+
 def run(args):
     from .. import pipeline
-    from ..filters.convolution_source import ConvolutionSurfaceSource
+    from ..frame import WorldSurface
+    from ..mesher import mesh_blocks
     from ..quality import element_quality, quality_report, validity_counts, validity_warning
-    from ..vtkio.blocks_io import blocks_to_vtk
-    from ..vtkio.hexmesh import hexmesh_to_vtk, write_vtu
-    from ..vtkio.skeleton_io import read_skeleton, skeleton_to_polydata, write_polydata, write_skeleton
+    from ..vtkio.skeleton_io import read_skeleton
     from ..intersections import self_intersections
-    from .mesh import crossing_warning, optimisation_summary, write_mesh
+    from .mesh import crossing_warning, optimisation_summary
     progress = Progress(args.quiet)
-    out = Path(args.output)
-    out.mkdir(parents=True, exist_ok=True)
+    out = check_demo_args(args)
     with progress.stage("skeleton"):
         sk = read_skeleton(example_path(args.example)).validate()
-        write_skeleton(sk, out / "skeleton.vtp")
-    with progress.stage("surface"):
-        surface = pipeline.convolution_surface(sk)
-        src = ConvolutionSurfaceSource()
-        src.SetInputDataObject(0, skeleton_to_polydata(sk))
-        src.Update()
-        write_polydata(src.GetOutputDataObject(0), out / "surface.vtp")
-    with progress.stage("blocks"):
-        bs = pipeline.block_structure(sk, surface)
-        write_vtu(blocks_to_vtk(bs), out / "blocks.vtu")
+    frame, surface, bs = pipeline.local_surface_and_blocks(sk, stage=progress.stage)
     with progress.stage("mesh"):
-        from ..mesher import mesh_blocks
         fallback = {}
         mesh = mesh_blocks(bs, surface, order=args.order, elements=args.elements, grading=args.grading,
                            report=fallback)
-        write_mesh(mesh, out / "mesh.vtu")
-        if mesh.order <= 9:
-            write_mesh(mesh, out / "mesh.msh")
+        mesh, bs = frame.mesh_to_world(mesh), frame.mesh_to_world(bs)
+        frame.report_to_world(fallback)
     with progress.stage("quality"):
         q = element_quality(mesh)
         report = quality_report(q)
         crossings = self_intersections(mesh, blocks=bs)
         report["wall_self_intersections"] = crossings.count
-        (out / "quality.json").write_text(json.dumps(report, indent=2, default=float))
-    picture = None
-    if not args.no_picture:
-        with progress.stage("picture"):
-            from ..vtkio.arrays import to_vtk_array
-            from ..vtkio.render import render_png
-            grid = hexmesh_to_vtk(mesh)
-            grid.GetCellData().AddArray(to_vtk_array(q.scaled_jacobian, "ScaledJacobian"))
-            picture = out / "mesh.png"
-            render_png(picture, [{"data": grid, "array": "ScaledJacobian", "range": (0, 1)}])
+    with progress.stage("write"):                # every file lands, or none (and no earlier one changes)
+        out.mkdir(parents=True, exist_ok=True)
+        write_all(demo_writers(out, sk, bs, mesh, q, report, picture=not args.no_picture))
+    picture = None if args.no_picture else out / "mesh.png"
     summary = {"output": str(out), "skeleton": sk.summary(), "blocks": bs.n_blocks, "elements": mesh.n_cells,
                "nodes": mesh.n_points, "order": mesh.order, "min_scaled_jacobian": float(q.scaled_jacobian.min()),
                "invalid_elements": int(q.n_invalid), **validity_counts(q),
@@ -90,3 +87,38 @@ def run(args):
     if crossings.count:
         crossing_warning(crossings)
     return 0
+
+
+def demo_writers(out: Path, sk, bs, mesh, q, report, picture=True) -> list:
+    """[(path, write(tmp_path))] of every demo file; the surface through the VTK filter, as a
+    ParaView user gets it."""
+    from ..filters.convolution_source import ConvolutionSurfaceSource
+    from ..gmsh_io import HEX_TYPES
+    from ..vtkio.blocks_io import blocks_to_vtk
+    from ..vtkio.errors import update_filter
+    from ..vtkio.hexmesh import write_vtu
+    from ..vtkio.skeleton_io import skeleton_to_polydata, write_polydata, write_skeleton
+    from .mesh import mesh_writers
+    src = ConvolutionSurfaceSource()
+    src.SetInputDataObject(0, skeleton_to_polydata(sk))
+    update_filter(src, "surface")
+    writers = [(out / "skeleton.vtp", lambda tmp: write_skeleton(sk, tmp)),
+               (out / "surface.vtp", lambda tmp: write_polydata(src.GetOutputDataObject(0), tmp)),
+               (out / "blocks.vtu", lambda tmp: write_vtu(blocks_to_vtk(bs), tmp)),
+               *mesh_writers(mesh, out / "mesh.vtu")]
+    if mesh.order in HEX_TYPES:
+        writers += mesh_writers(mesh, out / "mesh.msh")
+    writers.append((out / "quality.json",
+                    lambda tmp: Path(tmp).write_text(json.dumps(report, indent=2, default=float))))
+    if picture:
+        writers.append((out / "mesh.png", lambda tmp: _picture(mesh, q, tmp)))
+    return writers
+
+
+def _picture(mesh, q, path):
+    from ..vtkio.arrays import to_vtk_array
+    from ..vtkio.hexmesh import hexmesh_to_vtk
+    from ..vtkio.render import render_png
+    grid = hexmesh_to_vtk(mesh)
+    grid.GetCellData().AddArray(to_vtk_array(q.scaled_jacobian, "ScaledJacobian"))
+    render_png(path, [{"data": grid, "array": "ScaledJacobian", "range": (0, 1)}])

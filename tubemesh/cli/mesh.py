@@ -4,7 +4,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from . import InputError, Progress, add_common, emit
-from ._common import add_block_args, add_skeleton_args, load_skeleton, surface_and_blocks
+from ..safety import check_number
+from ._common import (MESH_SUFFIXES, add_block_args, add_skeleton_args, boundary_path, check_block_args,
+                      check_skeleton_args, load_skeleton, output_paths, surface_and_blocks, write_all)
 
 
 def register(subparsers):
@@ -18,7 +20,7 @@ def register(subparsers):
     add_skeleton_args(p)
     add_block_args(p)
     p.add_argument("-o", "--output", required=True, help="mesh file (.vtu, .vtk legacy 5.1, or .msh)")
-    p.add_argument("--order", type=int, default=2, help="element order p, 1..10 (default 2)")
+    p.add_argument("--order", type=int, default=2, help="element order p, 1..10 (.msh: 1..9; default 2)")
     p.add_argument("--elements", type=int, nargs="+", default=[1],
                    help="elements per block edge: N, or radial circumferential axial (default 1)")
     p.add_argument("--grading", type=float, default=0.0, help="wall grading m in (-1, 1); m > 0 thins the "
@@ -42,7 +44,7 @@ def register(subparsers):
                         "optimisation cannot certify every element, with a warning), always (instead of optimising), "
                         "never (exit 1 naming the block instead)")
     p.add_argument("--quality-floor", type=float, default=None,
-                   help="for the fallback: the minimum scaled Jacobian it aims for (default 0.05)")
+                   help="for the fallback: the minimum scaled Jacobian it aims for, in [0, 1] (default 0.05)")
     p.add_argument("--no-optimise", action="store_true",
                    help="the plain curved mesh, wall on the surface, even if elements are invalid (then see --strict)")
     p.add_argument("--strict", action="store_true",
@@ -52,21 +54,35 @@ def register(subparsers):
     p.set_defaults(func=run)
 
 
+def check_mesh_args(args) -> list:
+    """Every option and the output path(s), before any work: exit 2 naming the option."""
+    from ..gmsh_io import HEX_TYPES
+    check_skeleton_args(args)
+    check_block_args(args)
+    check_number("--order", args.order, 1, 10, integer=True)
+    if len(args.elements) not in (1, 3) or min(args.elements) < 1:
+        raise InputError(f"--elements takes N or 3 counts >= 1, got {args.elements}")
+    check_number("--grading", args.grading, -1, 1, lo_open=True, hi_open=True)
+    check_number("--geometry-order", args.geometry_order, 1, integer=True)
+    check_number("--optimise-below", args.optimise_below, 0, 1)
+    check_number("--quality-floor", args.quality_floor, 0, 1)
+    msh = Path(args.output).suffix.lower() == ".msh"
+    if msh and args.order not in HEX_TYPES:    # refused now, not after minutes of meshing
+        raise InputError(f"--order {args.order}: Gmsh .msh has hexahedra of order "
+                         f"{min(HEX_TYPES)}..{max(HEX_TYPES)} only; write .vtu for order {args.order}")
+    return output_paths(args, MESH_SUFFIXES, "mesh", boundary=not msh)
+
+
 def run(args):
     from ..intersections import self_intersections
     from ..mesher import mesh_blocks
     from ..mesher.core import ValidityError
-    from ..quality import element_quality, validity_counts, validity_warning
+    from ..quality import element_quality, validity_counts
     progress = Progress(args.quiet)
-    if not 1 <= args.order <= 10:
-        raise InputError(f"--order must be in 1..10, got {args.order}")
-    if len(args.elements) not in (1, 3) or min(args.elements) < 1:
-        raise InputError(f"--elements takes N or 3 counts >= 1, got {args.elements}")
-    if not -1 < args.grading < 1:
-        raise InputError(f"--grading must be in (-1, 1), got {args.grading}")
+    out = check_mesh_args(args)[0]
     elements = args.elements[0] if len(args.elements) == 1 else tuple(args.elements)
     sk = load_skeleton(args, progress)
-    surface, bs = surface_and_blocks(sk, args, progress)
+    frame, surface, bs = surface_and_blocks(sk, args, progress)
     fallback = {}
     with progress.stage("mesh"):
         try:
@@ -78,11 +94,14 @@ def run(args):
             Progress.warning(f"tubemesh mesh: {exc}")
             emit({"output": None, "error": str(exc), "seconds": progress.seconds}, args.json)
             return 1
+    if mesh.n_cells == 0:
+        raise InputError(f"{args.skeleton}: the mesh has no elements; nothing written")
+    mesh, bs = frame.mesh_to_world(mesh), frame.mesh_to_world(bs)
+    frame.report_to_world(fallback)
     with progress.stage("quality"):
         q = element_quality(mesh)
     with progress.stage("intersections"):
         crossings = self_intersections(mesh, blocks=bs)
-    out = Path(args.output)
     failed = args.strict and bool(q.n_invalid or crossings.count)
     if not failed:               # --strict never writes a mesh it fails (an earlier file is kept)
         with progress.stage("write"):
@@ -94,6 +113,15 @@ def run(args):
                "optimisation": optimisation_summary(fallback), "fallback": fallback_summary(fallback),
                "seconds": progress.seconds}
     emit(summary, args.json)
+    report_warnings(fallback, q, crossings, progress)
+    if failed:
+        progress.warning(f"--strict: {out} not written")
+    return 1 if failed else 0
+
+
+def report_warnings(fallback, q, crossings, progress):
+    """The fallback, validity and crossing lines on stderr (warnings even with --quiet)."""
+    from ..quality import validity_warning
     if fallback.get("optimisation_failed"):
         Progress.warning(f"the node optimisation could not certify every element "
                          f"({fallback['optimisation_failed'].splitlines()[0]}); this mesh uses the softening "
@@ -105,9 +133,6 @@ def run(args):
         progress.warning(validity_warning(q))
     if crossings.count:
         crossing_warning(crossings)
-    if failed:
-        progress.warning(f"--strict: {out} not written")
-    return 1 if failed else 0
 
 
 def crossing_warning(crossings):
@@ -148,12 +173,18 @@ def fallback_message(report: dict) -> str:
             "or --fallback if-needed: the node optimisation keeps the wall on the surface)")
 
 
-def write_mesh(mesh, out: Path):
-    """VTU/legacy VTK mesh + <stem>_boundary.vtu, or a Gmsh .msh with physical groups."""
+def mesh_writers(mesh, out) -> list:
+    """[(path, write(tmp_path))] for a mesh: a Gmsh .msh with physical groups, or the VTU /
+    legacy VTK mesh and its <stem>_boundary.vtu (which land together, see write_all)."""
+    out = Path(out)
     if out.suffix.lower() == ".msh":
         from ..gmsh_io import write_msh
-        write_msh(mesh, out)
-        return
+        return [(out, lambda tmp: write_msh(mesh, tmp))]
     from ..vtkio.hexmesh import boundary_to_vtk, write_vtu
-    write_vtu(mesh, out)
-    write_vtu(boundary_to_vtk(mesh), out.with_name(out.stem + "_boundary.vtu"))
+    return [(out, lambda tmp: write_vtu(mesh, tmp)),
+            (boundary_path(out), lambda tmp: write_vtu(boundary_to_vtk(mesh), tmp))]
+
+
+def write_mesh(mesh, out: Path):
+    """Write the mesh's file(s) atomically (mesh_writers, write_all)."""
+    write_all(mesh_writers(mesh, out))

@@ -5,8 +5,9 @@ Prints min / p5 / median / max of scaled_jacobian, min_det_j, jacobian_ratio and
 bounds of det J, tubemesh.validity): certified valid, certified invalid (det J <= 0 found) and
 uncertain. Also checks that the curved boundary does not cross itself between nodes
 (tubemesh.intersections; a warning names the blocks). Exit codes: 0 ok, 1 with --strict if any
-element is not certified valid (invalid or uncertain), 2 bad input (missing file, not an
-unstructured grid, non-hex cells).
+element is not certified valid (invalid or uncertain) or the boundary crosses itself (the same
+test as `tubemesh mesh --strict`), 2 bad input (missing file, not an unstructured grid, non-hex
+cells, a file VTK cannot parse).
 """
 from __future__ import annotations
 
@@ -22,7 +23,8 @@ def register(subparsers):
         description=__doc__.split("\n\n", 1)[1])
     p.add_argument("mesh", metavar="MESH.vtu", help="VTK unstructured grid of hexahedra (.vtu, .vtk)")
     p.add_argument("--strict", action="store_true",
-                   help="exit 1 if any element is not certified valid (invalid or uncertain)")
+                   help="exit 1 if any element is not certified valid (invalid or uncertain) or the boundary "
+                        "crosses itself (as mesh --strict)")
     add_common(p)
     p.set_defaults(func=run)
     return p
@@ -72,7 +74,8 @@ def run(args) -> int:
         crossing_warning(crossings)
     if q.n_invalid:
         progress.warning(validity_warning(q))
-    if args.strict and rep["invalid"]:
-        progress.message(f"{rep['invalid']} element(s) not certified valid (--strict)")
+    if args.strict and (rep["invalid"] or crossings.count):
+        progress.message(f"{rep['invalid']} element(s) not certified valid, {crossings.count} boundary "
+                         "self-intersection(s) (--strict)")
         return 1
     return 0

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ..safety import check_number, check_output_path
 from . import InputError, Progress, add_common, emit
 
 
@@ -15,10 +16,12 @@ def register(subparsers):
     p.add_argument("input", help="surface, image or centerline file")
     p.add_argument("-o", "--output", required=True, help="skeleton file (.vtp, .vtk, .swc, .csv, .json)")
     p.add_argument("--target-triangles", type=int, default=10000,
-                   help="decimate larger surfaces to about this many triangles (0: never; default 10000)")
-    p.add_argument("--spacing", type=float, default=1.0, help="point spacing in local radii (default 1)")
+                   help="decimate larger surfaces to about this many triangles, >= 0 (0: never; default 10000)")
+    p.add_argument("--spacing", type=float, default=1.0, help="point spacing in local radii, > 0 (default 1)")
     p.add_argument("--prune-length", type=float, default=1.0,
-                   help="remove terminal branches sticking out less than this many radii (default 1)")
+                   help="remove terminal branches sticking out less than this many radii, >= 0 (default 1)")
+    p.add_argument("--radius-array", default=None, help="for a centerline: name of its radius point array "
+                   "(default: Radius, radius, radii, MaximumInscribedSphereRadius)")
     p.add_argument("--threshold", type=float, default=None, help="iso-value for images (level set: 0)")
     p.add_argument("--label", type=int, default=None, help="label value to extract from a label image")
     add_common(p)
@@ -26,38 +29,58 @@ def register(subparsers):
     return p
 
 
-def run(args):
-    from ..filters.skeleton_from_surface import extract_skeleton, is_centerline
-    from ..skeleton import SkeletonError
-    from ..vtkio.skeleton_io import read_polydata, write_skeleton
+def check_skeleton_command_args(args):
+    """Options and output path before any work (exit 2)."""
+    from ._common import SKELETON_SUFFIXES
+    if not Path(args.input).is_file():
+        raise InputError(f"{args.input}: no such file")
+    check_number("--target-triangles", args.target_triangles, 0, integer=True)
+    check_number("--spacing", args.spacing, 0, lo_open=True)
+    check_number("--prune-length", args.prune_length, 0)
+    check_number("--threshold", args.threshold)
+    if args.radius_array is not None and not args.radius_array.strip():
+        raise InputError("--radius-array must name a point array, got an empty string")
+    return check_output_path(args.output, SKELETON_SUFFIXES, inputs=[args.input], what="skeleton")
+
+
+def read_input(path):
+    """(data, kind) of a surface, image or centerline file. Polylines without polygons are a
+    centerline, whatever their arrays: without a radius array that is the error (not "the
+    surface has no polygons")."""
+    from ..filters.skeleton_from_surface import is_centerline
+    from ..vtkio.skeleton_io import read_polydata
     from ..vtkio.surface_io import is_image_file, read_image, read_surface
+    if is_image_file(path):
+        return read_image(path), "image"
+    data = read_polydata(path) if path.suffix.lower() in (".vtp", ".vtk") else None
+    if data is not None and (is_centerline(data) or (data.GetNumberOfLines() and not data.GetNumberOfPolys())):
+        return data, "centerline"
+    return read_surface(path), "surface"
+
+
+def run(args):
+    from ..filters.skeleton_from_surface import extract_skeleton
+    from ..skeleton import SkeletonError
+    from ..vtkio.skeleton_io import polydata_to_skeleton, write_skeleton
+    from ._common import prefixed, write_all
 
     progress = Progress(args.quiet)
     path = Path(args.input)
-    if not path.exists():
-        raise InputError(f"{path}: no such file")
-    if args.spacing <= 0:
-        raise InputError(f"--spacing must be > 0 (got {args.spacing})")
+    out = check_skeleton_command_args(args)
     info = {}
     with progress.stage("read"):
-        if is_image_file(path):
-            data = read_image(path)
-            kind = "image"
-        else:
-            data = read_polydata(path) if path.suffix.lower() in (".vtp", ".vtk") else None
-            if data is not None and is_centerline(data):
-                kind = "centerline"
-            else:
-                data = read_surface(path)
-                kind = "surface"
+        data, kind = read_input(path)
     with progress.stage("skeleton" if kind != "centerline" else "centerline"):
         try:
-            sk = extract_skeleton(data, args.target_triangles, args.spacing, args.prune_length,
-                                  args.threshold, args.label, info=info, name=path.stem)
+            if kind == "centerline":
+                sk = polydata_to_skeleton(data, args.radius_array, name=path.stem).validate()
+            else:
+                sk = extract_skeleton(data, args.target_triangles, args.spacing, args.prune_length,
+                                      args.threshold, args.label, info=info, name=path.stem)
         except SkeletonError as exc:
-            raise InputError(str(exc)) from None
+            raise InputError(prefixed(path, exc)) from None
     with progress.stage("write"):
-        write_skeleton(sk, args.output)
+        write_all([(out, lambda tmp: write_skeleton(sk, tmp))])
     summary = {"input": str(path), "kind": kind, "output": str(args.output), **sk.summary()}
     summary.update({k: v for k, v in info.items() if k != "area_history"})
     summary["seconds"] = progress.seconds

@@ -2,7 +2,8 @@
 from __future__ import annotations
 
 from . import Progress, add_common, emit
-from ._common import add_skeleton_args, load_skeleton
+from ..safety import check_number, check_output_path
+from ._common import SURFACE_SUFFIXES, add_skeleton_args, check_skeleton_args, load_skeleton, output_paths, write_all
 
 
 def register(subparsers):
@@ -11,32 +12,52 @@ def register(subparsers):
                                           "on a grid and contour it (VTP/STL/VTK by extension).")
     add_skeleton_args(p)
     p.add_argument("-o", "--output", required=True, help="surface file (.vtp, .stl, .vtk)")
-    p.add_argument("--spacing", type=float, default=0.0, help="grid spacing (default: smallest radius / 4)")
+    p.add_argument("--spacing", type=float, default=0.0, help="grid spacing, a length in the skeleton's units, "
+                   ">= 0 (default 0: smallest radius / 4)")
     p.add_argument("--field", default=None, help="also write the sampled field as .vti")
     add_common(p)
     p.set_defaults(func=run)
 
 
+def check_surface_args(args) -> list:
+    """Options and output paths before any work (exit 2): --spacing is a world length, >= 0."""
+    check_skeleton_args(args)
+    check_number("--spacing", args.spacing, 0)
+    outs = output_paths(args, SURFACE_SUFFIXES, "surface")
+    if args.field:
+        outs.append(check_output_path(args.field, (".vti",), inputs=[args.skeleton], what="sampled field",
+                                      option="--field"))
+    return outs
+
+
 def run(args):
     from ..filters.convolution_source import ConvolutionSurfaceSource
+    from ..vtkio.errors import update_filter
     from ..vtkio.skeleton_io import skeleton_to_polydata, write_polydata
     progress = Progress(args.quiet)
+    outs = check_surface_args(args)
     sk = load_skeleton(args, progress)
     with progress.stage("surface"):
-        f = ConvolutionSurfaceSource()
+        f = ConvolutionSurfaceSource()           # samples and contours in the local frame
         f.SetInputDataObject(0, skeleton_to_polydata(sk))
         f.SetIsoValue(args.iso)
         f.SetSampleSpacing(args.spacing)
-        f.Update()
+        update_filter(f, str(args.skeleton))      # an empty surface is an error there, not an output
         surf = f.GetOutputDataObject(0)
+    writers = [(outs[0], lambda tmp: write_polydata(surf, tmp))]
+    if args.field:
+        writers.append((outs[1], lambda tmp: write_image(f.GetOutputDataObject(1), tmp)))
     with progress.stage("write"):
-        write_polydata(surf, args.output)
-        if args.field:
-            from vtkmodules.vtkIOXML import vtkXMLImageDataWriter
-            w = vtkXMLImageDataWriter()
-            w.SetFileName(args.field)
-            w.SetInputData(f.GetOutputDataObject(1))
-            w.Write()
+        write_all(writers)
     emit({"output": args.output, "triangles": surf.GetNumberOfCells(), "points": surf.GetNumberOfPoints(),
           "seconds": progress.seconds}, args.json)
     return 0
+
+
+def write_image(image, path):
+    from vtkmodules.vtkIOXML import vtkXMLImageDataWriter
+    from ..vtkio.errors import run_vtk
+    w = vtkXMLImageDataWriter()
+    w.SetFileName(str(path))
+    w.SetInputData(image)
+    run_vtk(w, f"could not write {path}", "Write")

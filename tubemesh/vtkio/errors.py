@@ -67,3 +67,24 @@ def run_vtk(algorithm, what: str, method: str = "Update"):
         error = OSError if method == "Write" else VTKError
         raise error(f"{what}: {cause or 'VTK could not ' + method.lower() + ' it'}")
     return result
+
+
+def update_filter(algorithm, what: str):
+    """Update a tubemesh filter (tubemesh.filters) with VTK's messages captured; raise VTKError
+    "{what}: {the filter's one line}" if it failed (its ErrorEvent text, see filters._errors)."""
+    from vtkmodules.util import vtkConstants
+    from vtkmodules.util.misc import calldata_type
+    from vtkmodules.vtkCommonCore import vtkCommand
+    messages = []
+
+    @calldata_type(vtkConstants.VTK_STRING)
+    def on_error(obj, event, text):
+        messages.append(str(text))
+    tag = algorithm.AddObserver(vtkCommand.ErrorEvent, on_error)
+    try:
+        with captured_vtk_errors() as text:
+            ok = algorithm.Update()
+    finally:
+        algorithm.RemoveObserver(tag)
+    if messages or not ok:
+        raise VTKError(f"{what}: {messages[0] if messages else first_error(text[0]) or 'the filter failed'}")
