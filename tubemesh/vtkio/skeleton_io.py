@@ -23,13 +23,13 @@ def polydata_to_skeleton(poly, radius_array: str | None = None, merge_tol: float
     if arr is None:
         have = [pd.GetArrayName(i) for i in range(pd.GetNumberOfArrays())]
         raise SkeletonError(
-            f"{name}: no radius point array (looked for {', '.join(n for n in names if n)}; "
+            f"no radius point array (looked for {', '.join(n for n in names if n)}; "
             f"the data has {have or 'no point arrays'}); name yours with radius_array=/--radius-array")
     radii = from_vtk_array(arr).astype(float).reshape(len(points_of(poly)), -1)[:, 0]
     offsets, conn = cells_of(poly.GetLines())
     lines = np.split(conn, offsets[1:-1]) if len(offsets) > 1 else []
     if not lines:
-        raise SkeletonError(f"{name}: the polydata has no lines; a skeleton needs polylines")
+        raise SkeletonError("the polydata has no lines; a skeleton needs polylines")
     return Skeleton.from_polylines(points_of(poly), radii, lines, merge_tol=merge_tol, name=name)
 
 
