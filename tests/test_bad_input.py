@@ -269,3 +269,13 @@ def test_surface_of_a_far_skeleton_is_not_empty(files, tmp_path, capfd):
         assert main(["surface", str(src), "-o", str(tmp_path / "s.vtp"), "-q", "--json"]) == 0
         counts.append(json.loads(capfd.readouterr().out)["triangles"])
     assert counts[0] > 500 and abs(counts[1] - counts[0]) <= 0.02 * counts[0]
+
+
+def test_quality_strict_fails_crossing_walls_like_mesh_strict(tmp_path, capfd):
+    """quality --strict passed a mesh whose walls cross while mesh --strict failed it."""
+    from tests.core.test_intersections import _two_tubes
+    from tubemesh.vtkio.hexmesh import write_vtu
+    write_vtu(_two_tubes([1.5, 0.0, 3.0], n_segments=4, length=4.0)[0], tmp_path / "two.vtu")
+    assert main(["quality", str(tmp_path / "two.vtu"), "-q"]) == 0
+    assert main(["quality", str(tmp_path / "two.vtu"), "-q", "--strict"]) == 1
+    assert "Traceback" not in capfd.readouterr().err
