@@ -35,12 +35,13 @@ from _common import parse_range  # noqa: E402
 
 def run_case(name, sk, ns, ps, stats, floor=None, plain=False, fallback=None):
     from tubemesh.mesher import mesh_blocks
-    from tubemesh.pipeline import block_structure, convolution_surface
+    from tubemesh.pipeline import local_surface_and_blocks
     from tubemesh.quality import INVALID, _grid_samples, element_quality
     t0 = time.perf_counter()
     try:
-        surf = convolution_surface(sk)
-        bs = block_structure(sk, surf)
+        # in the skeleton's local frame, as tubemesh mesh and the filters work
+        frame, surf, bs = local_surface_and_blocks(sk)
+        r_max = float(sk.radii.max()) / frame.scale
     except Exception as exc:  # noqa: BLE001 - report, do not stop
         print(f"{name:24s} blocks FAILED: {str(exc)[:100]}")
         return
@@ -82,7 +83,7 @@ def run_case(name, sk, ns, ps, stats, floor=None, plain=False, fallback=None):
             s["unc"] += max(unc, 0)
             s["mv"] += rep.get("moved_wall_nodes", 0)
             s["wn"] += rep.get("wall_nodes", 0) or 1
-            s["off"].append(rep.get("max_wall_offset", 0.0) / float(sk.radii.max()))
+            s["off"].append(rep.get("max_wall_offset", 0.0) / r_max)
             s["fb"] += rep.get("fallback_blocks", 0)
             s["nb"] += bs.n_blocks
             s["bad"] += max(bad, 0)

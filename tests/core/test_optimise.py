@@ -44,6 +44,65 @@ def test_shape_energy_stays_finite_for_strongly_inverted_samples():
     assert np.isfinite(mu).all() and np.isfinite(dA).all() and mu[0] > 1e10
 
 
+def test_size_term_is_zero_at_the_target_and_its_gradient_is_exact():
+    """s = (rho + 1/rho) / 2 - 1, rho = sigma / tau_target: 0 where det T equals the target,
+    growing both ways (the shape term alone is blind to an element shrinking)."""
+    rng = np.random.default_rng(5)
+    m = 40
+    lengths = rng.uniform(0.5, 2.0, (3, m))
+    A = rng.normal(size=(3, 3, m))
+    tau = opt.shape_energy(A, 1.0 / lengths, 1e-12)[2]
+    A[:, 0] *= np.sign(tau)                                   # positive tau everywhere
+    tau = np.abs(tau)
+    s = opt.shape_energy(A, 1.0 / lengths, 1e-12, 1.0 / tau)[3]
+    np.testing.assert_allclose(s, 0.0, atol=1e-9)
+    s_half = opt.shape_energy(A, 1.0 / lengths, 1e-12, 2.0 / tau)[3]        # det at half the target
+    np.testing.assert_allclose(s_half, 0.25, rtol=1e-6)
+    target = 1.0 / rng.uniform(0.2, 2.0, m)
+    for delta in (0.3, 1e-3):
+        _, _, _, s, dS = opt.shape_energy(A, 1.0 / lengths, delta, target)
+        dX = rng.normal(size=A.shape)
+        h = 1e-6
+        fd = (opt.shape_energy(A + h * dX, 1.0 / lengths, delta, target)[3]
+              - opt.shape_energy(A - h * dX, 1.0 / lengths, delta, target)[3]) / (2 * h)
+        np.testing.assert_allclose(np.einsum("xam,xam->m", dS, dX), fd, rtol=1e-5, atol=1e-7 * np.abs(fd).max())
+
+
+def _curved_hexes(p, n=3, seed=0):
+    """n order-p hexes of a row, their shared nodes, randomly perturbed (some folded)."""
+    from tubemesh.lagrange import hex_ijk
+    rng = np.random.default_rng(seed)
+    ijk = hex_ijk(p) / p
+    X = np.concatenate([ijk + [e, 0, 0] for e in range(n)])
+    pts, inv = np.unique(np.round(X, 9), axis=0, return_inverse=True)
+    cells = inv.reshape(n, -1)
+    pts = pts * [1.0, 0.7, 1.3] + rng.normal(scale=0.12, size=pts.shape)
+    return pts, cells
+
+
+def test_coefficient_barrier_bounds_like_the_certificate_and_its_gradient_is_exact():
+    """The barrier's coefficients are those the certificate bounds det J with (its level-0
+    lower bound), and the gradient of the penalty matches central differences."""
+    from tubemesh.validity import certify
+    p = 3
+    pts, cells = _curved_hexes(p)
+    D, C = opt._tables(p, False, 0)
+    slot = np.arange(len(pts))
+    bar = opt._CoefficientBarrier(cells, D, C, opt.corner_index(p), pts, slot, 1.0, p)
+    b, _ = bar.coefficients(pts)
+    lower = (b / bar.inv_scale).reshape(-1, len(cells)).min(0)
+    cb = certify(pts, cells, p, max_depth=0)
+    np.testing.assert_allclose(lower, cb.det_lower, rtol=1e-8, atol=1e-10 * np.abs(cb.det_max).max())
+    assert (lower < opt.COEFF_TARGET / bar.inv_scale).any()          # the penalty is active
+    f, g, worst = bar.energy(pts, 0.0)
+    assert f > 0 and np.isclose(worst, b.min())
+    rng = np.random.default_rng(1)
+    dX = rng.normal(size=pts.shape)
+    h = 1e-6
+    fd = (bar.energy(pts + h * dX, 0.0)[0] - bar.energy(pts - h * dX, 0.0)[0]) / (2 * h)
+    assert np.isclose((g * dX).sum(), fd, rtol=1e-5)
+
+
 def test_minimise_in_box_finds_the_constrained_minimum_of_a_quadratic():
     rng = np.random.default_rng(0)
     n = 40

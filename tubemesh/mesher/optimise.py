@@ -22,9 +22,14 @@ metric 303 for the distortion measure):
   orthogonal with the straight element's aspect ratio (scaled Jacobian 1), so graded wall layers
   are not pushed toward cubes. sigma = (tau + sqrt(tau^2 + 4 delta^2)) / 2 with tau = det T keeps
   the energy finite for inverted starts (untangling phase, delta from the worst tau) and becomes
-  a barrier (delta tiny) once every sample is positive. Samples: p + 1 Gauss-Lobatto points per
-  axis in a first round; more, with the equispaced nodes, in later ones; and a dense grid in the
-  elements an earlier round left not certified valid (a fold that hid between the samples).
+  a barrier (delta tiny) once every sample is positive. Plus SIZE_WEIGHT x (rho + 1/rho)/2 - 1,
+  rho = sigma / the straight element's tau (the Jacobian ratio Gmsh's optimiser bounds): the
+  shape term alone is scale-invariant and let sliding wall nodes crush a wall face to a sliver.
+  Samples: p + 1 Gauss-Lobatto points per axis in a first round; more, with the equispaced nodes,
+  in later ones.
+- In the elements an earlier round left not certified valid (a fold that hid between the
+  samples): a penalty on the Bernstein coefficients of det J themselves (the certificate's
+  bound; _CoefficientBarrier), so the optimiser sees what the acceptance test sees.
 - Analytic gradient, vectorised over elements and samples (one matrix product per sample set);
   a projected L-BFGS in the box of allowed moves, unknowns Jacobi-scaled. Acceptance is the
   caller's: the Bernstein certificate (tubemesh.validity).
@@ -63,10 +68,21 @@ SAMPLES_BEYOND_ORDER = 1
 #: samples per call of shape_energy: its ~100 temporaries then stay in cache (3x faster than
 #: one call over a whole patch of 40k samples)
 SAMPLE_CHUNK = 8192
-#: Gauss-Lobatto points per axis of the dense samples, times p
-DENSE_SAMPLES = 3
 #: delta of the regularised determinant once every sample is positive (barrier phase)
 BARRIER_DELTA = 1e-6
+#: weight of the size term (Jacobian ratio to the straight element) beside the shape term:
+#: the shape metric alone is scale-invariant, so the wall nodes' sliding could shrink an
+#: element's wall face to a sliver at no cost (SynthAorta 2, n = 2, p = 3: an edge 4.6 -> 0.3)
+SIZE_WEIGHT = 0.1
+#: Bernstein coefficients of det J (relative to the straight element's mean det J) below
+#: COEFF_TARGET are penalised with BARRIER_WEIGHT in the elements an earlier round left not
+#: certified valid: the certificate's own bound, so the fold cannot hide between samples (with
+#: samples alone SynthAorta 2, 7, 9, 12, 15 at n = 2, p = 3 ended with positive samples and a
+#: fold between them; with the barrier they certify; 0.02 and 0.1 gave alike minima)
+COEFF_TARGET = 0.1
+BARRIER_WEIGHT = 10.0
+#: smallest straight-element tau a size target may ask for
+TAU_TARGET_FLOOR = 0.05
 
 
 @dataclass
@@ -124,8 +140,10 @@ def sample_axis(p: int, samples: int) -> np.ndarray:
 def _tables(p: int, lobatto: bool, samples: int) -> tuple:
     """Derivative tables of the order-p hex written in its interpolation nodes: D (3, Q, n)
     (dN_n/dxi_a at the Q sample points of sample_axis, n = (p+1)^3 in tubemesh order) and C
-    (3, Q, 8), the same for the trilinear corner element (corners in corner_index order)."""
-    t = sample_axis(p, samples)
+    (3, Q, 8), the same for the trilinear corner element (corners in corner_index order).
+    samples = 0: the certificate's (3p)^3 grid (bernstein.sample_nodes(3p - 1), axes k, j, i)."""
+    from .. import bernstein
+    t = bernstein.sample_nodes(3 * p - 1) if samples == 0 else sample_axis(p, samples)
     k, j, i = np.meshgrid(t, t, t, indexing="ij")
     xi = np.c_[i.ravel(), j.ravel(), k.ravel()]
     D = hex_basis(p, xi, derivative=True, nodes=gauss_lobatto_nodes(p) if lobatto else None)[1]
@@ -156,12 +174,16 @@ def corner_index(p: int) -> np.ndarray:
     return c[:, 0] + (p + 1) * (c[:, 1] + (p + 1) * c[:, 2])
 
 
-def shape_energy(A: np.ndarray, inv_lengths: np.ndarray, delta: float) -> tuple:
+def shape_energy(A: np.ndarray, inv_lengths: np.ndarray, delta: float, inv_tau_target=None) -> tuple:
     """Shape distortion of Jacobians against diagonal targets, and its derivative.
 
     A: (3, 3, m) dx/dxi, A[x, a] = dx_x/dxi_a; inv_lengths: (3, m) inverse target column
-    lengths; delta: regularisation of the determinant.
-    Returns mu (m,) = |T|^2 / (3 sigma^(2/3)) - 1, dmu/dA (3, 3, m), tau = det T (m,).
+    lengths; delta: regularisation of the determinant; inv_tau_target: None or (m,) 1 / the
+    target tau (the straight element's).
+    Returns mu (m,) = |T|^2 / (3 sigma^(2/3)) - 1, dmu/dA (3, 3, m), tau = det T (m,); with
+    inv_tau_target also the size distortion s (m,) = (rho + 1/rho) / 2 - 1, rho = sigma /
+    tau_target (the Jacobian ratio to the straight element's, as Gmsh's optimiser bounds it),
+    and ds/dA (3, 3, m).
     """
     T = A * inv_lengths[None]
     (a0, b0, c0), (a1, b1, c1), (a2, b2, c2) = T                   # columns t0 = a, t1 = b, t2 = c
@@ -184,7 +206,17 @@ def shape_energy(A: np.ndarray, inv_lengths: np.ndarray, delta: float) -> tuple:
         dT[x, 0] = (c_t * T[x, 0] - c_k * k0[x]) * inv_lengths[0]
         dT[x, 1] = (c_t * T[x, 1] - c_k * k1[x]) * inv_lengths[1]
         dT[x, 2] = (c_t * T[x, 2] - c_k * k2[x]) * inv_lengths[2]
-    return mu, dT, tau
+    if inv_tau_target is None:
+        return mu, dT, tau
+    rho = sigma * inv_tau_target
+    size = 0.5 * (rho + 1.0 / rho) - 1.0
+    ds_dtau = 0.5 * (1.0 - 1.0 / (rho * rho)) * inv_tau_target * 0.5 * (1.0 + tau / root)
+    dS = np.empty_like(T)
+    for x in range(3):
+        dS[x, 0] = ds_dtau * k0[x] * inv_lengths[0]
+        dS[x, 1] = ds_dtau * k1[x] * inv_lengths[1]
+        dS[x, 2] = ds_dtau * k2[x] * inv_lengths[2]
+    return mu, dT, tau, size, dS
 
 
 def patch_of(cells: np.ndarray, n_points: int, seeds: np.ndarray, layers: int) -> np.ndarray:
@@ -216,6 +248,10 @@ class _Samples:
         # straight element's column lengths at the samples: the target W
         Lc = np.einsum("ecx,aqc->xaqe", Y[cells[:, corner]], C)
         self.inv_lengths = 1.0 / np.maximum(np.linalg.norm(Lc, axis=0), 1e-300).reshape(3, Q * k)
+        # the straight element's tau at the samples: the size target (floored: a straight
+        # element folded at a sample must not ask the curved one to fold too)
+        det_lin = np.linalg.det(Lc.transpose(2, 3, 0, 1)).reshape(Q * k)
+        self.inv_tau_target = 1.0 / np.maximum(det_lin * self.inv_lengths.prod(0), TAU_TARGET_FLOOR)
         s = slot[self.cellsT].ravel()                                   # (node, element) order
         keep = s >= 0
         self.scatter = sp.csr_matrix((np.ones(int(keep.sum())), (s[keep], np.flatnonzero(keep))),
@@ -237,16 +273,67 @@ class _Samples:
     def energy(self, Y, delta):
         """Sum of weight mu^2, its gradient (m, 3) on the moving nodes, the worst tau."""
         A = self.jacobians(Y)
-        mu, dA, tau = np.empty(A.shape[-1]), np.empty_like(A), np.empty(A.shape[-1])
-        for s in range(0, A.shape[-1], SAMPLE_CHUNK):
+        m = A.shape[-1]
+        mu, dA, tau, size, dS = np.empty(m), np.empty_like(A), np.empty(m), np.empty(m), np.empty_like(A)
+        for s in range(0, m, SAMPLE_CHUNK):
             c = slice(s, s + SAMPLE_CHUNK)
-            mu[c], dA[..., c], tau[c] = shape_energy(A[..., c], self.inv_lengths[:, c], delta)
-        f = self.weight * float((mu * mu).sum())
+            mu[c], dA[..., c], tau[c], size[c], dS[..., c] = shape_energy(
+                A[..., c], self.inv_lengths[:, c], delta, self.inv_tau_target[c])
+        f = self.weight * float((mu * mu).sum() + SIZE_WEIGHT * size.sum())
         dA *= 2.0 * self.weight * mu
+        dA += (self.weight * SIZE_WEIGHT) * dS
         n, k = self.cellsT.shape
         dA = dA.reshape(3, 3, self.Q, k).transpose(1, 2, 3, 0).reshape(3 * self.Q, k * 3)
         gX = self.DmT @ dA                                   # (n, 3k): [node, (e, x)]
         return f, self.scatter @ gX.reshape(n * k, 3), float(tau.min())
+
+
+class _CoefficientBarrier(_Samples):
+    """A penalty on the Bernstein coefficients of det J of a set of elements: the certificate's
+    own lower bound (tubemesh.validity), so a fold cannot hide between samples.
+
+    det J is sampled on the certificate's (3p)^3 Chebyshev-Lobatto grid (D, C from _tables
+    with bernstein=True), transformed per axis to its coefficients b, and each coefficient below
+    COEFF_TARGET x the element's straight det J (its mean over the grid) costs
+    BARRIER_WEIGHT (COEFF_TARGET - b / det_straight)^2: C1, bounded for tangled starts."""
+
+    def __init__(self, cells, D, C, corner, Y, slot, weight, p):
+        super().__init__(cells, D, C, corner, Y, slot, weight)
+        from .. import bernstein
+        k = cells.shape[0]
+        self.M = bernstein.from_samples(3 * p - 1)
+        self.n = 3 * p
+        Lc = np.einsum("ecx,aqc->xaqe", Y[cells[:, corner]], C)
+        det_lin = np.linalg.det(Lc.transpose(2, 3, 0, 1))               # (Q, k)
+        self.inv_scale = 1.0 / np.maximum(np.abs(det_lin).mean(0), 1e-300)   # (k,)
+
+    def coefficients(self, Y):
+        """(n, n, n, k) Bernstein coefficients of det J / straight det, and the Jacobians and
+        their cofactors at the grid (3, 3, Q k)."""
+        from .. import bernstein
+        A = self.jacobians(Y)
+        (a0, b0, c0), (a1, b1, c1), (a2, b2, c2) = A      # columns a, b, c as in shape_energy
+        k0 = (b1 * c2 - b2 * c1, b2 * c0 - b0 * c2, b0 * c1 - b1 * c0)
+        k1 = (c1 * a2 - c2 * a1, c2 * a0 - c0 * a2, c0 * a1 - c1 * a0)
+        k2 = (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
+        cof = np.array([[k0[x], k1[x], k2[x]] for x in range(3)])   # d det / dA[x, a]
+        det = (A[:, 0] * cof[:, 0]).sum(0)                  # Laplace along column a
+        n, k = self.n, self.cellsT.shape[1]
+        b = bernstein.per_axis(self.M, det.reshape(n, n, n, k)) * self.inv_scale
+        return b, cof
+
+    def energy(self, Y, delta):
+        from .. import bernstein
+        b, cof = self.coefficients(Y)
+        viol = np.maximum(COEFF_TARGET - b, 0.0)
+        f = BARRIER_WEIGHT * float((viol * viol).sum())
+        db = (-2.0 * BARRIER_WEIGHT) * viol * self.inv_scale
+        dd = bernstein.per_axis(np.ascontiguousarray(self.M.T), db).reshape(-1)   # adjoint of the transform
+        dA = cof * dd
+        n, k = self.cellsT.shape
+        dA = dA.reshape(3, 3, self.Q, k).transpose(1, 2, 3, 0).reshape(3 * self.Q, k * 3)
+        gX = self.DmT @ dA
+        return f, self.scatter @ gX.reshape(n * k, 3), float(b.min())
 
 
 class _Problem:
@@ -280,7 +367,8 @@ class _Problem:
             de = pos[np.asarray(dense)]
             de = np.unique(de[de >= 0])
             if de.size:
-                self.sets.append(_Samples(self.cells[de], *dense_tables, corner, self.Y, slot, weight))
+                self.sets.append(_CoefficientBarrier(self.cells[de], *dense_tables, corner, self.Y, slot, weight,
+                                                     round(np.cbrt(self.cells.shape[1])) - 1))
         # Jacobi scaling of the unknowns: a node's move in units of 1 / |dT/dx| (how strongly the
         # samples around it react), so nodes shared by many elements and interior nodes step alike
         self.scale = 1.0 / np.sqrt(np.maximum(self.sets[0].sensitivity(), 1e-300))
@@ -464,9 +552,9 @@ def optimise_nodes(points, cells, order, constraints: NodeConstraints, surface, 
     project_to_surface, iso); elements: (ne,) int, the patch; tol: |f - iso| projection
     tolerance; lobatto: the wall interpolates the surface at Gauss-Lobatto points (p >= 3);
     samples: Gauss-Lobatto sample points per axis (default p + SAMPLES_BEYOND_ORDER; the
-    equispaced nodes are sampled too); dense: None or (k,) elements sampled densely besides
-    (DENSE_SAMPLES per axis, e.g. those an earlier round left not certified valid: a fold that
-    hides between the samples of one round is seen by the next).
+    equispaced nodes are sampled too); dense: None or (k,) elements whose Bernstein
+    coefficients of det J are held up besides (_CoefficientBarrier; those an earlier round left
+    not certified valid: a fold that hides between the samples of one round is seen by the next).
     Returns (points (N, 3), OptimisationReport). Nodes outside the patch are untouched.
     """
     p = int(order)
@@ -477,7 +565,7 @@ def optimise_nodes(points, cells, order, constraints: NodeConstraints, surface, 
         return np.array(points, float), rep
     lob = bool(lobatto and p >= 3)
     D, C = _tables(p, lob, int(samples or p + SAMPLES_BEYOND_ORDER))
-    Dd, Cd = _tables(p, lob, DENSE_SAMPLES * p)
+    Dd, Cd = _tables(p, lob, 0)
     Y = to_interpolation_nodes(np.asarray(points, float), cells[elements], p, lobatto)
     h = MOVE_BOX * node_sizes(Y, cells[elements], p)
     pr = _Problem(Y, cells, elements, constraints.kind, constraints.normal, (D, C), (Dd, Cd), corner_index(p), h,
