@@ -213,6 +213,32 @@ def test_a_junction_the_optimisation_cannot_fix_is_refused_naming_the_block(y60,
     assert element_quality(mesh).n_invalid == 0
 
 
+def test_a_quality_round_that_lowers_the_minimum_is_undone(y60, monkeypatch):
+    """Once every element is valid, further rounds only raise the worst scaled Jacobian: a round
+    that lowers it (here: one that scrambles its patch) leaves the mesh of the round before."""
+    _, surf, bs = y60
+    import tubemesh.mesher.optimise as mod
+    real = mod.optimise_nodes
+    after_first = {}
+
+    def first_real_then_scramble(points, cells, order, constraints, surface, elements, tol, **kw):
+        if not after_first:
+            out, rep = real(points, cells, order, constraints, surface, elements, tol, **kw)
+            after_first["points"] = out.copy()
+            return out, rep
+        out = np.array(points, float)
+        nodes = np.unique(cells[elements])
+        free = nodes[constraints.kind[nodes] == mod.FREE]
+        out[free] += np.random.default_rng(0).normal(scale=0.3, size=(len(free), 3))
+        return out, mod.OptimisationReport(patch_elements=len(elements))
+    monkeypatch.setattr(mod, "optimise_nodes", first_real_then_scramble)
+    rep = {}
+    mesh = mesh_blocks(bs, surf, order=3, elements=2, report=rep, optimise_below=0.99)
+    assert rep["optimise_rounds"] == 1 and "optimisation_failed" not in rep
+    np.testing.assert_array_equal(mesh.points, after_first["points"])
+    assert element_quality(mesh).n_invalid == 0
+
+
 def test_boundary_constraints_kinds_and_cap_normals():
     from tubemesh import pipeline
     from tubemesh.skeleton import straight_tube

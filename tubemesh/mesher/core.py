@@ -22,8 +22,10 @@ Stages (paper Sec. 3.2-3.4), all vectorised over edges / faces / blocks:
              of det J) or their scaled Jacobian is below optimise_below, the nodes of a patch
              around them move (optimise.py): interior nodes freely, wall nodes on the surface,
              cap nodes in their plane; the patch grows and the samples get denser while any
-             element stays not valid (PATCH_LAYERS, ROUND_SAMPLES), and ValidityError names the
-             block if one still is. The typical case is a thin branch whose first blocks after a
+             element stays not valid (PATCH_LAYERS, ROUND_SAMPLES; those elements then get a
+             barrier on their Bernstein coefficients), and ValidityError names the block if one
+             still is. Once all are valid, the remaining rounds raise the worst scaled Jacobian
+             (QUALITY_LAYERS), each kept only if the minimum rises. The typical case is a thin branch whose first blocks after a
              junction port span the crease where it meets the trunk: the curved wall edge dips
              below the straight one, beyond the opposite block face.
              Optional instead (fallback="always"; "if-needed", the default, when the optimisation fails): the failing block's most strongly bending wall
@@ -89,6 +91,11 @@ OPTIMISE_BELOW = 0.3
 #: between the samples of one round, e.g. on a wall edge between two nodes, is seen by a later one)
 PATCH_LAYERS = (1, 2, 2, 3)
 ROUND_SAMPLES = (1, 2, 2, 2)
+#: once every element is certified valid, the remaining rounds only raise the worst scaled
+#: Jacobian (below OPTIMISE_BELOW): one layer around those elements and p + 1 samples per axis
+#: (SynthAorta 11, n = 2, p = 3: min SJ 0.083 -> 0.420 in 4 s; with 2 layers and p + 2 samples
+#: 0.206 in 23 s, the patch objective trading its worst element for the many others)
+QUALITY_LAYERS = 1
 
 
 def _element_checks(points, cells, p):
@@ -353,24 +360,34 @@ def _optimise(points, cells, p, qf, qi, surface, tol, lobatto, below, bs, block_
     moved = np.zeros(len(points), bool)
     dense = np.empty(0, np.int64)
     for rnd, layers in enumerate(PATCH_LAYERS):
+        # once every element is valid, a round only raises the worst scaled Jacobian: it is
+        # kept if the mesh stays valid and its minimum rises, else undone (the patch objective
+        # is a sum: it may trade one element's quality for its neighbours')
+        start = points.copy()
+        undo = (ok.copy(), sj.copy()) if ok.all() else None
+        layers, extra = (QUALITY_LAYERS, 1) if undo is not None else (layers, ROUND_SAMPLES[rnd])
         patch = np.flatnonzero(patch_of(cells, len(points), np.flatnonzero(seeds), layers))
         new, rep = optimise_nodes(points, cells, p, con, surface, patch, tol, lobatto=lobatto,
-                                  samples=p + ROUND_SAMPLES[rnd], dense=dense)
-        moved |= np.linalg.norm(new - points, axis=1) > 0
-        info["optimise_max_move"] = max(info["optimise_max_move"], rep.max_move)
-        info["optimise_iterations"] += rep.iterations
+                                  samples=p + extra, dense=dense)
         points[:] = new
-        touched[patch] = True
         ok[patch], sj[patch] = _element_checks(points, cells[patch], p)
-        info["optimise_rounds"] = rnd + 1
         if progress is not None:
             progress("optimise", (rnd + 1) / len(PATCH_LAYERS))
-        if ok.all():
+        if undo is not None and (not ok.all() or sj.min() <= undo[1].min()):
+            points[:] = start
+            ok[:], sj[:] = undo
             break
-        # elements still not valid are sampled densely from now on (a fold between the samples
-        # of one round cannot hide there again)
+        moved |= np.linalg.norm(points - start, axis=1) > 0
+        info["optimise_max_move"] = max(info["optimise_max_move"], rep.max_move)
+        info["optimise_iterations"] += rep.iterations
+        touched[patch] = True
+        info["optimise_rounds"] = rnd + 1
+        if ok.all() and not (sj < below).any():
+            break
+        # elements still not valid get the coefficient barrier from now on (a fold between the
+        # samples of one round cannot hide there again)
         dense = np.union1d(dense, np.flatnonzero(~ok))
-        seeds = ~ok
+        seeds = ~ok if not ok.all() else sj < below
     info["optimised_elements"] = int(touched.sum())
     info["optimise_moved_nodes"] = int(moved.sum())
     if not ok.all():
