@@ -205,6 +205,7 @@ def write_vtu_for_mfem(mesh, path):
     cylinder at n = 4); uncompressed files always read.
     """
     from vtkmodules.vtkIOXML import vtkXMLUnstructuredGridWriter
+
     from tubemesh.vtkio.hexmesh import hexmesh_to_vtk
     w = vtkXMLUnstructuredGridWriter()
     w.SetInputData(hexmesh_to_vtk(mesh))

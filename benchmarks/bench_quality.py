@@ -64,6 +64,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
 
     from vtkmodules.vtkFiltersVerdict import vtkMeshQuality
+
     from tubemesh.filters.quality_metrics import QualityMetrics
     from tubemesh.vtkio.arrays import from_vtk_array
     from tubemesh.vtkio.hexmesh import hexmesh_to_vtk

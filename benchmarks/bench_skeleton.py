@@ -33,6 +33,7 @@ def sweep():
     """Robustness table: topology of each case for several decimation targets, each also
     under a random rotation, with the seconds of the extraction."""
     from scipy.spatial.transform import Rotation
+
     from tubemesh.vtkio.surface_io import load_triangles
     root = CASE.parents[1]
     rng = np.random.default_rng(0)

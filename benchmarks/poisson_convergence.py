@@ -48,8 +48,19 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import (CYL_L, CYL_R, Mesher, fit_rate, fmt, have, loglog_at, print_table,  # noqa: E402
-                     fallback_text, warn, write_vtu_for_mfem)
+from _common import (  # noqa: E402
+    CYL_L,
+    CYL_R,
+    Mesher,
+    fallback_text,
+    fit_rate,
+    fmt,
+    have,
+    loglog_at,
+    print_table,
+    warn,
+    write_vtu_for_mfem,
+)
 
 DOMAINS = ("cylinder", "torus", "y90", "aorta1")
 EXACT_ENERGY = math.pi * CYL_L * CYL_R ** 4 / 8.0

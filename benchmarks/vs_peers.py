@@ -46,8 +46,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import (SYNTHAORTA, fallback_text, fmt, have, mesh_with_report, print_table,  # noqa: E402
-                     skeleton_of, warn)
+from _common import SYNTHAORTA, fallback_text, fmt, have, mesh_with_report, print_table, skeleton_of, warn  # noqa: E402
 
 CASES = ("aorta1", "iliac")
 ISO = 0.1
@@ -117,9 +116,16 @@ def capped_surface(skeleton, caps, spacing, stl_path):
     skeleton edge; tails are clipped, the largest region kept, the cap holes filled.
     Returns (vtkPolyData, seconds, volume by vtkMassProperties, triangles).
     """
-    from vtkmodules.vtkFiltersCore import (vtkCleanPolyData, vtkClipPolyData, vtkMassProperties,
-                                           vtkPolyDataConnectivityFilter, vtkPolyDataNormals, vtkTriangleFilter)
+    from vtkmodules.vtkFiltersCore import (
+        vtkCleanPolyData,
+        vtkClipPolyData,
+        vtkMassProperties,
+        vtkPolyDataConnectivityFilter,
+        vtkPolyDataNormals,
+        vtkTriangleFilter,
+    )
     from vtkmodules.vtkFiltersModeling import vtkFillHolesFilter
+
     from tubemesh.convolution import rho_star
     from tubemesh.filters.convolution_source import ConvolutionSurfaceSource
     from tubemesh.vtkio.arrays import points_of, to_vtk_array
@@ -188,6 +194,7 @@ def boundary_stl(mesh, subdivisions, stl_path):
     only geometric floor. Returns (seconds, volume by vtkMassProperties, triangles, open edges).
     """
     from vtkmodules.vtkFiltersCore import vtkMassProperties
+
     from tubemesh.lagrange import equispaced_nodes, lagrange_basis
     from tubemesh.vtkio.skeleton_io import write_polydata
     from tubemesh.vtkio.surface_io import triangles_to_polydata

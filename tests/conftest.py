@@ -19,7 +19,7 @@ def case_path(*parts) -> Path:
 def vtk_errors_fail():
     """VTK prints errors and carries on; make any VTK error or warning fail the test."""
     try:
-        from vtkmodules.vtkCommonCore import vtkCommand, vtkOutputWindow, vtkObject
+        from vtkmodules.vtkCommonCore import vtkCommand, vtkOutputWindow
     except ImportError:  # core tests run without vtk
         yield
         return

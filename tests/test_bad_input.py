@@ -16,6 +16,7 @@ SENTINEL = b"an earlier good file\n"
 
 def _polyline_vtp(path, points, lines, radius=True):
     from vtkmodules.vtkCommonDataModel import vtkCellArray, vtkPolyData
+
     from tubemesh.vtkio.arrays import to_vtk_array, to_vtk_points
     from tubemesh.vtkio.skeleton_io import write_polydata
     poly = vtkPolyData()
@@ -212,6 +213,7 @@ def test_filter_fails_with_the_cli_line(files, capfd):
     from vtkmodules.util.misc import calldata_type
     from vtkmodules.vtkCommonCore import vtkCommand
     from vtkmodules.vtkIOXML import vtkXMLPolyDataReader
+
     from tubemesh.filters.hex_mesher import HighOrderHexMesher
     reader = vtkXMLPolyDataReader()
     reader.SetFileName(str(files / "norad.vtp"))

@@ -3,10 +3,10 @@
 The core (this package outside `tubemesh.vtkio` and `tubemesh.filters`) uses numpy and
 scipy only; `import tubemesh` never imports VTK.
 """
-from .skeleton import Skeleton, SkeletonError, straight_tube, star_junction
-from .surface import ImplicitSurface, Projection, ProjectionError
-from .hexmesh import HexMesh, MeshError
 from .blocks import BlockStructure, BlockStructureError
+from .hexmesh import HexMesh, MeshError
+from .skeleton import Skeleton, SkeletonError, star_junction, straight_tube
+from .surface import ImplicitSurface, Projection, ProjectionError
 
 __version__ = "0.1.0"
 __all__ = ["Skeleton", "SkeletonError", "straight_tube", "star_junction", "ImplicitSurface",

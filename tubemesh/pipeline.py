@@ -36,6 +36,7 @@ def beyond_caps(skeleton: Skeleton, points, iso: float = DEFAULT_ISO):
     domain the mesh fills.
     """
     import numpy as np
+
     from .convolution import rho_star
     x = np.asarray(points, float).reshape(-1, 3)
     ends, d = skeleton.end_directions()
@@ -57,6 +58,7 @@ def block_structure(skeleton: Skeleton, surface=None, iso: float = DEFAULT_ISO, 
     then refers to the first part.
     """
     import numpy as np
+
     from .blocks.builder import build_block_structure
     from .blocks.merge import merge_block_structures
     if surface is None:
@@ -85,6 +87,7 @@ def local_surface_and_blocks(skeleton: Skeleton, iso: float = DEFAULT_ISO, secon
     stage: optional callable name -> context manager wrapped around each stage (CLI progress).
     """
     from contextlib import nullcontext
+
     from .frame import LocalFrame
     seconds = {} if seconds is None else seconds
     stage = stage or (lambda name: nullcontext())

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tubemesh.lagrange import gauss_legendre_01, hex_basis, equispaced_nodes, lagrange_basis, quad_ij
+from tubemesh.lagrange import equispaced_nodes, gauss_legendre_01, hex_basis, lagrange_basis, quad_ij
 
 
 def jacobian_dets(mesh, n_gauss=None, nodal=True):

@@ -161,6 +161,7 @@ def test_curved_placement_makes_the_3to1_side_branch_valid_without_the_fallback(
     from tubemesh import pipeline
     from tubemesh.mesher import mesh_blocks
     from tubemesh.quality import element_quality
+
     from .blockcases import side_branch
     sk = side_branch(3.0)
     surf = pipeline.convolution_surface(sk)

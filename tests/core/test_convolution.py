@@ -2,12 +2,12 @@
 spatial culling against the all-segments evaluation."""
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.integrate import quad
 
 from tubemesh import Skeleton, star_junction, straight_tube
-from tubemesh.convolution import (ConvolutionSurface, clenshaw_curtis, line_field, rho_star,
-                                  segment_radii)
+from tubemesh.convolution import ConvolutionSurface, clenshaw_curtis, line_field, rho_star, segment_radii
 from tubemesh.surface import ProjectionError
 
 

@@ -3,8 +3,16 @@ import numpy as np
 import pytest
 from scipy.sparse import diags
 
-from tubemesh.extraction import (ExtractionError, boundary_loops, cap_boundary_loops, clean_triangles,
-                                 contract_mesh, cotangent_laplacian, skeleton_from_triangles, surface_genus)
+from tubemesh.extraction import (
+    ExtractionError,
+    boundary_loops,
+    cap_boundary_loops,
+    clean_triangles,
+    contract_mesh,
+    cotangent_laplacian,
+    skeleton_from_triangles,
+    surface_genus,
+)
 
 
 def tube(length=20.0, radius=1.0, n_around=24, n_along=80, capped=True, bend=0.0):

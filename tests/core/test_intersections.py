@@ -6,13 +6,12 @@ import numpy as np
 import pytest
 
 import tubemesh
+from tests.conftest import case_path
+from tests.core.blockcases import y_bifurcation
 from tubemesh.hexmesh import HexMesh
 from tubemesh.intersections import boundary_quads, boundary_triangles, self_intersections, triangles_intersect
 from tubemesh.pipeline import mesh_skeleton
 from tubemesh.skeleton import read_csv, straight_tube
-
-from tests.conftest import case_path
-from tests.core.blockcases import y_bifurcation
 
 TRI = np.array([[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [0.0, 2.0, 0.0]])
 

@@ -3,13 +3,12 @@ import pytest
 from scipy.spatial import cKDTree
 
 from tubemesh.hexmesh import HexMesh
+from tubemesh.lagrange import gauss_lobatto_nodes
 from tubemesh.mesher import MeshingError, mesh_blocks, project_in_plane
 from tubemesh.mesher.core import project_along_rays
 from tubemesh.mesher.numbering import edge_counts
-from tubemesh.surface import SphereSurface
-
-from tubemesh.lagrange import gauss_lobatto_nodes
 from tubemesh.quality import element_quality
+from tubemesh.surface import SphereSurface
 
 from .blockfixtures import cube_block, straight_tube, torus_tube
 from .meshcheck import boundary_samples, jacobian_dets, torus_distance, volume
@@ -298,6 +297,7 @@ def test_validity_fallback_and_quality_floor_y_bifurcation():
     p = 3); the fallback makes every element valid, the floor lifts the min scaled Jacobian,
     and the straight tube far away keeps its wall nodes on the surface."""
     from tubemesh import pipeline
+
     from .blockcases import CASES
     sk = CASES["Y60"]()
     surf = pipeline.convolution_surface(sk)
@@ -324,8 +324,8 @@ def test_wall_curvature_share_marks_the_softened_blocks():
     only they) carry a share below 1, the same blocks the report names."""
     bs, surf = straight_tube(3)
     assert (mesh_blocks(bs, surf, order=3, elements=2, fallback="always").cell_data["WallCurvatureShare"] == 1).all()
-    from tubemesh import pipeline
     from tests.core.blockcases import side_branch
+    from tubemesh import pipeline
     sk = side_branch(3.0)
     surf = pipeline.convolution_surface(sk)
     bs = pipeline.block_structure(sk, surf)

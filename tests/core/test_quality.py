@@ -5,8 +5,16 @@ import pytest
 from tubemesh.hexmesh import HexMesh
 from tubemesh.lagrange import hex_ijk
 from tubemesh.quality import (
-    METRICS, element_quality, element_volumes, equiangular_skewness, histogram, jacobians, quality_report,
-    sample_points, scaled_jacobian)
+    METRICS,
+    element_quality,
+    element_volumes,
+    equiangular_skewness,
+    histogram,
+    jacobians,
+    quality_report,
+    sample_points,
+    scaled_jacobian,
+)
 
 
 def element(p, f=lambda x: x):

@@ -1,8 +1,18 @@
 import numpy as np
 import pytest
 
-from tubemesh.skeleton import (Skeleton, SkeletonError, read_csv, read_json, read_swc, star_junction,
-                               straight_tube, write_csv, write_json, write_swc)
+from tubemesh.skeleton import (
+    Skeleton,
+    SkeletonError,
+    read_csv,
+    read_json,
+    read_swc,
+    star_junction,
+    straight_tube,
+    write_csv,
+    write_json,
+    write_swc,
+)
 
 
 def test_straight_tube_graph():

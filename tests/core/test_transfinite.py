@@ -1,5 +1,4 @@
 import numpy as np
-import pytest
 
 from tubemesh.mesher.transfinite import eval_curve, eval_patch, hex_tfi, quad_tfi, tfi_fill
 

@@ -7,8 +7,14 @@ from tubemesh import star_junction, straight_tube
 from tubemesh.convolution import ConvolutionSurface
 from tubemesh.filters.convolution_source import ConvolutionSurfaceSource
 from tubemesh.vtkio.arrays import from_vtk_array, points_of
-from tubemesh.vtkio.image import (GridTooLargeError, contour_image, grid_for_bounds, grid_points,
-                                  image_to_numpy, to_image_data)
+from tubemesh.vtkio.image import (
+    GridTooLargeError,
+    contour_image,
+    grid_for_bounds,
+    grid_points,
+    image_to_numpy,
+    to_image_data,
+)
 from tubemesh.vtkio.skeleton_io import skeleton_to_polydata
 
 

@@ -26,10 +26,11 @@ def test_any_length_unit_same_mesh():
     """The bifurcation demo in mm, m and um: same counts, the same mesh up to the scale (the
     block optimiser's path differs by rounding: measured 0.7 % of the smallest radius, SJ 0.01)."""
     import numpy as np
+
+    from tubemesh.cli.demo import example_path
     from tubemesh.pipeline import mesh_skeleton
     from tubemesh.quality import element_quality
     from tubemesh.skeleton import Skeleton, read_csv
-    from tubemesh.cli.demo import example_path
     sk = read_csv(example_path("bifurcation_demo"))
     ref = None
     for s in (1.0, 1e-3, 1e3):

@@ -7,10 +7,10 @@ from vtkmodules.vtkFiltersVerdict import vtkMeshQuality
 
 from tests.conftest import case_path
 from tubemesh.cli import main
+from tubemesh.filters.quality_metrics import QualityMetrics
 from tubemesh.hexmesh import HexMesh
 from tubemesh.lagrange import hex_ijk
 from tubemesh.quality import element_quality
-from tubemesh.filters.quality_metrics import QualityMetrics
 from tubemesh.vtkio.arrays import from_vtk_array
 from tubemesh.vtkio.hexmesh import hexmesh_to_vtk, read_vtu, vtk_to_hexmesh, write_vtu
 

@@ -269,10 +269,11 @@ def test_progress_events_on_the_demo_bifurcation_surface():
     """ParaView's progress bar: the filter reports rising progress up to 1 (no case data: the
     boundary of our own mesh of the bundled bifurcation)."""
     from vtkmodules.vtkCommonCore import vtkCommand
+
+    from tubemesh.cli.demo import example_path
     from tubemesh.pipeline import mesh_skeleton
     from tubemesh.skeleton import read_csv
     from tubemesh.vtkio.hexmesh import boundary_to_vtk
-    from tubemesh.cli.demo import example_path
     mesh, *_ = mesh_skeleton(read_csv(example_path("bifurcation_demo")), order=2, elements=1)
     f = SkeletonFromSurface()
     f.SetInputDataObject(boundary_to_vtk(mesh))
@@ -338,6 +339,7 @@ def test_short_tube_skeleton_does_not_depend_on_the_unit(length):
     differs at round-off, which moves the ends by up to 0.1 radii."""
     from vtkmodules.vtkFiltersCore import vtkQuadricDecimation
     from vtkmodules.vtkFiltersModeling import vtkLinearSubdivisionFilter
+
     from tubemesh.extraction import skeleton_from_triangles
     from tubemesh.vtkio.surface_io import polydata_to_triangles, triangulate
     surf = vtk_tube(length)

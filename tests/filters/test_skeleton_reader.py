@@ -6,7 +6,7 @@ from tubemesh.data import demo_path
 from tubemesh.filters.skeleton_reader import EXTENSIONS, SkeletonReader
 from tubemesh.skeleton import SkeletonError, read_csv
 from tubemesh.vtkio.arrays import from_vtk_array, points_of
-from tubemesh.vtkio.skeleton_io import write_polydata, write_skeleton, skeleton_to_polydata
+from tubemesh.vtkio.skeleton_io import skeleton_to_polydata, write_polydata, write_skeleton
 
 
 def _run(path, **props):

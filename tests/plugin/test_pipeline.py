@@ -186,6 +186,7 @@ def test_five_filters_chain_to_a_valid_mesh(tmp_path):
 def test_plugin_readme_pvpython_example_runs(tmp_path):
     """The pvpython block of plugin/README.md runs as written (from the checkout root)."""
     import re
+
     from tests.plugin.pvrun import ROOT
     text = (ROOT / "plugin" / "README.md").read_text()
     block = re.search(r"```python\n(# PYTHONPATH=\$PWD:\$PWD/plugin pvpython.*?)```", text, re.S).group(1)

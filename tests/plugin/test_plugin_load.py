@@ -175,6 +175,7 @@ def test_filters_are_in_the_tubemesh_menu(tmp_path):
 def test_gui_autoloads_the_plugin(tmp_path):
     """The ParaView GUI (paraview --script, under xvfb) loads the plugin from PV_PLUGIN_PATH."""
     import json
+
     from tests.plugin.pvrun import pv_env, require, run_xvfb
     require("paraview", xvfb=True)
     wanted = [("sources", label.replace(" ", "")) for label in sorted(READERS)] + [

@@ -1,14 +1,13 @@
 """Our VTU of curved Lagrange hexes read by ParaView's own reader: same nodes, same volume."""
-import numpy as np
 
 from tests.plugin.pvrun import run
 
 
 def test_paraview_reader_keeps_the_curved_volume(tmp_path):
+    from tests.core.blockcases import y_bifurcation
     from tubemesh.pipeline import mesh_skeleton
     from tubemesh.quality import element_volumes
     from tubemesh.vtkio.hexmesh import write_vtu
-    from tests.core.blockcases import y_bifurcation
     mesh, *_ = mesh_skeleton(y_bifurcation(90), order=3, elements=1, grading=0.3)
     path = tmp_path / "y.vtu"
     write_vtu(mesh, path)

@@ -1,8 +1,15 @@
 import numpy as np
 import pytest
 
-from tubemesh.gmsh_io import (HEX_TYPES, QUAD_TYPES, gmsh_hex_ijk, gmsh_quad_ij, hex_permutation,
-                              quad_permutation, write_msh)
+from tubemesh.gmsh_io import (
+    HEX_TYPES,
+    QUAD_TYPES,
+    gmsh_hex_ijk,
+    gmsh_quad_ij,
+    hex_permutation,
+    quad_permutation,
+    write_msh,
+)
 from tubemesh.mesher import mesh_blocks
 
 from ..core.blockfixtures import torus_tube

@@ -3,15 +3,28 @@ import numpy as np
 import pytest
 from vtkmodules.vtkCommonCore import reference
 from vtkmodules.vtkCommonDataModel import (
-    VTK_HEXAHEDRON, VTK_LAGRANGE_HEXAHEDRON, VTK_LAGRANGE_QUADRILATERAL, VTK_QUAD, VTK_TETRA,
-    VTK_TRIQUADRATIC_HEXAHEDRON, vtkTriQuadraticHexahedron, vtkUnstructuredGrid)
+    VTK_HEXAHEDRON,
+    VTK_LAGRANGE_HEXAHEDRON,
+    VTK_LAGRANGE_QUADRILATERAL,
+    VTK_QUAD,
+    VTK_TETRA,
+    VTK_TRIQUADRATIC_HEXAHEDRON,
+    vtkTriQuadraticHexahedron,
+    vtkUnstructuredGrid,
+)
 
 from tubemesh.hexmesh import HexMesh, MeshError
 from tubemesh.lagrange import gauss_legendre_01, hex_basis, hex_ijk, quad_ij
 from tubemesh.vtkio.arrays import from_vtk_array, points_of, to_cell_array, to_vtk_points
 from tubemesh.vtkio.hexmesh import (
-    boundary_to_vtk, hexmesh_to_vtk, read_vtu, vtk_lagrange_hex_permutation, vtk_lagrange_quad_permutation,
-    vtk_to_hexmesh, write_vtu)
+    boundary_to_vtk,
+    hexmesh_to_vtk,
+    read_vtu,
+    vtk_lagrange_hex_permutation,
+    vtk_lagrange_quad_permutation,
+    vtk_to_hexmesh,
+    write_vtu,
+)
 
 
 # ---------------------------------------------------------------- helpers

@@ -3,9 +3,9 @@ import glob
 import numpy as np
 import pytest
 
-from tests.conftest import CASES, case_path
+from tests.conftest import case_path
 from tubemesh.skeleton import SkeletonError, star_junction
-from tubemesh.vtkio.skeleton_io import read_skeleton, skeleton_to_polydata, polydata_to_skeleton, write_skeleton
+from tubemesh.vtkio.skeleton_io import polydata_to_skeleton, read_skeleton, skeleton_to_polydata, write_skeleton
 
 
 def test_all_synthaorta_skeletons():

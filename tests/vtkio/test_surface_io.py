@@ -4,12 +4,21 @@ import pytest
 
 from tests.conftest import case_path
 from tubemesh.extraction import boundary_loops
-from tubemesh.vtkio.surface_io import (decimate, image_to_surface, is_image_file, load_triangles, polydata_to_triangles,
-                                       read_image, read_surface, triangles_to_polydata)
+from tubemesh.vtkio.surface_io import (
+    decimate,
+    image_to_surface,
+    is_image_file,
+    load_triangles,
+    polydata_to_triangles,
+    read_image,
+    read_surface,
+    triangles_to_polydata,
+)
 
 
 def test_sphere_image_to_surface_radius():
     from vtkmodules.vtkCommonDataModel import vtkImageData
+
     from tubemesh.vtkio.arrays import to_vtk_array
     n = 40
     img = vtkImageData()
@@ -63,6 +72,7 @@ def test_nifti_orientation_is_applied(tmp_path):
     from vtkmodules.vtkCommonDataModel import vtkImageData
     from vtkmodules.vtkCommonMath import vtkMatrix4x4
     from vtkmodules.vtkIOImage import vtkNIFTIImageWriter
+
     from tubemesh.vtkio.arrays import to_vtk_array
     n, h = 30, 0.5
     img = vtkImageData()

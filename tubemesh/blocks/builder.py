@@ -20,11 +20,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..skeleton import Skeleton, SkeletonError
+from ..skeleton import Skeleton
 from ..surface import ImplicitSurface, ProjectionError, ray_to_surface
 from .junction import SQUARE, JunctionGeometry, face_frame, orient_cube
-from .structure import FACES, BlockStructure, BlockStructureError
 from .smoothing import laplacian_smooth, optimise_vertices
+from .structure import FACES, BlockStructure, BlockStructureError
 from .topology import cube_sizes, merge_junction_clusters, split_small_angles, subdivide_junction_edges
 
 _UNIT = SQUARE / np.sqrt(2.0)          # (4, 2) unit diagonals
@@ -447,7 +447,7 @@ def _orient_blocks(V, blocks):
     validate(), instead of being mirrored into a non-conforming neighbour.
     """
     from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import breadth_first_order, connected_components
+    from scipy.sparse.csgraph import connected_components
     nb = len(blocks)
     bf = blocks[:, FACES]                                    # (nb, 6, 4)
     key = np.sort(bf.reshape(-1, 4), axis=1)

@@ -35,8 +35,8 @@ import time
 import numpy as np
 from scipy.optimize import minimize
 
+from .smoothing import _C, corner_quality
 from .structure import CORNERS
-from .smoothing import corner_quality, _C
 
 
 def _trilinear_weights(u):
@@ -55,10 +55,10 @@ def curved_model(bs, surface, order: int = 2, elements: int = 2, blocks=None, sa
     (a, element, sample)), JD (3, 3, nsel, E*S) constant part [x, a, block, sample],
     S samples per element, E elements per block, seconds.
     """
+    from ..lagrange import hex_basis
     from ..mesher import mesh_blocks
     from ..mesher.diagnostics import _Everywhere
     from ..mesher.numbering import element_template
-    from ..lagrange import hex_basis
     from ..quality import sample_points
     t0 = time.perf_counter()
     p = int(order)

@@ -10,7 +10,7 @@ import numpy as np
 from scipy.optimize import minimize
 from scipy.sparse import coo_matrix
 
-from .structure import BlockStructure, _CORNER_EDGES
+from .structure import _CORNER_EDGES, BlockStructure
 
 _C = np.array([[c, a, b, d] for c, (a, b, d) in enumerate(_CORNER_EDGES)])   # (8, 4)
 

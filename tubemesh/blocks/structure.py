@@ -123,7 +123,7 @@ class BlockStructure:
 
     def validate(self, tol: float = 1e-12) -> "BlockStructure":
         """Check conformity, closure, orientation and tags; raise BlockStructureError."""
-        nv, nb = self.n_vertices, self.n_blocks
+        nv = self.n_vertices
         if self.blocks.ndim != 2 or self.blocks.shape[1] != 8:
             raise BlockStructureError(f"blocks have shape {self.blocks.shape}, expected (nb, 8)")
         if self.blocks.min() < 0 or self.blocks.max() >= nv:

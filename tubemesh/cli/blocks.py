@@ -2,8 +2,17 @@
 from __future__ import annotations
 
 from . import Progress, add_common, emit
-from ._common import (GRID_SUFFIXES, add_block_args, add_skeleton_args, check_block_args, check_skeleton_args,
-                      load_skeleton, output_paths, surface_and_blocks, write_all)
+from ._common import (
+    GRID_SUFFIXES,
+    add_block_args,
+    add_skeleton_args,
+    check_block_args,
+    check_skeleton_args,
+    load_skeleton,
+    output_paths,
+    surface_and_blocks,
+    write_all,
+)
 
 
 def register(subparsers):

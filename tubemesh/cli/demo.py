@@ -49,11 +49,10 @@ def check_demo_args(args) -> Path:
 
 def run(args):
     from .. import pipeline
-    from ..frame import WorldSurface
+    from ..intersections import self_intersections
     from ..mesher import mesh_blocks
     from ..quality import element_quality, quality_report, validity_counts, validity_warning
     from ..vtkio.skeleton_io import read_skeleton
-    from ..intersections import self_intersections
     from .mesh import crossing_warning, optimisation_summary
     progress = Progress(args.quiet)
     out = check_demo_args(args)

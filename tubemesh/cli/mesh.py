@@ -3,10 +3,20 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from . import InputError, Progress, add_common, emit
 from ..safety import check_number
-from ._common import (MESH_SUFFIXES, add_block_args, add_skeleton_args, boundary_path, check_block_args,
-                      check_skeleton_args, load_skeleton, output_paths, surface_and_blocks, write_all)
+from . import InputError, Progress, add_common, emit
+from ._common import (
+    MESH_SUFFIXES,
+    add_block_args,
+    add_skeleton_args,
+    boundary_path,
+    check_block_args,
+    check_skeleton_args,
+    load_skeleton,
+    output_paths,
+    surface_and_blocks,
+    write_all,
+)
 
 
 def register(subparsers):

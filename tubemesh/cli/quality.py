@@ -39,7 +39,7 @@ def run(args) -> int:
     if not path.is_file():
         raise InputError(f"no such mesh file: {path}")
     progress = Progress(args.quiet)
-    from ..hexmesh import MeshError              # vtk is imported only when the command runs
+    from ..hexmesh import MeshError  # vtk is imported only when the command runs
     from ..intersections import self_intersections
     from ..quality import METRICS, element_quality, quality_report, validity_warning
     from ..vtkio.arrays import points_of

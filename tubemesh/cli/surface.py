@@ -1,8 +1,8 @@
 """`tubemesh surface SKELETON -o SURFACE.vtp`: the convolution iso-surface of a skeleton."""
 from __future__ import annotations
 
-from . import Progress, add_common, emit
 from ..safety import check_number, check_output_path
+from . import Progress, add_common, emit
 from ._common import SURFACE_SUFFIXES, add_skeleton_args, check_skeleton_args, load_skeleton, output_paths, write_all
 
 
@@ -56,6 +56,7 @@ def run(args):
 
 def write_image(image, path):
     from vtkmodules.vtkIOXML import vtkXMLImageDataWriter
+
     from ..vtkio.errors import run_vtk
     w = vtkXMLImageDataWriter()
     w.SetFileName(str(path))

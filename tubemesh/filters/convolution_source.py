@@ -32,10 +32,10 @@ from vtkmodules.vtkCommonExecutionModel import vtkStreamingDemandDrivenPipeline
 
 from ..convolution import RADIUS_CONVENTIONS, ConvolutionSurface
 from ..frame import WorldSurface
-from ._errors import fails_cleanly
 from ..vtkio.arrays import points_of, to_vtk_array, to_vtk_points
 from ..vtkio.image import FIELD_NAME, contour_image, grid_for_bounds, grid_points, to_image_data
 from ..vtkio.skeleton_io import polydata_to_skeleton
+from ._errors import fails_cleanly
 
 #: Largest sample grid (points) the source builds.
 MAX_SAMPLES = 50_000_000
@@ -270,6 +270,7 @@ class ConvolutionSurfaceSource(VTKPythonAlgorithmBase):
 def _clip_at_caps(surf, skeleton, iso):
     """Cut the contour of the extended skeleton at the cap planes (the mesh's inlet/outlets)."""
     from vtkmodules.vtkFiltersCore import vtkClipPolyData
+
     from .. import pipeline
     side = pipeline.beyond_caps(skeleton, points_of(surf), iso)
     arr = to_vtk_array(-side, "CapSide")

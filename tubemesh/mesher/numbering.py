@@ -134,7 +134,7 @@ def number_nodes(bs, edge_n: np.ndarray, p: int) -> Numbering:
     """Number all nodes of the order-p mesh with edge_n elements along each unique edge."""
     edges, block_edge = bs.edge_topology
     faces, block_face, owners = bs.face_topology
-    nv, nb = bs.n_vertices, bs.n_blocks
+    nv = bs.n_vertices
     edge_N = np.asarray(edge_n, np.int64) * p + 1
     block_N = edge_N[block_edge[:, AXIS_EDGES[:, 0]]]            # (nb, 3)
     lookup = EdgeLookup(edges, nv)

@@ -25,17 +25,23 @@ from pathlib import Path
 import numpy as np
 from vtkmodules.vtkCommonCore import vtkStringArray
 from vtkmodules.vtkCommonDataModel import (
-    VTK_HEXAHEDRON, VTK_LAGRANGE_HEXAHEDRON, VTK_LAGRANGE_QUADRILATERAL, VTK_QUAD,
-    VTK_TRIQUADRATIC_HEXAHEDRON, vtkLagrangeHexahedron, vtkLagrangeQuadrilateral,
-    vtkUnstructuredGrid)
+    VTK_HEXAHEDRON,
+    VTK_LAGRANGE_HEXAHEDRON,
+    VTK_LAGRANGE_QUADRILATERAL,
+    VTK_QUAD,
+    VTK_TRIQUADRATIC_HEXAHEDRON,
+    vtkLagrangeHexahedron,
+    vtkLagrangeQuadrilateral,
+    vtkUnstructuredGrid,
+)
 from vtkmodules.vtkIOCore import vtkZLibDataCompressor
 from vtkmodules.vtkIOLegacy import vtkUnstructuredGridReader, vtkUnstructuredGridWriter
 from vtkmodules.vtkIOXML import vtkXMLUnstructuredGridReader, vtkXMLUnstructuredGridWriter
 
 from ..hexmesh import HexMesh, MeshError
 from ..lagrange import hex_ijk, quad_ij
-from .errors import run_vtk
 from .arrays import from_vtk_array, points_of, to_cell_array, to_vtk_array, to_vtk_points
+from .errors import run_vtk
 
 HIGHER_ORDER_DEGREES = "HigherOrderDegrees"
 BOUNDARY_ID = "BoundaryId"

@@ -7,8 +7,8 @@ import numpy as np
 from vtkmodules.vtkCommonDataModel import vtkPolyData
 
 from ..skeleton import RADIUS_ARRAY_NAMES, Skeleton, SkeletonError, read_plain, write_csv, write_json, write_swc
+from .arrays import cells_of, from_vtk_array, points_of, to_cell_array, to_vtk_array, to_vtk_points
 from .errors import run_vtk
-from .arrays import cells_of, points_of, to_cell_array, to_vtk_array, to_vtk_points, from_vtk_array
 
 
 def polydata_to_skeleton(poly, radius_array: str | None = None, merge_tol: float = 1e-2, name="skeleton") -> Skeleton:

@@ -14,11 +14,16 @@ from pathlib import Path
 
 import numpy as np
 from vtkmodules.vtkCommonDataModel import vtkImageData, vtkPolyData
-from vtkmodules.vtkFiltersCore import (vtkCleanPolyData, vtkPolyDataConnectivityFilter, vtkQuadricDecimation,
-                                       vtkTriangleFilter, vtkWindowedSincPolyDataFilter)
+from vtkmodules.vtkFiltersCore import (
+    vtkCleanPolyData,
+    vtkPolyDataConnectivityFilter,
+    vtkQuadricDecimation,
+    vtkTriangleFilter,
+    vtkWindowedSincPolyDataFilter,
+)
 
-from .errors import run_vtk
 from .arrays import cells_of, points_of, to_cell_array, to_vtk_points
+from .errors import run_vtk
 from .skeleton_io import read_polydata
 
 IMAGE_SUFFIXES = (".mha", ".mhd", ".nii", ".nii.gz", ".nrrd", ".nhdr", ".vti")
