@@ -30,6 +30,18 @@ from .topology import cube_sizes, merge_junction_clusters, split_small_angles, s
 _UNIT = SQUARE / np.sqrt(2.0)          # (4, 2) unit diagonals
 _MIRROR_I = np.array([1, 0, 3, 2, 5, 4, 7, 6])
 
+# Tuning constants of the construction (changing one changes the block structures, hence the meshes)
+#: rays that place a nested port's ring on the junction's wall reach this many cube sizes
+PORT_RAY_REACH = 3.0
+#: a nested port's inner square sits this many branch radii below the ring (towards the junction
+#: centre), so the port's core block keeps some depth where the ring lands on the wall
+NESTED_PORT_SETBACK = 0.15
+#: interior vertices within this many junction radii of a junction point may be moved by the
+#: vertex optimisation: cross-sections farther away are as good as the construction makes them
+OPTIMISE_NEAR_JUNCTION = 3.0
+#: the vertices of blocks whose corner scaled Jacobian is below this are optimised too, wherever they are
+POOR_BLOCK_SJ = 0.35
+
 
 def _unit(v):
     v = np.asarray(v, float)
@@ -48,7 +60,6 @@ class _Builder:
         self.bpoint, self.bsegment, self.bbranch, self.bkind = [], [], [], []
         self.caps = []            # (section ids (8,), endpoint point id, plane normal, plane point)
         self.sections = []        # (section ids (8,), plane normal, centre) of every cross-section
-        self.constrain_port_corners = False
         self.port = {}            # (junction point, neighbour point) -> (section (8,), u, v, n)
         self.edge_id = {}
         for k, (a, b) in enumerate(skeleton.edges):
@@ -89,9 +100,6 @@ class _Builder:
                            point, segment, branch, (1, 0, 2))
 
     # ------------------------------------------------------------ junctions
-    def branch_polyline(self, chain):
-        return self.sk.points[chain]
-
     def junction_sizes(self, glued_pairs=()):
         """Cube size per junction: its radius, limited so that cubes of neighbouring junctions
         do not overlap (CUBE_FRACTION d) or, for glued pairs, meet halfway (GLUED_FRACTION d);
@@ -229,12 +237,13 @@ class _Builder:
                 if self.surface is not None:
                     # the ring sits where rays along the branch leave the junction's wall,
                     # around the branch's foot (not up the branch, where the gradient would go)
-                    pr, hit = ray_to_surface(self.surface, ring_start, np.broadcast_to(nw, (4, 3)), 3.0 * size)
+                    pr, hit = ray_to_surface(self.surface, ring_start, np.broadcast_to(nw, (4, 3)),
+                                             PORT_RAY_REACH * size)
                     if hit.all():
                         depth = float(np.mean((pr - ring_start) @ nw))
                 p = self.add_vertices(ring_start + depth * nw)
-                q = self.add_vertices(X + (depth - 0.15 * rb) * nw + self.core * rb * d)
-                m2 = self.add_vertices(X + 0.5 * (g.mid_depth * size + depth - 0.15 * rb) * nw
+                q = self.add_vertices(X + (depth - NESTED_PORT_SETBACK * rb) * nw + self.core * rb * d)
+                m2 = self.add_vertices(X + 0.5 * (g.mid_depth * size + depth - NESTED_PORT_SETBACK * rb) * nw
                                        + 0.5 * (np.sqrt(2) * g.mid_half * size + self.core * rb) * d)
                 self.junction_interior.extend([m, m2, q])
                 ring = p
@@ -286,7 +295,7 @@ class _Builder:
         return V[used], renum[blocks]
 
     # -------------------------------------------------------------- branches
-    def smoothed_tangents(self, chain, keep, jstart, jend, loop):
+    def smoothed_tangents(self, chain, keep, loop):
         """(len(keep), 3) section normals: the chord direction over +-h of arc length around each
         kept point, h = tangent_window * radius, so that kinks of a noisy skeleton average out
         (a plain bisector at sparse points: h reaches the neighbours). Junction ends are the
@@ -357,7 +366,7 @@ class _Builder:
         seq = chain[keep]
         pos, rad, pid = sk.points[seq], sk.radii[seq], seq.copy()
         where = np.asarray(keep, float)                   # position along the chain (for segment ids)
-        nrm = self.smoothed_tangents(chain, keep, jstart, jend, loop)
+        nrm = self.smoothed_tangents(chain, keep, loop)
         if len(seq) == 0 and not jend:
             raise BlockStructureError(
                 f"the branch from junction skeleton point {self.origin[start]} to endpoint {self.origin[end]} "
@@ -703,8 +712,8 @@ def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None =
         if len(sk.junctions):
             from scipy.spatial import cKDTree
             d, j = cKDTree(sk.points[sk.junctions]).query(bs.vertices)
-            near = d <= 3.0 * sk.radii[sk.junctions][j]
-        poor = bs.corner_scaled_jacobian() < 0.35
+            near = d <= OPTIMISE_NEAR_JUNCTION * sk.radii[sk.junctions][j]
+        poor = bs.corner_scaled_jacobian() < POOR_BLOCK_SJ
         near[bs.blocks[poor].ravel()] = True
         bs.info["movable"] = near & ~bs.wall_vertex
         if near.any():
@@ -737,9 +746,6 @@ def _project_wall(bs: BlockStructure, B: _Builder, surface: ImplicitSurface):
     for sec, n, c in B.sections:
         nrm[sec[4:]] = n
         org[sec[4:]] = c
-    if B.constrain_port_corners:
-        for sec, u, v, n in B.port.values():
-            nrm[sec[4:]] += n
     plain = wall & (np.linalg.norm(nrm, axis=1) < 1e-9)
     con = np.flatnonzero(wall & ~plain)
     n_con = _unit(nrm[con])

@@ -79,8 +79,6 @@ QUALITY_FLOOR = 0.05
 WALL_NODES = ("gauss-lobatto", "equispaced")
 #: values of mesh_blocks' fallback, the default first (True = "always", False = "never")
 FALLBACK_MODES = ("if-needed", "always", "never")
-#: the fallback softens first the wall edges of a block that bend most (>= half its largest)
-TARGETED_EDGES = True
 #: default optimise_below of mesh_blocks: elements with a smaller scaled Jacobian seed an
 #: optimisation patch (so do all elements not certified valid)
 OPTIMISE_BELOW = 0.3
@@ -855,11 +853,9 @@ def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.
             if bad.size == 0:
                 break
             level[bad] = np.minimum(level[bad] + 1, top)
-            if TARGETED_EDGES:
-                # soften first the wall edges that bend most (those crossing a crease)
-                sel = (d > 0) & (d >= 0.5 * d.max(1, keepdims=True))
-            else:
-                sel = d > 0
+            # soften first the wall edges that bend most (>= half the block's largest: those
+            # crossing a crease)
+            sel = (d > 0) & (d >= 0.5 * d.max(1, keepdims=True))
             elevel[np.unique(be[sel])] += 1
             ab = shares[level]
             prev = a_edge
