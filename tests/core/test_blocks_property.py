@@ -8,6 +8,9 @@ from tubemesh.pipeline import block_structure
 from tubemesh.skeleton import Skeleton
 
 OUTCOMES = {"valid": 0, "error": 0}
+#: share of the random trees that must give a valid block structure (measured 9 / 12 = 0.75;
+#: the floor lets one more of the 12 be refused)
+VALID_SHARE_FLOOR = 0.65
 
 
 def random_directions(rng, k, base, min_angle):
@@ -69,8 +72,13 @@ def test_random_trees_valid_or_named_error(seed, max_degree, depth):
     assert len(bs.boundary_names) == 1 + len(sk.endpoints)
 
 
-def test_report_outcomes():
-    """Runs after the property test in file order; prints the shares for the closing note."""
+def test_share_of_valid_random_trees():
+    """Most random trees get a block structure, not a refusal: 9 of the 12 drawn above were valid
+    when this floor was set (2026-12), so a builder change that refuses more of them fails here even
+    though each refusal names its skeleton point."""
+    if sum(OUTCOMES.values()) == 0:       # run on its own (-k): draw the same trees here
+        test_random_trees_valid_or_named_error()
     total = sum(OUTCOMES.values())
-    if total:
-        print(f"\nrandom trees: {OUTCOMES['valid']} valid, {OUTCOMES['error']} named errors of {total}")
+    share = OUTCOMES["valid"] / total
+    assert share >= VALID_SHARE_FLOOR, (f"only {OUTCOMES['valid']} of {total} random trees gave a valid "
+                                        f"block structure ({share:.0%} < {VALID_SHARE_FLOOR:.0%})")
