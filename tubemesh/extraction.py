@@ -49,6 +49,7 @@ from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
 from scipy.sparse.linalg import splu
 from scipy.spatial import cKDTree
 
+from .options import SkeletonOptions
 from .skeleton import Skeleton, SkeletonError
 
 __all__ = ["InsideTest", "inside_closed_surface", "ExtractionError", "ExtractionOptions", "ContractionResult", "clean_triangles",
@@ -109,8 +110,8 @@ class ExtractionOptions:
                     (centroid of the original positions of the absorbed vertices).
     """
 
-    spacing: float = 1.0
-    prune_length: float = 1.0
+    spacing: float = SkeletonOptions.spacing              # the user options' defaults (tubemesh.options)
+    prune_length: float = SkeletonOptions.prune_length
     merge_length: float = 0.5
     cluster_size: float = 1.5
     max_iterations: int = 30

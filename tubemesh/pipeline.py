@@ -6,12 +6,14 @@ from __future__ import annotations
 
 import time
 
+from .options import SurfaceOptions
 from .skeleton import Skeleton
 
-DEFAULT_ISO = 0.1
+DEFAULT_ISO = SurfaceOptions.iso
 
 
-def convolution_surface(skeleton: Skeleton, iso: float = DEFAULT_ISO, quadrature_order: int = 10, **kw):
+def convolution_surface(skeleton: Skeleton, iso: float = DEFAULT_ISO,
+                        quadrature_order: int = SurfaceOptions.quadrature_order, **kw):
     """Convolution surface of a skeleton whose ends are extended, so caps cut an open tube.
 
     The extension is 3 kernel supports (lambda = r / rho*), beyond which the field of the end

@@ -44,11 +44,12 @@ def check_number(option: str, value, lo=None, hi=None, lo_open=False, hi_open=Fa
     if ok and hi is not None:
         ok = value < hi if hi_open else value <= hi
     if not ok:
-        raise InputError(f"{option} must be {_range_text(lo, hi, lo_open, hi_open, integer)}, got {value}")
+        raise InputError(f"{option} must be {range_text(lo, hi, lo_open, hi_open, integer)}, got {value}")
     return value
 
 
-def _range_text(lo, hi, lo_open, hi_open, integer) -> str:
+def range_text(lo, hi, lo_open, hi_open, integer) -> str:
+    """E.g. "a finite number in (0, 2)", "an integer >= 1" (the words of check_number)."""
     kind = "an integer" if integer else "a finite number"
     if lo is not None and hi is not None:
         return f"{kind} in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"

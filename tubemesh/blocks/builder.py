@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..options import BlockOptions
 from ..skeleton import Skeleton
 from ..surface import ImplicitSurface, ProjectionError, ray_to_surface
 from .junction import SQUARE, JunctionGeometry, face_frame, orient_cube
@@ -554,9 +555,10 @@ CURVED_DEFAULTS = {"penalty": "softplus", "beta": 20.0, "target": 0.3, "accept":
 
 
 def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = None, *,
-                          core_ratio: float = 0.55, min_spacing: float = 0.5, separation: float = 1.05,
-                          inlet: int | None = None, project: bool = True, validate: bool = True,
-                          smooth_iterations: int = 20, min_angle: float = 60.0,
+                          core_ratio: float = BlockOptions.core_ratio, min_spacing: float = BlockOptions.min_spacing,
+                          separation: float = 1.05, inlet: int | None = None, project: bool = True,
+                          validate: bool = True, smooth_iterations: int = 20,
+                          min_angle: float = BlockOptions.min_angle,
                           optimise: bool = True, junction_spacing: float = 0.05,
                           slide_corners: bool = False, nested_ports: bool = False,
                           merge_clusters: bool = True, curved_placement: dict | None = None) -> BlockStructure:

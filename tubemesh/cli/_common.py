@@ -4,32 +4,30 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..safety import atomic_outputs, check_number, check_output_path, one_line
+from ..options import BlockOptions, ReadOptions, SurfaceOptions
+from ..safety import atomic_outputs, check_output_path, one_line
 from . import InputError
+from ._options import add_options, check_options, options_of
 
 #: extensions the writers know, by what is written
 SKELETON_SUFFIXES = (".vtp", ".vtk", ".swc", ".csv", ".json")
 SURFACE_SUFFIXES = (".vtp", ".stl", ".vtk")
 GRID_SUFFIXES = (".vtu", ".vtk")                 # blocks, and meshes written by VTK
 MESH_SUFFIXES = (".vtu", ".vtk", ".msh")
+#: the spec fields (tubemesh.options) the skeleton-based commands take, by stage
+READ_CLI = ("radius_array",)
+SURFACE_CLI = ("iso",)
+BLOCK_CLI = ("inlet", "min_spacing", "min_angle")
 
 
 def add_skeleton_args(p):
     p.add_argument("skeleton", help="skeleton file (.vtp/.vtk polylines with a radius array, .swc, .csv, .json)")
-    p.add_argument("--radius-array", default=None, help="name of the radius point array (default: Radius, "
-                   "radius, radii, MaximumInscribedSphereRadius)")
-    p.add_argument("--iso", type=float, default=0.1, help="iso value C of the convolution surface, in (0, 2); "
-                   "smaller blends less at junctions (default 0.1)")
+    add_options(p, ReadOptions, READ_CLI)
+    add_options(p, SurfaceOptions, SURFACE_CLI)
 
 
 def add_block_args(p):
-    p.add_argument("--inlet", type=int, default=None, help="skeleton endpoint that is the inlet "
-                   "(default: the endpoint with the largest radius)")
-    p.add_argument("--min-spacing", type=float, default=0.5,
-                   help="minimum cross-section spacing along a branch, in radii, >= 0 (default 0.5)")
-    p.add_argument("--min-angle", type=float, default=60.0,
-                   help="branches closer than this angle (degrees, in [0, 180)) at a junction get a split "
-                        "junction (default 60)")
+    add_options(p, BlockOptions, BLOCK_CLI)
     p.add_argument("--curved-placement", action="store_true",
                    help="place the interior block vertices near junctions for the curved (order-2) blocks, "
                         "so fewer blocks need the mesher's validity fallback (slower: seconds per junction-rich case)")
@@ -41,19 +39,18 @@ def check_skeleton_args(args):
         raise InputError(f"{args.skeleton}: no such file")
     if args.radius_array is not None and not args.radius_array.strip():
         raise InputError("--radius-array must name a point array, got an empty string")
-    check_number("--iso", args.iso, 0, 2, lo_open=True, hi_open=True)
+    check_options(args, SurfaceOptions, SURFACE_CLI)
 
 
 def check_block_args(args):
     """Refuse bad block options (exit 2). --min-spacing is in radii: dimensionless, so it keeps its
     meaning in the local frame."""
-    check_number("--inlet", args.inlet, 0, integer=True)
-    check_number("--min-spacing", args.min_spacing, 0)
-    check_number("--min-angle", args.min_angle, 0, 180, hi_open=True)
+    check_options(args, BlockOptions, BLOCK_CLI)
 
 
 def block_options(args) -> dict:
-    opts = {"inlet": args.inlet, "min_spacing": args.min_spacing, "min_angle": args.min_angle}
+    """Builder keywords of the parsed block options (BlockOptions fields, --curved-placement)."""
+    opts = options_of(args, BlockOptions, BLOCK_CLI)
     if getattr(args, "curved_placement", False):
         opts["curved_placement"] = {}
     return opts

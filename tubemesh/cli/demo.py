@@ -4,9 +4,15 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from ..safety import check_number, check_writable_dir
+from ..options import MeshOptions
+from ..safety import check_writable_dir
 from . import InputError, Progress, add_common, emit
 from ._common import write_all
+from ._options import add_options, check_options, options_of
+
+#: the MeshOptions fields the demo takes, and its own defaults for them (an order-3 mesh)
+DEMO_CLI = ("order", "elements", "grading")
+DEMO_DEFAULTS = {"order": 3, "elements": 2, "grading": 0.3}
 
 
 def register(subparsers):
@@ -18,9 +24,7 @@ def register(subparsers):
                     "quality.json and mesh.png into DIR.")
     p.add_argument("-o", "--output", default="tubemesh_demo", help="output folder (default tubemesh_demo)")
     p.add_argument("--example", default="aorta_demo", choices=("aorta_demo", "bifurcation_demo"))
-    p.add_argument("--order", type=int, default=3)
-    p.add_argument("--elements", type=int, default=2)
-    p.add_argument("--grading", type=float, default=0.3)
+    add_options(p, MeshOptions, DEMO_CLI, defaults=DEMO_DEFAULTS)
     p.add_argument("--no-picture", action="store_true", help="skip the offscreen PNG")
     add_common(p)
     p.set_defaults(func=run)
@@ -36,9 +40,7 @@ def example_path(name: str) -> Path:
 def check_demo_args(args) -> Path:
     """Options and the output folder before any work (exit 2): the folder may exist (a
     directory) or be created under a writable one."""
-    check_number("--order", args.order, 1, 10, integer=True)
-    check_number("--elements", args.elements, 1, integer=True)
-    check_number("--grading", args.grading, -1, 1, lo_open=True, hi_open=True)
+    check_options(args, MeshOptions, DEMO_CLI)
     out = Path(args.output)
     if out.exists() and not out.is_dir():
         raise InputError(f"-o {out}: is a file, not a folder")
@@ -61,8 +63,7 @@ def run(args):
     frame, surface, bs = pipeline.local_surface_and_blocks(sk, stage=progress.stage)
     with progress.stage("mesh"):
         fallback = {}
-        mesh = mesh_blocks(bs, surface, order=args.order, elements=args.elements, grading=args.grading,
-                           report=fallback)
+        mesh = mesh_blocks(bs, surface, **options_of(args, MeshOptions, DEMO_CLI), report=fallback)
         mesh, bs = frame.mesh_to_world(mesh), frame.mesh_to_world(bs)
         frame.report_to_world(fallback)
     with progress.stage("quality"):

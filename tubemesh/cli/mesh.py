@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..safety import check_number
+from ..options import MeshOptions
 from . import InputError, Progress, add_common, emit
 from ._common import (
     MESH_SUFFIXES,
@@ -17,6 +17,11 @@ from ._common import (
     surface_and_blocks,
     write_all,
 )
+from ._options import add_options, check_options, options_of
+
+#: the MeshOptions fields `tubemesh mesh` takes (in --help order)
+MESH_CLI = ("order", "elements", "grading", "grading_kind", "geometry_order", "wall_nodes", "optimise_below",
+            "fallback", "quality_floor", "optimise")
 
 
 def register(subparsers):
@@ -30,33 +35,7 @@ def register(subparsers):
     add_skeleton_args(p)
     add_block_args(p)
     p.add_argument("-o", "--output", required=True, help="mesh file (.vtu, .vtk legacy 5.1, or .msh)")
-    p.add_argument("--order", type=int, default=2, help="element order p, 1..10 (.msh: 1..9; default 2)")
-    p.add_argument("--elements", type=int, nargs="+", default=[1],
-                   help="elements per block edge: N, or radial circumferential axial (default 1)")
-    p.add_argument("--grading", type=float, default=0.0, help="wall grading m in (-1, 1); m > 0 thins the "
-                   "wall layers (default 0)")
-    p.add_argument("--grading-kind", choices=("quadratic", "cubic"), default="quadratic")
-    p.add_argument("--geometry-order", type=int, default=None, help="order of the surface representation "
-                   "(default max(order, 4))")
-    from ..mesher.core import WALL_NODES
-    p.add_argument("--wall-nodes", choices=WALL_NODES, default=WALL_NODES[0],
-                   help="each element's wall interpolates the surface at its Gauss-Lobatto points (default; "
-                        "volume error h^(2p)) or at its equispaced nodes (the nodes on the surface); "
-                        "same for order <= 2")
-    from ..mesher.core import OPTIMISE_BELOW
-    p.add_argument("--optimise-below", type=float, default=OPTIMISE_BELOW,
-                   help="scaled Jacobian below which the node optimisation works on an element's neighbourhood "
-                        f"(default {OPTIMISE_BELOW}; elements not certified valid always are)")
-    from ..mesher.core import FALLBACK_MODES
-    p.add_argument("--fallback", choices=FALLBACK_MODES, default=FALLBACK_MODES[0],
-                   help="the softening fallback, where blocks keep only part of their wall curvature to stay valid "
-                        "(their wall nodes leave the surface; reported): if-needed (default: only when the node "
-                        "optimisation cannot certify every element, with a warning), always (instead of optimising), "
-                        "never (exit 1 naming the block instead)")
-    p.add_argument("--quality-floor", type=float, default=None,
-                   help="for the fallback: the minimum scaled Jacobian it aims for, in [0, 1] (default 0.05)")
-    p.add_argument("--no-optimise", action="store_true",
-                   help="the plain curved mesh, wall on the surface, even if elements are invalid (then see --strict)")
+    add_options(p, MeshOptions, MESH_CLI)
     p.add_argument("--strict", action="store_true",
                    help="exit 1 and write nothing if any element is not certified valid (invalid or uncertain) "
                         "or the boundary crosses itself")
@@ -69,13 +48,7 @@ def check_mesh_args(args) -> list:
     from ..gmsh_io import HEX_TYPES
     check_skeleton_args(args)
     check_block_args(args)
-    check_number("--order", args.order, 1, 10, integer=True)
-    if len(args.elements) not in (1, 3) or min(args.elements) < 1:
-        raise InputError(f"--elements takes N or 3 counts >= 1, got {args.elements}")
-    check_number("--grading", args.grading, -1, 1, lo_open=True, hi_open=True)
-    check_number("--geometry-order", args.geometry_order, 1, integer=True)
-    check_number("--optimise-below", args.optimise_below, 0, 1)
-    check_number("--quality-floor", args.quality_floor, 0, 1)
+    check_options(args, MeshOptions, MESH_CLI)
     msh = Path(args.output).suffix.lower() == ".msh"
     if msh and args.order not in HEX_TYPES:    # refused now, not after minutes of meshing
         raise InputError(f"--order {args.order}: Gmsh .msh has hexahedra of order "
@@ -90,15 +63,12 @@ def run(args):
     from ..quality import element_quality, validity_counts
     progress = Progress(args.quiet)
     out = check_mesh_args(args)[0]
-    elements = args.elements[0] if len(args.elements) == 1 else tuple(args.elements)
     sk = load_skeleton(args, progress)
     frame, surface, bs = surface_and_blocks(sk, args, progress)
     fallback = {}
     with progress.stage("mesh"):
         try:
-            mesh = mesh_blocks(bs, surface, order=args.order, elements=elements, grading=args.grading,
-                               grading_kind=args.grading_kind, geometry_order=args.geometry_order,
-                               **mesher_options(args), report=fallback)
+            mesh = mesh_blocks(bs, surface, **options_of(args, MeshOptions, MESH_CLI), report=fallback)
         except ValidityError as exc:
             # a refusal, not a usage error: the block and skeleton point, and nothing written
             Progress.warning(f"tubemesh mesh: {exc}")
@@ -148,17 +118,6 @@ def report_warnings(fallback, q, crossings, progress):
 def crossing_warning(crossings):
     """One stderr line, printed even with --quiet: a mesh whose walls cross is never silent."""
     Progress.warning(crossings.message())
-
-
-def mesher_options(args) -> dict:
-    opts = {"fallback": getattr(args, "fallback", "if-needed"),
-            "optimise": not getattr(args, "no_optimise", False),
-            "wall_nodes": getattr(args, "wall_nodes", "gauss-lobatto")}
-    if getattr(args, "optimise_below", None) is not None:
-        opts["optimise_below"] = args.optimise_below
-    if getattr(args, "quality_floor", None) is not None:
-        opts["quality_floor"] = args.quality_floor
-    return opts
 
 
 def optimisation_summary(report: dict) -> dict:

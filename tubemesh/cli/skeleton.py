@@ -3,8 +3,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..safety import check_number, check_output_path
+from ..options import ReadOptions, SkeletonOptions
+from ..safety import check_output_path
 from . import InputError, Progress, add_common, emit
+from ._options import add_options, check_options
+
+SKELETON_CLI = ("target_triangles", "spacing", "prune_length", "threshold", "label")
 
 
 def register(subparsers):
@@ -15,15 +19,9 @@ def register(subparsers):
                     "centerlines (lines + radius array) are passed through.")
     p.add_argument("input", help="surface, image or centerline file")
     p.add_argument("-o", "--output", required=True, help="skeleton file (.vtp, .vtk, .swc, .csv, .json)")
-    p.add_argument("--target-triangles", type=int, default=10000,
-                   help="decimate larger surfaces to about this many triangles, >= 0 (0: never; default 10000)")
-    p.add_argument("--spacing", type=float, default=1.0, help="point spacing in local radii, > 0 (default 1)")
-    p.add_argument("--prune-length", type=float, default=1.0,
-                   help="remove terminal branches sticking out less than this many radii, >= 0 (default 1)")
-    p.add_argument("--radius-array", default=None, help="for a centerline: name of its radius point array "
-                   "(default: Radius, radius, radii, MaximumInscribedSphereRadius)")
-    p.add_argument("--threshold", type=float, default=None, help="iso-value for images (level set: 0)")
-    p.add_argument("--label", type=int, default=None, help="label value to extract from a label image")
+    add_options(p, SkeletonOptions, ("target_triangles", "spacing", "prune_length"))
+    add_options(p, ReadOptions, ("radius_array",))           # for a centerline
+    add_options(p, SkeletonOptions, ("threshold", "label"))
     add_common(p)
     p.set_defaults(func=run)
     return p
@@ -34,10 +32,7 @@ def check_skeleton_command_args(args):
     from ._common import SKELETON_SUFFIXES
     if not Path(args.input).is_file():
         raise InputError(f"{args.input}: no such file")
-    check_number("--target-triangles", args.target_triangles, 0, integer=True)
-    check_number("--spacing", args.spacing, 0, lo_open=True)
-    check_number("--prune-length", args.prune_length, 0)
-    check_number("--threshold", args.threshold)
+    check_options(args, SkeletonOptions, SKELETON_CLI)
     if args.radius_array is not None and not args.radius_array.strip():
         raise InputError("--radius-array must name a point array, got an empty string")
     return check_output_path(args.output, SKELETON_SUFFIXES, inputs=[args.input], what="skeleton")

@@ -1,9 +1,11 @@
 """`tubemesh surface SKELETON -o SURFACE.vtp`: the convolution iso-surface of a skeleton."""
 from __future__ import annotations
 
-from ..safety import check_number, check_output_path
+from ..options import SurfaceOptions
+from ..safety import check_output_path
 from . import Progress, add_common, emit
 from ._common import SURFACE_SUFFIXES, add_skeleton_args, check_skeleton_args, load_skeleton, output_paths, write_all
+from ._options import add_options, check_options
 
 
 def register(subparsers):
@@ -12,8 +14,7 @@ def register(subparsers):
                                           "on a grid and contour it (VTP/STL/VTK by extension).")
     add_skeleton_args(p)
     p.add_argument("-o", "--output", required=True, help="surface file (.vtp, .stl, .vtk)")
-    p.add_argument("--spacing", type=float, default=0.0, help="grid spacing, a length in the skeleton's units, "
-                   ">= 0 (default 0: smallest radius / 4)")
+    add_options(p, SurfaceOptions, ("sample_spacing",))
     p.add_argument("--field", default=None, help="also write the sampled field as .vti")
     add_common(p)
     p.set_defaults(func=run)
@@ -22,7 +23,7 @@ def register(subparsers):
 def check_surface_args(args) -> list:
     """Options and output paths before any work (exit 2): --spacing is a world length, >= 0."""
     check_skeleton_args(args)
-    check_number("--spacing", args.spacing, 0)
+    check_options(args, SurfaceOptions, ("sample_spacing",))
     outs = output_paths(args, SURFACE_SUFFIXES, "surface")
     if args.field:
         outs.append(check_output_path(args.field, (".vti",), inputs=[args.skeleton], what="sampled field",
@@ -41,7 +42,7 @@ def run(args):
         f = ConvolutionSurfaceSource()           # samples and contours in the local frame
         f.SetInputDataObject(0, skeleton_to_polydata(sk))
         f.SetIsoValue(args.iso)
-        f.SetSampleSpacing(args.spacing)
+        f.SetSampleSpacing(args.sample_spacing)
         update_filter(f, str(args.skeleton))      # an empty surface is an error there, not an output
         surf = f.GetOutputDataObject(0)
     writers = [(outs[0], lambda tmp: write_polydata(surf, tmp))]

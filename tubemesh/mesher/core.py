@@ -41,6 +41,7 @@ import numpy as np
 from ..blocks.structure import EDGES
 from ..hexmesh import HexMesh, MeshError
 from ..lagrange import equispaced_nodes, gauss_lobatto_nodes, lagrange_basis
+from ..options import FALLBACK_MODES, OPTIMISE_BELOW, QUALITY_FLOOR, WALL_NODES, MeshOptions
 from ..surface import ProjectionError, project_in_plane, ray_to_surface
 from .grading import check_grading, edge_parameters
 from .numbering import (
@@ -67,21 +68,8 @@ GENTLE_TURN = 0.35
 #: shares of the wall curvature tried, in turn, by the validity fallback of a block
 FALLBACK_SHARES = (1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3, 0.2, 0.1, 0.0)
 MAX_FALLBACK_ROUNDS = 4 * len(FALLBACK_SHARES)
-#: default quality_floor of mesh_blocks: blocks whose curved elements have a scaled Jacobian
-#: below it are softened too (SynthAorta 1-12, n = p = 2: floor 0 -> min SJ 0.001 with 8.9 % of
-#: the wall nodes off the surface; 0.05 -> 0.051 with 9.9 %; 0.2 -> 0.200 with 14.9 %)
-QUALITY_FLOOR = 0.05
-#: how an element's curved wall follows the surface: "gauss-lobatto" (the element's wall edges and
-#: faces interpolate the surface at their Gauss-Lobatto points; the mean of the leading geometric
-#: error then vanishes on every element, for odd p too, so volume and boundary integrals gain an
-#: order: torus volume error h^5 instead of h^4 at p = 3) or "equispaced" (the nodes themselves
-#: on the surface, the paper's choice). Identical for p <= 2, where both point sets coincide.
-WALL_NODES = ("gauss-lobatto", "equispaced")
-#: values of mesh_blocks' fallback, the default first (True = "always", False = "never")
-FALLBACK_MODES = ("if-needed", "always", "never")
-#: default optimise_below of mesh_blocks: elements with a smaller scaled Jacobian seed an
-#: optimisation patch (so do all elements not certified valid)
-OPTIMISE_BELOW = 0.3
+#: QUALITY_FLOOR, WALL_NODES, FALLBACK_MODES and OPTIMISE_BELOW, mesh_blocks' user-option
+#: defaults and choices, are defined with the other options in tubemesh.options (imported above)
 #: per optimisation round (while any element is still not certified valid): node-neighbour layers
 #: of the patches and sample points per axis of the objective as p + this (a fold that hides
 #: between the samples of one round, e.g. on a wall edge between two nodes, is seen by a later one)
@@ -384,11 +372,12 @@ def _optimise(points, cells, p, qf, qi, surface, tol, lobatto, below, bs, block_
     return info
 
 
-def mesh_blocks(blocks, surface, order: int = 2, elements=1, grading: float = 0.0,
-                grading_kind: str = "quadratic", geometry_order: int | None = None,
+def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOptions.elements,
+                grading: float = MeshOptions.grading, grading_kind: str = MeshOptions.grading_kind,
+                geometry_order: int | None = None,
                 progress=None, timings: dict | None = None, fallback: bool | str = FALLBACK_MODES[0],
                 quality_floor: float = QUALITY_FLOOR, report: dict | None = None,
-                wall_nodes: str = "gauss-lobatto", optimise: bool = True,
+                wall_nodes: str = WALL_NODES[0], optimise: bool = True,
                 optimise_below: float = OPTIMISE_BELOW) -> HexMesh:
     """Build the conforming order-p hex mesh of a block structure on an implicit surface.
 

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-KINDS = ("quadratic", "cubic")
+from ..options import GRADING_KINDS as KINDS  # "quadratic", "cubic": defined with the user options
 
 
 def check_grading(m: float, kind: str) -> tuple:
