@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from tests.core.blockcases import y_bifurcation
-from tubemesh.filters.block_structure import BlockStructure
+from tubemesh.filters.block_structure import BlockStructureFilter
 from tubemesh.filters.hex_mesher import HighOrderHexMesher
 from tubemesh.vtkio.arrays import from_vtk_array
 from tubemesh.vtkio.skeleton_io import skeleton_to_polydata
@@ -10,7 +10,7 @@ from tubemesh.vtkio.skeleton_io import skeleton_to_polydata
 
 def test_block_filter_outputs_and_matches_mesher_blocks():
     sk = y_bifurcation(90)
-    f = BlockStructure()
+    f = BlockStructureFilter()
     f.SetInputData(skeleton_to_polydata(sk))
     f.SetMinAngle(45)
     f.Update()
@@ -34,4 +34,4 @@ def test_block_filter_outputs_and_matches_mesher_blocks():
                                           ("SetIsoValue", 2.5), ("SetCoreRatio", 0.95)])
 def test_bad_properties_raise(setter, value):
     with pytest.raises(ValueError, match="must be"):
-        getattr(BlockStructure(), setter)(value)
+        getattr(BlockStructureFilter(), setter)(value)

@@ -25,47 +25,36 @@ Usage with plain VTK::
 from __future__ import annotations
 
 import numpy as np
-from vtkmodules.util.vtkAlgorithm import VTKPythonAlgorithmBase
 from vtkmodules.vtkCommonCore import vtkDoubleArray, vtkIntArray, vtkStringArray
 from vtkmodules.vtkCommonDataModel import vtkDataObject, vtkImageData, vtkPolyData
 from vtkmodules.vtkCommonExecutionModel import vtkStreamingDemandDrivenPipeline
 
-from ..convolution import RADIUS_CONVENTIONS, ConvolutionSurface
+from ..convolution import ConvolutionSurface
 from ..frame import WorldSurface
+from ..options import ReadOptions, SurfaceOptions
 from ..vtkio.arrays import points_of, to_vtk_array, to_vtk_points
 from ..vtkio.image import FIELD_NAME, contour_image, grid_for_bounds, grid_points, to_image_data
 from ..vtkio.skeleton_io import polydata_to_skeleton
+from ._base import TubemeshAlgorithm
 from ._errors import fails_cleanly
 
 #: Largest sample grid (points) the source builds.
 MAX_SAMPLES = 50_000_000
 
 
-class ConvolutionSurfaceSource(VTKPythonAlgorithmBase):
+class ConvolutionSurfaceSource(TubemeshAlgorithm):
     """Skeleton polydata -> (iso-surface vtkPolyData, sampled field vtkImageData).
 
-    Properties:
-      IsoValue (float, default 0.1, range (0, 2)): iso value C of the radius-controlled field;
-        it also sets the kernel support (r / rho*(C)) and so the blending at junctions.
-      QuadratureOrder (int, default 10, >= 2): Clenshaw-Curtis intervals per segment.
-      SampleSpacing (float, default 0): grid spacing in the skeleton's length unit; 0 = auto,
-        a quarter of the smallest skeleton radius.
-      RadiusArrayName (str, default ""): radius point array; "" tries the usual names.
-      BranchRadius (str, default "own"): radius convention at junctions ('own' or 'linear').
-      ProjectPoints (bool, default False): move the contour points onto the exact surface
-        (Newton projection, ConvolutionSurface.project_to_surface); points that do not converge
-        keep their contoured position.
+    Properties (defaults, ranges and docs: tubemesh.options.SurfaceOptions): IsoValue (it also
+    sets the kernel support r / rho*(C), so the blending at junctions), QuadratureOrder,
+    SampleSpacing (0 = auto), BranchRadius, OpenEnds, ProjectPoints; RadiusArrayName ("" = the
+    usual names, ReadOptions).
     """
 
+    OPTIONS = (ReadOptions, SurfaceOptions)
+
     def __init__(self):
-        VTKPythonAlgorithmBase.__init__(self, nInputPorts=1, inputType="vtkPolyData", nOutputPorts=2)
-        self._iso = 0.1
-        self._order = 10
-        self._spacing = 0.0
-        self._radius_name = ""
-        self._branch = "own"
-        self._project = False
-        self._open_ends = True
+        TubemeshAlgorithm.__init__(self, nInputPorts=1, inputType="vtkPolyData", nOutputPorts=2)
         self._surface = None
 
     # ------------------------------------------------------------ pipeline
@@ -81,7 +70,7 @@ class ConvolutionSurfaceSource(VTKPythonAlgorithmBase):
         poly = alg.GetOutputDataObject(port)
         if poly is None or poly.GetNumberOfPoints() == 0:
             raise ValueError("ConvolutionSurfaceSource: the input has no skeleton points")
-        skeleton = polydata_to_skeleton(poly, self._radius_name or None)
+        skeleton = polydata_to_skeleton(poly, self._options["radius_array"])
         skeleton.validate()
         return skeleton
 
@@ -95,11 +84,13 @@ class ConvolutionSurfaceSource(VTKPythonAlgorithmBase):
         from ..frame import LocalFrame
         frame = LocalFrame.of(skeleton)
         local = frame.skeleton(skeleton)
-        if self._open_ends:
+        o = self.options(SurfaceOptions)
+        if o.open_ends:
             from .. import pipeline
-            cs = pipeline.convolution_surface(local, self._iso, self._order, branch_radius=self._branch)
+            cs = pipeline.convolution_surface(local, o.iso, o.quadrature_order, branch_radius=o.branch_radius)
         else:
-            cs = ConvolutionSurface(local, iso=self._iso, quadrature_order=self._order, branch_radius=self._branch)
+            cs = ConvolutionSurface(local, iso=o.iso, quadrature_order=o.quadrature_order,
+                                    branch_radius=o.branch_radius)
         return frame, local, cs
 
     def sample_grid(self, skeleton, surface=None, length_scale: float = 1.0):
@@ -109,9 +100,10 @@ class ConvolutionSurfaceSource(VTKPythonAlgorithmBase):
 
         Raises tubemesh.vtkio.image.GridTooLargeError above MAX_SAMPLES points.
         """
-        cs = surface or ConvolutionSurface(skeleton, iso=self._iso, quadrature_order=self._order,
-                                           branch_radius=self._branch)
-        h = self._spacing if self._spacing > 0 else 0.25 * float(skeleton.radii.min())
+        o = self.options(SurfaceOptions)
+        cs = surface or ConvolutionSurface(skeleton, iso=o.iso, quadrature_order=o.quadrature_order,
+                                           branch_radius=o.branch_radius)
+        h = o.sample_spacing if o.sample_spacing > 0 else 0.25 * float(skeleton.radii.min())
         b = np.array([skeleton.points.min(0), skeleton.points.max(0)])
         pad = float(cs.seg_lam_max.max()) * length_scale + 2.0 * h
         return grid_for_bounds(b, h, pad=pad, max_points=MAX_SAMPLES)
@@ -143,23 +135,23 @@ class ConvolutionSurfaceSource(VTKPythonAlgorithmBase):
         poly = vtkPolyData.GetData(inInfo[0], 0)
         if poly is None or poly.GetNumberOfPoints() == 0:
             raise ValueError("ConvolutionSurfaceSource: the input has no skeleton points")
-        skeleton = polydata_to_skeleton(poly, self._radius_name or None)
+        skeleton = polydata_to_skeleton(poly, self._options["radius_array"])
         skeleton.validate()
         frame, local, cs, world, (origin, spacing, dims) = self._world_grid(skeleton)
         self._surface = WorldSurface(cs, frame)
         f = cs.value(grid_points(origin, spacing, dims))
-        surf = contour_image(to_image_data(f, origin, spacing, dims, name=FIELD_NAME), self._iso, FIELD_NAME)
+        surf = contour_image(to_image_data(f, origin, spacing, dims, name=FIELD_NAME), self._options["iso"], FIELD_NAME)
         if surf.GetNumberOfPoints():
             p = points_of(surf)
-            if self._project:
+            if self._options["project_points"]:
                 pr = cs.project_to_surface(p, strict=False)
                 p = np.where(pr.converged[:, None], pr.points, p)
                 surf.SetPoints(to_vtk_points(p))
             g = cs.gradient(p)
             n = -g / np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-300)
             surf.GetPointData().SetNormals(to_vtk_array(n, "Normals"))
-        if self._open_ends and surf.GetNumberOfPoints():
-            surf = _clip_at_caps(surf, local, self._iso)
+        if self._options["open_ends"] and surf.GetNumberOfPoints():
+            surf = _clip_at_caps(surf, local, self._options["iso"])
         if surf.GetNumberOfCells() == 0:
             raise ValueError(f"the convolution surface of {skeleton.name} is empty (no grid point inside the "
                              f"vessel: spacing {world[1][0]:.3g} vs smallest radius {skeleton.radii.min():.3g}); "
@@ -176,13 +168,13 @@ class ConvolutionSurfaceSource(VTKPythonAlgorithmBase):
         fd = data.GetFieldData()
         iso = vtkDoubleArray()
         iso.SetName("IsoValue")
-        iso.InsertNextValue(self._iso)
+        iso.InsertNextValue(self._options["iso"])
         order = vtkIntArray()
         order.SetName("QuadratureOrder")
-        order.InsertNextValue(self._order)
+        order.InsertNextValue(self._options["quadrature_order"])
         branch = vtkStringArray()
         branch.SetName("BranchRadius")
-        branch.InsertNextValue(self._branch)
+        branch.InsertNextValue(self._options["branch_radius"])
         for a in (iso, order, branch):
             fd.AddArray(a)
 
@@ -192,79 +184,7 @@ class ConvolutionSurfaceSource(VTKPythonAlgorithmBase):
         return self._surface
 
     # ----------------------------------------------------------- properties
-    def SetIsoValue(self, value):
-        value = float(value)
-        if not 0.0 < value < 2.0:
-            raise ValueError(f"IsoValue must lie in (0, 2), got {value}")
-        if value != self._iso:
-            self._iso = value
-            self.Modified()
-
-    def GetIsoValue(self):
-        return self._iso
-
-    def SetQuadratureOrder(self, order):
-        order = int(order)
-        if order < 2:
-            raise ValueError(f"QuadratureOrder must be >= 2, got {order}")
-        if order != self._order:
-            self._order = order
-            self.Modified()
-
-    def GetQuadratureOrder(self):
-        return self._order
-
-    def SetSampleSpacing(self, spacing):
-        spacing = float(spacing)
-        if not spacing >= 0.0 or not np.isfinite(spacing):
-            raise ValueError(f"SampleSpacing must be >= 0 (0 = auto), got {spacing}")
-        if spacing != self._spacing:
-            self._spacing = spacing
-            self.Modified()
-
-    def GetSampleSpacing(self):
-        return self._spacing
-
-    def SetRadiusArrayName(self, name):
-        name = "" if name is None else str(name)
-        if name != self._radius_name:
-            self._radius_name = name
-            self.Modified()
-
-    def GetRadiusArrayName(self):
-        return self._radius_name
-
-    def SetBranchRadius(self, convention):
-        convention = str(convention)
-        if convention not in RADIUS_CONVENTIONS:
-            raise ValueError(f"BranchRadius must be one of {RADIUS_CONVENTIONS}, got {convention!r}")
-        if convention != self._branch:
-            self._branch = convention
-            self.Modified()
-
-    def GetBranchRadius(self):
-        return self._branch
-
-    def SetOpenEnds(self, flag):
-        """True (default): the surface the mesher uses (skeleton ends extended, cut flat at the
-        cap planes and closed there: the watertight boundary of the meshed domain); False: the
-        field of the skeleton as given (rounded ends)."""
-        flag = bool(flag)
-        if flag != self._open_ends:
-            self._open_ends = flag
-            self.Modified()
-
-    def GetOpenEnds(self):
-        return self._open_ends
-
-    def SetProjectPoints(self, flag):
-        flag = bool(flag)
-        if flag != self._project:
-            self._project = flag
-            self.Modified()
-
-    def GetProjectPoints(self):
-        return self._project
+    # Set/Get of every SurfaceOptions / ReadOptions field: generated (filters._base)
 
 
 def _clip_at_caps(surf, skeleton, iso):

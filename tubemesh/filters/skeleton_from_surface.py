@@ -7,13 +7,14 @@ through as a skeleton.
 """
 from __future__ import annotations
 
-from vtkmodules.util.vtkAlgorithm import VTKPythonAlgorithmBase
 from vtkmodules.vtkCommonDataModel import vtkDataObject, vtkImageData, vtkPolyData
 
 from ..extraction import ExtractionOptions, skeleton_from_triangles
+from ..options import SkeletonOptions
 from ..skeleton import RADIUS_ARRAY_NAMES
 from ..vtkio.skeleton_io import polydata_to_skeleton, skeleton_to_polydata
 from ..vtkio.surface_io import dataset_surface, decimate, image_to_surface, polydata_to_triangles
+from ._base import TubemeshAlgorithm
 from ._errors import fails_cleanly
 
 
@@ -25,8 +26,9 @@ def is_centerline(poly) -> bool:
     return any(pd.GetArray(n) is not None for n in RADIUS_ARRAY_NAMES)
 
 
-def extract_skeleton(data, target_triangles=10000, spacing=1.0, prune_length=1.0, threshold=None,
-                     label=None, info=None, name="skeleton", progress=None):
+def extract_skeleton(data, target_triangles=SkeletonOptions.target_triangles, spacing=SkeletonOptions.spacing,
+                     prune_length=SkeletonOptions.prune_length, threshold=None, label=None, info=None,
+                     name="skeleton", progress=None):
     """vtkPolyData / vtkImageData / any vtkDataSet -> tubemesh Skeleton (validated)."""
     if is_centerline(data):
         return polydata_to_skeleton(data, name=name)
@@ -40,65 +42,23 @@ def extract_skeleton(data, target_triangles=10000, spacing=1.0, prune_length=1.0
     return skeleton_from_triangles(v, f, opts, name=name, info=info, distance_surface=full, progress=progress)
 
 
-class SkeletonFromSurface(VTKPythonAlgorithmBase):
+class SkeletonFromSurface(TubemeshAlgorithm):
     """Skeleton with radii from a vessel surface or segmentation image (mesh contraction).
 
-    Properties: TargetTriangles (decimate larger surfaces to about this many triangles before
-    contraction, 0 = never), Spacing (distance between skeleton points in local radii),
-    PruneLength (terminal branches sticking out less than this many radii are removed),
-    Threshold (iso-value for images, e.g. 0 for a level set; None = automatic) and Label
-    (extract this label of a label image; -1 = use Threshold).
+    Properties (defaults, ranges and docs: tubemesh.options.SkeletonOptions): TargetTriangles
+    (0 = never decimate), Spacing (local radii), PruneLength (local radii), Threshold (images;
+    None = automatic) and Label (label images; -1 = use Threshold).
     """
 
+    OPTIONS = (SkeletonOptions,)
+
     def __init__(self):
-        super().__init__(nInputPorts=1, nOutputPorts=1, outputType="vtkPolyData")
-        self._target = 10000
-        self._spacing = 1.0
-        self._prune = 1.0
-        self._threshold = None
-        self._label = -1
+        TubemeshAlgorithm.__init__(self, nInputPorts=1, nOutputPorts=1, outputType="vtkPolyData")
         self.info = {}
 
     def FillInputPortInformation(self, port, info):
         info.Set(self.INPUT_REQUIRED_DATA_TYPE(), "vtkDataObject")
         return 1
-
-    def _set(self, attr, value):
-        if getattr(self, attr) != value:
-            setattr(self, attr, value)
-            self.Modified()
-
-    def SetTargetTriangles(self, n):
-        self._set("_target", int(n))
-
-    def GetTargetTriangles(self):
-        return self._target
-
-    def SetSpacing(self, s):
-        if s <= 0:
-            raise ValueError(f"Spacing must be > 0 (got {s})")
-        self._set("_spacing", float(s))
-
-    def GetSpacing(self):
-        return self._spacing
-
-    def SetPruneLength(self, s):
-        self._set("_prune", float(s))
-
-    def GetPruneLength(self):
-        return self._prune
-
-    def SetThreshold(self, t):
-        self._set("_threshold", None if t is None else float(t))
-
-    def GetThreshold(self):
-        return self._threshold
-
-    def SetLabel(self, label):
-        self._set("_label", int(label))
-
-    def GetLabel(self):
-        return self._label
 
     @fails_cleanly
     def RequestData(self, request, inInfo, outInfo):
@@ -106,9 +66,9 @@ class SkeletonFromSurface(VTKPythonAlgorithmBase):
         if data is None or data.GetNumberOfPoints() == 0:
             raise ValueError("SkeletonFromSurface: the input is empty")
         self.info = {}
-        sk = extract_skeleton(data, self._target, self._spacing, self._prune, self._threshold,
-                              self._label if self._label >= 0 else None, info=self.info,
-                              progress=lambda stage, f: self.UpdateProgress(0.1 + 0.9 * f))
+        o = self.options(SkeletonOptions)
+        sk = extract_skeleton(data, o.target_triangles, o.spacing, o.prune_length, o.threshold, o.label,
+                              info=self.info, progress=lambda stage, f: self.UpdateProgress(0.1 + 0.9 * f))
         out = vtkPolyData.GetData(outInfo, 0)
         out.ShallowCopy(skeleton_to_polydata(sk))
         return 1
