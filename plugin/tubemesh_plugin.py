@@ -15,7 +15,8 @@ The filters run tubemesh's numpy/scipy core inside ParaView's own Python with Pa
 never put a pip-installed ``vtk`` on that Python's path (two VTKs in one process crash).
 
 Each proxy below is a thin decorated subclass of a plain ``VTKPythonAlgorithmBase`` filter in
-``tubemesh.filters``; the property defaults and ranges written here are those of the filter.
+``tubemesh.filters``; the properties of the filters' options (defaults, ranges, choices,
+tooltips) are generated from their spec in ``tubemesh.options`` (``_spec_properties``).
 A filter module that is missing or fails to import is skipped (a warning names it) and the
 others still load; ``AVAILABLE`` and ``SKIPPED`` list what happened.
 """
@@ -92,6 +93,49 @@ def _proxy_doc(short, long):
     from xml.sax.saxutils import escape, quoteattr
     return smproperty.xml(f"<Documentation short_help={quoteattr(short)} long_help={quoteattr(short)}>"
                           f"{escape(' '.join(long.split()))}</Documentation>")
+
+
+def _tooltip(text):
+    """Decorator: text becomes the property's <Documentation> (tooltip in the GUI, `help` in pvpython)."""
+    from xml.sax.saxutils import escape
+    return smdomain.xml(f"<Documentation>{escape(text)}</Documentation>")
+
+
+def _forwarder(base, name, components):
+    """A Set<name> method calling base's (the signature tells ParaView the number of elements)."""
+    setter = getattr(base, "Set" + name)
+    if components == 3:
+        def method(self, a, b, c):
+            return setter(self, a, b, c)
+    else:
+        def method(self, value):
+            return setter(self, value)
+    method.__name__ = method.__qualname__ = "Set" + name
+    return method
+
+
+def _spec_properties(base, advanced=()):
+    """Class decorator, the innermost one (right above ``class``): one ParaView property per option
+    of the filter ``base`` (its ``option_fields()``), with the default, range, choices and tooltip
+    of the spec in tubemesh.options (tubemesh.filters._base.paraview_property), so the plugin
+    writes none of them. advanced: field names shown only under the gear button here."""
+    from tubemesh.filters._base import paraview_property
+
+    def add(cls):
+        for f in base.option_fields():
+            spec = paraview_property(f)
+            if spec is None:          # the core's None has no VTK value: the proxy declares it itself
+                continue
+            attrs = dict(spec["attrs"])
+            if f.name in advanced:
+                attrs["panel_visibility"] = "advanced"
+            func = _tooltip(spec["doc"])(_forwarder(base, attrs["name"], f.metadata["components"]))
+            if spec["domain"] is not None:
+                kind, kw = spec["domain"]
+                func = (smdomain.xml(kw) if kind == "xml" else getattr(smdomain, kind)(**kw))(func)
+            setattr(cls, "Set" + attrs["name"], getattr(smproperty, spec["kind"])(**attrs)(func))
+        return cls
+    return add
 
 
 # ===================================================================== Tubemesh Skeleton Reader
@@ -182,58 +226,9 @@ if _Convolution is not None:
     @smproperty.xml('<OutputPort name="Field" index="1" />')
     @smproperty.input(name="Input", port_index=0)
     @smdomain.datatype(dataTypes=["vtkPolyData"], composite_data_supported=False)
+    @_spec_properties(_Convolution)
     class TubemeshConvolutionSurface(_Convolution):
         """ParaView proxy of tubemesh.filters.convolution_source.ConvolutionSurfaceSource."""
-
-        @smproperty.doublevector(name="IsoValue", default_values=0.1)
-        @smdomain.doublerange(min=0.01, max=1.9)
-        @_documented
-        def SetIsoValue(self, value):
-            """Iso value C of the radius-controlled field, in the open interval (0, 2); default
-            0.1. It sets the kernel support (radius / rho*(C)): small C blends branches less at
-            junctions (closer to the skeleton radii), large C gives rounder junctions."""
-            return _Convolution.SetIsoValue(self, value)
-
-        @smproperty.intvector(name="QuadratureOrder", default_values=10)
-        @smdomain.intrange(min=2, max=40)
-        @_documented
-        def SetQuadratureOrder(self, order):
-            """Clenshaw-Curtis intervals per skeleton segment for the convolution integral;
-            >= 2, default 10 (more = smoother field on long segments, slower)."""
-            return _Convolution.SetQuadratureOrder(self, order)
-
-        @smproperty.doublevector(name="SampleSpacing", default_values=0.0)
-        @smdomain.doublerange(min=0.0)
-        @_documented
-        def SetSampleSpacing(self, spacing):
-            """Spacing of the sampled field grid, in the skeleton's length unit; >= 0, default 0
-            = auto (a quarter of the smallest skeleton radius). Contouring error ~ spacing^2 /
-            radius; the grid is capped at 50 million samples."""
-            return _Convolution.SetSampleSpacing(self, spacing)
-
-        @smproperty.stringvector(name="RadiusArrayName", default_values="", panel_visibility="advanced")
-        @_documented
-        def SetRadiusArrayName(self, name):
-            """Radius point array of the input. Empty (default): try Radius, radius, radii,
-            Radii, MaximumInscribedSphereRadius."""
-            return _Convolution.SetRadiusArrayName(self, name)
-
-        @smproperty.stringvector(name="BranchRadius", default_values="own", panel_visibility="advanced")
-        @smdomain.xml('<StringListDomain name="list"><String value="own" /><String value="linear" /></StringListDomain>')
-        @_documented
-        def SetBranchRadius(self, convention):
-            """Radius of a branch segment at its junction end: 'own' (default; the branch's own
-            radius, closest to segmented geometry) or 'linear' (the junction point's radius)."""
-            return _Convolution.SetBranchRadius(self, convention)
-
-        @smproperty.intvector(name="OpenEnds", default_values=1)
-        @smdomain.xml('<BooleanDomain name="bool"/>')
-        @_documented
-        def SetOpenEnds(self, flag):
-            """On (default): the surface the mesher fills (skeleton ends extended, cut flat and
-            closed at the inlet/outlet planes: a watertight domain boundary). Off: the field of
-            the skeleton as given, with rounded ends."""
-            return _Convolution.SetOpenEnds(self, flag)
 
     AVAILABLE["Convolution Surface"] = "TubemeshConvolutionSurface"
 
@@ -282,6 +277,7 @@ if _SkeletonFromSurface is not None:
                 has a radius array (e.g. VMTK MaximumInscribedSphereRadius) passes through.""")
     @smproperty.input(name="Input", port_index=0)
     @smdomain.datatype(dataTypes=["vtkPolyData", "vtkImageData", "vtkDataSet"], composite_data_supported=False)
+    @_spec_properties(_SkeletonFromSurface)
     class TubemeshSkeletonFromSurface(_SkeletonFromSurface):
         """ParaView proxy of tubemesh.filters.skeleton_from_surface.SkeletonFromSurface.
 
@@ -292,31 +288,6 @@ if _SkeletonFromSurface is not None:
             _SkeletonFromSurface.__init__(self)
             self._pv_threshold = 0.0
             self._pv_auto = True
-
-        @smproperty.intvector(name="TargetTriangles", default_values=10000)
-        @smdomain.intrange(min=0, max=200000)
-        @_documented
-        def SetTargetTriangles(self, n):
-            """Surfaces with more triangles are decimated to about this many before the
-            contraction (radii still come from the full surface); >= 0, 0 = never decimate;
-            default 10000."""
-            return _SkeletonFromSurface.SetTargetTriangles(self, n)
-
-        @smproperty.doublevector(name="Spacing", default_values=1.0)
-        @smdomain.doublerange(min=0.1, max=5.0)
-        @_documented
-        def SetSpacing(self, s):
-            """Distance between consecutive skeleton points, in local vessel radii; > 0,
-            default 1.0 (coarser = fewer, longer blocks)."""
-            return _SkeletonFromSurface.SetSpacing(self, s)
-
-        @smproperty.doublevector(name="PruneLength", default_values=1.0)
-        @smdomain.doublerange(min=0.0, max=10.0)
-        @_documented
-        def SetPruneLength(self, s):
-            """Terminal branches that stick out of their parent vessel by less than this many
-            local radii are removed as contraction artefacts; >= 0, default 1.0."""
-            return _SkeletonFromSurface.SetPruneLength(self, s)
 
         @smproperty.intvector(name="AutomaticThreshold", default_values=1)
         @smdomain.xml('<BooleanDomain name="bool"/>')
@@ -335,19 +306,11 @@ if _SkeletonFromSurface is not None:
             self._pv_threshold = float(t)
             return _SkeletonFromSurface.SetThreshold(self, None if self._pv_auto else self._pv_threshold)
 
-        @smproperty.intvector(name="Label", default_values=-1)
-        @smdomain.intrange(min=-1, max=255)
-        @_documented
-        def SetLabel(self, label):
-            """Label images only: extract the region with this label; -1 (default) = use the
-            threshold instead."""
-            return _SkeletonFromSurface.SetLabel(self, label)
-
     AVAILABLE["Skeleton From Surface"] = "TubemeshSkeletonFromSurface"
 
 
 # ============================================================================= Block Structure
-_BlockStructure = _base("Block Structure", "block_structure", "BlockStructure")
+_BlockStructure = _base("Block Structure", "block_structure", "BlockStructureFilter")
 if _BlockStructure is not None:
 
     @smproxy.filter(name="TubemeshBlockStructure", label="Block Structure")
@@ -363,56 +326,9 @@ if _BlockStructure is not None:
     @smproperty.xml('<OutputPort name="Boundary" index="1" />')
     @smproperty.input(name="Input", port_index=0)
     @smdomain.datatype(dataTypes=["vtkPolyData"], composite_data_supported=False)
+    @_spec_properties(_BlockStructure)
     class TubemeshBlockStructure(_BlockStructure):
-        """ParaView proxy of tubemesh.filters.block_structure.BlockStructure."""
-
-        @smproperty.doublevector(name="IsoValue", default_values=0.1)
-        @smdomain.doublerange(min=0.01, max=1.9)
-        @_documented
-        def SetIsoValue(self, v):
-            """Iso value C of the convolution surface the wall vertices are projected onto, in
-            (0, 2); default 0.1 (as Convolution Surface and High Order Hex Mesher)."""
-            return _BlockStructure.SetIsoValue(self, v)
-
-        @smproperty.doublevector(name="CoreRatio", default_values=0.55)
-        @smdomain.doublerange(min=0.1, max=0.9)
-        @_documented
-        def SetCoreRatio(self, v):
-            """Half-diagonal of the central square block of a cross-section, as a fraction of
-            the radius; [0.1, 0.9], default 0.55."""
-            return _BlockStructure.SetCoreRatio(self, v)
-
-        @smproperty.doublevector(name="MinSpacing", default_values=0.5)
-        @smdomain.doublerange(min=0.0, max=5.0)
-        @_documented
-        def SetMinSpacing(self, v):
-            """Skeleton points closer than MinSpacing radii (arc length) to the previous kept
-            point get no cross-section; >= 0 (0 keeps every point), default 0.5. Endpoints are
-            always kept."""
-            return _BlockStructure.SetMinSpacing(self, v)
-
-        @smproperty.doublevector(name="MinAngle", default_values=60.0)
-        @smdomain.doublerange(min=0.0, max=179.0)
-        @_documented
-        def SetMinAngle(self, v):
-            """Degrees in [0, 180); two branches leaving a junction at a smaller angle get their
-            junction moved to where their tubes separate; default 60."""
-            return _BlockStructure.SetMinAngle(self, v)
-
-        @smproperty.intvector(name="Inlet", default_values=-1)
-        @smdomain.intrange(min=-1, max=100000)
-        @_documented
-        def SetInlet(self, v):
-            """Skeleton point index of the endpoint that is the inlet (BoundaryId 1); -1
-            (default) = the endpoint with the largest radius."""
-            return _BlockStructure.SetInlet(self, v)
-
-        @smproperty.stringvector(name="RadiusArrayName", default_values="", panel_visibility="advanced")
-        @_documented
-        def SetRadiusArrayName(self, name):
-            """Radius point array of the input skeleton. Empty (default): try Radius, radius,
-            radii, Radii, MaximumInscribedSphereRadius."""
-            return _BlockStructure.SetRadiusArrayName(self, name)
+        """ParaView proxy of tubemesh.filters.block_structure.BlockStructureFilter."""
 
     AVAILABLE["Block Structure"] = "TubemeshBlockStructure"
 
@@ -435,106 +351,10 @@ if _HexMesher is not None:
     @smproperty.xml('<OutputPort name="Boundary" index="1" />')
     @smproperty.input(name="Input", port_index=0)
     @smdomain.datatype(dataTypes=["vtkPolyData"], composite_data_supported=False)
+    # the block-structure options (as on Block Structure: both filters build the same blocks) under the gear
+    @_spec_properties(_HexMesher, advanced=("core_ratio", "min_spacing", "min_angle", "inlet"))
     class TubemeshHighOrderHexMesher(_HexMesher):
         """ParaView proxy of tubemesh.filters.hex_mesher.HighOrderHexMesher."""
-
-        @smproperty.intvector(name="Order", default_values=2)
-        @smdomain.intrange(min=1, max=10)
-        @_documented
-        def SetOrder(self, p):
-            """Element order p, 1..10 (Gmsh export supports 1..9); default 2. Each element has
-            (p + 1)^3 nodes."""
-            return _HexMesher.SetOrder(self, p)
-
-        @smproperty.intvector(name="ElementsPerBlock", default_values=[1, 1, 1])
-        @smdomain.intrange(min=1, max=32)
-        @_documented
-        def SetElementsPerBlock(self, radial, circumferential, axial):
-            """Elements per block edge: radial (towards the wall), circumferential, axial
-            (along the vessel); each >= 1, default 1 1 1."""
-            return _HexMesher.SetElementsPerBlock(self, radial, circumferential, axial)
-
-        @smproperty.doublevector(name="Grading", default_values=0.0)
-        @smdomain.doublerange(min=-0.95, max=0.95)
-        @_documented
-        def SetGrading(self, m):
-            """Grading m of the radial element layers, in (-1, 1); default 0 (uniform).
-            Positive m makes the layers thinner at the wall (boundary layers), negative
-            thicker. Needs ElementsPerBlock radial >= 2 (or Order >= 2) to show."""
-            return _HexMesher.SetGrading(self, m)
-
-        @smproperty.stringvector(name="GradingKind", default_values="quadratic")
-        @smdomain.xml('<StringListDomain name="list"><String value="quadratic" /><String value="cubic" /></StringListDomain>')
-        @_documented
-        def SetGradingKind(self, kind):
-            """Grading function: 'quadratic' (default, paper eq. 10) or 'cubic' (eq. 11)."""
-            return _HexMesher.SetGradingKind(self, kind)
-
-        @smproperty.intvector(name="GeometryOrder", default_values=0, panel_visibility="advanced")
-        @smdomain.intrange(min=0, max=10)
-        @_documented
-        def SetGeometryOrder(self, g):
-            """Order of the wall-surface representation the mesh nodes are placed on; 0
-            (default) = max(Order, 4)."""
-            return _HexMesher.SetGeometryOrder(self, g)
-
-        @smproperty.stringvector(name="WallNodes", default_values="gauss-lobatto", panel_visibility="advanced")
-        @smdomain.xml('<StringListDomain name="list"><String value="gauss-lobatto" /><String value="equispaced" /></StringListDomain>')
-        @_documented
-        def SetWallNodes(self, kind):
-            """How each element's curved wall follows the surface: 'gauss-lobatto' (default; it
-            interpolates the surface at the element's Gauss-Lobatto points, volume error h^(2p))
-            or 'equispaced' (the nodes themselves on the surface). Same for Order <= 2."""
-            return _HexMesher.SetWallNodes(self, kind)
-
-        @smproperty.doublevector(name="IsoValue", default_values=0.1)
-        @smdomain.doublerange(min=0.01, max=1.9)
-        @_documented
-        def SetIsoValue(self, c):
-            """Iso value C of the convolution surface the wall is placed on, in (0, 2);
-            default 0.1 (as Convolution Surface's IsoValue)."""
-            return _HexMesher.SetIsoValue(self, c)
-
-        @smproperty.stringvector(name="RadiusArrayName", default_values="", panel_visibility="advanced")
-        @_documented
-        def SetRadiusArrayName(self, name):
-            """Radius point array of the input skeleton. Empty (default): try Radius, radius,
-            radii, Radii, MaximumInscribedSphereRadius."""
-            return _HexMesher.SetRadiusArrayName(self, name)
-
-        # the block-structure options, as on Block Structure (both filters build the same blocks)
-        @smproperty.doublevector(name="CoreRatio", default_values=0.55, panel_visibility="advanced")
-        @smdomain.doublerange(min=0.1, max=0.9)
-        @_documented
-        def SetCoreRatio(self, v):
-            """Block structure: half-diagonal of the central square block of a cross-section,
-            as a fraction of the radius; [0.1, 0.9], default 0.55 (as on Block Structure)."""
-            return _HexMesher.SetCoreRatio(self, v)
-
-        @smproperty.doublevector(name="MinSpacing", default_values=0.5, panel_visibility="advanced")
-        @smdomain.doublerange(min=0.0, max=5.0)
-        @_documented
-        def SetMinSpacing(self, v):
-            """Block structure: skeleton points closer than MinSpacing radii (arc length) to the
-            previous kept point get no cross-section; >= 0, default 0.5 (as on Block
-            Structure)."""
-            return _HexMesher.SetMinSpacing(self, v)
-
-        @smproperty.doublevector(name="MinAngle", default_values=60.0, panel_visibility="advanced")
-        @smdomain.doublerange(min=0.0, max=179.0)
-        @_documented
-        def SetMinAngle(self, v):
-            """Block structure: degrees in [0, 180); branches leaving a junction at a smaller
-            angle get their junction moved to where their tubes separate; default 60."""
-            return _HexMesher.SetMinAngle(self, v)
-
-        @smproperty.intvector(name="Inlet", default_values=-1, panel_visibility="advanced")
-        @smdomain.intrange(min=-1, max=100000)
-        @_documented
-        def SetInlet(self, v):
-            """Skeleton point index of the inlet endpoint (BoundaryId 1); -1 (default) = the
-            endpoint with the largest radius."""
-            return _HexMesher.SetInlet(self, v)
 
     AVAILABLE["High Order Hex Mesher"] = "TubemeshHighOrderHexMesher"
 
