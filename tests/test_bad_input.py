@@ -109,7 +109,8 @@ CASES = [  # (command and arguments; {d}: the files folder, {out}: an existing o
     ("mesh {d}/tube.csv -o {out} --inlet -1", "--inlet must be"),
     ("blocks {d}/tube.csv -o {d}/b.foo", "unknown extension '.foo' for a block structure"),
     ("blocks {d}/tube.csv -o {out} --min-angle 400", "--min-angle must be"),
-    ("surface {d}/thin.csv -o {d}/s.vtp", "use a larger SampleSpacing"),      # was: an empty surface
+    pytest.param("surface {d}/thin.csv -o {d}/s.vtp", "use a larger SampleSpacing",    # was: an empty surface
+                 marks=pytest.mark.slow),                                   # ~7 s measured
     ("surface {d}/tube.csv -o {d}/s.vtp --spacing 1e-4", "use a larger SampleSpacing"),
     ("surface {d}/tube.csv -o {d}/s.vtp --spacing -1", "--spacing must be"),
     ("surface {d}/tube.csv -o {d}/s.foo", "unknown extension '.foo' for a surface"),
@@ -128,9 +129,12 @@ CASES = [  # (command and arguments; {d}: the files folder, {out}: an existing o
 ]
 
 
-@pytest.mark.parametrize("command,reason", CASES, ids=[c[0].split(" -o")[0].replace("{d}/", "")
-                                                       + (" " + c[0].split(" --", 1)[1] if " --" in c[0] else "")
-                                                       for c in CASES])
+def _case_id(case) -> str:
+    command = case.values[0] if hasattr(case, "values") else case[0]      # a pytest.param or a tuple
+    return command.split(" -o")[0].replace("{d}/", "") + (" " + command.split(" --", 1)[1] if " --" in command else "")
+
+
+@pytest.mark.parametrize("command,reason", CASES, ids=[_case_id(c) for c in CASES])
 def test_refused_with_one_line_and_nothing_touched(files, tmp_path, capfd, command, reason):
     d = files
     out = tmp_path / "old.vtu"
@@ -165,6 +169,7 @@ def _good_mesh(files, out):
 
 
 @pytest.mark.parametrize("fail_on", [1, 2])    # the mesh file, or its boundary file
+@pytest.mark.slow
 def test_disk_full_keeps_the_earlier_files(files, tmp_path, capfd, monkeypatch, fail_on):
     """A write that dies mid-file (disk full) leaves mesh.vtu and mesh_boundary.vtu as they
     were: both are written to temporaries first and renamed only when both are complete."""

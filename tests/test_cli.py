@@ -15,6 +15,7 @@ def run(*args):
     return p.returncode, p.stdout, p.stderr
 
 
+@pytest.mark.slow
 def test_demo_writes_every_stage(tmp_path):
     code, out, err = run("demo", "-o", str(tmp_path), "--json", "--order", "2", "--elements", "1")
     assert code == 0, err
@@ -42,6 +43,7 @@ def test_mesh_json_summary(tmp_path):
     assert b.GetNumberOfCells() == 110
 
 
+@pytest.mark.slow
 def test_blocks_and_surface(tmp_path):
     from tubemesh.skeleton import star_junction, write_json
     write_json(star_junction(np.eye(3), lengths=6, points_per_branch=6), tmp_path / "t.json")
@@ -77,6 +79,7 @@ def test_missing_radius_array(tmp_path):
     assert code == 2 and "no radius point array" in err and len(err.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
 def test_mesh_reports_the_validity_fallback(tmp_path):
     """--fallback softens blocks (reported); --no-optimise is the plain curved mesh."""
     from tubemesh.cli.demo import example_path
@@ -93,6 +96,7 @@ def test_mesh_reports_the_validity_fallback(tmp_path):
     assert s2["fallback"].get("fallback_blocks", 0) == 0 and s2["elements"] == s["elements"]
 
 
+@pytest.mark.slow
 def test_wall_self_intersections_warn_and_fail_strict(tmp_path, monkeypatch, capsys):
     from tests.core.test_intersections import _two_tubes
     from tubemesh.skeleton import straight_tube, write_csv
@@ -126,6 +130,7 @@ def test_wall_self_intersections_warn_and_fail_strict(tmp_path, monkeypatch, cap
     assert (tmp_path / "tube.vtu").read_bytes() != good[:-1] + b" "
 
 
+@pytest.mark.slow
 def test_mesh_curved_placement_flag(tmp_path):
     """--curved-placement reaches the builder: the bundled bifurcation meshes valid with it and
     the blocks differ from the default ones."""
@@ -142,6 +147,7 @@ def test_mesh_curved_placement_flag(tmp_path):
     assert outs[0]["min_scaled_jacobian"] != outs[1]["min_scaled_jacobian"]
 
 
+@pytest.mark.slow
 def test_mesh_fallback_never_refuses_naming_the_block(tmp_path, monkeypatch, capsys):
     """When the node optimisation cannot certify every element: --fallback never exits 1, names
     the block and skeleton point and writes nothing; the default (if-needed) writes the softened

@@ -61,6 +61,7 @@ def test_synthetic_skeletons_give_valid_blocks(name):
     assert np.abs(f - surf.iso).max() < 1e-8
 
 
+@pytest.mark.slow
 def test_deterministic():
     sk = CASES["trifurcation"]()
     a, b = block_structure(sk), block_structure(sk)
@@ -105,6 +106,7 @@ def test_corner_quality_gradient_matches_finite_differences():
     assert np.isclose(g[b, c, k, ax], fd, rtol=1e-5, atol=1e-8)
 
 
+@pytest.mark.slow
 def test_synthaorta_skeletons():
     """All 50 SynthAorta cases: the linear block structure has min corner scaled Jacobian
     >= 0.3 (issue 13 item 2; it was 0.198 and case 21 refused, two corners of a port block
@@ -146,6 +148,7 @@ def test_pair_shrink_penalty_gradient_and_barrier():
 @pytest.mark.parametrize("path", [("iliac_bifurcation_vmtk", "aorta-centerline.vtp"),
                                   ("coronary_centerline_dbihar", "227A_Centreline.vtk"),
                                   ("coronary_centerline_dbihar", "721A_Centreline.vtk")])
+@pytest.mark.slow
 def test_real_centerlines(path):
     from tubemesh.vtkio.skeleton_io import read_skeleton
     sk = read_skeleton(case_path(*path))
@@ -154,6 +157,7 @@ def test_real_centerlines(path):
     assert bs.corner_scaled_jacobian().min() >= MIN_SJ
 
 
+@pytest.mark.slow
 def test_curved_placement_makes_the_3to1_side_branch_valid_without_the_fallback():
     """The opt-in curved placement re-places interior vertices for the curved order-2 blocks:
     the 3:1 side branch goes from 8 invalid curved elements (p = 2, n = 2, no fallback) to none,

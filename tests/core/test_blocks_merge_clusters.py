@@ -76,6 +76,7 @@ def test_merge_makes_one_junction_of_five_branches():
     assert np.isclose(big.radii[big.junctions[0]], 1.0)
 
 
+@pytest.mark.slow
 def test_close_child_bifurcations_build_after_merging():
     sk = close_children().validate()
     with pytest.raises(BlockStructureError, match="neighbouring sides"):
@@ -102,6 +103,7 @@ def test_too_many_branches_name_the_cluster():
         block_structure(sk, merge_clusters=False)
 
 
+@pytest.mark.slow
 def test_chain_glued_on_opposite_faces_is_left_to_the_builder():
     """Three junctions 0.5 r apart along a trunk: glued pairwise on opposite cube faces, which
     the builder handles (as SynthAorta's arch: merging those fails all 50 cases), so they stay."""
@@ -123,6 +125,7 @@ def test_pair_is_glued_not_merged():
     assert new.n_points == sk.n_points
 
 
+@pytest.mark.slow
 def test_merged_cluster_meshes_end_to_end():
     """Order 2, one element per block: valid with the mesher's default validity fallback
     (measured min SJ 0.060; 43 blocks softened, as the glued three-junction trunk needs 26).

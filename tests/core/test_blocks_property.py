@@ -1,5 +1,6 @@
 """Property test: random vessel trees give a valid block structure or a named error."""
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -56,6 +57,7 @@ def random_tree(seed, max_degree, min_angle, max_ratio, depth):
     return Skeleton(np.array(pts), np.array(rad), np.array(edges))
 
 
+@pytest.mark.slow
 @settings(max_examples=12, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 10 ** 6), max_degree=st.integers(3, 6), depth=st.integers(1, 2))
 def test_random_trees_valid_or_named_error(seed, max_degree, depth):
@@ -72,6 +74,7 @@ def test_random_trees_valid_or_named_error(seed, max_degree, depth):
     assert len(bs.boundary_names) == 1 + len(sk.endpoints)
 
 
+@pytest.mark.slow
 def test_share_of_valid_random_trees():
     """Most random trees get a block structure, not a refusal: 9 of the 12 drawn above were valid
     when this floor was set (2026-12), so a builder change that refuses more of them fails here even

@@ -265,6 +265,7 @@ def reference_field(skeleton, x, iso, convention="own", n=20001):
     return f
 
 
+@pytest.mark.slow
 def test_field_matches_brute_force_integration_on_a_junction():
     sk = star_junction([[0, 0, 1], [1, 0, -0.3], [-0.5, 0.8, -0.4]], lengths=4.0,
                        radii=[1.5, 1.2, 0.6, 0.8], points_per_branch=2)

@@ -142,6 +142,7 @@ def test_bare_mesh_names_elements():
     assert "elements" in r.message() and "boundary" in r.message()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["Y60", "Y90", "demo"])
 def test_bifurcations_have_none_at_order_2(name):
     sk = read_csv(Path(tubemesh.__file__).parent / "data" / "bifurcation_demo.csv") if name == "demo" \
@@ -152,6 +153,7 @@ def test_bifurcations_have_none_at_order_2(name):
 
 
 # ------------------------------------------------------------------ case data
+@pytest.mark.slow
 def test_synthaorta_042_crossing_is_named():
     """SynthAorta case 42 at n = 2: the first blocks of the branches 25-1-2 and 26-4-5 (leaving the
     neighbouring junctions 25 and 26) crossed between nodes when this test was written (blocks 55/136,

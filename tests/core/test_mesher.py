@@ -39,6 +39,7 @@ def test_golden_count_straight_tube_table1a():
 @pytest.mark.parametrize("p", [1, 2, 3, 4])
 @pytest.mark.parametrize("grading", [0.0, 0.5])
 @pytest.mark.parametrize("fixture", ["straight", "torus"])
+@pytest.mark.slow
 def test_counts_conformity_validity(fixture, n, p, grading):
     if fixture == "straight":
         bs, surf = straight_tube(3)
@@ -119,6 +120,7 @@ def _torus_rates(p, wall_nodes):
 
 
 @pytest.mark.parametrize("p", [1, 2, 3, 4])
+@pytest.mark.slow
 def test_geometric_convergence_torus_section(p):
     """Wall distance sampled between nodes falls like h^(p+1) (h = 1 / n); the volume like
     h^(2p): the Gauss-Lobatto wall integrates like the Gauss-Lobatto rule (exact to degree 2p-1)."""
@@ -128,6 +130,7 @@ def test_geometric_convergence_torus_section(p):
     assert derr[-1] < [1e-2, 1e-4, 1e-5, 1e-6][p - 1]
 
 
+@pytest.mark.slow
 def test_equispaced_wall_nodes_lose_the_volume_superconvergence_at_odd_order():
     """The paper's placement (nodes projected) at p = 3: volume only h^4, 40x the error at n = 8."""
     rv, rd, verr, _ = _torus_rates(3, "equispaced")
@@ -292,6 +295,7 @@ def test_diagnostics_straight_tube():
     assert r["wall_shift"][1] == pytest.approx(sag / short, rel=1e-6)
 
 
+@pytest.mark.slow
 def test_validity_fallback_and_quality_floor_y_bifurcation():
     """Y60 (tests/core/blockcases.py): the plain curved mesh folds at the junction (n = 2,
     p = 3); the fallback makes every element valid, the floor lifts the min scaled Jacobian,

@@ -108,6 +108,7 @@ def _wall_and_cap_errors(mesh, surf, p):
 
 
 @pytest.mark.parametrize("name, p", [("Y60", 3), ("side3", 2)])
+@pytest.mark.slow
 def test_optimisation_makes_junctions_valid_with_the_wall_on_the_surface(name, p):
     """Y60 (p = 3) and a 3:1 side branch (p = 2), n = 2: the plain curved mesh folds at the
     junction; the default mesh is certified valid everywhere, its wall interpolates the surface
@@ -135,6 +136,7 @@ def test_optimisation_makes_junctions_valid_with_the_wall_on_the_surface(name, p
     np.testing.assert_array_equal(mesh.points[mesh.cells[untouched]], raw.points[raw.cells[untouched]])
 
 
+@pytest.mark.slow
 def test_a_junction_the_optimisation_cannot_fix_is_refused_naming_the_block(y60, monkeypatch):
     """If the optimisation leaves an element not certified valid, mesh_blocks(fallback="never")
     raises ValidityError naming the block and its skeleton point; the default falls back to

@@ -88,6 +88,7 @@ def test_bernstein_tables_are_exact_on_polynomials():
 
 
 @pytest.mark.parametrize("p,noise", [(1, 0.2), (2, 0.06), (3, 0.03), (4, 0.01)])
+@pytest.mark.slow
 def test_bounds_bracket_dense_samples_of_random_curved_elements(p, noise):
     """Property test: 120-200 random curved elements (a mix of valid and folded ones), placed far
     from the origin; the certified bounds bracket det J on a 13^3-17^3 grid, the verdicts never

@@ -8,6 +8,7 @@ from tests.conftest import case_path
     (("coronary_left_dfemtoolz", "m1_fluid.stl"), 5, 7),
     (("carotid_bifurcation_gmsh", "artery.stl"), 1, 3),
 ])
+@pytest.mark.slow
 def test_surface_to_valid_mesh(parts, junctions, endpoints):
     from tubemesh.filters.skeleton_from_surface import extract_skeleton
     from tubemesh.pipeline import mesh_skeleton
@@ -22,6 +23,7 @@ def test_surface_to_valid_mesh(parts, junctions, endpoints):
     assert len(mesh.boundary_names) == 1 + endpoints
 
 
+@pytest.mark.slow
 def test_any_length_unit_same_mesh():
     """The bifurcation demo in mm, m and um: same counts, the same mesh up to the scale (the
     block optimiser's path differs by rounding: measured 0.7 % of the smallest radius, SJ 0.01)."""

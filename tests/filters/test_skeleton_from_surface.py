@@ -56,6 +56,7 @@ def test_iliac_surface_matches_vmtk(iliac):
     assert rad_err < 0.15, rad_err
 
 
+@pytest.mark.slow
 def test_iliac_scale_invariance(iliac):
     surf, _ = iliac
     from tubemesh.vtkio.surface_io import polydata_to_triangles, triangles_to_polydata
@@ -99,6 +100,7 @@ def test_iliac_levelset_image_same_topology():
 
 
 @pytest.mark.parametrize("name", ["artery.stl", "bifurcation.stl"])
+@pytest.mark.slow
 def test_carotid_open_surfaces(name):
     surf = read_surface(case_path("carotid_bifurcation_gmsh", name))
     sk, info = run_filter(surf)
@@ -106,6 +108,7 @@ def test_carotid_open_surfaces(name):
     assert len(sk.junctions) == 1 and len(sk.endpoints) == 3
 
 
+@pytest.mark.slow
 def test_coronary_tree_has_inlet_and_six_outlets():
     surf = read_surface(case_path("coronary_left_dfemtoolz", "m1_fluid.stl"))
     sk, _ = run_filter(surf)
@@ -145,6 +148,7 @@ def test_centerline_passes_through(iliac):
     assert np.isclose(sk.radii.max(), ref.radii.max()) and np.isclose(sk.radii.min(), ref.radii.min())
 
 
+@pytest.mark.slow
 def test_cli_skeleton(tmp_path):
     out = tmp_path / "sk.vtp"
     src = case_path("carotid_bifurcation_gmsh", "bifurcation.stl")
@@ -160,6 +164,7 @@ def test_cli_skeleton(tmp_path):
     assert bad.returncode == 2 and "no such file" in bad.stderr
 
 
+@pytest.mark.slow
 def test_degenerate_triangles_and_duplicates_give_same_skeleton(iliac):
     """Slivers, repeated faces and duplicated vertices must not produce NaNs or change topology."""
     from tubemesh.extraction import skeleton_from_triangles
@@ -180,6 +185,7 @@ def test_degenerate_triangles_and_duplicates_give_same_skeleton(iliac):
     assert len(sk.junctions) == 1 and len(sk.endpoints) == 3
 
 
+@pytest.mark.slow
 def test_end_to_end_iliac_mesh_is_valid(iliac):
     """surface -> skeleton -> block structure -> order-2 mesh without inverted elements."""
     pipeline = pytest.importorskip("tubemesh.pipeline")
@@ -191,6 +197,7 @@ def test_end_to_end_iliac_mesh_is_valid(iliac):
     assert sj.min() > 0.1, sj.min()
 
 
+@pytest.mark.slow
 def test_binary_mask_label_and_ct_threshold_message():
     mask = read_image(case_path("iliac_bifurcation_vmtk", "aorta-binary-mask.mha"))
     sk, info = run_filter(mask, Label=1)
@@ -230,6 +237,7 @@ def synthaorta_001():
     return v, f, read_skeleton(case_path("synthaorta", "aorta_001_skeleton.vtp"))
 
 
+@pytest.mark.slow
 def test_synthaorta_diagonal_flips_do_not_matter(synthaorta_001):
     """The surface's quads split the other way (20 %, as Debian's VTK 9.2 splits some of them)
     must give the same topology and stay as close to the authors' skeleton (this seed gave a
@@ -332,6 +340,7 @@ def test_short_open_tube_ends_at_its_rims():
 
 
 @pytest.mark.parametrize("length", [4, 6])
+@pytest.mark.slow
 def test_short_tube_skeleton_does_not_depend_on_the_unit(length):
     """The same decimated surface in mm and in m (x 1000, x 0.001) gives the same skeleton up
     to the scale (aspect 4 takes the re-contraction with scaled cotangents, aspect 6 not).
@@ -366,6 +375,7 @@ def test_short_tube_skeleton_does_not_depend_on_the_unit(length):
         assert np.abs(sk.radii / scale - ref.radii[i]).max() < 1e-4, scale
 
 
+@pytest.mark.slow
 def test_short_bifurcation_keeps_its_three_branches():
     """The bundled Y with its branches shortened to 2.4-2.8 radii (0.25 x their length), as the
     boundary of our own mesh: 1 junction / 3 ends (0 / 2 before: 1.5-radius clusters swallowed

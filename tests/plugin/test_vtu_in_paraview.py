@@ -1,6 +1,9 @@
 """Our VTU of curved Lagrange hexes read by ParaView's own reader: same nodes, same volume."""
+import pytest
 
 from tests.plugin.pvrun import run
+
+pytestmark = pytest.mark.paraview
 
 
 def test_paraview_reader_keeps_the_curved_volume(tmp_path):
