@@ -5,11 +5,14 @@ Filters and the CLI call these; they hold no logic of their own.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass, field
 
-from .options import SurfaceOptions
+from .options import MeshOptions, SurfaceOptions
 from .skeleton import Skeleton
 
 DEFAULT_ISO = SurfaceOptions.iso
+#: mesh_skeleton's refusal of a skeleton that gives no blocks
+EMPTY_BLOCKS = "the block structure is empty"
 
 
 def convolution_surface(skeleton: Skeleton, iso: float = DEFAULT_ISO,
@@ -106,24 +109,58 @@ def local_surface_and_blocks(skeleton: Skeleton, iso: float = DEFAULT_ISO, secon
     return frame, surface, blocks
 
 
-def mesh_skeleton(skeleton: Skeleton, order: int = 2, elements=1, grading: float = 0.0,
-                  grading_kind: str = "quadratic", geometry_order=None, iso: float = DEFAULT_ISO,
-                  block_options: dict | None = None, progress=None, **mesh_options):
-    """Skeleton -> (HexMesh, BlockStructure, surface, seconds per stage), all in world coordinates.
+@dataclass(frozen=True)
+class MeshResult:
+    """What mesh_skeleton returns, all in world coordinates.
 
-    Computed in the skeleton's local frame (local_surface_and_blocks); the surface returned is a
-    frame.WorldSurface (its .local is the ConvolutionSurface). mesh_options: further keywords
-    of mesh_blocks (wall_nodes, fallback, quality_floor, report; report lengths in world units)."""
+    mesh: HexMesh; blocks: BlockStructure; surface: frame.WorldSurface (its .local is the
+    ConvolutionSurface in the skeleton's local frame); seconds: {stage: s} ("surface", "blocks",
+    "mesh"); report: mesh_blocks' report (node optimisation, fallback; lengths in world units).
+    Unpacks as (mesh, blocks, surface, seconds), as mesh_skeleton's former tuple did.
+    """
+
+    mesh: object
+    blocks: object
+    surface: object
+    seconds: dict
+    report: dict = field(default_factory=dict)
+
+    def __iter__(self):
+        return iter((self.mesh, self.blocks, self.surface, self.seconds))
+
+
+def mesh_skeleton(skeleton: Skeleton, order: int = MeshOptions.order, elements=MeshOptions.elements,
+                  grading: float = MeshOptions.grading, grading_kind: str = MeshOptions.grading_kind,
+                  geometry_order=None, iso: float = DEFAULT_ISO, block_options: dict | None = None, progress=None,
+                  stage=None, report: dict | None = None, **mesh_options) -> MeshResult:
+    """Skeleton -> MeshResult (mesh, blocks, surface, seconds, report): the one orchestration the
+    mesher filter, `tubemesh mesh` and `tubemesh demo` call.
+
+    Computed in the skeleton's local frame (local_surface_and_blocks), returned in world
+    coordinates. block_options: builder keywords (BlockOptions fields); mesh_options: further
+    keywords of mesh_blocks (wall_nodes, fallback, quality_floor, optimise, timings, ...).
+    progress: mesh_blocks' callable(stage, fraction); stage: optional callable name -> context
+    manager around the "surface", "blocks" and "mesh" stages (CLI progress). report: optional dict
+    filled as mesh_blocks fills it (also returned as result.report). An empty block structure
+    raises BlockStructureError.
+    """
+    from contextlib import nullcontext
+
+    from .blocks import BlockStructureError
     from .frame import WorldSurface
     from .mesher import mesh_blocks
-    seconds = {}
+    seconds, report = {}, ({} if report is None else report)
+    stage = stage or (lambda name: nullcontext())
     skeleton.validate()
-    frame, surface, blocks = local_surface_and_blocks(skeleton, iso, seconds, **(block_options or {}))
+    frame, surface, blocks = local_surface_and_blocks(skeleton, iso, seconds, stage=stage, **(block_options or {}))
+    if blocks.n_blocks == 0:
+        raise BlockStructureError(EMPTY_BLOCKS)
     t = time.perf_counter()
-    mesh = mesh_blocks(blocks, surface, order=order, elements=elements, grading=grading,
-                       grading_kind=grading_kind, geometry_order=geometry_order, progress=progress,
-                       **mesh_options)
+    with stage("mesh"):
+        mesh = mesh_blocks(blocks, surface, order=order, elements=elements, grading=grading,
+                           grading_kind=grading_kind, geometry_order=geometry_order, progress=progress,
+                           report=report, **mesh_options)
     seconds["mesh"] = time.perf_counter() - t
-    if mesh_options.get("report") is not None:
-        frame.report_to_world(mesh_options["report"])
-    return frame.mesh_to_world(mesh), frame.mesh_to_world(blocks), WorldSurface(surface, frame), seconds
+    frame.report_to_world(report)
+    return MeshResult(frame.mesh_to_world(mesh), frame.mesh_to_world(blocks), WorldSurface(surface, frame), seconds,
+                      report)

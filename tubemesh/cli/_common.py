@@ -102,8 +102,21 @@ def surface_and_blocks(sk, args, progress):
     except BlockStructureError as exc:
         raise InputError(str(exc)) from None
     if bs.n_blocks == 0:
-        raise InputError(f"{args.skeleton}: the block structure is empty")
+        raise InputError(f"{args.skeleton}: {pipeline.EMPTY_BLOCKS}")
     return frame, surface, bs
+
+
+def mesh_stages(sk, args, progress, mesh_options: dict):
+    """pipeline.mesh_skeleton (the one orchestration) as CLI stages: block structure errors ->
+    InputError (exit 2); a ValidityError (--fallback never) propagates. Returns the MeshResult."""
+    from .. import pipeline
+    from ..blocks import BlockStructureError
+    try:
+        return pipeline.mesh_skeleton(sk, iso=args.iso, block_options=block_options(args), stage=progress.stage,
+                                      **mesh_options)
+    except BlockStructureError as exc:
+        msg = str(exc)
+        raise InputError(f"{args.skeleton}: {msg}" if msg == pipeline.EMPTY_BLOCKS else msg) from None
 
 
 def write_all(writers):

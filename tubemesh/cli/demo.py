@@ -52,7 +52,6 @@ def check_demo_args(args) -> Path:
 def run(args):
     from .. import pipeline
     from ..intersections import self_intersections
-    from ..mesher import mesh_blocks
     from ..quality import element_quality, quality_report, validity_counts, validity_warning
     from ..vtkio.skeleton_io import read_skeleton
     from .mesh import crossing_warning, optimisation_summary
@@ -60,12 +59,8 @@ def run(args):
     out = check_demo_args(args)
     with progress.stage("skeleton"):
         sk = read_skeleton(example_path(args.example)).validate()
-    frame, surface, bs = pipeline.local_surface_and_blocks(sk, stage=progress.stage)
-    with progress.stage("mesh"):
-        fallback = {}
-        mesh = mesh_blocks(bs, surface, **options_of(args, MeshOptions, DEMO_CLI), report=fallback)
-        mesh, bs = frame.mesh_to_world(mesh), frame.mesh_to_world(bs)
-        frame.report_to_world(fallback)
+    result = pipeline.mesh_skeleton(sk, stage=progress.stage, **options_of(args, MeshOptions, DEMO_CLI))
+    mesh, bs, fallback = result.mesh, result.blocks, result.report
     with progress.stage("quality"):
         q = element_quality(mesh)
         report = quality_report(q)

@@ -13,8 +13,8 @@ from ._common import (
     check_block_args,
     check_skeleton_args,
     load_skeleton,
+    mesh_stages,
     output_paths,
-    surface_and_blocks,
     write_all,
 )
 from ._options import add_options, check_options, options_of
@@ -58,26 +58,21 @@ def check_mesh_args(args) -> list:
 
 def run(args):
     from ..intersections import self_intersections
-    from ..mesher import mesh_blocks
     from ..mesher.core import ValidityError
     from ..quality import element_quality, validity_counts
     progress = Progress(args.quiet)
     out = check_mesh_args(args)[0]
     sk = load_skeleton(args, progress)
-    frame, surface, bs = surface_and_blocks(sk, args, progress)
-    fallback = {}
-    with progress.stage("mesh"):
-        try:
-            mesh = mesh_blocks(bs, surface, **options_of(args, MeshOptions, MESH_CLI), report=fallback)
-        except ValidityError as exc:
-            # a refusal, not a usage error: the block and skeleton point, and nothing written
-            Progress.warning(f"tubemesh mesh: {exc}")
-            emit({"output": None, "error": str(exc), "seconds": progress.seconds}, args.json)
-            return 1
+    try:
+        result = mesh_stages(sk, args, progress, options_of(args, MeshOptions, MESH_CLI))
+    except ValidityError as exc:
+        # a refusal, not a usage error: the block and skeleton point, and nothing written
+        Progress.warning(f"tubemesh mesh: {exc}")
+        emit({"output": None, "error": str(exc), "seconds": progress.seconds}, args.json)
+        return 1
+    mesh, bs, fallback = result.mesh, result.blocks, result.report
     if mesh.n_cells == 0:
         raise InputError(f"{args.skeleton}: the mesh has no elements; nothing written")
-    mesh, bs = frame.mesh_to_world(mesh), frame.mesh_to_world(bs)
-    frame.report_to_world(fallback)
     with progress.stage("quality"):
         q = element_quality(mesh)
     with progress.stage("intersections"):

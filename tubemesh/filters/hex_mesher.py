@@ -25,11 +25,11 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from contextlib import contextmanager
 
 from vtkmodules.vtkCommonCore import vtkDoubleArray
 from vtkmodules.vtkCommonDataModel import vtkDataObject, vtkPolyData, vtkUnstructuredGrid
 
-from ..frame import WorldSurface
 from ..options import BlockOptions, MeshOptions, ReadOptions, SurfaceOptions
 from ..vtkio.hexmesh import boundary_to_vtk, hexmesh_to_vtk
 from ..vtkio.skeleton_io import polydata_to_skeleton
@@ -66,21 +66,18 @@ class HighOrderHexMesher(TubemeshAlgorithm):
     @fails_cleanly
     def RequestData(self, request, inInfo, outInfo):
         from .. import pipeline
-        from ..mesher import mesh_blocks
         poly = vtkPolyData.GetData(inInfo[0], 0)
         skeleton = polydata_to_skeleton(poly, self.options(ReadOptions).radius_array).validate()
-        seconds = {}
-        frame, surface, blocks = pipeline.local_surface_and_blocks(     # local frame: see tubemesh.frame
-            skeleton, self.options(SurfaceOptions).iso, seconds, **dataclasses.asdict(self.options(BlockOptions)))
-        self.UpdateProgress(0.15)
-        stages, fallback = {}, {}
-        mesh = mesh_blocks(blocks, surface, **dataclasses.asdict(self.options(MeshOptions)), timings=stages,
-                           report=fallback, progress=lambda stage, f: self.UpdateProgress(0.15 + 0.75 * min(f, 1.0)))
+        stages = {}
+        result = pipeline.mesh_skeleton(                             # in the local frame: see tubemesh.frame
+            skeleton, iso=self.options(SurfaceOptions).iso,
+            block_options=dataclasses.asdict(self.options(BlockOptions)), stage=self._stage_progress, timings=stages, **dataclasses.asdict(self.options(MeshOptions)),
+            progress=lambda stage, f: self.UpdateProgress(0.15 + 0.75 * min(f, 1.0)))
+        mesh, blocks, surface = result.mesh, result.blocks, result.surface
         if mesh.n_cells == 0:
             raise ValueError(f"{skeleton.name}: the mesh has no elements")
-        mesh, blocks, surface = frame.mesh_to_world(mesh), frame.mesh_to_world(blocks), WorldSurface(surface, frame)
-        frame.report_to_world(fallback)
-        self.fallback = fallback
+        self.fallback = result.report
+        seconds = {k: v for k, v in result.seconds.items() if k != "mesh"}    # the mesh stage by its parts
         seconds.update({f"mesh_{k}": v for k, v in stages.items()})
         t = time.perf_counter()
         grid, bnd = hexmesh_to_vtk(mesh), boundary_to_vtk(mesh)
@@ -96,14 +93,25 @@ class HighOrderHexMesher(TubemeshAlgorithm):
                 arr.SetComponentName(c, name)
             arr.InsertNextTuple(list(seconds.values()))
             out.GetFieldData().AddArray(arr)
-            # the node optimisation (elements in its patches, rounds, nodes moved) and the validity
-            # fallback (only if asked for: blocks that lost part of their wall curvature, how far)
-            for name, key in (("OptimisedElements", "optimised_elements"), ("OptimiseRounds", "optimise_rounds"),
-                              ("OptimiseMovedNodes", "optimise_moved_nodes"),
-                              ("FallbackBlocks", "fallback_blocks"), ("MovedWallNodes", "moved_wall_nodes"),
-                              ("MaxWallOffset", "max_wall_offset")):
-                a = vtkDoubleArray()
-                a.SetName(name)
-                a.InsertNextValue(float(fallback.get(key, 0)))
-                out.GetFieldData().AddArray(a)
+            _add_report(out.GetFieldData(), self.fallback)
         return 1
+
+    @contextmanager
+    def _stage_progress(self, name):
+        """ParaView's progress bar: 15 % once the surface and blocks are built."""
+        yield
+        if name == "blocks":
+            self.UpdateProgress(0.15)
+
+
+def _add_report(field_data, fallback: dict):
+    """One-value field arrays of the mesher report (0 where absent): the node optimisation
+    (elements in its patches, rounds, nodes moved) and the validity fallback (only if asked for:
+    blocks that lost part of their wall curvature, how far)."""
+    for name, key in (("OptimisedElements", "optimised_elements"), ("OptimiseRounds", "optimise_rounds"),
+                      ("OptimiseMovedNodes", "optimise_moved_nodes"), ("FallbackBlocks", "fallback_blocks"),
+                      ("MovedWallNodes", "moved_wall_nodes"), ("MaxWallOffset", "max_wall_offset")):
+        a = vtkDoubleArray()
+        a.SetName(name)
+        a.InsertNextValue(float(fallback.get(key, 0)))
+        field_data.AddArray(a)
