@@ -42,7 +42,7 @@ def read_input(path):
     """(data, kind) of a surface, image or centerline file. Polylines without polygons are a
     centerline, whatever their arrays: without a radius array that is the error (not "the
     surface has no polygons")."""
-    from ..filters.skeleton_from_surface import is_centerline
+    from ..vtkio.extraction_io import is_centerline
     from ..vtkio.skeleton_io import read_polydata
     from ..vtkio.surface_io import is_image_file, read_image, read_surface
     if is_image_file(path):
@@ -54,8 +54,8 @@ def read_input(path):
 
 
 def run(args):
-    from ..filters.skeleton_from_surface import extract_skeleton
     from ..skeleton import SkeletonError
+    from ..vtkio.extraction_io import extract_skeleton
     from ..vtkio.skeleton_io import polydata_to_skeleton, write_skeleton
     from ._common import prefixed, write_all
 

@@ -7,39 +7,13 @@ through as a skeleton.
 """
 from __future__ import annotations
 
-from vtkmodules.vtkCommonDataModel import vtkDataObject, vtkImageData, vtkPolyData
+from vtkmodules.vtkCommonDataModel import vtkDataObject, vtkPolyData
 
-from ..extraction import ExtractionOptions, skeleton_from_triangles
 from ..options import SkeletonOptions
-from ..skeleton import RADIUS_ARRAY_NAMES
-from ..vtkio.skeleton_io import polydata_to_skeleton, skeleton_to_polydata
-from ..vtkio.surface_io import dataset_surface, decimate, image_to_surface, polydata_to_triangles
+from ..vtkio.extraction_io import extract_skeleton, is_centerline  # noqa: F401  (is_centerline: re-exported)
+from ..vtkio.skeleton_io import skeleton_to_polydata
 from ._base import TubemeshAlgorithm
 from ._errors import fails_cleanly
-
-
-def is_centerline(poly) -> bool:
-    """Polydata with lines, no polygons and a known radius point array."""
-    if not isinstance(poly, vtkPolyData) or poly.GetNumberOfLines() == 0 or poly.GetNumberOfPolys() > 0:
-        return False
-    pd = poly.GetPointData()
-    return any(pd.GetArray(n) is not None for n in RADIUS_ARRAY_NAMES)
-
-
-def extract_skeleton(data, target_triangles=SkeletonOptions.target_triangles, spacing=SkeletonOptions.spacing,
-                     prune_length=SkeletonOptions.prune_length, threshold=None, label=None, info=None,
-                     name="skeleton", progress=None):
-    """vtkPolyData / vtkImageData / any vtkDataSet -> tubemesh Skeleton (validated)."""
-    if is_centerline(data):
-        return polydata_to_skeleton(data, name=name)
-    if isinstance(data, vtkImageData):
-        surf = image_to_surface(data, threshold=threshold, label=label)
-    else:
-        surf = dataset_surface(data)
-    full = polydata_to_triangles(surf)
-    v, f = polydata_to_triangles(decimate(surf, int(target_triangles)))
-    opts = ExtractionOptions(spacing=float(spacing), prune_length=float(prune_length))
-    return skeleton_from_triangles(v, f, opts, name=name, info=info, distance_surface=full, progress=progress)
 
 
 class SkeletonFromSurface(TubemeshAlgorithm):
