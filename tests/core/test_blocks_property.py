@@ -1,5 +1,6 @@
 """Property test: random vessel trees give a valid block structure or a named error."""
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -8,6 +9,9 @@ from tubemesh.pipeline import block_structure
 from tubemesh.skeleton import Skeleton
 
 OUTCOMES = {"valid": 0, "error": 0}
+#: share of the random trees that must give a valid block structure (measured 9 / 12 = 0.75;
+#: the floor lets one more of the 12 be refused)
+VALID_SHARE_FLOOR = 0.65
 
 
 def random_directions(rng, k, base, min_angle):
@@ -53,6 +57,7 @@ def random_tree(seed, max_degree, min_angle, max_ratio, depth):
     return Skeleton(np.array(pts), np.array(rad), np.array(edges))
 
 
+@pytest.mark.slow
 @settings(max_examples=12, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 10 ** 6), max_degree=st.integers(3, 6), depth=st.integers(1, 2))
 def test_random_trees_valid_or_named_error(seed, max_degree, depth):
@@ -69,8 +74,14 @@ def test_random_trees_valid_or_named_error(seed, max_degree, depth):
     assert len(bs.boundary_names) == 1 + len(sk.endpoints)
 
 
-def test_report_outcomes():
-    """Runs after the property test in file order; prints the shares for the closing note."""
+@pytest.mark.slow
+def test_share_of_valid_random_trees():
+    """Most random trees get a block structure, not a refusal: 9 of the 12 drawn above were valid
+    when this floor was set (2026-12), so a builder change that refuses more of them fails here even
+    though each refusal names its skeleton point."""
+    if sum(OUTCOMES.values()) == 0:       # run on its own (-k): draw the same trees here
+        test_random_trees_valid_or_named_error()
     total = sum(OUTCOMES.values())
-    if total:
-        print(f"\nrandom trees: {OUTCOMES['valid']} valid, {OUTCOMES['error']} named errors of {total}")
+    share = OUTCOMES["valid"] / total
+    assert share >= VALID_SHARE_FLOOR, (f"only {OUTCOMES['valid']} of {total} random trees gave a valid "
+                                        f"block structure ({share:.0%} < {VALID_SHARE_FLOOR:.0%})")

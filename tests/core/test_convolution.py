@@ -2,12 +2,12 @@
 spatial culling against the all-segments evaluation."""
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.integrate import quad
 
 from tubemesh import Skeleton, star_junction, straight_tube
-from tubemesh.convolution import (ConvolutionSurface, clenshaw_curtis, line_field, rho_star,
-                                  segment_radii)
+from tubemesh.convolution import ConvolutionSurface, clenshaw_curtis, line_field, rho_star, segment_radii
 from tubemesh.surface import ProjectionError
 
 
@@ -265,6 +265,7 @@ def reference_field(skeleton, x, iso, convention="own", n=20001):
     return f
 
 
+@pytest.mark.slow
 def test_field_matches_brute_force_integration_on_a_junction():
     sk = star_junction([[0, 0, 1], [1, 0, -0.3], [-0.5, 0.8, -0.4]], lengths=4.0,
                        radii=[1.5, 1.2, 0.6, 0.8], points_per_branch=2)

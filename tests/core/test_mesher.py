@@ -3,13 +3,12 @@ import pytest
 from scipy.spatial import cKDTree
 
 from tubemesh.hexmesh import HexMesh
+from tubemesh.lagrange import gauss_lobatto_nodes
 from tubemesh.mesher import MeshingError, mesh_blocks, project_in_plane
 from tubemesh.mesher.core import project_along_rays
 from tubemesh.mesher.numbering import edge_counts
-from tubemesh.surface import SphereSurface
-
-from tubemesh.lagrange import gauss_lobatto_nodes
 from tubemesh.quality import element_quality
+from tubemesh.surface import SphereSurface
 
 from .blockfixtures import cube_block, straight_tube, torus_tube
 from .meshcheck import boundary_samples, jacobian_dets, torus_distance, volume
@@ -40,6 +39,7 @@ def test_golden_count_straight_tube_table1a():
 @pytest.mark.parametrize("p", [1, 2, 3, 4])
 @pytest.mark.parametrize("grading", [0.0, 0.5])
 @pytest.mark.parametrize("fixture", ["straight", "torus"])
+@pytest.mark.slow
 def test_counts_conformity_validity(fixture, n, p, grading):
     if fixture == "straight":
         bs, surf = straight_tube(3)
@@ -120,6 +120,7 @@ def _torus_rates(p, wall_nodes):
 
 
 @pytest.mark.parametrize("p", [1, 2, 3, 4])
+@pytest.mark.slow
 def test_geometric_convergence_torus_section(p):
     """Wall distance sampled between nodes falls like h^(p+1) (h = 1 / n); the volume like
     h^(2p): the Gauss-Lobatto wall integrates like the Gauss-Lobatto rule (exact to degree 2p-1)."""
@@ -129,6 +130,7 @@ def test_geometric_convergence_torus_section(p):
     assert derr[-1] < [1e-2, 1e-4, 1e-5, 1e-6][p - 1]
 
 
+@pytest.mark.slow
 def test_equispaced_wall_nodes_lose_the_volume_superconvergence_at_odd_order():
     """The paper's placement (nodes projected) at p = 3: volume only h^4, 40x the error at n = 8."""
     rv, rd, verr, _ = _torus_rates(3, "equispaced")
@@ -293,11 +295,13 @@ def test_diagnostics_straight_tube():
     assert r["wall_shift"][1] == pytest.approx(sag / short, rel=1e-6)
 
 
+@pytest.mark.slow
 def test_validity_fallback_and_quality_floor_y_bifurcation():
     """Y60 (tests/core/blockcases.py): the plain curved mesh folds at the junction (n = 2,
     p = 3); the fallback makes every element valid, the floor lifts the min scaled Jacobian,
     and the straight tube far away keeps its wall nodes on the surface."""
     from tubemesh import pipeline
+
     from .blockcases import CASES
     sk = CASES["Y60"]()
     surf = pipeline.convolution_surface(sk)
@@ -324,8 +328,8 @@ def test_wall_curvature_share_marks_the_softened_blocks():
     only they) carry a share below 1, the same blocks the report names."""
     bs, surf = straight_tube(3)
     assert (mesh_blocks(bs, surf, order=3, elements=2, fallback="always").cell_data["WallCurvatureShare"] == 1).all()
-    from tubemesh import pipeline
     from tests.core.blockcases import side_branch
+    from tubemesh import pipeline
     sk = side_branch(3.0)
     surf = pipeline.convolution_surface(sk)
     bs = pipeline.block_structure(sk, surf)
