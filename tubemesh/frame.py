@@ -7,14 +7,15 @@ distances of the surface and the mesher then fail or drift (a radius-1 tube at o
 volume 27.4 instead of 31.1). Working in local coordinates x_local = (x - centre) / scale
 keeps every stage at the magnitudes it was tuned on (radius ~ 1, coordinates ~ its length).
 
-The scale is a power of two, so scaling is exact in floating point: a skeleton at the origin
-with radius ~ 1 gives bit-identical local geometry, and the only round-off the frame adds is
-that of subtracting the centre, i.e. that of the input itself.
+The scale is the largest radius itself, so the same vessel in another length unit has the same
+local geometry up to the rounding of the division, and LocalFrame.skeleton snaps local values
+to a binary grid far below any tolerance, which removes that rounding too: results are
+invariant to translation and uniform scaling (a power-of-two scale, tried first, kept ratios
+like 4 / 1 against 2^-8 / 1e-3 apart and so gave a 2 % different local skeleton per unit).
 """
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 
@@ -29,7 +30,7 @@ class LocalFrame:
     """x_world = centre + scale * x_local.
 
     centre: (3,) float, world coordinates of the local origin (centre of the skeleton's bounds).
-    scale: float > 0, world length of one local unit (power of two nearest the largest radius).
+    scale: float > 0, world length of one local unit (the largest radius).
     """
 
     centre: np.ndarray
@@ -40,7 +41,7 @@ class LocalFrame:
         p = np.asarray(skeleton.points, float)
         centre = 0.5 * (p.min(0) + p.max(0))
         r = float(np.max(skeleton.radii))
-        scale = 2.0 ** round(math.log2(r)) if r > 0 and math.isfinite(r) else 1.0
+        scale = r if r > 0 and np.isfinite(r) else 1.0
         return cls(centre, scale)
 
     def to_local(self, x) -> np.ndarray:
@@ -56,8 +57,13 @@ class LocalFrame:
         return h / self.scale if h else h
 
     def skeleton(self, sk: Skeleton) -> Skeleton:
-        """The skeleton in local coordinates (points and radii), same topology and name."""
-        return Skeleton(self.to_local(sk.points), sk.radii / self.scale, sk.edges, name=sk.name)
+        """The skeleton in local coordinates (points and radii), same topology and name.
+
+        Local values are snapped to multiples of SNAP (exact in binary): the same vessel given
+        in other units or places then differs here only where a value straddles a multiple
+        (rare), not by the last bits of every value, which the iterative block and node
+        optimisers would otherwise amplify (1e-16 -> 5e-4 radii -> 0.1 element sizes)."""
+        return Skeleton(_snap(self.to_local(sk.points)), _snap(sk.radii / self.scale), sk.edges, name=sk.name)
 
     def mesh_to_world(self, mesh):
         """A HexMesh (or BlockStructure: vertices) built in local coordinates, in world ones."""
@@ -71,6 +77,14 @@ class LocalFrame:
             if isinstance(report.get(key), (int, float)):
                 report[key] = float(report[key]) * self.scale
         return report
+
+
+#: grid of the local skeleton values (LocalFrame.skeleton): 2^-36 ~ 1.5e-11 local units (radii)
+SNAP = 2.0 ** -36
+
+
+def _snap(x: np.ndarray) -> np.ndarray:
+    return np.round(np.asarray(x, float) / SNAP) * SNAP
 
 
 class WorldSurface:

@@ -42,6 +42,7 @@ from functools import lru_cache
 import numpy as np
 import scipy.sparse as sp
 
+from .. import bernstein
 from ..blocks.structure import CORNERS, EDGES
 from ..lagrange import (
     equispaced_nodes,
@@ -142,7 +143,6 @@ def _tables(p: int, lobatto: bool, samples: int) -> tuple:
     (dN_n/dxi_a at the Q sample points of sample_axis, n = (p+1)^3 in tubemesh order) and C
     (3, Q, 8), the same for the trilinear corner element (corners in corner_index order).
     samples = 0: the certificate's (3p)^3 grid (bernstein.sample_nodes(3p - 1), axes k, j, i)."""
-    from .. import bernstein
     t = bernstein.sample_nodes(3 * p - 1) if samples == 0 else sample_axis(p, samples)
     k, j, i = np.meshgrid(t, t, t, indexing="ij")
     xi = np.c_[i.ravel(), j.ravel(), k.ravel()]
@@ -299,8 +299,6 @@ class _CoefficientBarrier(_Samples):
 
     def __init__(self, cells, D, C, corner, Y, slot, weight, p):
         super().__init__(cells, D, C, corner, Y, slot, weight)
-        from .. import bernstein
-        k = cells.shape[0]
         self.M = bernstein.from_samples(3 * p - 1)
         self.n = 3 * p
         Lc = np.einsum("ecx,aqc->xaqe", Y[cells[:, corner]], C)
@@ -310,7 +308,6 @@ class _CoefficientBarrier(_Samples):
     def coefficients(self, Y):
         """(n, n, n, k) Bernstein coefficients of det J / straight det, and the Jacobians and
         their cofactors at the grid (3, 3, Q k)."""
-        from .. import bernstein
         A = self.jacobians(Y)
         (a0, b0, c0), (a1, b1, c1), (a2, b2, c2) = A      # columns a, b, c as in shape_energy
         k0 = (b1 * c2 - b2 * c1, b2 * c0 - b0 * c2, b0 * c1 - b1 * c0)
@@ -323,7 +320,6 @@ class _CoefficientBarrier(_Samples):
         return b, cof
 
     def energy(self, Y, delta):
-        from .. import bernstein
         b, cof = self.coefficients(Y)
         viol = np.maximum(COEFF_TARGET - b, 0.0)
         f = BARRIER_WEIGHT * float((viol * viol).sum())
