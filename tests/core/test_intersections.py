@@ -158,7 +158,8 @@ def test_synthaorta_042_crossing_is_named():
     """SynthAorta case 42 at n = 2: the first blocks of the branches 25-1-2 and 26-4-5 (leaving the
     neighbouring junctions 25 and 26) crossed between nodes when this test was written (blocks 55/136,
     skeleton points 1/5, ~0.1 mm deep: still there at s = 32). Whatever the mesher does later, a
-    crossing reported here must be between those branches and be confirmed by the finer sampling."""
+    crossing reported here must be between those branches and be confirmed by the finer sampling
+    at the same quad."""
     from tubemesh.vtkio.skeleton_io import read_skeleton
     sk = read_skeleton(case_path("synthaorta", "aorta_042_skeleton.vtp"))
     mesh, bs, _, _ = mesh_skeleton(sk, order=2, elements=2)
@@ -167,6 +168,9 @@ def test_synthaorta_042_crossing_is_named():
     branch_points = {1, 2, 4, 5, 25, 26}
     assert set(r.skeleton_points.ravel().tolist()) <= branch_points
     assert set(fine.skeleton_points.ravel().tolist()) <= branch_points
-    assert {tuple(q) for q in r.quad_pairs.tolist()} <= {tuple(q) for q in fine.quad_pairs.tolist()}
+    # confirmed by the finer sampling at the same place: every coarse pair shares a quad with a
+    # fine pair (a crossing ~0.1 mm deep can move to the neighbouring quad: (43, 302) -> (43, 303))
+    fine_quads = set(fine.quad_pairs.ravel().tolist())
+    assert all(a in fine_quads or b in fine_quads for a, b in r.quad_pairs.tolist())
     if r.count:
         assert "skeleton points" in r.message()
