@@ -77,11 +77,14 @@ MAX_FALLBACK_ROUNDS = 4 * len(FALLBACK_SHARES)
 #: between the samples of one round, e.g. on a wall edge between two nodes, is seen by a later one)
 PATCH_LAYERS = (1, 2, 2, 3)
 ROUND_SAMPLES = (1, 2, 2, 2)
-#: once every element is certified valid, the remaining rounds only raise the worst scaled
-#: Jacobian (below OPTIMISE_BELOW): one layer around those elements and p + 1 samples per axis
-#: (SynthAorta 11, n = 2, p = 3: min SJ 0.083 -> 0.420 in 4 s; with 2 layers and p + 2 samples
-#: 0.206 in 23 s, the patch objective trading its worst element for the many others)
+#: once every element is certified valid, up to QUALITY_ROUNDS rounds only raise the worst
+#: scaled Jacobian (below OPTIMISE_BELOW): one layer around those elements and p + 1 samples per
+#: axis (SynthAorta 11, n = 2, p = 3: min SJ 0.083 -> 0.420 in 4 s; with 2 layers and p + 2
+#: samples 0.206 in 23 s, the patch objective trading its worst element for the many others);
+#: a round must raise the minimum by QUALITY_GAIN to be kept and to go on
 QUALITY_LAYERS = 1
+QUALITY_ROUNDS = 3
+QUALITY_GAIN = 0.005
 
 
 def _element_checks(points, cells, p):
@@ -331,51 +334,27 @@ def _geometry_edges(P0, P1, G, project, plane, owner, step, levels, free_ok, cen
 
 def _optimise(points, cells, p, qf, qi, surface, tol, lobatto, below, bs, block_id, progress) -> dict:
     """Optimise the nodes around elements that are not certified valid or below `below` (in
-    place in points), growing the patch (PATCH_LAYERS) while any element stays not valid.
-    Returns the report entries; raises MeshingError naming the block of an element that stays
-    not valid."""
-    from .optimise import boundary_constraints, optimise_nodes, patch_of
+    place in points): validity rounds growing the patch (PATCH_LAYERS) while any element stays
+    not valid, then quality rounds (QUALITY_ROUNDS). Returns the report entries; raises
+    ValidityError naming the block of an element that stays not valid."""
+    from .optimise import boundary_constraints
     ok, sj = _element_checks(points, cells, p)
     seeds = ~ok | (sj < below)
     info = {"optimise_rounds": 0, "optimised_elements": 0, "optimise_moved_nodes": 0,
             "optimise_max_move": 0.0, "optimise_iterations": 0}
     if not seeds.any():
         return info
-    con = boundary_constraints(len(points), qf, qi, points)
-    touched = np.zeros(len(cells), bool)
-    moved = np.zeros(len(points), bool)
+    run = _Rounds(points, cells, p, boundary_constraints(len(points), qf, qi, points), surface, tol, lobatto,
+                  info, progress)
     dense = np.empty(0, np.int64)
     for rnd, layers in enumerate(PATCH_LAYERS):
-        # once every element is valid, a round only raises the worst scaled Jacobian: it is
-        # kept if the mesh stays valid and its minimum rises, else undone (the patch objective
-        # is a sum: it may trade one element's quality for its neighbours')
-        start = points.copy()
-        undo = (ok.copy(), sj.copy()) if ok.all() else None
-        layers, extra = (QUALITY_LAYERS, 1) if undo is not None else (layers, ROUND_SAMPLES[rnd])
-        patch = np.flatnonzero(patch_of(cells, len(points), np.flatnonzero(seeds), layers))
-        new, rep = optimise_nodes(points, cells, p, con, surface, patch, tol, lobatto=lobatto,
-                                  samples=p + extra, dense=dense)
-        points[:] = new
-        ok[patch], sj[patch] = _element_checks(points, cells[patch], p)
-        if progress is not None:
-            progress("optimise", (rnd + 1) / len(PATCH_LAYERS))
-        if undo is not None and (not ok.all() or sj.min() <= undo[1].min()):
-            points[:] = start
-            ok[:], sj[:] = undo
+        if ok.all():
             break
-        moved |= np.linalg.norm(points - start, axis=1) > 0
-        info["optimise_max_move"] = max(info["optimise_max_move"], rep.max_move)
-        info["optimise_iterations"] += rep.iterations
-        touched[patch] = True
-        info["optimise_rounds"] = rnd + 1
-        if ok.all() and not (sj < below).any():
-            break
+        run(seeds, layers, ROUND_SAMPLES[rnd], dense, ok, sj)
         # elements still not valid get the coefficient barrier from now on (a fold between the
         # samples of one round cannot hide there again)
         dense = np.union1d(dense, np.flatnonzero(~ok))
-        seeds = ~ok if not ok.all() else sj < below
-    info["optimised_elements"] = int(touched.sum())
-    info["optimise_moved_nodes"] = int(moved.sum())
+        seeds = ~ok
     if not ok.all():
         e = int(np.flatnonzero(~ok)[np.argmin(sj[~ok])])
         raise ValidityError(
@@ -383,10 +362,66 @@ def _optimise(points, cells, p, qf, qi, surface, tol, lobatto, below, bs, block_
             f"rounds; the worst (element {e}, scaled Jacobian {sj[e]:.3g}) is in "
             f"{_block_name(bs, block_id[e])}. Try more elements per block there, or the softening "
             f"fallback (its wall leaves the surface there).")
+    # every element is valid: rounds that only raise the worst scaled Jacobian, each kept if the
+    # mesh stays valid and its minimum rises by QUALITY_GAIN (the patch objective is a sum: it
+    # may trade one element's quality for its neighbours'), else undone and the last
+    for _ in range(QUALITY_ROUNDS):
+        if not (sj < below).any():
+            break
+        start, before = points.copy(), (ok.copy(), sj.copy())
+        run(sj < below, QUALITY_LAYERS, 1, dense, ok, sj, count=False)
+        if not ok.all() or sj.min() < before[1].min() + QUALITY_GAIN:
+            points[:] = start
+            ok[:], sj[:] = before
+            break
+        run.commit(start)
+    run.finish()
     w = int(np.argmin(sj))
     info["worst_element"] = {"element": w, "scaled_jacobian": float(sj[w]), "block": int(block_id[w]),
                              "skeleton_point": int(bs.block_point[block_id[w]]) if bs.block_point is not None else -1}
     return info
+
+
+class _Rounds:
+    """One optimisation round at a time over the mesh (points changed in place), with the
+    report's running totals."""
+
+    def __init__(self, points, cells, p, con, surface, tol, lobatto, info, progress):
+        self.points, self.cells, self.p, self.con = points, cells, p, con
+        self.surface, self.tol, self.lobatto, self.info, self.progress = surface, tol, lobatto, info, progress
+        self.touched = np.zeros(len(cells), bool)
+        self.moved = np.zeros(len(points), bool)
+        self.pending = None
+
+    def __call__(self, seeds, layers, extra_samples, dense, ok, sj, count=True):
+        """Optimise the patch of `layers` node layers around the seed elements with p +
+        extra_samples samples per axis (and the coefficient barrier in `dense`); ok, sj updated
+        in place. count=False: the round is counted only when commit() keeps it."""
+        from .optimise import optimise_nodes, patch_of
+        start = self.points.copy() if count else None
+        patch = np.flatnonzero(patch_of(self.cells, len(self.points), np.flatnonzero(seeds), layers))
+        new, rep = optimise_nodes(self.points, self.cells, self.p, self.con, self.surface, patch, self.tol,
+                                  lobatto=self.lobatto, samples=self.p + extra_samples, dense=dense)
+        self.points[:] = new
+        ok[patch], sj[patch] = _element_checks(self.points, self.cells[patch], self.p)
+        self.pending = (patch, rep)
+        if self.progress is not None:
+            self.progress("optimise", min(1.0, (self.info["optimise_rounds"] + 1) / len(PATCH_LAYERS)))
+        if count:
+            self.commit(start)
+
+    def commit(self, start):
+        """Count the last round in the report (its nodes moved from `start`)."""
+        patch, rep = self.pending
+        self.moved |= np.linalg.norm(self.points - start, axis=1) > 0
+        self.touched[patch] = True
+        self.info["optimise_max_move"] = max(self.info["optimise_max_move"], rep.max_move)
+        self.info["optimise_iterations"] += rep.iterations
+        self.info["optimise_rounds"] += 1
+
+    def finish(self):
+        self.info["optimised_elements"] = int(self.touched.sum())
+        self.info["optimise_moved_nodes"] = int(self.moved.sum())
 
 
 def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOptions.elements,
