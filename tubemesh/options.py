@@ -45,8 +45,10 @@ WALL_NODES = ("gauss-lobatto", "equispaced")
 #: values of mesh_blocks' fallback, the default first (True = "always", False = "never")
 FALLBACK_MODES = ("if-needed", "always", "never")
 #: default optimise_below of mesh_blocks: elements with a smaller scaled Jacobian seed an
-#: optimisation patch (so do all elements not certified valid)
-OPTIMISE_BELOW = 0.3
+#: optimisation patch (so do all elements not certified valid). 0.5, not 0.3: with more seeds
+#: the first round's patches cover the whole port, SynthAorta n = 2, p = 3 cases 1/8/26/37 reach
+#: min SJ 0.51-0.52 in one round (0.30-0.42 at 0.3) at 2-3x its time (benchmarks/README.md)
+OPTIMISE_BELOW = 0.5
 #: grading functions of the mesher (tubemesh.mesher.grading: paper eqs. 10, 11)
 GRADING_KINDS = ("quadratic", "cubic")
 
