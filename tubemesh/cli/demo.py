@@ -68,7 +68,7 @@ def run(args):
         report["wall_self_intersections"] = crossings.count
     with progress.stage("write"):                # every file lands, or none (and no earlier one changes)
         out.mkdir(parents=True, exist_ok=True)
-        write_all(demo_writers(out, sk, bs, mesh, q, report, picture=not args.no_picture))
+        write_all(demo_writers(out, sk, bs, mesh, q, report, picture=not args.no_picture, surface=result.surface))
     picture = None if args.no_picture else out / "mesh.png"
     summary = {"output": str(out), "skeleton": sk.summary(), "blocks": bs.n_blocks, "elements": mesh.n_cells,
                "nodes": mesh.n_points, "order": mesh.order, "min_scaled_jacobian": float(q.scaled_jacobian.min()),
@@ -84,21 +84,22 @@ def run(args):
     return 0
 
 
-def demo_writers(out: Path, sk, bs, mesh, q, report, picture=True) -> list:
-    """[(path, write(tmp_path))] of every demo file; the surface through the VTK filter, as a
-    ParaView user gets it."""
-    from ..filters.convolution_source import ConvolutionSurfaceSource
+def demo_writers(out: Path, sk, bs, mesh, q, report, picture=True, surface=None) -> list:
+    """[(path, write(tmp_path))] of every demo file. surface.vtp is contoured as the
+    ConvolutionSurfaceSource filter does (vtkio.contour), from surface (the pipeline's
+    frame.WorldSurface, so it is built once) if given."""
     from ..gmsh_io import HEX_TYPES
+    from ..options import SurfaceOptions
     from ..vtkio.blocks_io import blocks_to_vtk
-    from ..vtkio.errors import update_filter
+    from ..vtkio.contour import contour_skeleton
+    from ..vtkio.errors import one_line_errors
     from ..vtkio.hexmesh import write_vtu
-    from ..vtkio.skeleton_io import skeleton_to_polydata, write_polydata, write_skeleton
+    from ..vtkio.skeleton_io import write_polydata, write_skeleton
     from .mesh import mesh_writers
-    src = ConvolutionSurfaceSource()
-    src.SetInputDataObject(0, skeleton_to_polydata(sk))
-    update_filter(src, "surface")
+    with one_line_errors("surface"):
+        contour = contour_skeleton(sk, SurfaceOptions(), surface=surface)
     writers = [(out / "skeleton.vtp", lambda tmp: write_skeleton(sk, tmp)),
-               (out / "surface.vtp", lambda tmp: write_polydata(src.GetOutputDataObject(0), tmp)),
+               (out / "surface.vtp", lambda tmp: write_polydata(contour.surface, tmp)),
                (out / "blocks.vtu", lambda tmp: write_vtu(blocks_to_vtk(bs), tmp)),
                *mesh_writers(mesh, out / "mesh.vtu")]
     if mesh.order in HEX_TYPES:

@@ -5,7 +5,7 @@ from ..options import SurfaceOptions
 from ..safety import check_output_path
 from . import Progress, add_common, emit
 from ._common import SURFACE_SUFFIXES, add_skeleton_args, check_skeleton_args, load_skeleton, output_paths, write_all
-from ._options import add_options, check_options
+from ._options import add_options, check_options, options_of
 
 
 def register(subparsers):
@@ -32,22 +32,21 @@ def check_surface_args(args) -> list:
 
 
 def run(args):
-    from ..filters.convolution_source import ConvolutionSurfaceSource
-    from ..vtkio.errors import update_filter
-    from ..vtkio.skeleton_io import skeleton_to_polydata, write_polydata
+    from ..vtkio.contour import contour_skeleton
+    from ..vtkio.errors import one_line_errors
+    from ..vtkio.image import write_image
+    from ..vtkio.skeleton_io import write_polydata
     progress = Progress(args.quiet)
     outs = check_surface_args(args)
     sk = load_skeleton(args, progress)
     with progress.stage("surface"):
-        f = ConvolutionSurfaceSource()           # samples and contours in the local frame
-        f.SetInputDataObject(0, skeleton_to_polydata(sk))
-        f.SetIsoValue(args.iso)
-        f.SetSampleSpacing(args.sample_spacing)
-        update_filter(f, str(args.skeleton))      # an empty surface is an error there, not an output
-        surf = f.GetOutputDataObject(0)
+        # samples and contours in the local frame; an empty surface is an error there, not an output
+        with one_line_errors(str(args.skeleton)):
+            c = contour_skeleton(sk, options_of_surface(args))
+        surf = c.surface
     writers = [(outs[0], lambda tmp: write_polydata(surf, tmp))]
     if args.field:
-        writers.append((outs[1], lambda tmp: write_image(f.GetOutputDataObject(1), tmp)))
+        writers.append((outs[1], lambda tmp: write_image(c.field, tmp)))
     with progress.stage("write"):
         write_all(writers)
     emit({"output": args.output, "triangles": surf.GetNumberOfCells(), "points": surf.GetNumberOfPoints(),
@@ -55,11 +54,6 @@ def run(args):
     return 0
 
 
-def write_image(image, path):
-    from vtkmodules.vtkIOXML import vtkXMLImageDataWriter
-
-    from ..vtkio.errors import run_vtk
-    w = vtkXMLImageDataWriter()
-    w.SetFileName(str(path))
-    w.SetInputData(image)
-    run_vtk(w, f"could not write {path}", "Write")
+def options_of_surface(args) -> SurfaceOptions:
+    """The SurfaceOptions of the parsed arguments (--iso, --spacing; the spec's defaults otherwise)."""
+    return SurfaceOptions(**options_of(args, SurfaceOptions, ("iso", "sample_spacing")))

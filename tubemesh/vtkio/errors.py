@@ -88,3 +88,16 @@ def update_filter(algorithm, what: str):
         algorithm.RemoveObserver(tag)
     if messages or not ok:
         raise VTKError(f"{what}: {messages[0] if messages else first_error(text[0]) or 'the filter failed'}")
+
+
+@contextmanager
+def one_line_errors(what: str):
+    """update_filter for a plain call (e.g. vtkio.contour.contour_skeleton): VTK's messages
+    captured, and any exception becomes VTKError "{what}: {its one line}", the words a filter
+    reports in its ErrorEvent (filters._errors.fails_cleanly)."""
+    from ..safety import one_line
+    try:
+        with captured_vtk_errors():
+            yield
+    except Exception as exc:      # noqa: BLE001 - as fails_cleanly: every failure is one line
+        raise VTKError(f"{what}: {one_line(exc)}") from None

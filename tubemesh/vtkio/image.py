@@ -110,3 +110,14 @@ def contour_image(image, iso: float, name: str | None = None, method: str = "fly
     out = vtkPolyData()
     out.ShallowCopy(c.GetOutput())
     return out
+
+
+def write_image(image, path) -> None:
+    """Write vtkImageData as VTK XML image data (.vti)."""
+    from vtkmodules.vtkIOXML import vtkXMLImageDataWriter
+
+    from .errors import run_vtk
+    w = vtkXMLImageDataWriter()
+    w.SetFileName(str(path))
+    w.SetInputData(image)
+    run_vtk(w, f"could not write {path}", "Write")
