@@ -60,16 +60,18 @@ def range_text(lo, hi, lo_open, hi_open, integer) -> str:
     return kind
 
 
-def check_output_path(path, suffixes, inputs=(), what="output", option="-o") -> Path:
+def check_output_path(path, kind, inputs=(), what="output", option="-o") -> Path:
     """Refuse an output path that cannot or must not be written, before any work is done.
 
-    suffixes: the extensions (lower case, with the dot) that the writer knows for `what`.
+    kind: what is written, a kind of the format registry (tubemesh.formats: "skeleton",
+    "polydata", "image", "grid", "mesh"); its writers' suffixes are the known extensions.
     inputs: paths read by the run; writing over one of them would destroy it.
     Checks: known extension, not a directory, parent exists and is a writable directory, not
     an input. Returns the path.
     """
-    path = Path(path)
-    if path.suffix.lower() not in suffixes:
+    from .formats import suffix_of, suffixes
+    path, suffixes = Path(path), suffixes(kind, "write")
+    if suffix_of(path) not in suffixes:
         raise InputError(f"{option} {path}: unknown extension '{path.suffix}' for a {what} "
                          f"(use {', '.join(suffixes)})")
     if path.is_dir():

@@ -463,16 +463,15 @@ def write_csv(skeleton: Skeleton, path) -> None:
             f.write(f"{a},{b}\n")
 
 
-def read_plain(path) -> Skeleton:
-    """Read a skeleton in a plain (non-VTK) format chosen by the file extension."""
-    suffix = Path(path).suffix.lower()
-    if suffix == ".swc":
-        return read_swc(path)
-    if suffix == ".json":
-        return read_json(path)
-    if suffix in (".csv", ".txt"):
-        return read_csv(path)
-    raise SkeletonError(f"{path}: unknown skeleton format '{suffix}' (use .vtp, .vtk, .swc, .csv or .json)")
+def read_plain(path, **options) -> Skeleton:
+    """Read a skeleton file chosen by its extension (tubemesh.formats, kind "skeleton"); options
+    (radius_array, merge_tol) reach the formats that take them (.vtp/.vtk, read through vtkio)."""
+    from . import formats
+    try:
+        fmt = formats.find(path, "skeleton", "read")
+    except ValueError as exc:
+        raise SkeletonError(str(exc)) from None
+    return fmt.read(path, **options)
 
 
 # ------------------------------------------------------------ synthetic shapes

@@ -9,11 +9,6 @@ from ..safety import atomic_outputs, check_output_path, one_line
 from . import InputError
 from ._options import add_options, check_options, options_of
 
-#: extensions the writers know, by what is written
-SKELETON_SUFFIXES = (".vtp", ".vtk", ".swc", ".csv", ".json")
-SURFACE_SUFFIXES = (".vtp", ".stl", ".vtk")
-GRID_SUFFIXES = (".vtu", ".vtk")                 # blocks, and meshes written by VTK
-MESH_SUFFIXES = (".vtu", ".vtk", ".msh")
 #: the spec fields (tubemesh.options) the skeleton-based commands take, by stage
 READ_CLI = ("radius_array",)
 SURFACE_CLI = ("iso",)
@@ -56,13 +51,13 @@ def block_options(args) -> dict:
     return opts
 
 
-def output_paths(args, suffixes, what, boundary=False) -> list:
+def output_paths(args, kind, what, boundary=False) -> list:
     """The output file (and its <stem>_boundary.vtu if boundary) checked before any work: known
-    extension, writable directory, not the input."""
-    out = check_output_path(args.output, suffixes, inputs=[args.skeleton], what=what)
+    extension for the kind written (tubemesh.formats), writable directory, not the input."""
+    out = check_output_path(args.output, kind, inputs=[args.skeleton], what=what)
     if not boundary:
         return [out]
-    return [out, check_output_path(boundary_path(out), (".vtu",), inputs=[args.skeleton], what="boundary grid")]
+    return [out, check_output_path(boundary_path(out), "grid", inputs=[args.skeleton], what="boundary grid")]
 
 
 def boundary_path(out) -> Path:

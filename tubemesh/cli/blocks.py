@@ -3,7 +3,6 @@ from __future__ import annotations
 
 from . import Progress, add_common, emit
 from ._common import (
-    GRID_SUFFIXES,
     add_block_args,
     add_skeleton_args,
     check_block_args,
@@ -33,7 +32,7 @@ def run(args):
     progress = Progress(args.quiet)
     check_skeleton_args(args)
     check_block_args(args)
-    out, boundary = output_paths(args, GRID_SUFFIXES, "block structure", boundary=True)
+    out, boundary = output_paths(args, "grid", "block structure", boundary=True)
     sk = load_skeleton(args, progress)
     frame, _, bs = surface_and_blocks(sk, args, progress)
     bs = frame.mesh_to_world(bs)

@@ -6,7 +6,6 @@ from pathlib import Path
 from ..options import MeshOptions
 from . import InputError, Progress, add_common, emit
 from ._common import (
-    MESH_SUFFIXES,
     add_block_args,
     add_skeleton_args,
     boundary_path,
@@ -53,7 +52,7 @@ def check_mesh_args(args) -> list:
     if msh and args.order not in HEX_TYPES:    # refused now, not after minutes of meshing
         raise InputError(f"--order {args.order}: Gmsh .msh has hexahedra of order "
                          f"{min(HEX_TYPES)}..{max(HEX_TYPES)} only; write .vtu for order {args.order}")
-    return output_paths(args, MESH_SUFFIXES, "mesh", boundary=not msh)
+    return output_paths(args, "mesh", "mesh", boundary=not msh)
 
 
 def run(args):
@@ -138,15 +137,24 @@ def fallback_message(report: dict) -> str:
 
 
 def mesh_writers(mesh, out) -> list:
-    """[(path, write(tmp_path))] for a mesh: a Gmsh .msh with physical groups, or the VTU /
-    legacy VTK mesh and its <stem>_boundary.vtu (which land together, see write_all)."""
+    """[(path, write(tmp_path))] for a mesh (tubemesh.formats, kind "mesh"): a Gmsh .msh with
+    physical groups, or the VTU / legacy VTK mesh and its <stem>_boundary.vtu (which land
+    together, see write_all)."""
+    from .. import formats
     out = Path(out)
-    if out.suffix.lower() == ".msh":
-        from ..gmsh_io import write_msh
-        return [(out, lambda tmp: write_msh(mesh, tmp))]
-    from ..vtkio.hexmesh import boundary_to_vtk, write_vtu
-    return [(out, lambda tmp: write_vtu(mesh, tmp)),
-            (boundary_path(out), lambda tmp: write_vtu(boundary_to_vtk(mesh), tmp))]
+    fmt = formats.find(out, "mesh", "write")
+    writers = [(out, lambda tmp: fmt.write(mesh, tmp))]
+    if with_boundary_file(out):
+        from ..vtkio.hexmesh import boundary_to_vtk, write_vtu
+        writers.append((boundary_path(out), lambda tmp: write_vtu(boundary_to_vtk(mesh), tmp)))
+    return writers
+
+
+def with_boundary_file(out) -> bool:
+    """A mesh written by VTK (a "grid" format: .vtu, .vtk) gets its boundary quads in
+    <stem>_boundary.vtu; a .msh holds them as physical groups."""
+    from .. import formats
+    return formats.suffix_of(out) in formats.FORMATS["grid"]
 
 
 def write_mesh(mesh, out: Path):

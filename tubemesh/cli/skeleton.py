@@ -29,13 +29,12 @@ def register(subparsers):
 
 def check_skeleton_command_args(args):
     """Options and output path before any work (exit 2)."""
-    from ._common import SKELETON_SUFFIXES
     if not Path(args.input).is_file():
         raise InputError(f"{args.input}: no such file")
     check_options(args, SkeletonOptions, SKELETON_CLI)
     if args.radius_array is not None and not args.radius_array.strip():
         raise InputError("--radius-array must name a point array, got an empty string")
-    return check_output_path(args.output, SKELETON_SUFFIXES, inputs=[args.input], what="skeleton")
+    return check_output_path(args.output, "skeleton", inputs=[args.input], what="skeleton")
 
 
 def read_input(path):

@@ -4,7 +4,7 @@ from __future__ import annotations
 from ..options import SurfaceOptions
 from ..safety import check_output_path
 from . import Progress, add_common, emit
-from ._common import SURFACE_SUFFIXES, add_skeleton_args, check_skeleton_args, load_skeleton, output_paths, write_all
+from ._common import add_skeleton_args, check_skeleton_args, load_skeleton, output_paths, write_all
 from ._options import add_options, check_options, options_of
 
 
@@ -24,9 +24,9 @@ def check_surface_args(args) -> list:
     """Options and output paths before any work (exit 2): --spacing is a world length, >= 0."""
     check_skeleton_args(args)
     check_options(args, SurfaceOptions, ("sample_spacing",))
-    outs = output_paths(args, SURFACE_SUFFIXES, "surface")
+    outs = output_paths(args, "polydata", "surface")
     if args.field:
-        outs.append(check_output_path(args.field, (".vti",), inputs=[args.skeleton], what="sampled field",
+        outs.append(check_output_path(args.field, "image", inputs=[args.skeleton], what="sampled field",
                                       option="--field"))
     return outs
 

@@ -20,11 +20,13 @@ from vtkmodules.util.vtkAlgorithm import VTKPythonAlgorithmBase
 from vtkmodules.vtkCommonDataModel import vtkDataObject, vtkImageData
 from vtkmodules.vtkCommonExecutionModel import vtkStreamingDemandDrivenPipeline
 
+from .. import formats
 from ..vtkio.surface_io import read_image
 from ._errors import fails_cleanly
 
-#: File extensions the reader accepts (lower case, without the dot).
-EXTENSIONS = ("mha", "mhd", "nrrd", "nhdr", "nii", "nii.gz", "vti")
+#: File extensions the reader accepts (lower case, without the dot): the image formats of
+#: tubemesh.formats except legacy .vtk (which is mostly polydata).
+EXTENSIONS = tuple(s[1:] for s in formats.suffixes("image", "read") if s not in formats.FORMATS["polydata"])
 
 
 class ImageReader(VTKPythonAlgorithmBase):

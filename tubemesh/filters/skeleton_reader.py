@@ -19,11 +19,13 @@ from vtkmodules.util.vtkAlgorithm import VTKPythonAlgorithmBase
 from vtkmodules.vtkCommonCore import vtkStringArray
 from vtkmodules.vtkCommonDataModel import vtkPolyData
 
+from .. import formats
 from ..vtkio.skeleton_io import read_skeleton, skeleton_to_polydata
 from ._errors import fails_cleanly
 
-#: File extensions the reader accepts (lower case, without the dot).
-EXTENSIONS = ("swc", "csv", "json", "vtp", "vtk")
+#: File extensions the reader accepts (lower case, without the dot): the skeleton formats of
+#: tubemesh.formats that tubemesh also writes (.txt is read as .csv).
+EXTENSIONS = tuple(s[1:] for s in formats.suffixes("skeleton", "write"))
 
 
 class SkeletonReader(VTKPythonAlgorithmBase):

@@ -38,6 +38,7 @@ from vtkmodules.vtkIOCore import vtkZLibDataCompressor
 from vtkmodules.vtkIOLegacy import vtkUnstructuredGridReader, vtkUnstructuredGridWriter
 from vtkmodules.vtkIOXML import vtkXMLUnstructuredGridReader, vtkXMLUnstructuredGridWriter
 
+from .. import formats
 from ..hexmesh import HexMesh, MeshError
 from ..lagrange import hex_ijk, quad_ij
 from .arrays import from_vtk_array, points_of, to_cell_array, to_vtk_array, to_vtk_points
@@ -328,24 +329,37 @@ def write_vtu(grid_or_mesh, path, legacy=None, binary=True):
 
 
 def read_vtu(path) -> vtkUnstructuredGrid:
-    """Read a ``.vtu`` (XML) or ``.vtk`` (legacy) unstructured grid. FileNotFoundError if absent."""
+    """Read a ``.vtu`` (XML) or ``.vtk`` (legacy) unstructured grid (tubemesh.formats, kind
+    "grid"). FileNotFoundError if absent."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no such file: {path}")
-    if path.suffix.lower() == ".vtk":
-        r = vtkUnstructuredGridReader()
-        r.SetFileName(str(path))
-        if not r.IsFileUnstructuredGrid():
-            raise ValueError(f"{path} is not a legacy VTK unstructured grid file")
-        r.ReadAllScalarsOn()
-        r.ReadAllVectorsOn()
-        r.ReadAllFieldsOn()
-    else:
-        r = vtkXMLUnstructuredGridReader()
-        if not r.CanReadFile(str(path)):
-            raise ValueError(f"{path} is not a VTK XML unstructured grid file")
-        r.SetFileName(str(path))
-    run_vtk(r, str(path))
+    return formats.find(path, "grid", "read").read(path)
+
+
+def read_legacy_grid(path) -> vtkUnstructuredGrid:
+    """A legacy VTK unstructured grid with all its point and cell arrays."""
+    r = vtkUnstructuredGridReader()
+    r.SetFileName(str(path))
+    if not r.IsFileUnstructuredGrid():
+        raise ValueError(f"{path} is not a legacy VTK unstructured grid file")
+    r.ReadAllScalarsOn()
+    r.ReadAllVectorsOn()
+    r.ReadAllFieldsOn()
+    return _grid_of(r, path)
+
+
+def read_xml_grid(path) -> vtkUnstructuredGrid:
+    """A VTK XML unstructured grid."""
+    r = vtkXMLUnstructuredGridReader()
+    if not r.CanReadFile(str(path)):
+        raise ValueError(f"{path} is not a VTK XML unstructured grid file")
+    r.SetFileName(str(path))
+    return _grid_of(r, path)
+
+
+def _grid_of(reader, path) -> vtkUnstructuredGrid:
+    run_vtk(reader, str(path))
     grid = vtkUnstructuredGrid()
-    grid.ShallowCopy(r.GetOutput())
+    grid.ShallowCopy(reader.GetOutput())
     return grid

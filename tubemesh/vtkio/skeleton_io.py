@@ -1,12 +1,14 @@
 """Skeleton <-> vtkPolyData (polylines with a radius point array), and skeleton files."""
 from __future__ import annotations
 
+import importlib
 from pathlib import Path
 
 import numpy as np
 from vtkmodules.vtkCommonDataModel import vtkPolyData
 
-from ..skeleton import RADIUS_ARRAY_NAMES, Skeleton, SkeletonError, read_plain, write_csv, write_json, write_swc
+from .. import formats
+from ..skeleton import RADIUS_ARRAY_NAMES, Skeleton, SkeletonError, read_plain
 from .arrays import cells_of, from_vtk_array, points_of, to_cell_array, to_vtk_array, to_vtk_points
 from .errors import run_vtk
 
@@ -46,69 +48,86 @@ def skeleton_to_polydata(skeleton: Skeleton, radius_name: str = "Radius") -> vtk
 
 
 def read_polydata(path) -> vtkPolyData:
-    """Read .vtp, legacy .vtk, .stl, .obj or .ply into vtkPolyData."""
+    """Read .vtp, legacy .vtk, .stl, .obj or .ply into vtkPolyData (tubemesh.formats, kind "polydata")."""
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"{path}: no such file")
-    suffix = path.suffix.lower()
-    if suffix == ".vtp":
-        from vtkmodules.vtkIOXML import vtkXMLPolyDataReader as R
-    elif suffix == ".vtk":
-        from vtkmodules.vtkIOLegacy import vtkPolyDataReader as R
-    elif suffix == ".stl":
-        from vtkmodules.vtkIOGeometry import vtkSTLReader as R
-    elif suffix == ".obj":
-        from vtkmodules.vtkIOGeometry import vtkOBJReader as R
-    elif suffix == ".ply":
-        from vtkmodules.vtkIOPLY import vtkPLYReader as R
-    else:
-        raise ValueError(f"{path}: unknown polydata format '{suffix}'")
-    r = R()
-    r.SetFileName(str(path))
-    run_vtk(r, str(path))                 # the parse error, not VTK's log, names the cause
-    out = r.GetOutput()
-    if out is None or out.GetNumberOfPoints() == 0:
-        raise ValueError(f"{path}: no points could be read")
-    return out
+    return formats.find(path, "polydata", "read").read(path)
+
+
+def _polydata_reader(module: str, name: str):
+    """A reader path -> vtkPolyData driving VTK's vtkmodules.<module>.<name>."""
+    def read(path) -> vtkPolyData:
+        r = getattr(importlib.import_module(f"vtkmodules.{module}"), name)()
+        r.SetFileName(str(path))
+        run_vtk(r, str(path))                 # the parse error, not VTK's log, names the cause
+        out = r.GetOutput()
+        if out is None or out.GetNumberOfPoints() == 0:
+            raise ValueError(f"{path}: no points could be read")
+        return out
+    read.__doc__ = f"Read a polydata file with VTK's {name}."
+    return read
+
+
+read_vtp = _polydata_reader("vtkIOXML", "vtkXMLPolyDataReader")
+read_legacy_polydata = _polydata_reader("vtkIOLegacy", "vtkPolyDataReader")
+read_stl = _polydata_reader("vtkIOGeometry", "vtkSTLReader")
+read_obj = _polydata_reader("vtkIOGeometry", "vtkOBJReader")
+read_ply = _polydata_reader("vtkIOPLY", "vtkPLYReader")
 
 
 def write_polydata(poly, path) -> None:
-    path = Path(path)
-    if path.suffix.lower() == ".vtk":
-        from vtkmodules.vtkIOLegacy import vtkPolyDataWriter
-        w = vtkPolyDataWriter()
-    elif path.suffix.lower() == ".stl":
-        from vtkmodules.vtkIOGeometry import vtkSTLWriter
-        w = vtkSTLWriter()
-    else:
-        from vtkmodules.vtkIOXML import vtkXMLPolyDataWriter
-        w = vtkXMLPolyDataWriter()
-        w.SetDataModeToBinary()
+    """Write vtkPolyData as .vtp (binary XML), legacy .vtk or .stl by extension (tubemesh.formats)."""
+    formats.find(path, "polydata", "write").write(poly, path)
+
+
+def _write_with(w, poly, path) -> None:
     w.SetFileName(str(path))
     w.SetInputData(poly)
     run_vtk(w, f"{path}: could not be written", "Write")
 
 
+def write_vtp(poly, path) -> None:
+    from vtkmodules.vtkIOXML import vtkXMLPolyDataWriter
+    w = vtkXMLPolyDataWriter()
+    w.SetDataModeToBinary()
+    _write_with(w, poly, path)
+
+
+def write_legacy_polydata(poly, path) -> None:
+    from vtkmodules.vtkIOLegacy import vtkPolyDataWriter
+    _write_with(vtkPolyDataWriter(), poly, path)
+
+
+def write_stl(poly, path) -> None:
+    from vtkmodules.vtkIOGeometry import vtkSTLWriter
+    _write_with(vtkSTLWriter(), poly, path)
+
+
 def read_skeleton(path, radius_array: str | None = None, merge_tol: float = 1e-2) -> Skeleton:
-    """Read a skeleton from .vtp/.vtk polylines (with a radius array), .swc, .csv or .json."""
+    """Read a skeleton from .vtp/.vtk polylines (with a radius array), .swc, .csv or .json
+    (tubemesh.formats, kind "skeleton")."""
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"{path}: no such file")
-    if path.suffix.lower() in (".vtp", ".vtk"):
-        return polydata_to_skeleton(read_polydata(path), radius_array, merge_tol, name=path.stem)
-    return read_plain(path)
+    return read_plain(path, radius_array=radius_array, merge_tol=merge_tol)
+
+
+def read_vtk_skeleton(path, radius_array: str | None = None, merge_tol: float = 1e-2) -> Skeleton:
+    """A skeleton from .vtp / legacy .vtk polylines with a radius point array."""
+    path = Path(path)
+    return polydata_to_skeleton(read_polydata(path), radius_array, merge_tol, name=path.stem)
 
 
 def write_skeleton(skeleton: Skeleton, path) -> None:
-    """Write .vtp/.vtk (polylines + Radius), .swc, .csv or .json by extension."""
-    suffix = Path(path).suffix.lower()
-    if suffix in (".vtp", ".vtk"):
-        write_polydata(skeleton_to_polydata(skeleton), path)
-    elif suffix == ".swc":
-        write_swc(skeleton, path)
-    elif suffix == ".csv":
-        write_csv(skeleton, path)
-    elif suffix == ".json":
-        write_json(skeleton, path)
-    else:
-        raise ValueError(f"{path}: unknown skeleton format '{suffix}'")
+    """Write .vtp/.vtk (polylines + Radius), .swc, .csv or .json by extension (tubemesh.formats)."""
+    try:
+        fmt = formats.find(path, "skeleton", "write")
+    except ValueError as exc:
+        raise SkeletonError(str(exc)) from None
+    fmt.write(skeleton, path)
+
+
+def write_vtk_skeleton(skeleton: Skeleton, path) -> None:
+    """.vtp / legacy .vtk: one 2-point line per edge, point arrays Radius and Degree."""
+    write_polydata(skeleton_to_polydata(skeleton), path)

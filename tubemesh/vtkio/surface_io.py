@@ -22,25 +22,25 @@ from vtkmodules.vtkFiltersCore import (
     vtkWindowedSincPolyDataFilter,
 )
 
+from .. import formats
 from .arrays import cells_of, points_of, to_cell_array, to_vtk_points
 from .errors import run_vtk
 from .skeleton_io import read_polydata
 
-IMAGE_SUFFIXES = (".mha", ".mhd", ".nii", ".nii.gz", ".nrrd", ".nhdr", ".vti")
-SURFACE_SUFFIXES = (".stl", ".vtp", ".vtk", ".obj", ".ply", ".vtu")
-
-
-def _suffix(path) -> str:
-    name = Path(path).name.lower()
-    return ".nii.gz" if name.endswith(".nii.gz") else Path(name).suffix
+#: what read_image / read_surface accept (tubemesh.formats, kinds "image" and "surface")
+IMAGE_SUFFIXES = formats.suffixes("image", "read")
+SURFACE_SUFFIXES = formats.suffixes("surface", "read")
 
 
 def is_image_file(path) -> bool:
-    """True for image formats (legacy .vtk is checked for structured points)."""
-    s = _suffix(path)
-    if s in IMAGE_SUFFIXES:
+    """True for image formats; a suffix that other kinds share (legacy .vtk) is checked for
+    structured points."""
+    s = formats.suffix_of(path)
+    if s not in formats.FORMATS["image"]:
+        return False
+    if s not in formats.FORMATS["polydata"]:
         return True
-    if s == ".vtk" and Path(path).exists():
+    if Path(path).exists():
         with open(path, "rb") as fh:
             head = fh.read(400).upper()
         return b"STRUCTURED_POINTS" in head
@@ -73,17 +73,26 @@ def triangulate(poly) -> vtkPolyData:
 
 
 def read_surface(path) -> vtkPolyData:
-    """Read a surface file (STL, VTP, VTK, OBJ, PLY) or the boundary of a VTU, as triangles."""
+    """Read a surface file (STL, VTP, VTK, OBJ, PLY) or the boundary of a VTU, as triangles
+    (tubemesh.formats, kind "surface")."""
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"{path}: no such file")
-    if _suffix(path) == ".vtu":
-        from vtkmodules.vtkIOXML import vtkXMLUnstructuredGridReader
-        r = vtkXMLUnstructuredGridReader()
-        r.SetFileName(str(path))
-        run_vtk(r, str(path))
-        return dataset_surface(r.GetOutput())
+    return formats.find(path, "surface", "read").read(path)
+
+
+def read_polydata_surface(path) -> vtkPolyData:
+    """A polydata surface file, triangulated."""
     return triangulate(read_polydata(path))
+
+
+def read_grid_boundary(path) -> vtkPolyData:
+    """The boundary surface of a VTK XML unstructured grid, triangulated."""
+    from vtkmodules.vtkIOXML import vtkXMLUnstructuredGridReader
+    r = vtkXMLUnstructuredGridReader()
+    r.SetFileName(str(path))
+    run_vtk(r, str(path))
+    return dataset_surface(r.GetOutput())
 
 
 def decimate(poly, target_triangles: int) -> vtkPolyData:
@@ -143,45 +152,62 @@ def triangles_to_polydata(vertices, faces) -> vtkPolyData:
 
 # -------------------------------------------------------------------------------- images
 def read_image(path) -> vtkImageData:
-    """Read MHA/MHD, NIfTI, NRRD, VTI or legacy structured points into vtkImageData."""
+    """Read MHA/MHD, NIfTI, NRRD, VTI or legacy structured points into vtkImageData
+    (tubemesh.formats, kind "image")."""
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"{path}: no such file")
-    s = _suffix(path)
-    if s in (".mha", ".mhd"):
-        from vtkmodules.vtkIOImage import vtkMetaImageReader as R
-    elif s in (".nii", ".nii.gz"):
-        from vtkmodules.vtkIOImage import vtkNIFTIImageReader as R
-    elif s in (".nrrd", ".nhdr"):
-        return read_nrrd(path)
-    elif s == ".vti":
-        from vtkmodules.vtkIOXML import vtkXMLImageDataReader as R
-    elif s == ".vtk":
-        from vtkmodules.vtkIOLegacy import vtkStructuredPointsReader as R
-    else:
-        raise ValueError(f"{path}: unknown image format '{s}' (use .mha, .mhd, .nii, .nii.gz, .nrrd, .vti)")
-    r = R()
+    return formats.find(path, "image", "read").read(path)
+
+
+def _read_image_with(reader_class, path):
+    """(reader, image) after VTK's reader_class read path; ValueError if it holds no scalars."""
+    r = reader_class()
     r.SetFileName(str(path))
     run_vtk(r, str(path))
     img = r.GetOutput()
     if img is None or img.GetNumberOfPoints() == 0 or img.GetPointData().GetScalars() is None:
         raise ValueError(f"{path}: no image scalars could be read")
-    if s in (".mha", ".mhd"):
-        D = _metaimage_direction(path)
-        if D is not None and _direction(img).tolist() != D.tolist():
-            # VTK <= 9.2 (ParaView 5.11) ignores the header's TransformMatrix
-            img.SetDirectionMatrix(*D.ravel().tolist())
-    elif s in (".nii", ".nii.gz"):
-        # VTK's reader leaves the image at the origin and hands out the NIfTI orientation
-        # (sform if set, else qform) as a matrix from its data coordinates to NIfTI world (RAS)
-        m = r.GetSFormMatrix() or r.GetQFormMatrix()
-        if m is not None:
-            M = np.array([[m.GetElement(i, j) for j in range(4)] for i in range(4)])
-            u, _, vt = np.linalg.svd(M[:3, :3])
-            R = u @ vt                                      # rotation part (sform may scale)
-            img.SetOrigin(*(M[:3, 3] + M[:3, :3] @ np.asarray(img.GetOrigin())).tolist())
-            img.SetDirectionMatrix(*R.ravel().tolist())
+    return r, img
+
+
+def read_metaimage(path) -> vtkImageData:
+    """MetaImage (.mha/.mhd) with the header's TransformMatrix as the direction matrix."""
+    from vtkmodules.vtkIOImage import vtkMetaImageReader
+    _, img = _read_image_with(vtkMetaImageReader, path)
+    D = _metaimage_direction(path)
+    if D is not None and _direction(img).tolist() != D.tolist():
+        # VTK <= 9.2 (ParaView 5.11) ignores the header's TransformMatrix
+        img.SetDirectionMatrix(*D.ravel().tolist())
     return img
+
+
+def read_nifti(path) -> vtkImageData:
+    """NIfTI (.nii/.nii.gz) placed by its sform (if set, else qform)."""
+    from vtkmodules.vtkIOImage import vtkNIFTIImageReader
+    r, img = _read_image_with(vtkNIFTIImageReader, path)
+    # VTK's reader leaves the image at the origin and hands out the NIfTI orientation
+    # (sform if set, else qform) as a matrix from its data coordinates to NIfTI world (RAS)
+    m = r.GetSFormMatrix() or r.GetQFormMatrix()
+    if m is not None:
+        M = np.array([[m.GetElement(i, j) for j in range(4)] for i in range(4)])
+        u, _, vt = np.linalg.svd(M[:3, :3])
+        R = u @ vt                                      # rotation part (sform may scale)
+        img.SetOrigin(*(M[:3, 3] + M[:3, :3] @ np.asarray(img.GetOrigin())).tolist())
+        img.SetDirectionMatrix(*R.ravel().tolist())
+    return img
+
+
+def read_vti(path) -> vtkImageData:
+    """VTK XML image data."""
+    from vtkmodules.vtkIOXML import vtkXMLImageDataReader
+    return _read_image_with(vtkXMLImageDataReader, path)[1]
+
+
+def read_structured_points(path) -> vtkImageData:
+    """Legacy VTK structured points."""
+    from vtkmodules.vtkIOLegacy import vtkStructuredPointsReader
+    return _read_image_with(vtkStructuredPointsReader, path)[1]
 
 
 _NRRD_TYPES = {
