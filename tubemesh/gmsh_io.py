@@ -16,10 +16,13 @@ from functools import lru_cache
 
 import numpy as np
 
+from .hexref import CORNERS
+
 HEX_TYPES = {1: 5, 2: 12, 3: 92, 4: 93, 5: 94, 6: 95, 7: 96, 8: 97, 9: 98}
 QUAD_TYPES = {1: 3, 2: 10, 3: 36, 4: 37, 5: 38, 6: 47, 7: 48, 8: 49, 9: 50, 10: 51}
 
-_HEX_CORNERS = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]])
+#: Gmsh lists the reference hex's edges and faces (tubemesh.hexref) in its own order and
+#: orientation: edge (a, b) runs from corner a, face (a, b, c, d) has its nodes' u axis a -> b.
 _HEX_EDGES = [(0, 1), (0, 3), (0, 4), (1, 2), (1, 5), (2, 3), (2, 6), (3, 7), (4, 5), (4, 7), (5, 6), (6, 7)]
 _HEX_FACES = [(0, 3, 2, 1), (0, 1, 5, 4), (0, 4, 7, 3), (1, 2, 6, 5), (2, 3, 7, 6), (4, 5, 6, 7)]
 
@@ -44,7 +47,7 @@ def _hex_order(p: int) -> tuple:
     """Gmsh order of the nodes of a hex of order p as (i, j, k) integer positions in [0, p]^3."""
     if p == 0:
         return ((0, 0, 0),)
-    C = _HEX_CORNERS * p
+    C = CORNERS * p
     out = [tuple(c) for c in C]
     for a, b in _HEX_EDGES:
         d = (C[b] - C[a]) // p

@@ -5,6 +5,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .hexref import corner_nodes
 from .lagrange import hex_ijk
 
 WALL, INLET = 0, 1  # boundary ids; outlet k (1-based) has id 1 + k
@@ -63,10 +64,7 @@ class HexMesh:
 
     def corner_cells(self) -> np.ndarray:
         """(nc, 8) int, the corner node ids in VTK linear-hex order."""
-        p = self.order
-        ijk = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]]) * p
-        idx = ijk[:, 0] + (p + 1) * (ijk[:, 1] + (p + 1) * ijk[:, 2])
-        return self.cells[:, idx]
+        return self.cells[:, corner_nodes(self.order)]
 
     def summary(self) -> dict:
         out = {"elements": self.n_cells, "nodes": self.n_points, "order": self.order}

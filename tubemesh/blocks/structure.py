@@ -6,19 +6,11 @@ from functools import cached_property
 
 import numpy as np
 
-#: Local corners of a block in canonical (VTK linear hexahedron) order, as (i, j, k) in {0,1}^3.
-CORNERS = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0],
-                    [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]])
-#: Faces in order i=0, i=1, j=0, j=1, k=0, k=1; corners listed so that the normal points out.
-FACES = np.array([[0, 4, 7, 3], [1, 2, 6, 5], [0, 1, 5, 4], [3, 7, 6, 2], [0, 3, 2, 1], [4, 5, 6, 7]])
-#: The 12 edges, as corner pairs running in the +i, +j or +k direction.
-EDGES = np.array([[0, 1], [3, 2], [4, 5], [7, 6],     # i-edges
-                  [0, 3], [1, 2], [4, 7], [5, 6],     # j-edges
-                  [0, 4], [1, 5], [3, 7], [2, 6]])    # k-edges
+from ..hexref import CORNER_NEIGHBOURS, CORNERS, EDGES, FACES  # noqa: F401  (re-exported)
 
-
-#: For each corner, the three neighbouring corners in right-handed order (VTK hex convention).
-_CORNER_EDGES = [(1, 3, 4), (2, 0, 5), (3, 1, 6), (0, 2, 7), (7, 5, 0), (4, 6, 1), (5, 7, 2), (6, 4, 3)]
+#: The reference hex (corners in VTK linear-hexahedron order, faces i=0, i=1, j=0, j=1, k=0, k=1
+#: with outward normals, edges along +i, +j, +k): tubemesh.hexref, re-exported here.
+_CORNER_EDGES = list(CORNER_NEIGHBOURS)
 
 
 class BlockStructureError(ValueError):

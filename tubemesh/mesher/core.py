@@ -40,8 +40,8 @@ import time
 
 import numpy as np
 
-from ..blocks.structure import EDGES
 from ..hexmesh import HexMesh, MeshError
+from ..hexref import EDGES
 from ..lagrange import equispaced_nodes, gauss_lobatto_nodes, lagrange_basis
 from ..options import FALLBACK_MODES, OPTIMISE_BELOW, QUALITY_FLOOR, WALL_NODES, MeshOptions
 from ..surface import ProjectionError, project_in_plane, ray_to_surface

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..blocks.structure import FACES
+from ..hexref import FACES
 from ..surface import ImplicitSurface
 
 

@@ -22,7 +22,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from ..blocks.structure import CORNERS, EDGES, FACES
+from ..hexref import CORNERS, EDGES, FACES
 
 #: Local block edges per axis (indices into EDGES).
 AXIS_EDGES = np.array([[0, 1, 2, 3], [4, 5, 6, 7], [8, 9, 10, 11]])

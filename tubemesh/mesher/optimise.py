@@ -43,7 +43,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .. import bernstein
-from ..blocks.structure import CORNERS, EDGES
+from ..hexref import CORNERS, EDGES
 from ..lagrange import (
     equispaced_nodes,
     gauss_lobatto_nodes,
