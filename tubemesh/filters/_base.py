@@ -73,9 +73,11 @@ class TubemeshAlgorithm(VTKPythonAlgorithmBase):
     def __init_subclass__(cls, **kw):
         super().__init_subclass__(**kw)
         for f in cls.option_fields():
-            setter, getter = _property(f)
-            setattr(cls, setter.__name__, setter)
-            setattr(cls, getter.__name__, getter)
+            for method in _property(f):
+                # a Set/Get the class writes itself wins (the ParaView proxy declares Threshold
+                # by hand, its None having no VTK value: generating over it dropped the property)
+                if method.__name__ not in cls.__dict__:
+                    setattr(cls, method.__name__, method)
 
     @classmethod
     def option_fields(cls) -> tuple:
