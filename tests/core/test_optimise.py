@@ -88,7 +88,7 @@ def test_coefficient_barrier_bounds_like_the_certificate_and_its_gradient_is_exa
     pts, cells = _curved_hexes(p)
     D, C = opt._tables(p, False, 0)
     slot = np.arange(len(pts))
-    bar = opt._CoefficientBarrier(cells, D, C, opt.corner_index(p), pts, slot, 1.0, p)
+    bar = opt._CoefficientBarrier(cells, D, C, opt.corner_index(p), pts, slot, 1.0)
     b, _ = bar.coefficients(pts)
     lower = (b / bar.inv_scale).reshape(-1, len(cells)).min(0)
     cb = certify(pts, cells, p, max_depth=0)

@@ -24,9 +24,9 @@ Stages (paper Sec. 3.2-3.4), all vectorised over edges / faces / blocks:
              cap nodes in their plane; the patch grows and the samples get denser while any
              element stays not valid (PATCH_LAYERS, ROUND_SAMPLES; those elements then get a
              barrier on their Bernstein coefficients), and ValidityError names the block if one
-             still is. Once all are valid, the remaining rounds raise the worst scaled Jacobian
-             (QUALITY_LAYERS), each kept only if the minimum rises. The typical case is a thin branch whose first blocks after a
-             junction port span the crease where it meets the trunk: the curved wall edge dips
+             still is. Once all are valid, up to QUALITY_ROUNDS rounds raise the worst scaled
+             Jacobian, each kept only if the minimum rises. The typical case is a thin branch
+             whose first blocks after a junction port span the crease where it meets the trunk: the curved wall edge dips
              below the straight one, beyond the opposite block face.
              Optional instead (fallback="always"; "if-needed", the default, when the optimisation fails): the failing block's most strongly bending wall
              edges (and its wall faces) keep only a share of their curvature, straight + share
@@ -350,7 +350,8 @@ def _optimise(points, cells, p, qf, qi, surface, tol, lobatto, below, bs, block_
     for rnd, layers in enumerate(PATCH_LAYERS):
         if ok.all():
             break
-        run(seeds, layers, ROUND_SAMPLES[rnd], dense, ok, sj)
+        start = points.copy()
+        run.commit(start, *run(seeds, layers, ROUND_SAMPLES[rnd], dense, ok, sj))
         # elements still not valid get the coefficient barrier from now on (a fold between the
         # samples of one round cannot hide there again)
         dense = np.union1d(dense, np.flatnonzero(~ok))
@@ -369,12 +370,12 @@ def _optimise(points, cells, p, qf, qi, surface, tol, lobatto, below, bs, block_
         if not (sj < below).any():
             break
         start, before = points.copy(), (ok.copy(), sj.copy())
-        run(sj < below, QUALITY_LAYERS, 1, dense, ok, sj, count=False)
+        done = run(sj < below, QUALITY_LAYERS, 1, dense, ok, sj)
         if not ok.all() or sj.min() < before[1].min() + QUALITY_GAIN:
             points[:] = start
             ok[:], sj[:] = before
             break
-        run.commit(start)
+        run.commit(start, *done)
     run.finish()
     w = int(np.argmin(sj))
     info["worst_element"] = {"element": w, "scaled_jacobian": float(sj[w]), "block": int(block_id[w]),
@@ -383,36 +384,31 @@ def _optimise(points, cells, p, qf, qi, surface, tol, lobatto, below, bs, block_
 
 
 class _Rounds:
-    """One optimisation round at a time over the mesh (points changed in place), with the
-    report's running totals."""
+    """Optimisation rounds over the mesh (points changed in place) and the report's totals of
+    the rounds kept."""
 
     def __init__(self, points, cells, p, con, surface, tol, lobatto, info, progress):
         self.points, self.cells, self.p, self.con = points, cells, p, con
         self.surface, self.tol, self.lobatto, self.info, self.progress = surface, tol, lobatto, info, progress
         self.touched = np.zeros(len(cells), bool)
         self.moved = np.zeros(len(points), bool)
-        self.pending = None
 
-    def __call__(self, seeds, layers, extra_samples, dense, ok, sj, count=True):
+    def __call__(self, seeds, layers, extra_samples, dense, ok, sj):
         """Optimise the patch of `layers` node layers around the seed elements with p +
         extra_samples samples per axis (and the coefficient barrier in `dense`); ok, sj updated
-        in place. count=False: the round is counted only when commit() keeps it."""
+        in place. Returns (patch, OptimisationReport) for commit()."""
         from .optimise import optimise_nodes, patch_of
-        start = self.points.copy() if count else None
         patch = np.flatnonzero(patch_of(self.cells, len(self.points), np.flatnonzero(seeds), layers))
         new, rep = optimise_nodes(self.points, self.cells, self.p, self.con, self.surface, patch, self.tol,
                                   lobatto=self.lobatto, samples=self.p + extra_samples, dense=dense)
         self.points[:] = new
         ok[patch], sj[patch] = _element_checks(self.points, self.cells[patch], self.p)
-        self.pending = (patch, rep)
         if self.progress is not None:
             self.progress("optimise", min(1.0, (self.info["optimise_rounds"] + 1) / len(PATCH_LAYERS)))
-        if count:
-            self.commit(start)
+        return patch, rep
 
-    def commit(self, start):
-        """Count the last round in the report (its nodes moved from `start`)."""
-        patch, rep = self.pending
+    def commit(self, start, patch, rep):
+        """Count a kept round in the report (its nodes moved from `start`)."""
         self.moved |= np.linalg.norm(self.points - start, axis=1) > 0
         self.touched[patch] = True
         self.info["optimise_max_move"] = max(self.info["optimise_max_move"], rep.max_move)

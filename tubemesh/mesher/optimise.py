@@ -174,6 +174,19 @@ def corner_index(p: int) -> np.ndarray:
     return c[:, 0] + (p + 1) * (c[:, 1] + (p + 1) * c[:, 2])
 
 
+def cofactors(A: np.ndarray) -> tuple:
+    """Cofactor columns of Jacobians and their determinants.
+
+    A: (3, 3, m), A[x, a] = column a's component x. Returns (k0, k1, k2), each a tuple of three
+    (m,) components x of d det / d column a (k0 = col1 x col2, k1 = col2 x col0, k2 = col0 x
+    col1), and det (m,)."""
+    (a0, b0, c0), (a1, b1, c1), (a2, b2, c2) = A                   # columns a, b, c
+    k0 = (b1 * c2 - b2 * c1, b2 * c0 - b0 * c2, b0 * c1 - b1 * c0)
+    k1 = (c1 * a2 - c2 * a1, c2 * a0 - c0 * a2, c0 * a1 - c1 * a0)
+    k2 = (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
+    return (k0, k1, k2), a0 * k0[0] + a1 * k0[1] + a2 * k0[2]
+
+
 def shape_energy(A: np.ndarray, inv_lengths: np.ndarray, delta: float, inv_tau_target=None) -> tuple:
     """Shape distortion of Jacobians against diagonal targets, and its derivative.
 
@@ -186,12 +199,7 @@ def shape_energy(A: np.ndarray, inv_lengths: np.ndarray, delta: float, inv_tau_t
     and ds/dA (3, 3, m).
     """
     T = A * inv_lengths[None]
-    (a0, b0, c0), (a1, b1, c1), (a2, b2, c2) = T                   # columns t0 = a, t1 = b, t2 = c
-    # cofactor columns: d det / d t0 = t1 x t2, d det / d t1 = t2 x t0, d det / d t2 = t0 x t1
-    k0 = (b1 * c2 - b2 * c1, b2 * c0 - b0 * c2, b0 * c1 - b1 * c0)
-    k1 = (c1 * a2 - c2 * a1, c2 * a0 - c0 * a2, c0 * a1 - c1 * a0)
-    k2 = (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
-    tau = a0 * k0[0] + a1 * k0[1] + a2 * k0[2]
+    (k0, k1, k2), tau = cofactors(T)
     root = np.sqrt(tau * tau + 4.0 * delta * delta)
     # sigma = (tau + root) / 2 without the cancellation for tau << -delta (= 2 delta^2 / (root - tau) for tau < 0)
     sigma = np.where(tau >= 0, 0.5 * (tau + root), 2.0 * delta * delta / (root + np.abs(tau)))
@@ -250,8 +258,8 @@ class _Samples:
         self.inv_lengths = 1.0 / np.maximum(np.linalg.norm(Lc, axis=0), 1e-300).reshape(3, Q * k)
         # the straight element's tau at the samples: the size target (floored: a straight
         # element folded at a sample must not ask the curved one to fold too)
-        det_lin = np.linalg.det(Lc.transpose(2, 3, 0, 1)).reshape(Q * k)
-        self.inv_tau_target = 1.0 / np.maximum(det_lin * self.inv_lengths.prod(0), TAU_TARGET_FLOOR)
+        self.det_straight = np.linalg.det(Lc.transpose(2, 3, 0, 1)).reshape(Q * k)   # (q, element) order
+        self.inv_tau_target = 1.0 / np.maximum(self.det_straight * self.inv_lengths.prod(0), TAU_TARGET_FLOOR)
         s = slot[self.cellsT].ravel()                                   # (node, element) order
         keep = s >= 0
         self.scatter = sp.csr_matrix((np.ones(int(keep.sum())), (s[keep], np.flatnonzero(keep))),
@@ -282,54 +290,50 @@ class _Samples:
         f = self.weight * float((mu * mu).sum() + SIZE_WEIGHT * size.sum())
         dA *= 2.0 * self.weight * mu
         dA += (self.weight * SIZE_WEIGHT) * dS
+        return f, self.to_nodes(dA), float(tau.min())
+
+    def to_nodes(self, dA):
+        """d f / d (moving node positions) (m, 3) from d f / dA (3, 3, Q k) at the samples."""
         n, k = self.cellsT.shape
         dA = dA.reshape(3, 3, self.Q, k).transpose(1, 2, 3, 0).reshape(3 * self.Q, k * 3)
         gX = self.DmT @ dA                                   # (n, 3k): [node, (e, x)]
-        return f, self.scatter @ gX.reshape(n * k, 3), float(tau.min())
+        return self.scatter @ gX.reshape(n * k, 3)
 
 
 class _CoefficientBarrier(_Samples):
     """A penalty on the Bernstein coefficients of det J of a set of elements: the certificate's
     own lower bound (tubemesh.validity), so a fold cannot hide between samples.
 
-    det J is sampled on the certificate's (3p)^3 Chebyshev-Lobatto grid (D, C from _tables
-    with bernstein=True), transformed per axis to its coefficients b, and each coefficient below
-    COEFF_TARGET x the element's straight det J (its mean over the grid) costs
+    det J is sampled on the certificate's (3p)^3 Chebyshev-Lobatto grid (D, C from _tables with
+    samples=0), transformed per axis to its coefficients b, and each coefficient below
+    COEFF_TARGET x the element's straight det J (its mean |det| over the grid) costs
     BARRIER_WEIGHT (COEFF_TARGET - b / det_straight)^2: C1, bounded for tangled starts."""
 
-    def __init__(self, cells, D, C, corner, Y, slot, weight, p):
+    def __init__(self, cells, D, C, corner, Y, slot, weight):
         super().__init__(cells, D, C, corner, Y, slot, weight)
-        self.M = bernstein.from_samples(3 * p - 1)
-        self.n = 3 * p
-        Lc = np.einsum("ecx,aqc->xaqe", Y[cells[:, corner]], C)
-        det_lin = np.linalg.det(Lc.transpose(2, 3, 0, 1))               # (Q, k)
-        self.inv_scale = 1.0 / np.maximum(np.abs(det_lin).mean(0), 1e-300)   # (k,)
+        self.n = round(np.cbrt(self.Q))                      # 3p coefficients per axis
+        self.M = bernstein.from_samples(self.n - 1)
+        self.MT = np.ascontiguousarray(self.M.T)
+        k = cells.shape[0]
+        self.inv_scale = 1.0 / np.maximum(np.abs(self.det_straight.reshape(self.Q, k)).mean(0), 1e-300)   # (k,)
 
     def coefficients(self, Y):
-        """(n, n, n, k) Bernstein coefficients of det J / straight det, and the Jacobians and
-        their cofactors at the grid (3, 3, Q k)."""
-        A = self.jacobians(Y)
-        (a0, b0, c0), (a1, b1, c1), (a2, b2, c2) = A      # columns a, b, c as in shape_energy
-        k0 = (b1 * c2 - b2 * c1, b2 * c0 - b0 * c2, b0 * c1 - b1 * c0)
-        k1 = (c1 * a2 - c2 * a1, c2 * a0 - c0 * a2, c0 * a1 - c1 * a0)
-        k2 = (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
-        cof = np.array([[k0[x], k1[x], k2[x]] for x in range(3)])   # d det / dA[x, a]
-        det = (A[:, 0] * cof[:, 0]).sum(0)                  # Laplace along column a
-        n, k = self.n, self.cellsT.shape[1]
-        b = bernstein.per_axis(self.M, det.reshape(n, n, n, k)) * self.inv_scale
-        return b, cof
+        """(n, n, n, k) Bernstein coefficients of det J / straight det, and the cofactors of the
+        Jacobians at the grid (3 columns of 3 (Q k,) components)."""
+        k = self.cellsT.shape[1]
+        cof, det = cofactors(self.jacobians(Y))
+        return bernstein.per_axis(self.M, det.reshape(self.n, self.n, self.n, k)) * self.inv_scale, cof
 
     def energy(self, Y, delta):
+        """Penalty, its gradient (m, 3), the smallest relative coefficient (delta unused: the
+        coefficients are not regularised)."""
         b, cof = self.coefficients(Y)
         viol = np.maximum(COEFF_TARGET - b, 0.0)
         f = BARRIER_WEIGHT * float((viol * viol).sum())
         db = (-2.0 * BARRIER_WEIGHT) * viol * self.inv_scale
-        dd = bernstein.per_axis(np.ascontiguousarray(self.M.T), db).reshape(-1)   # adjoint of the transform
-        dA = cof * dd
-        n, k = self.cellsT.shape
-        dA = dA.reshape(3, 3, self.Q, k).transpose(1, 2, 3, 0).reshape(3 * self.Q, k * 3)
-        gX = self.DmT @ dA
-        return f, self.scatter @ gX.reshape(n * k, 3), float(b.min())
+        dd = bernstein.per_axis(self.MT, db).reshape(-1)    # adjoint of the transform: d f / d det
+        dA = np.array([[cof[a][x] for a in range(3)] for x in range(3)]) * dd    # [x, a]
+        return f, self.to_nodes(dA), float(b.min())
 
 
 class _Problem:
@@ -363,8 +367,7 @@ class _Problem:
             de = pos[np.asarray(dense)]
             de = np.unique(de[de >= 0])
             if de.size:
-                self.sets.append(_CoefficientBarrier(self.cells[de], *dense_tables, corner, self.Y, slot, weight,
-                                                     round(np.cbrt(self.cells.shape[1])) - 1))
+                self.sets.append(_CoefficientBarrier(self.cells[de], *dense_tables, corner, self.Y, slot, weight))
         # Jacobi scaling of the unknowns: a node's move in units of 1 / |dT/dx| (how strongly the
         # samples around it react), so nodes shared by many elements and interior nodes step alike
         self.scale = 1.0 / np.sqrt(np.maximum(self.sets[0].sensitivity(), 1e-300))
@@ -406,7 +409,8 @@ class _Problem:
         return Y
 
     def energy(self, Y, delta, E):
-        """Objective, its gradient in the frame variables (m, 3), and the worst tau."""
+        """Objective, its gradient in the frame variables (m, 3), and the worst tau (or relative
+        Bernstein coefficient of det J, where the barrier holds elements: < 0 means folded)."""
         f, g, worst = 0.0, 0.0, np.inf
         for part in self.sets:
             fp, gp, wp = part.energy(Y, delta)
