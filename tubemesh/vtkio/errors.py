@@ -69,32 +69,11 @@ def run_vtk(algorithm, what: str, method: str = "Update"):
     return result
 
 
-def update_filter(algorithm, what: str):
-    """Update a tubemesh filter (tubemesh.filters) with VTK's messages captured; raise VTKError
-    "{what}: {the filter's one line}" if it failed (its ErrorEvent text, see filters._errors)."""
-    from vtkmodules.util import vtkConstants
-    from vtkmodules.util.misc import calldata_type
-    from vtkmodules.vtkCommonCore import vtkCommand
-    messages = []
-
-    @calldata_type(vtkConstants.VTK_STRING)
-    def on_error(obj, event, text):
-        messages.append(str(text))
-    tag = algorithm.AddObserver(vtkCommand.ErrorEvent, on_error)
-    try:
-        with captured_vtk_errors() as text:
-            ok = algorithm.Update()
-    finally:
-        algorithm.RemoveObserver(tag)
-    if messages or not ok:
-        raise VTKError(f"{what}: {messages[0] if messages else first_error(text[0]) or 'the filter failed'}")
-
-
 @contextmanager
 def one_line_errors(what: str):
-    """update_filter for a plain call (e.g. vtkio.contour.contour_skeleton): VTK's messages
-    captured, and any exception becomes VTKError "{what}: {its one line}", the words a filter
-    reports in its ErrorEvent (filters._errors.fails_cleanly)."""
+    """A plain call (e.g. vtkio.contour.contour_skeleton) with VTK's messages captured, and any
+    exception as VTKError "{what}: {its one line}", the words a filter reports in its
+    ErrorEvent (filters._errors.fails_cleanly)."""
     from ..safety import one_line
     try:
         with captured_vtk_errors():
