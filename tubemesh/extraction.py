@@ -49,12 +49,14 @@ from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
 from scipy.sparse.linalg import splu
 from scipy.spatial import cKDTree
 
+from .medial_paths import covering_tree, interior_voronoi
 from .options import SkeletonOptions
 from .skeleton import Skeleton, SkeletonError
+from .skeleton_check import check_skeleton
 
 __all__ = ["InsideTest", "inside_closed_surface", "ExtractionError", "ExtractionOptions", "ContractionResult", "clean_triangles",
            "boundary_loops", "cap_boundary_loops", "cotangent_laplacian", "contract_mesh",
-           "skeleton_from_triangles", "surface_genus", "triangle_areas"]
+           "skeleton_from_triangles", "surface_genus", "surface_topology", "triangle_areas"]
 
 
 class ExtractionError(SkeletonError):
@@ -106,6 +108,7 @@ class ExtractionOptions:
                     face centroids fall into the slab depends on how the quads are split
                     (benchmarks/skeleton_sensitivity.py: SynthAorta 003 with VTK 9.2's
                     triangulation 0.20 local radii from the authors' axis with it, 0.07 without).
+    method:         "auto", "contraction" or "voronoi" (see :func:`skeleton_from_triangles`).
     embedding:      "contracted" (cluster mean of the contracted vertices) or "original"
                     (centroid of the original positions of the absorbed vertices).
     """
@@ -133,6 +136,7 @@ class ExtractionOptions:
     min_length_kept: float = 0.5
     few_clusters: int = 6
     short_cluster_size: float = 1.0
+    method: str = SkeletonOptions.method
 
 
 @dataclass
@@ -263,6 +267,18 @@ def surface_genus(vertices, faces) -> int:
     n_e = len(np.unique(np.sort(_edges(f), axis=1), axis=0))
     chi = n_v - n_e + len(f)
     return max(0, (2 - chi) // 2)
+
+
+def surface_topology(vertices, faces) -> tuple:
+    """(connected pieces, boundary loops, genus after capping the loops) of a triangle surface
+    vertices (n, 3) float, faces (m, 3) int: what a decimation must not change."""
+    v, f = clean_triangles(vertices, faces, largest_only=False)
+    n = len(v)
+    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]]])
+    pieces, _ = connected_components(coo_matrix((np.ones(len(e)), tuple(e.T)), shape=(n, n)), directed=False)
+    _, loops = boundary_loops(f, n)
+    vc, fc, _, _ = cap_boundary_loops(v, f)
+    return int(pieces), int(loops.max() + 1 if len(loops) else 0), surface_genus(vc, fc)
 
 
 def _expand_ranges(starts, counts):
@@ -1030,11 +1046,15 @@ def _attach_caps(g: _Graph, cap_pts, cap_r, diag):
         g.points = np.vstack([g.points, c])
         g.edges = np.vstack([g.edges, [new[anchor], len(g.points) - 1]])
         attached += 1
-    cap_set = set()
-    if len(cap_pts):
-        dc, ic = cKDTree(g.points).query(cap_pts)
-        cap_set = set(ic[dc < 1e-9 * diag].tolist())
-    return attached, cap_set
+    return attached, _points_at(g, cap_pts, diag)
+
+
+def _points_at(g: _Graph, positions, diag) -> set:
+    """Indices of g's points at positions (k, 3) (to 1e-9 of diag)."""
+    if len(positions) == 0 or len(g.points) == 0:
+        return set()
+    dc, ic = cKDTree(g.points).query(positions)
+    return set(ic[dc < 1e-9 * diag].tolist())
 
 
 def _resample_graph(g: _Graph, cap_set, radius_fn, o: ExtractionOptions):
@@ -1136,43 +1156,63 @@ def _axis_graph(x, vc, fc, radius_fn, inside, samples, stree):
     return _Graph(c + np.outer([-0.25, 0.25], axis) * r, [[0, 1]])
 
 
-def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None = None,
-                            name: str = "skeleton", info: dict | None = None,
-                            distance_surface: tuple | None = None, progress=None) -> Skeleton:
-    """Curve skeleton with radii of a triangle surface (closed, or open-ended: ends are capped).
+@dataclass
+class _Surface:
+    """The surface an extraction works on, prepared once for both methods.
 
-    vertices: (n, 3) float in any unit; faces: (m, 3) int. Returns a validated
-    :class:`~tubemesh.skeleton.Skeleton` in the same unit; radius = distance to the surface.
-    If info is a dict, it is filled with diagnostics (iterations, area ratio, caps, genus, ...).
-    distance_surface: optional (vertices, faces) of a finer version of the same surface (e.g.
-    before decimation) used for radii and centring; the contraction runs on (vertices, faces).
-    progress: optional callable(stage: str, fraction: float), called after the contraction,
-    the surgery and the end extension.
+    vertices, faces:     (n, 3) float, (m, 3) int, cleaned, as passed (maybe decimated).
+    closed_vertices, closed_faces: the same with every boundary loop capped (contraction input).
+    caps, cap_radii:     (k,) int indices of the cap centres in closed_vertices, (k,) float.
+    genus:               genus of the closed surface.
+    inside:              InsideTest of the closed surface.
+    fine_vertices, fine_faces: the full-resolution surface (distance_surface, or the above).
+    samples, sample_tree: points on the fine surface and their KD-tree (distance queries).
     """
-    o = options or ExtractionOptions()
-    report = progress or (lambda stage, fraction: None)
-    v, f = clean_triangles(vertices, faces)
-    if len(f) < 20:
-        raise ExtractionError(f"the surface has only {len(f)} usable triangles; a vessel needs hundreds")
-    vd, fd = (v, f) if distance_surface is None else clean_triangles(*distance_surface, largest_only=False)
-    samples = _surface_samples(vd, fd)
-    stree = cKDTree(samples)
-    a_f = triangle_areas(vd, fd)
-    cent_samples = vd[fd].mean(1)
-    cent_tree = cKDTree(cent_samples)
 
-    def radius_fn(p):
-        return stree.query(np.atleast_2d(p))[0]
+    vertices: np.ndarray
+    faces: np.ndarray
+    closed_vertices: np.ndarray
+    closed_faces: np.ndarray
+    caps: np.ndarray
+    cap_radii: np.ndarray
+    genus: int
+    inside: InsideTest
+    fine_vertices: np.ndarray
+    fine_faces: np.ndarray
+    samples: np.ndarray
+    sample_tree: cKDTree
 
-    vc, fc, caps, cap_r = cap_boundary_loops(v, f)
-    genus = surface_genus(vc, fc)
+    def radius_fn(self, p):
+        """(k,) float distance of points (k, 3) to the fine surface."""
+        return self.sample_tree.query(np.atleast_2d(p))[0]
+
+    def approximate_distance(self, p):
+        """radius_fn within 25 %, 2-3x faster on the Voronoi vertices (which are equidistant
+        from several surface points by construction, the exact query's worst case)."""
+        return self.sample_tree.query(np.atleast_2d(p), eps=0.25)[0]
+
+    @classmethod
+    def prepare(cls, vertices, faces, distance_surface=None) -> "_Surface":
+        v, f = clean_triangles(vertices, faces)
+        if len(f) < 20:
+            raise ExtractionError(f"the surface has only {len(f)} usable triangles; a vessel needs hundreds")
+        vd, fd = (v, f) if distance_surface is None else clean_triangles(*distance_surface, largest_only=False)
+        samples = _surface_samples(vd, fd)
+        vc, fc, caps, cap_r = cap_boundary_loops(v, f)
+        return cls(v, f, vc, fc, caps, cap_r, surface_genus(vc, fc), InsideTest(vc, fc), vd, fd, samples,
+                   cKDTree(samples))
+
+
+def _contraction_graph(s: _Surface, o: ExtractionOptions) -> tuple:
+    """Contraction and connectivity surgery (steps 3-4 of the module doc): (_Graph, details)."""
+    vc, fc, radius_fn, inside = s.closed_vertices, s.closed_faces, s.radius_fn, s.inside
+    samples, stree, genus = s.samples, s.sample_tree, s.genus
     nv = len(vc)
     ee = _edges(fc)
     adj = coo_matrix((np.ones(len(ee)), tuple(ee.T)), shape=(nv, nv)).tocsr()
     adj = adj.maximum(adj.T) + diags(np.ones(nv))
     adj = diags(1.0 / np.asarray(adj.sum(1)).ravel()) @ adj
-    inside = InsideTest(vc, fc)
-    mesh_edges = np.unique(np.sort(_edges(fc), axis=1), axis=0)
+    mesh_edges = np.unique(np.sort(ee, axis=1), axis=0)
 
     def contract(**laplacian):
         c = contract_mesh(vc, fc, max_iterations=o.max_iterations, area_ratio=o.area_ratio, s_l=o.s_l,
@@ -1185,7 +1225,6 @@ def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None =
 
     con, rx, d_raw = contract()
     x = con.points
-    report("contraction", 0.6)
     contraction = "clamped"
     surgery = "tree"
     try:
@@ -1211,15 +1250,49 @@ def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None =
         g2 = _path_graph(g, mesh_edges, x, vc, rx, o, genus, radius_fn, inside, samples, stree, d_raw)
         if g2 is not None:
             g, surgery = g2, "paths"
-    ncomp = g.skeleton().n_components
-    report("surgery", 0.8)
+    details = dict(iterations=con.iterations, area_ratio=con.area_ratio, area_history=con.history, clusters=k,
+                   surgery=surgery, contraction=contraction)
+    return g, details
 
-    attached, cap_set = _attach_caps(g, vc[caps] if len(caps) else np.zeros((0, 3)), cap_r, _diag(vc))
+
+def _voronoi_graph(s: _Surface, o: ExtractionOptions) -> tuple:
+    """Minimal paths over the interior Voronoi diagram of the fine surface
+    (:mod:`tubemesh.medial_paths`), pruned and with close junctions merged: (_Graph, details)."""
+    # the contraction's (maybe decimated) surface: the Delaunay tetrahedralisation of a full
+    # patient surface costs 10-20x more and the self-check against the full one catches a
+    # branch lost to the decimation
+    graph = interior_voronoi(s.closed_vertices, s.inside, s.approximate_distance)
+    tree = covering_tree(graph)
+    used = np.zeros(len(graph.points), bool)
+    used[tree.ravel()] = True
+    g = _Graph(graph.points, tree)
+    g.compact(used)
+    _tidy(g, s.radius_fn, o)
+    return g, dict(surgery="voronoi", voronoi_vertices=int(len(graph.points)))
+
+
+def _tidy(g: _Graph, radius_fn, o: ExtractionOptions, protect=()):
+    """Prune stubs, merge close junctions, prune again (the stubs a merge leaves)."""
+    _prune(g, radius_fn, o.prune_length, protect=protect, mode=o.prune_mode)
+    _merge_junctions(g, radius_fn, o.merge_length)
+    _prune(g, radius_fn, o.prune_length, protect=protect, mode=o.prune_mode)
+
+
+def _finish(g: _Graph, s: _Surface, o: ExtractionOptions, name: str, tidy_ends: bool = False) -> tuple:
+    """Ends, resampling, centring and radii (step 5 of the module doc): (Skeleton, details).
+    tidy_ends: prune and merge again once the ends are tracked to the caps (the Voronoi
+    paths fork at a flat cap's rim; tracked on, both prongs end at the same cap)."""
+    radius_fn, inside, samples, stree = s.radius_fn, s.inside, s.samples, s.sample_tree
+    vc, caps = s.closed_vertices, s.caps
+    ncomp = g.skeleton().n_components
+    attached, cap_set = _attach_caps(g, vc[caps] if len(caps) else np.zeros((0, 3)), s.cap_radii, _diag(vc))
     extended = 0
     if o.extend_ends:
         extended, cap_set = _extend_ends(g, cap_set, radius_fn, inside, samples, stree)
+    if tidy_ends:
+        _tidy(g, radius_fn, o, protect=cap_set)
+        cap_set = _points_at(g, vc[caps], _diag(vc))   # the tidying renumbers the points
     p, e, cap_nodes = _resample_graph(g, cap_set, radius_fn, o)
-    report("ends", 0.9)
 
     # re-centre in the cross-sections (away from junctions), then radii
     degree = np.bincount(e.ravel(), minlength=len(p))
@@ -1228,6 +1301,9 @@ def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None =
     fixed[degree >= 3] = True
     p = _medial(p, e, samples, stree, iterations=15, fixed=fixed, inside=inside)
     if o.center:
+        a_f = triangle_areas(s.fine_vertices, s.fine_faces)
+        cent_samples = s.fine_vertices[s.fine_faces].mean(1)
+        cent_tree = cKDTree(cent_samples)
         junc = np.flatnonzero(degree >= 3)
         movable = degree <= 2
         movable[cap_nodes] = False
@@ -1244,10 +1320,60 @@ def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None =
     # near a closed end the distance to the surface is the distance to the cap: keep the
     # radius of the first point (from the end) whose sphere no longer touches the cap
     radii = _end_radii(p, e, radii, cap_nodes)
-    radii = np.maximum(radii, 1e-6 * _diag(v))
+    radii = np.maximum(radii, 1e-6 * _diag(s.vertices))
+    sk = Skeleton(p, radii, e, name=name).validate()
+    check = check_skeleton(sk, s.fine_vertices, s.fine_faces, inside, radius_fn, caps=len(caps),
+                           caps_attached=attached, exempt=cap_nodes)
+    return sk, dict(caps_attached=attached, graph_components=int(ncomp), ends_extended=int(extended),
+                    check=check)
+
+
+def _better(a: dict, b: dict) -> bool:
+    """Is extraction a's self-check better than b's? Passing beats failing; then fewer points
+    and chords outside, then less uncovered surface."""
+    ca, cb = a["check"], b["check"]
+    key = (lambda c: (not c.ok, c.points_outside + c.chords_outside, round(c.uncovered_share, 3)))
+    return key(ca) < key(cb)
+
+
+def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None = None,
+                            name: str = "skeleton", info: dict | None = None,
+                            distance_surface: tuple | None = None, progress=None) -> Skeleton:
+    """Curve skeleton with radii of a triangle surface (closed, or open-ended: ends are capped).
+
+    vertices: (n, 3) float in any unit; faces: (m, 3) int. Returns a validated
+    :class:`~tubemesh.skeleton.Skeleton` in the same unit; radius = distance to the surface.
+    options.method: "contraction", "voronoi" or "auto" (the contraction, then the Voronoi
+    paths where the contraction's self-check fails; the better of the two by
+    :func:`tubemesh.skeleton_check.check_skeleton` is kept).
+    If info is a dict, it is filled with diagnostics (method, iterations, area ratio, caps,
+    genus, the self-check, ...).
+    distance_surface: optional (vertices, faces) of a finer version of the same surface (e.g.
+    before decimation) used for radii, centring, the Voronoi paths and the self-check; the
+    contraction runs on (vertices, faces).
+    progress: optional callable(stage: str, fraction: float), called after each method's
+    graph and after its ends.
+    """
+    o = options or ExtractionOptions()
+    report = progress or (lambda stage, fraction: None)
+    s = _Surface.prepare(vertices, faces, distance_surface)
+    methods = ("contraction", "voronoi") if o.method == "auto" else (o.method,)
+    if o.method == "auto" and s.genus > 0 and o.keep_cycles:
+        methods = ("contraction",)  # the Voronoi paths make a tree: they would lose the loops
+    best = None
+    for i, method in enumerate(methods):
+        g, details = (_contraction_graph if method == "contraction" else _voronoi_graph)(s, o)
+        report(method, 0.4 + 0.5 * i / len(methods))
+        sk, finish = _finish(g, s, o, name, tidy_ends=method == "voronoi")
+        details.update(finish, method=method)
+        report("ends", 0.5 + 0.5 * i / len(methods))
+        if best is None or _better(details, best[1]):
+            best = (sk, details)
+        if best[1]["check"].ok:
+            break
+    sk, details = best
     if info is not None:
-        info.update(iterations=con.iterations, area_ratio=con.area_ratio, area_history=con.history,
-                    caps=int(len(caps)), caps_attached=attached, genus=int(genus), clusters=k,
-                    triangles=int(len(f)), graph_components=int(ncomp), surgery=surgery,
-                    ends_extended=int(extended), contraction=contraction)
-    return Skeleton(p, radii, e, name=name).validate()
+        check = details.pop("check")
+        info.update(details, caps=int(len(s.caps)), genus=int(s.genus), triangles=int(len(s.faces)),
+                    **check.summary())
+    return sk

@@ -49,6 +49,10 @@ FALLBACK_MODES = ("if-needed", "always", "never")
 #: the first round's patches cover the whole port, SynthAorta n = 2, p = 3 cases 1/8/26/37 reach
 #: min SJ 0.51-0.52 in one round (0.30-0.42 at 0.3) at 2-3x its time (benchmarks/README.md)
 OPTIMISE_BELOW = 0.5
+#: skeleton extraction methods of tubemesh.extraction, the default first: "auto" contracts the
+#: mesh and, where the self-check (tubemesh.skeleton_check) fails, takes the minimal paths over
+#: the interior Voronoi diagram instead (tubemesh.medial_paths) if they pass it or do better
+SKELETON_METHODS = ("auto", "contraction", "voronoi")
 #: grading functions of the mesher (tubemesh.mesher.grading: paper eqs. 10, 11)
 GRADING_KINDS = ("quadratic", "cubic")
 
@@ -228,6 +232,10 @@ class SkeletonOptions(_Spec):
     prune_length: float = option(1.0, "terminal branches sticking out of their parent by less than this many "
                                  "local radii are removed as contraction artefacts", lo=0.0,
                                  vtk="PruneLength", cli="--prune-length")
+    method: str = option(SKELETON_METHODS[0], "how the skeleton is found: auto (mesh contraction, and where its "
+                         "self-check fails minimal paths over the interior Voronoi diagram), contraction, or "
+                         "voronoi (like VMTK's centerlines; trees only, no loops)", choices=SKELETON_METHODS,
+                         vtk="Method", cli="--method")
     threshold: Optional[float] = option(None, "images: iso-value of the vessel boundary (level set: 0); "
                                         "automatic if not given", vtk="Threshold", cli="--threshold")
     label: Optional[int] = option(None, "label images: extract the region with this label (automatic: "

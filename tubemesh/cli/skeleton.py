@@ -8,7 +8,7 @@ from ..safety import check_output_path
 from . import InputError, Progress, add_common, emit
 from ._options import add_options, check_options
 
-SKELETON_CLI = ("target_triangles", "spacing", "prune_length", "threshold", "label")
+SKELETON_CLI = ("method", "target_triangles", "spacing", "prune_length", "threshold", "label")
 
 
 def register(subparsers):
@@ -19,7 +19,7 @@ def register(subparsers):
                     "centerlines (lines + radius array) are passed through.")
     p.add_argument("input", help="surface, image or centerline file")
     p.add_argument("-o", "--output", required=True, help="skeleton file (.vtp, .vtk, .swc, .csv, .json)")
-    add_options(p, SkeletonOptions, ("target_triangles", "spacing", "prune_length"))
+    add_options(p, SkeletonOptions, ("method", "target_triangles", "spacing", "prune_length"))
     add_options(p, ReadOptions, ("radius_array",))           # for a centerline
     add_options(p, SkeletonOptions, ("threshold", "label"))
     add_common(p)
@@ -70,7 +70,8 @@ def run(args):
                 sk = polydata_to_skeleton(data, args.radius_array, name=path.stem).validate()
             else:
                 sk = extract_skeleton(data, args.target_triangles, args.spacing, args.prune_length,
-                                      args.threshold, args.label, info=info, name=path.stem)
+                                      args.threshold, args.label, info=info, name=path.stem,
+                                      method=args.method)
         except SkeletonError as exc:
             raise InputError(prefixed(path, exc)) from None
     with progress.stage("write"):

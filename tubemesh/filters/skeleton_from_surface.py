@@ -42,7 +42,8 @@ class SkeletonFromSurface(TubemeshAlgorithm):
         self.info = {}
         o = self.options(SkeletonOptions)
         sk = extract_skeleton(data, o.target_triangles, o.spacing, o.prune_length, o.threshold, o.label,
-                              info=self.info, progress=lambda stage, f: self.UpdateProgress(0.1 + 0.9 * f))
+                              info=self.info, progress=lambda stage, f: self.UpdateProgress(0.1 + 0.9 * f),
+                              method=o.method)
         out = vtkPolyData.GetData(outInfo, 0)
         out.ShallowCopy(skeleton_to_polydata(sk))
         return 1

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from vtkmodules.vtkCommonDataModel import vtkImageData, vtkPolyData
 
-from ..extraction import ExtractionOptions, skeleton_from_triangles
+from ..extraction import ExtractionOptions, skeleton_from_triangles, surface_topology
 from ..options import SkeletonOptions
 from ..skeleton import RADIUS_ARRAY_NAMES
 from .skeleton_io import polydata_to_skeleton
@@ -23,9 +23,27 @@ def is_centerline(poly) -> bool:
     return any(pd.GetArray(n) is not None for n in RADIUS_ARRAY_NAMES)
 
 
+def decimate_keeping_topology(surf, target_triangles: int, full: tuple, info=None) -> tuple:
+    """(vertices, faces) of surf decimated to about target_triangles, doubled until the
+    decimation keeps the surface's pieces, boundary loops and genus (a quadric decimation can
+    tear a thin branch open or close a small loop); the full surface if none does."""
+    topology = surface_topology(*full)
+    target = int(target_triangles)
+    while 0 < target < len(full[1]):
+        v, f = polydata_to_triangles(decimate(surf, target))
+        if surface_topology(v, f) == topology:
+            break
+        target *= 2
+    else:
+        v, f = full
+    if info is not None:
+        info["decimated_to"] = int(len(f))
+    return v, f
+
+
 def extract_skeleton(data, target_triangles=SkeletonOptions.target_triangles, spacing=SkeletonOptions.spacing,
                      prune_length=SkeletonOptions.prune_length, threshold=None, label=None, info=None,
-                     name="skeleton", progress=None):
+                     name="skeleton", progress=None, method=SkeletonOptions.method):
     """vtkPolyData / vtkImageData / any vtkDataSet -> tubemesh Skeleton (validated)."""
     if is_centerline(data):
         return polydata_to_skeleton(data, name=name)
@@ -34,6 +52,6 @@ def extract_skeleton(data, target_triangles=SkeletonOptions.target_triangles, sp
     else:
         surf = dataset_surface(data)
     full = polydata_to_triangles(surf)
-    v, f = polydata_to_triangles(decimate(surf, int(target_triangles)))
-    opts = ExtractionOptions(spacing=float(spacing), prune_length=float(prune_length))
+    v, f = decimate_keeping_topology(surf, int(target_triangles), full, info)
+    opts = ExtractionOptions(spacing=float(spacing), prune_length=float(prune_length), method=method)
     return skeleton_from_triangles(v, f, opts, name=name, info=info, distance_surface=full, progress=progress)
