@@ -166,13 +166,13 @@ if _SkeletonReader is not None:
             Radius, radius, radii, Radii, MaximumInscribedSphereRadius."""
             return _SkeletonReader.SetRadiusArray(self, name)
 
-        @smproperty.doublevector(name="MergeTolerance", default_values=0.01, panel_visibility="advanced")
+        @smproperty.doublevector(name="MergeTolerance", default_values=0.2, panel_visibility="advanced")
         @smdomain.doublerange(min=0.0, max=1.0)
         @_documented
         def SetMergeTolerance(self, tol):
-            """VTK polylines only: leading/trailing points of a later polyline within this
-            fraction of the radius of an earlier one are merged (VMTK centerlines repeat the
-            trunk). Range [0, 1], default 0.01."""
+            """VTK polylines only: points of a later polyline within this fraction of the
+            radius of an earlier one's centerline are merged into it (VMTK centerlines repeat
+            the trunk up to each bifurcation). Range [0, 1], default 0.2."""
             return _SkeletonReader.SetMergeTolerance(self, tol)
 
         @smproperty.intvector(name="Validate", default_values=1)

@@ -225,63 +225,29 @@ class Skeleton:
 
     # ------------------------------------------------------------ conversions
     @classmethod
-    def from_polylines(cls, points, radii, lines, merge_tol: float = 1e-2, name="skeleton") -> "Skeleton":
-        """Build a skeleton from polylines that may repeat shared points (VMTK centerlines).
+    def from_polylines(cls, points, radii, lines, merge_tol: float | None = None, name="skeleton") -> "Skeleton":
+        """Build a skeleton from polylines that may repeat shared parts (VMTK centerlines: one
+        line per inlet -> outlet path, overlapping up to each bifurcation).
 
         points: (n, 3) float; radii: (n,) float; lines: list of (k,) int index arrays.
-        Points shared by index are one point. Beyond that, each line's leading and trailing runs
-        of points that lie within merge_tol * radius of a point of an earlier line are merged
-        into those points: VMTK writes one centerline per outlet, each restarting at the inlet,
-        and the shared trunk must become one branch. Interior points are never merged, so two
-        lines that merely pass close by stay apart (no spurious cycles).
+        merge_tol: a point of a later line closer than merge_tol * radius to an earlier line's
+        centerline is that line's point (None: tubemesh.centerlines.MERGE_TOL, 0.1); see
+        tubemesh.centerlines.merge_centerline_paths. Points used by no line are dropped.
         """
+        from .centerlines import MERGE_TOL, merge_centerline_paths
         points = np.asarray(points, float).reshape(-1, 3)
         radii = np.asarray(radii, float).reshape(-1)
         n = len(points)
         bad = np.flatnonzero(~np.isfinite(points).all(1))
         if bad.size:
             raise SkeletonError(f"skeleton point {bad[0]} has a non-finite coordinate {points[bad[0]].tolist()}")
+        lines = [np.asarray(line, dtype=np.int64) for line in lines]
         for k, line in enumerate(lines):
-            line = np.asarray(line, dtype=np.int64)
             if line.size and (line.min() < 0 or line.max() >= n):
                 bad = line[(line < 0) | (line >= n)][0]
                 raise SkeletonError(f"polyline {k} refers to point {bad}, but there are {n} points (0..{n - 1})")
-        # 1) points that coincide (as Skeleton.validate defines it) are one point
-        rep = np.arange(n)
-        pos_r = radii[radii > 0]
-        pairs = cKDTree(points).query_pairs(1e-3 * (pos_r.min() if pos_r.size else 1.0), output_type="ndarray")
-        if len(pairs):
-            _, lab = connected_components(coo_matrix((np.ones(len(pairs)), tuple(pairs.T)), shape=(n, n)), directed=False)
-            first = np.full(lab.max() + 1, n)
-            np.minimum.at(first, lab, np.arange(n))
-            rep = first[lab]
-        lines = [rep[np.asarray(l, dtype=np.int64)] for l in lines]
-        # 2) shared leading/trailing runs of later lines
-        placed = np.zeros(0, dtype=np.int64)
-        for line in lines:
-            line = rep[line]
-            if len(line) == 0:
-                continue
-            if len(placed) and len(line) > 2:  # 2-point lines are edges of a graph: nothing to share
-                d, near = cKDTree(points[placed]).query(points[line])
-                near = placed[near]
-                close = (d <= merge_tol * np.abs(radii[near])) & (near != line)
-                # leading and trailing runs of merged points only
-                lead = np.argmin(close) if not close.all() else len(close)
-                trail = np.argmin(close[::-1]) if not close.all() else 0
-                take = np.zeros(len(line), bool)
-                take[:lead] = True
-                if trail:
-                    take[len(line) - trail:] = True
-                rep[line[take]] = rep[near[take]]
-            placed = np.unique(np.concatenate([placed, line[rep[line] == line]]))
-        used_pts, new_index = np.unique(rep, return_inverse=True)
-        segs = [np.stack([l[:-1], l[1:]], 1) for l in lines if len(l) > 1]
-        e = np.concatenate(segs) if segs else np.zeros((0, 2), np.int64)
-        e = new_index[rep[e]]
-        e = e[e[:, 0] != e[:, 1]]
-        e = np.unique(np.sort(e, axis=1), axis=0)
-        return cls(points[used_pts], radii[used_pts], e, name=name)
+        used, edges = merge_centerline_paths(points, radii, lines, MERGE_TOL if merge_tol is None else merge_tol)
+        return cls(points[used], radii[used], np.searchsorted(used, edges), name=name)
 
     def end_directions(self, window: float = 0.75):
         """(endpoints (k,) int, unit outward directions (k, 3)): the chord over the last

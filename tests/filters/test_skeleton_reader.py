@@ -41,7 +41,7 @@ def test_modified_only_on_change():
     r = SkeletonReader()
     r.SetFileName("x.swc")
     t = r.GetMTime()
-    r.SetFileName("x.swc"); r.SetMergeTolerance(0.01); r.SetRadiusArray(""); r.SetValidate(True)
+    r.SetFileName("x.swc"); r.SetMergeTolerance(0.2); r.SetRadiusArray(""); r.SetValidate(True)
     assert r.GetMTime() == t
     r.SetMergeTolerance(0.02)
     assert r.GetMTime() > t and r.GetMergeTolerance() == 0.02

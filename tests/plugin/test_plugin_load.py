@@ -37,7 +37,7 @@ def test_plugin_loads_and_reads_demo_skeletons(tmp_path):
         assert res[ext] == [32, 31, [3.75, 14.0]], ext
     assert res["open_swc"] == "TubemeshSkeletonReader"
     assert {"FileName", "RadiusArray", "MergeTolerance", "Validate"} <= set(res["props"])
-    assert "Range [0, 1], default 0.01" in res["doc"]
+    assert "Range [0, 1], default 0.2" in res["doc"]
     assert res["vtk_file"].startswith("/usr/lib/python3/dist-packages/"), "pip vtk leaked into pvpython"
     assert "Tubemesh Skeleton Reader" in res["available"]
     # every filter either loaded or was skipped with a reason: none silently lost

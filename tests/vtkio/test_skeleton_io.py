@@ -16,17 +16,20 @@ def test_all_synthaorta_skeletons():
         assert (s.n_points, s.n_edges, len(s.junctions), len(s.endpoints), s.n_cycles) == (28, 27, 3, 5, 0), f
 
 
-def test_vmtk_centerline_is_one_tree():
-    s = read_skeleton(case_path("iliac_bifurcation_vmtk", "aorta-centerline.vtp")).validate()
-    assert (s.n_components, len(s.junctions), len(s.endpoints), s.n_cycles) == (1, 1, 3, 0)
+@pytest.mark.parametrize("name", ["aorta-centerline.vtp", "aorta-centerline-branches.vtp"])
+def test_vmtk_centerline_is_one_tree(name):
+    """2 inlet -> outlet paths (trunk stored twice) / 6 branch-split pieces (trunk and the
+    bifurcation part stored twice): one Y either way."""
+    s = read_skeleton(case_path("iliac_bifurcation_vmtk", name)).validate()
+    assert (len(s.endpoints), len(s.junctions), s.n_cycles, s.n_components) == (3, 1, 0, 1)
     assert 2.5 < s.radii.min() < s.radii.max() < 8.0  # MaximumInscribedSphereRadius, mm
 
 
-def test_dbihar_coronaries():
-    s = read_skeleton(case_path("coronary_centerline_dbihar", "227A_Centreline.vtk")).validate()
-    assert (len(s.junctions), len(s.endpoints), s.n_cycles) == (3, 5, 0)
-    s = read_skeleton(case_path("coronary_centerline_dbihar", "721A_Centreline.vtk")).validate()
-    assert len(s.junctions) == 1
+@pytest.mark.parametrize("name, ends, junctions", [("227A", 5, 3), ("721A", 3, 1)])
+def test_dbihar_coronaries(name, ends, junctions):
+    """Branch polylines sharing their junction point by index: nothing to merge geometrically."""
+    s = read_skeleton(case_path("coronary_centerline_dbihar", f"{name}_Centreline.vtk")).validate()
+    assert (len(s.endpoints), len(s.junctions), s.n_cycles, s.n_components) == (ends, junctions, 0, 1)
 
 
 @pytest.mark.parametrize("ext", ["vtp", "vtk", "swc", "csv", "json"])

@@ -20,6 +20,7 @@ from vtkmodules.vtkCommonCore import vtkStringArray
 from vtkmodules.vtkCommonDataModel import vtkPolyData
 
 from .. import formats
+from ..centerlines import MERGE_TOL
 from ..vtkio.skeleton_io import read_skeleton, skeleton_to_polydata
 from ._errors import fails_cleanly
 
@@ -35,9 +36,9 @@ class SkeletonReader(VTKPythonAlgorithmBase):
       FileName (str): the file to read; required.
       RadiusArray (str, default ""): radius point-array name for .vtp/.vtk; "" tries the usual
         names (Radius, radius, radii, Radii, MaximumInscribedSphereRadius).
-      MergeTolerance (float, default 0.01, range [0, 1]): VTK polylines only; trailing/leading
-        points of a later polyline closer than this times the radius to an earlier polyline are
-        merged (VMTK centerlines).
+      MergeTolerance (float, default 0.2, range [0, 1]): VTK polylines only; points of a later
+        polyline closer than this times the radius to an earlier polyline's centerline are merged
+        into it (VMTK centerlines repeat the shared parts; tubemesh.centerlines).
       Validate (bool, default True): run ``Skeleton.validate()`` and fail naming the bad point.
     """
 
@@ -45,7 +46,7 @@ class SkeletonReader(VTKPythonAlgorithmBase):
         VTKPythonAlgorithmBase.__init__(self, nInputPorts=0, nOutputPorts=1, outputType="vtkPolyData")
         self._file_name = ""
         self._radius_array = ""
-        self._merge_tol = 1e-2
+        self._merge_tol = MERGE_TOL
         self._validate = True
         self.skeleton = None  #: the last Skeleton read (tubemesh.skeleton.Skeleton) or None
 

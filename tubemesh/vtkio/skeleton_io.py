@@ -13,11 +13,12 @@ from .arrays import cells_of, from_vtk_array, points_of, to_cell_array, to_vtk_a
 from .errors import run_vtk
 
 
-def polydata_to_skeleton(poly, radius_array: str | None = None, merge_tol: float = 1e-2, name="skeleton") -> Skeleton:
+def polydata_to_skeleton(poly, radius_array: str | None = None, merge_tol: float | None = None, name="skeleton") -> Skeleton:
     """Polylines (lines or line strips) + radius point array -> Skeleton.
 
-    Coincident points (VMTK centerlines repeat the shared trunk) are merged within merge_tol
-    times the smallest radius.
+    Parts that several polylines repeat (VMTK centerlines: one line per inlet -> outlet path)
+    are stored once: points closer than merge_tol times the radius to an earlier line's
+    centerline are merged into it (None: tubemesh.centerlines.MERGE_TOL; Skeleton.from_polylines).
     """
     pd = poly.GetPointData()
     names = [radius_array] if radius_array else list(RADIUS_ARRAY_NAMES)
@@ -104,7 +105,7 @@ def write_stl(poly, path) -> None:
     _write_with(vtkSTLWriter(), poly, path)
 
 
-def read_skeleton(path, radius_array: str | None = None, merge_tol: float = 1e-2) -> Skeleton:
+def read_skeleton(path, radius_array: str | None = None, merge_tol: float | None = None) -> Skeleton:
     """Read a skeleton from .vtp/.vtk polylines (with a radius array), .swc, .csv or .json
     (tubemesh.formats, kind "skeleton")."""
     path = Path(path)
@@ -113,7 +114,7 @@ def read_skeleton(path, radius_array: str | None = None, merge_tol: float = 1e-2
     return read_plain(path, radius_array=radius_array, merge_tol=merge_tol)
 
 
-def read_vtk_skeleton(path, radius_array: str | None = None, merge_tol: float = 1e-2) -> Skeleton:
+def read_vtk_skeleton(path, radius_array: str | None = None, merge_tol: float | None = None) -> Skeleton:
     """A skeleton from .vtp / legacy .vtk polylines with a radius point array."""
     path = Path(path)
     return polydata_to_skeleton(read_polydata(path), radius_array, merge_tol, name=path.stem)
