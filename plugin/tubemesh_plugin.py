@@ -146,7 +146,9 @@ if _SkeletonReader is not None:
     @_proxy_doc("Reads a vessel skeleton (centerline with radii) for the tubemesh filters.",
                 """Skeleton file (.swc, .csv, .json; also .vtp/.vtk polylines when FileName is
                 set from Python) -> skeleton polydata: one line per skeleton edge, point arrays
-                Radius (file units) and Degree (edges at the point).""")
+                Radius (file units) and Degree (edges at the point). Repair fixes zero / NaN radii
+                and duplicate points instead of refusing the file.""")
+    @_spec_properties(_SkeletonReader)
     class TubemeshSkeletonReader(_SkeletonReader):
         """ParaView proxy of tubemesh.filters.skeleton_reader.SkeletonReader."""
 

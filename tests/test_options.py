@@ -57,7 +57,8 @@ def _filters():
     from tubemesh.filters.convolution_source import ConvolutionSurfaceSource
     from tubemesh.filters.hex_mesher import HighOrderHexMesher
     from tubemesh.filters.skeleton_from_surface import SkeletonFromSurface
-    return [BlockStructureFilter, ConvolutionSurfaceSource, HighOrderHexMesher, SkeletonFromSurface]
+    from tubemesh.filters.skeleton_reader import SkeletonReader
+    return [BlockStructureFilter, ConvolutionSurfaceSource, HighOrderHexMesher, SkeletonFromSurface, SkeletonReader]
 
 
 def test_filters_properties_follow_the_spec():

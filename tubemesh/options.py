@@ -136,6 +136,9 @@ class ReadOptions(_Spec):
     radius_array: Optional[str] = option(
         None, "radius point array of the skeleton (default: try Radius, radius, radii, Radii, "
         "MaximumInscribedSphereRadius)", vtk="RadiusArrayName", none_as="", cli="--radius-array", advanced=True)
+    repair: bool = option(False, "repair the skeleton instead of refusing it: zero / NaN radii interpolated from "
+                          "the neighbours, duplicate points (an SWC child at its parent's place) merged; a "
+                          "warning lists what changed", vtk="Repair", cli="--repair")
 
 
 @dataclass(frozen=True)
@@ -228,10 +231,14 @@ class SkeletonOptions(_Spec):
     prune_length: float = option(1.0, "terminal branches sticking out of their parent by less than this many "
                                  "local radii are removed as contraction artefacts", lo=0.0,
                                  vtk="PruneLength", cli="--prune-length")
-    threshold: Optional[float] = option(None, "images: iso-value of the vessel boundary (level set: 0); "
-                                        "automatic if not given", vtk="Threshold", cli="--threshold")
+    threshold: Optional[float] = option(None, "images: iso-value of the vessel boundary (automatic: 0.5 for a "
+                                        "label image, integers 0..N, every label > 0 inside; 0 for a level set)",
+                                        vtk="Threshold", cli="--threshold")
     label: Optional[int] = option(None, "label images: extract the region with this label (automatic: "
                                   "use the threshold)", integer=True, vtk="Label", none_as=-1, cli="--label")
+    largest: bool = option(False, "images: keep only the largest connected piece of the segmentation (default: "
+                           "every piece gets its skeleton; the summary lists the pieces kept and dropped)",
+                           vtk="LargestPiece", cli="--largest")
 
 
 #: every stage's spec, for the tests and documentation

@@ -25,6 +25,10 @@ MAX_JUNCTION_DEGREE = 6
 RADIUS_ARRAY_NAMES = ("Radius", "radius", "radii", "Radii", "MaximumInscribedSphereRadius")
 
 
+#: ends the refusals that tubemesh.repair.repair_skeleton would have fixed
+REPAIR_HINT = "--repair (filters: Repair) fixes it"
+
+
 class SkeletonError(ValueError):
     """A skeleton that cannot be meshed; the message names the point or edge."""
 
@@ -192,26 +196,30 @@ class Skeleton:
             raise SkeletonError(f"skeleton point {bad[0]} has a non-finite coordinate {p[bad[0]].tolist()}")
         bad = np.flatnonzero(~np.isfinite(r))
         if bad.size:
-            raise SkeletonError(f"skeleton point {bad[0]} has a non-finite radius {r[bad[0]]}")
+            raise SkeletonError(f"skeleton point {bad[0]} has a non-finite radius {r[bad[0]]}; {REPAIR_HINT} "
+                                "(radius from its neighbours)")
         bad = np.flatnonzero(r <= 0)
         if bad.size:
-            raise SkeletonError(f"skeleton point {bad[0]} has radius {r[bad[0]]:g} <= 0")
+            raise SkeletonError(f"skeleton point {bad[0]} has radius {r[bad[0]]:g} <= 0; {REPAIR_HINT} "
+                                "(radius from its neighbours)")
         bad = np.flatnonzero((e < 0).any(1) | (e >= len(p)).any(1))
         if bad.size:
             raise SkeletonError(f"edge {bad[0]} {e[bad[0]].tolist()} refers to a point that does not exist")
         bad = np.flatnonzero(e[:, 0] == e[:, 1])
         if bad.size:
-            raise SkeletonError(f"edge {bad[0]} joins skeleton point {e[bad[0], 0]} to itself")
+            raise SkeletonError(f"edge {bad[0]} joins skeleton point {e[bad[0], 0]} to itself; {REPAIR_HINT}")
         key = np.sort(e, axis=1)
         _, first, counts = np.unique(key, axis=0, return_index=True, return_counts=True)
         if (counts > 1).any():
             k = np.sort(first[counts > 1])[0]
             dup = np.flatnonzero((key == key[k]).all(1))
-            raise SkeletonError(f"edges {dup.tolist()} both join skeleton points {key[k].tolist()} (duplicate edge)")
+            raise SkeletonError(f"edges {dup.tolist()} both join skeleton points {key[k].tolist()} (duplicate edge); "
+                                f"{REPAIR_HINT}")
         pairs = cKDTree(p).query_pairs(coincident_tol * float(r.min()), output_type="ndarray")
         if len(pairs):
             a, b = sorted(pairs[np.lexsort(pairs.T[::-1])][0])
-            raise SkeletonError(f"skeleton points {a} and {b} coincide at {p[a].tolist()}")
+            raise SkeletonError(f"skeleton points {a} and {b} coincide at {p[a].tolist()}; {REPAIR_HINT} "
+                                "(merges them)")
         deg = self.degree
         bad = np.flatnonzero(deg == 0)
         if bad.size:

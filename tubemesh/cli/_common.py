@@ -10,7 +10,7 @@ from . import InputError
 from ._options import add_options, check_options, options_of
 
 #: the spec fields (tubemesh.options) the skeleton-based commands take, by stage
-READ_CLI = ("radius_array",)
+READ_CLI = ("radius_array", "repair")
 SURFACE_CLI = ("iso",)
 BLOCK_CLI = ("inlet", "min_spacing", "min_angle")
 
@@ -66,15 +66,18 @@ def boundary_path(out) -> Path:
 
 
 def load_skeleton(args, progress):
+    from ..repair import checked_skeleton
     from ..skeleton import SkeletonError
     from ..vtkio.skeleton_io import read_skeleton
     path = Path(args.skeleton)
     check_skeleton_args(args)
     with progress.stage("read skeleton"):
         try:
-            sk = read_skeleton(path, radius_array=args.radius_array).validate()
+            sk, report = checked_skeleton(read_skeleton(path, radius_array=args.radius_array), args.repair)
         except SkeletonError as exc:
             raise InputError(prefixed(path, exc)) from None
+    if report.changed:
+        progress.warning(f"{path}: {report.message()}")
     if sk.n_components > 1:
         progress.message(f"{path}: {sk.n_components} disconnected parts, meshed one by one into one mesh")
     return sk

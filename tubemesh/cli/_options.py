@@ -20,8 +20,11 @@ def add_options(parser, spec, names, defaults=None):
         f = _field(spec, name)
         flag, default = f.metadata["cli"], defaults.get(name, f.default)
         kw = {"dest": f.name, "help": help_text(f, default)}
-        if isinstance(f.default, bool):            # a switch that turns the option off (--no-...)
+        if isinstance(f.default, bool) and default:  # a switch that turns the option off (--no-...)
             parser.add_argument(flag, action="store_false", default=default, **{**kw, "help": f"turn off {kw['help']}"})
+            continue
+        if isinstance(f.default, bool):             # a switch that turns it on (--repair)
+            parser.add_argument(flag, action="store_true", default=default, **kw)
             continue
         if f.metadata["choices"] is not None:
             kw["choices"] = f.metadata["choices"]

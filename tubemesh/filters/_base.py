@@ -97,6 +97,21 @@ class TubemeshAlgorithm(VTKPythonAlgorithmBase):
         names = {f.name for f in dataclasses.fields(spec)}
         return spec(**{k: v for k, v in self._options.items() if k in names})
 
+    def input_skeleton(self, poly):
+        """The Skeleton of skeleton polydata under this filter's ReadOptions: radius array, and
+        repaired first if Repair is on (its changes a warning, self.repair_report). Raises
+        SkeletonError naming the bad point."""
+        from ..options import ReadOptions
+        from ..repair import checked_skeleton
+        from ..vtkio.skeleton_io import polydata_to_skeleton
+        from ._errors import report_warning
+        o = {k: v for k, v in ReadOptions.defaults().items()}
+        o.update({k: v for k, v in self._options.items() if k in o})
+        skeleton, self.repair_report = checked_skeleton(polydata_to_skeleton(poly, o["radius_array"]), o["repair"])
+        if self.repair_report.changed:
+            report_warning(self, self.repair_report.message())
+        return skeleton
+
     def SetInputData(self, data):
         """Convenience for plain VTK: same as SetInputDataObject(0, data)."""
         self.SetInputDataObject(0, data)

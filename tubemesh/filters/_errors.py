@@ -35,3 +35,13 @@ def report_error(algorithm, message: str):
         algorithm.InvokeEvent(vtkCommand.ErrorEvent, message)
     else:
         vtkOutputWindow.GetInstance().DisplayErrorText(f"{type(algorithm).__name__}: {message}\n")
+
+
+def report_warning(algorithm, message: str):
+    """vtkWarningMacro for Python algorithms: WarningEvent if observed, else the output window.
+    The last ones are kept in algorithm.warnings (a doubtful result is never silent)."""
+    algorithm.warnings = [*getattr(algorithm, "warnings", []), message]
+    if algorithm.HasObserver(vtkCommand.WarningEvent):
+        algorithm.InvokeEvent(vtkCommand.WarningEvent, message)
+    else:
+        vtkOutputWindow.GetInstance().DisplayWarningText(f"{type(algorithm).__name__}: {message}\n")

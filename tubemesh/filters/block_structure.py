@@ -13,7 +13,6 @@ from vtkmodules.vtkCommonDataModel import vtkDataObject, vtkPolyData, vtkUnstruc
 
 from ..options import BlockOptions, ReadOptions, SurfaceOptions
 from ..vtkio.blocks_io import block_boundary_to_vtk, blocks_to_vtk
-from ..vtkio.skeleton_io import polydata_to_skeleton
 from ._base import TubemeshAlgorithm
 from ._errors import fails_cleanly
 
@@ -40,9 +39,9 @@ class BlockStructureFilter(TubemeshAlgorithm):
     def RequestData(self, request, inInfo, outInfo):
         from .. import pipeline
         poly = vtkPolyData.GetData(inInfo[0], 0)
-        skeleton = polydata_to_skeleton(poly, self.options(ReadOptions).radius_array)
+        skeleton = self.input_skeleton(poly)
         frame, _, blocks = pipeline.local_surface_and_blocks(      # local frame: see tubemesh.frame
-            skeleton.validate(), iso=self.options(SurfaceOptions).iso,
+            skeleton, iso=self.options(SurfaceOptions).iso,
             **dataclasses.asdict(self.options(BlockOptions)))
         self.blocks = frame.mesh_to_world(blocks)
         vtkUnstructuredGrid.GetData(outInfo, 0).ShallowCopy(blocks_to_vtk(self.blocks))

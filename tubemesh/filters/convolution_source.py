@@ -30,7 +30,6 @@ from vtkmodules.vtkCommonExecutionModel import vtkStreamingDemandDrivenPipeline
 from ..options import ReadOptions, SurfaceOptions
 from ..vtkio import contour
 from ..vtkio.contour import MAX_SAMPLES  # noqa: F401  (re-exported: the filter's documented limit)
-from ..vtkio.skeleton_io import polydata_to_skeleton
 from ._base import TubemeshAlgorithm
 from ._errors import fails_cleanly
 
@@ -63,9 +62,7 @@ class ConvolutionSurfaceSource(TubemeshAlgorithm):
         poly = alg.GetOutputDataObject(port)
         if poly is None or poly.GetNumberOfPoints() == 0:
             raise ValueError("ConvolutionSurfaceSource: the input has no skeleton points")
-        skeleton = polydata_to_skeleton(poly, self._options["radius_array"])
-        skeleton.validate()
-        return skeleton
+        return self.input_skeleton(poly)
 
     def sample_grid(self, skeleton, surface=None, length_scale: float = 1.0):
         """(origin (3,), spacing (3,), dims (3,)) of the grid the source samples for skeleton
@@ -91,8 +88,7 @@ class ConvolutionSurfaceSource(TubemeshAlgorithm):
         poly = vtkPolyData.GetData(inInfo[0], 0)
         if poly is None or poly.GetNumberOfPoints() == 0:
             raise ValueError("ConvolutionSurfaceSource: the input has no skeleton points")
-        skeleton = polydata_to_skeleton(poly, self._options["radius_array"])
-        skeleton.validate()
+        skeleton = self.input_skeleton(poly)
         c = contour.contour_skeleton(skeleton, self.options(SurfaceOptions))
         self._surface = c.world_surface
         vtkPolyData.GetData(outInfo, 0).ShallowCopy(c.surface)

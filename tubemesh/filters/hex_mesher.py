@@ -32,7 +32,6 @@ from vtkmodules.vtkCommonDataModel import vtkDataObject, vtkPolyData, vtkUnstruc
 
 from ..options import BlockOptions, MeshOptions, ReadOptions, SurfaceOptions
 from ..vtkio.hexmesh import boundary_to_vtk, hexmesh_to_vtk
-from ..vtkio.skeleton_io import polydata_to_skeleton
 from ._base import TubemeshAlgorithm
 from ._errors import fails_cleanly
 
@@ -67,7 +66,7 @@ class HighOrderHexMesher(TubemeshAlgorithm):
     def RequestData(self, request, inInfo, outInfo):
         from .. import pipeline
         poly = vtkPolyData.GetData(inInfo[0], 0)
-        skeleton = polydata_to_skeleton(poly, self.options(ReadOptions).radius_array).validate()
+        skeleton = self.input_skeleton(poly)
         stages = {}
         result = pipeline.mesh_skeleton(                             # in the local frame: see tubemesh.frame
             skeleton, iso=self.options(SurfaceOptions).iso,

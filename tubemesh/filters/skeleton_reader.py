@@ -15,21 +15,23 @@ Usage with plain VTK::
 """
 from __future__ import annotations
 
-from vtkmodules.util.vtkAlgorithm import VTKPythonAlgorithmBase
 from vtkmodules.vtkCommonCore import vtkStringArray
 from vtkmodules.vtkCommonDataModel import vtkPolyData
 
 from .. import formats
 from ..centerlines import MERGE_TOL
+from ..options import ReadOptions
+from ..repair import RepairReport, repair_skeleton
 from ..vtkio.skeleton_io import read_skeleton, skeleton_to_polydata
-from ._errors import fails_cleanly
+from ._base import TubemeshAlgorithm
+from ._errors import fails_cleanly, report_warning
 
 #: File extensions the reader accepts (lower case, without the dot): the skeleton formats of
 #: tubemesh.formats that tubemesh also writes (.txt is read as .csv).
 EXTENSIONS = tuple(s[1:] for s in formats.suffixes("skeleton", "write"))
 
 
-class SkeletonReader(VTKPythonAlgorithmBase):
+class SkeletonReader(TubemeshAlgorithm):
     """Skeleton file -> skeleton vtkPolyData (lines + ``Radius`` + ``Degree``).
 
     Properties:
@@ -40,15 +42,20 @@ class SkeletonReader(VTKPythonAlgorithmBase):
         polyline closer than this times the radius to an earlier polyline's centerline are merged
         into it (VMTK centerlines repeat the shared parts; tubemesh.centerlines).
       Validate (bool, default True): run ``Skeleton.validate()`` and fail naming the bad point.
+      Repair (bool, default False; tubemesh.options.ReadOptions): fix zero / NaN radii and
+        duplicate points first (tubemesh.repair); the changes are a warning and self.repair_report.
     """
 
+    OPTIONS = ((ReadOptions, ("repair",)),)
+
     def __init__(self):
-        VTKPythonAlgorithmBase.__init__(self, nInputPorts=0, nOutputPorts=1, outputType="vtkPolyData")
+        TubemeshAlgorithm.__init__(self, nInputPorts=0, nOutputPorts=1, outputType="vtkPolyData")
         self._file_name = ""
         self._radius_array = ""
         self._merge_tol = MERGE_TOL
         self._validate = True
         self.skeleton = None  #: the last Skeleton read (tubemesh.skeleton.Skeleton) or None
+        self.repair_report = RepairReport()  #: what Repair changed in the last read
 
     # ---------------------------------------------------------------- properties
     def SetFileName(self, name):
@@ -96,6 +103,11 @@ class SkeletonReader(VTKPythonAlgorithmBase):
             raise FileNotFoundError("SkeletonReader: FileName is not set")
         skeleton = read_skeleton(self._file_name, radius_array=self._radius_array or None,
                                  merge_tol=self._merge_tol)
+        self.repair_report = RepairReport()
+        if self._options["repair"]:
+            skeleton, self.repair_report = repair_skeleton(skeleton)
+            if self.repair_report.changed:
+                report_warning(self, f"{self._file_name}: {self.repair_report.message()}")
         if self._validate:
             skeleton.validate()
         return skeleton

@@ -6,13 +6,15 @@ SkeletonFromSurface filter and `tubemesh skeleton` alike.
 """
 from __future__ import annotations
 
+import numpy as np
 from vtkmodules.vtkCommonDataModel import vtkImageData, vtkPolyData
 
-from ..extraction import ExtractionOptions, skeleton_from_triangles
+from ..extraction import ExtractionError, ExtractionOptions, skeleton_from_triangles
 from ..options import SkeletonOptions
-from ..skeleton import RADIUS_ARRAY_NAMES
+from ..skeleton import RADIUS_ARRAY_NAMES, Skeleton
+from .arrays import points_of
 from .skeleton_io import polydata_to_skeleton
-from .surface_io import dataset_surface, decimate, image_to_surface, polydata_to_triangles
+from .surface_io import dataset_surface, decimate, image_to_surface, polydata_to_triangles, surface_pieces
 
 
 def is_centerline(poly) -> bool:
@@ -23,17 +25,70 @@ def is_centerline(poly) -> bool:
     return any(pd.GetArray(n) is not None for n in RADIUS_ARRAY_NAMES)
 
 
+#: image pieces with fewer triangles than this are specks of the segmentation, not vessels: no
+#: skeleton is tried for them (one voxel contours to ~50 triangles, a vessel to thousands)
+MIN_PIECE_TRIANGLES = 200
+
+
 def extract_skeleton(data, target_triangles=SkeletonOptions.target_triangles, spacing=SkeletonOptions.spacing,
                      prune_length=SkeletonOptions.prune_length, threshold=None, label=None, info=None,
-                     name="skeleton", progress=None):
-    """vtkPolyData / vtkImageData / any vtkDataSet -> tubemesh Skeleton (validated)."""
+                     name="skeleton", progress=None, largest=SkeletonOptions.largest):
+    """vtkPolyData / vtkImageData / any vtkDataSet -> tubemesh Skeleton (validated).
+
+    Images: every connected piece of the segmentation gets its skeleton (one component each),
+    or only the largest if largest; info["image_pieces"] says which were kept and dropped and
+    info["warnings"] lists the pieces that were dropped (too small, or no skeleton found).
+    """
     if is_centerline(data):
         return polydata_to_skeleton(data, name=name)
-    if isinstance(data, vtkImageData):
-        surf = image_to_surface(data, threshold=threshold, label=label)
-    else:
-        surf = dataset_surface(data)
-    full = polydata_to_triangles(surf)
-    v, f = polydata_to_triangles(decimate(surf, int(target_triangles)))
+    info = {} if info is None else info
     opts = ExtractionOptions(spacing=float(spacing), prune_length=float(prune_length))
+    if not isinstance(data, vtkImageData):
+        surf = dataset_surface(data)
+        return _skeleton_of_surface(surf, int(target_triangles), opts, name, info, progress)
+    surf = image_to_surface(data, threshold=threshold, label=label, largest=largest, info=info)
+    return _skeleton_of_pieces(surface_pieces(surf), int(target_triangles), opts, name, info, progress)
+
+
+def _skeleton_of_surface(surf, target_triangles, opts, name, info, progress):
+    """The contraction skeleton of one surface, decimated to target_triangles (0: as it is)."""
+    full = polydata_to_triangles(surf)
+    v, f = polydata_to_triangles(decimate(surf, target_triangles))
     return skeleton_from_triangles(v, f, opts, name=name, info=info, distance_surface=full, progress=progress)
+
+
+def _skeleton_of_pieces(pieces, target_triangles, opts, name, info, progress):
+    """One skeleton of the pieces of a segmentation (largest first), one component per piece;
+    each piece decimated to its share of target_triangles. The largest piece must give a
+    skeleton (its error is raised); a smaller one that does not is dropped with a warning."""
+    sizes = np.array([p.GetNumberOfPolys() for p in pieces])
+    parts, warnings, piece_info = [], info.setdefault("warnings", []), []
+    for k, (piece, n) in enumerate(zip(pieces, sizes)):
+        centre = np.round(points_of(piece).mean(0), 2).tolist()
+        if k and n < MIN_PIECE_TRIANGLES:
+            warnings.append(f"image piece {k} ({n} triangles at {centre}) dropped: too small for a skeleton")
+            continue
+        target = max(int(round(target_triangles * n / sizes.sum())), 1000) if target_triangles > 0 else 0
+        one = {}
+        try:
+            parts.append(_skeleton_of_surface(piece, target, opts, name, one, progress if k == 0 else None))
+            piece_info.append(one)
+        except ExtractionError as exc:
+            if k == 0:
+                raise
+            warnings.append(f"image piece {k} ({n} triangles at {centre}) dropped: {exc}")
+    info.update({key: value for key, value in piece_info[0].items()})
+    if len(parts) > 1:
+        info["image_pieces"]["skeletons"] = len(parts)
+    if not warnings:
+        info.pop("warnings")
+    return concatenate(parts, name)
+
+
+def concatenate(skeletons, name) -> Skeleton:
+    """One skeleton of several (their points renumbered one after the other)."""
+    if len(skeletons) == 1:
+        return skeletons[0]
+    offsets = np.cumsum([0] + [s.n_points for s in skeletons[:-1]])
+    return Skeleton(np.concatenate([s.points for s in skeletons]), np.concatenate([s.radii for s in skeletons]),
+                    np.concatenate([s.edges + o for s, o in zip(skeletons, offsets)]), name=name).validate()

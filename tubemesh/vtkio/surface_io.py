@@ -306,27 +306,61 @@ def _direction(img) -> np.ndarray:
     return np.array([[m.GetElement(i, j) for j in range(3)] for i in range(3)])
 
 
+#: an integer image whose values are >= 0 and span at most this many is a label image (labels
+#: 0..N, 0 the background); wider (a CT in stored integers) needs a threshold
+MAX_LABELS = 256
+
+
+def automatic_threshold(scalars) -> tuple:
+    """(threshold, what the image was taken for) of a segmentation's point scalars (vtkDataArray).
+
+    Label images (integer values >= 0 spanning <= MAX_LABELS: labels 0..N, 0/1 masks) -> 0.5,
+    every label > 0 inside; float images in [0, 1] (probability maps) -> 0.5; other float images
+    with values of both signs are level sets -> 0. Anything else (a CT or MR intensity image)
+    has no automatic boundary: ValueError asking for a threshold or label.
+    """
+    from .arrays import from_vtk_array
+    lo, hi = scalars.GetRange()
+    values = from_vtk_array(scalars)
+    integral = np.issubdtype(values.dtype, np.integer) or bool(np.all(values == np.round(values)))
+    if integral and lo >= 0 and hi - lo <= MAX_LABELS:
+        return 0.5, f"label image (values {lo:g}..{hi:g}): every label > 0 is the vessel"
+    if not integral and lo >= 0 and hi <= 1:
+        return 0.5, "probability map in [0, 1]: 0.5"
+    if not integral and lo < 0 < hi:
+        return 0.0, "level set (inside < 0): 0"
+    raise ValueError(f"the image holds {'integers' if integral else 'values'} from {lo:g} to {hi:g}: not a label "
+                     "image (integers >= 0), probability map ([0, 1]) or level set (both signs), so it has no "
+                     "automatic vessel boundary; give Threshold (--threshold) or Label (--label)")
+
+
 def image_to_surface(image, threshold: float | None = None, label: int | None = None,
-                     smoothing_iterations: int = 20, pass_band: float = 0.05) -> vtkPolyData:
+                     smoothing_iterations: int = 20, pass_band: float = 0.05, largest: bool = False,
+                     info: dict | None = None) -> vtkPolyData:
     """Segmentation image -> smoothed triangle surface.
 
     label: extract the boundary of voxels equal to label (vtkDiscreteFlyingEdges3D).
     threshold: iso-surface at that value (vtkFlyingEdges3D), e.g. 0 for a level set
-    (inside < 0) or 0.5 for a 0/1 mask. With neither, 0.5 is used for integer images whose
-    values are {0, 1}, 0 otherwise. The largest connected piece is kept.
+    (inside < 0) or 0.5 for a 0/1 mask; None: automatic_threshold (label images 0.5, level
+    sets 0). Every connected piece is kept; largest: only the largest (by triangles).
+    info: gets "image_threshold" / "image_label", "image_kind" and "image_pieces" (kept,
+    dropped: triangles of each piece).
     """
     scalars = image.GetPointData().GetScalars()
     if scalars is None:
         raise ValueError("the image has no point scalars")
     lo, hi = scalars.GetRange()
+    info = {} if info is None else info
     if label is not None and label >= 0:
         from vtkmodules.vtkFiltersGeneral import vtkDiscreteFlyingEdges3D
         fe = vtkDiscreteFlyingEdges3D()
         fe.SetValue(0, float(label))
+        info.update(image_label=int(label), image_kind=f"voxels equal to label {label}")
     else:
         from vtkmodules.vtkFiltersCore import vtkFlyingEdges3D
+        kind = "threshold given"
         if threshold is None:
-            threshold = 0.5 if (lo >= 0 and hi <= 1) else 0.0
+            threshold, kind = automatic_threshold(scalars)
         if not lo < threshold < hi:
             raise ValueError(f"threshold {threshold:g} is outside the image range [{lo:g}, {hi:g}]; "
                              "set Threshold (or --threshold) to the inside/outside boundary value")
@@ -335,6 +369,7 @@ def image_to_surface(image, threshold: float | None = None, label: int | None = 
         fe.ComputeNormalsOff()
         fe.ComputeGradientsOff()
         fe.ComputeScalarsOff()
+        info.update(image_threshold=float(threshold), image_kind=kind)
     # contour in index space and map the points ourselves: not every VTK version's contour
     # filters honour the image's direction matrix (VTK 9.2 / ParaView 5.11 do not)
     index_image = vtkImageData()
@@ -350,7 +385,11 @@ def image_to_surface(image, threshold: float | None = None, label: int | None = 
     ijk = points_of(surf)
     xyz = np.asarray(image.GetOrigin()) + (ijk * np.asarray(image.GetSpacing())) @ _direction(image).T
     surf.SetPoints(to_vtk_points(xyz))
-    surf = largest_region(surf)
+    pieces = surface_pieces(surf)
+    sizes = [p.GetNumberOfPolys() for p in pieces]
+    kept = pieces[:1] if largest else pieces
+    info["image_pieces"] = {"kept": sizes[:len(kept)], "dropped": sizes[len(kept):]}
+    surf = append_polydata(kept)
     if smoothing_iterations > 0:
         sm = vtkWindowedSincPolyDataFilter()
         sm.SetInputData(surf)
@@ -363,6 +402,38 @@ def image_to_surface(image, threshold: float | None = None, label: int | None = 
         sm.Update()
         surf = sm.GetOutput()
     return triangulate(surf)
+
+
+def surface_pieces(poly) -> list:
+    """The connected pieces of a surface, each triangulated, largest (most triangles) first."""
+    c = vtkPolyDataConnectivityFilter()
+    c.SetInputData(poly)
+    c.SetExtractionModeToAllRegions()
+    c.ColorRegionsOn()
+    c.Update()
+    n = c.GetNumberOfExtractedRegions()
+    sizes = np.array([c.GetRegionSizes().GetValue(i) for i in range(n)])
+    pieces = []
+    for region in np.argsort(-sizes, kind="stable"):            # one VTK pass per piece: pieces are few
+        one = vtkPolyDataConnectivityFilter()
+        one.SetInputData(poly)
+        one.SetExtractionModeToSpecifiedRegions()
+        one.AddSpecifiedRegion(int(region))
+        one.Update()
+        pieces.append(triangulate(one.GetOutput()))
+    return pieces
+
+
+def append_polydata(pieces) -> vtkPolyData:
+    """One polydata of several (points merged only within each piece)."""
+    if len(pieces) == 1:
+        return pieces[0]
+    from vtkmodules.vtkFiltersCore import vtkAppendPolyData
+    app = vtkAppendPolyData()
+    for p in pieces:
+        app.AddInputData(p)
+    app.Update()
+    return app.GetOutput()
 
 
 def load_triangles(path, target_triangles: int = 10000, threshold=None, label=None) -> tuple:
