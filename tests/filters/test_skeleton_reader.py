@@ -73,3 +73,45 @@ def test_errors_name_the_problem(tmp_path):
         r.read()
     r.SetRadiusArray("Degree")  # any named array is accepted as the radius
     assert r.read().n_points == 14
+
+
+def test_repair_property_fixes_a_traced_swc_and_warns(tmp_path):
+    """Repair (from tubemesh.options.ReadOptions): off, the file is refused naming the point and
+    Repair; on, the radii come from the neighbours and the changes are a WarningEvent."""
+    from vtkmodules.vtkCommonCore import vtkCommand
+
+    from tests.core.test_repair import SWC
+    (tmp_path / "tree.swc").write_text(SWC)
+    errors, warnings = [], []
+    r = SkeletonReader()
+    r.AddObserver(vtkCommand.ErrorEvent, lambda obj, ev, data=None: errors.append(r.last_error))
+    r.GetExecutive().AddObserver(vtkCommand.ErrorEvent, lambda *a: None)   # VTK's "returned failure" echo
+    r.AddObserver(vtkCommand.WarningEvent, lambda obj, ev: warnings.append(r.warnings[-1]))
+    r.SetFileName(str(tmp_path / "tree.swc"))
+    assert r.GetRepair() == 0 and r.Update() == 0
+    assert "skeleton point 5 has a non-finite radius nan; --repair (filters: Repair)" in errors[-1]
+    r.SetRepair(True)
+    assert r.Update() == 1 and r.GetOutputDataObject(0).GetNumberOfPoints() == 8
+    assert r.repair_report.new_radii.tolist() == pytest.approx([1.5, 0.75, 0.6])
+    assert len(warnings) == 1 and "5 (nan -> 0.75)" in warnings[0]
+
+
+def test_skeleton_from_surface_repairs_a_centerline():
+    """A centerline input passes through SkeletonFromSurface; a zero radius is refused unless Repair."""
+    from vtkmodules.vtkCommonCore import vtkCommand
+
+    from tubemesh.filters.skeleton_from_surface import SkeletonFromSurface
+    from tubemesh.skeleton import straight_tube
+    from tubemesh.vtkio.skeleton_io import polydata_to_skeleton
+    tube = straight_tube(6)
+    poly = skeleton_to_polydata(type(tube)(tube.points, [1, 1, 0, 1, 1, 1, 1.0], tube.edges))
+    f = SkeletonFromSurface()
+    f.AddObserver(vtkCommand.ErrorEvent, lambda *a: None)
+    f.GetExecutive().AddObserver(vtkCommand.ErrorEvent, lambda *a: None)   # VTK's "returned failure" echo
+    f.SetInputDataObject(poly)
+    assert f.Update() == 0 and "radius 0 <= 0" in f.last_error
+    f.AddObserver(vtkCommand.WarningEvent, lambda *a: None)
+    f.SetRepair(True)
+    assert f.Update() == 1
+    sk = polydata_to_skeleton(f.GetOutputDataObject(0), merge_tol=0.0)
+    assert sk.radii.tolist() == pytest.approx([1.0] * 7) and len(f.warnings) == 1

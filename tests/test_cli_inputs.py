@@ -1,0 +1,61 @@
+"""`tubemesh skeleton` on skeleton files and centerlines: passed through with the usual checks,
+--repair for traced trees, VMTK centerlines as one tree."""
+import json
+
+import pytest
+
+from tests.conftest import case_path
+from tests.core.test_repair import SWC
+from tubemesh.cli import main
+
+
+def _skeleton(capsys, *args):
+    """(exit code, JSON summary or None, stderr) of `tubemesh skeleton ARGS --json`."""
+    code = main(["skeleton", *map(str, args), "--json"])
+    cap = capsys.readouterr()
+    return code, (json.loads(cap.out) if code == 0 else None), cap.err
+
+
+@pytest.mark.parametrize("ext", ["swc", "csv", "json", "vtp"])
+def test_skeleton_files_pass_through(tmp_path, capsys, ext):
+    """.swc was read as a surface: 'unknown polydata format'."""
+    from tubemesh.skeleton import star_junction
+    from tubemesh.vtkio.skeleton_io import write_skeleton
+    write_skeleton(star_junction([[1, 0, 0], [0, 1, 0], [0, 0, 1]], points_per_branch=4), tmp_path / f"t.{ext}")
+    code, s, err = _skeleton(capsys, tmp_path / f"t.{ext}", "-o", tmp_path / "out.vtp", "-q")
+    assert code == 0, err
+    assert s["kind"] == ("centerline" if ext == "vtp" else "skeleton")
+    assert (s["points"], s["endpoints"], s["junctions"], s["cycles"], s["components"]) == (13, 3, 1, 0, 1)
+    assert "repaired" not in s
+
+
+def test_traced_swc_refused_then_repaired(tmp_path, capsys):
+    (tmp_path / "tree.swc").write_text(SWC)
+    code, _, err = _skeleton(capsys, tmp_path / "tree.swc", "-o", tmp_path / "out.swc")
+    assert code == 2 and "skeleton point 5 has a non-finite radius nan; --repair" in err
+    assert not (tmp_path / "out.swc").exists()
+    code, s, err = _skeleton(capsys, tmp_path / "tree.swc", "-o", tmp_path / "out.swc", "--repair", "-q")
+    assert code == 0, err
+    # the warning is printed even with -q; it lists every change
+    assert "warning:" in err and "1 (0 -> 1.5), 5 (nan -> 0.75), 8 (0 -> 0.6)" in err and "3 into 2" in err
+    assert s["repaired"]["radii_replaced"] == {"1": [0.0, 1.5], "5": [None, 0.75], "8": [0.0, 0.6]}
+    assert s["repaired"]["points_merged"] == {"3": 2}
+    assert (s["points"], s["endpoints"], s["junctions"], s["radius_range"]) == (8, 3, 1, [0.5, 2.0])
+
+
+def test_mesh_command_takes_repair_too(tmp_path, capsys):
+    (tmp_path / "tree.swc").write_text(SWC)
+    assert main(["blocks", str(tmp_path / "tree.swc"), "-o", str(tmp_path / "b.vtu"), "-q"]) == 2
+    assert "--repair" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name", ["aorta-centerline.vtp", "aorta-centerline-branches.vtp"])
+def test_vmtk_centerline_through_the_command(tmp_path, capsys, name):
+    code, s, err = _skeleton(capsys, case_path("iliac_bifurcation_vmtk", name), "-o", tmp_path / "c.vtp", "-q")
+    assert code == 0, err
+    assert (s["kind"], s["endpoints"], s["junctions"], s["cycles"], s["components"]) == ("centerline", 3, 1, 0, 1)
+
+
+def test_intensity_image_is_refused_with_the_way_out(tmp_path, capsys):
+    code, _, err = _skeleton(capsys, case_path("iliac_bifurcation_vmtk", "aorta.mha"), "-o", tmp_path / "c.vtp", "-q")
+    assert code == 2 and "give Threshold (--threshold) or Label (--label)" in err
