@@ -122,15 +122,6 @@ def decimate(poly, target_triangles: int) -> vtkPolyData:
     return triangulate(d.GetOutput())
 
 
-def largest_region(poly) -> vtkPolyData:
-    """The largest connected piece of a surface."""
-    c = vtkPolyDataConnectivityFilter()
-    c.SetInputData(poly)
-    c.SetExtractionModeToLargestRegion()
-    c.Update()
-    return triangulate(c.GetOutput())
-
-
 def polydata_to_triangles(poly) -> tuple:
     """vtkPolyData (any polygons) -> (vertices (n, 3) float, faces (m, 3) int64)."""
     if poly.GetNumberOfPolys() == 0 and poly.GetNumberOfStrips() == 0:
