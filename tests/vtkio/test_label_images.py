@@ -61,7 +61,7 @@ def test_every_piece_gets_its_skeleton_and_specks_are_reported(tmp_path):
     info = {}
     sk = extract_skeleton(image, info=info)
     assert (sk.n_components, len(sk.endpoints), len(sk.junctions), sk.n_cycles) == (2, 4, 0, 0)
-    assert info["image_pieces"]["skeletons"] == 2
+    assert len(info["image_pieces"]["kept"]) == 2 and info["image_pieces"]["dropped"] == [8]   # the voxel
     assert len(info["warnings"]) == 1 and "image piece 2" in info["warnings"][0] and "too small" in info["warnings"][0]
     assert np.allclose(np.sort(np.unique(np.round(sk.points[:, 1] / 10) * 10)), [10, 30])
     info = {}

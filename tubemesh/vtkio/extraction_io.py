@@ -36,8 +36,9 @@ def extract_skeleton(data, target_triangles=SkeletonOptions.target_triangles, sp
     """vtkPolyData / vtkImageData / any vtkDataSet -> tubemesh Skeleton (validated).
 
     Images: every connected piece of the segmentation gets its skeleton (one component each),
-    or only the largest if largest; info["image_pieces"] says which were kept and dropped and
-    info["warnings"] lists the pieces that were dropped (too small, or no skeleton found).
+    or only the largest if largest; info["image_pieces"] gives the triangles of the pieces kept
+    (each has a skeleton) and dropped, info["warnings"] why a piece was dropped (too small, or
+    no skeleton found; not for largest, which the user asked for).
     """
     if is_centerline(data):
         return polydata_to_skeleton(data, name=name)
@@ -63,23 +64,28 @@ def _skeleton_of_pieces(pieces, target_triangles, opts, name, info, progress):
     skeleton (its error is raised); a smaller one that does not is dropped with a warning."""
     sizes = np.array([p.GetNumberOfPolys() for p in pieces])
     parts, warnings, piece_info = [], info.setdefault("warnings", []), []
+    pieces_report = info.setdefault("image_pieces", {"kept": [], "dropped": []})
+    kept, dropped = [], []
     for k, (piece, n) in enumerate(zip(pieces, sizes)):
         centre = np.round(points_of(piece).mean(0), 2).tolist()
         if k and n < MIN_PIECE_TRIANGLES:
             warnings.append(f"image piece {k} ({n} triangles at {centre}) dropped: too small for a skeleton")
+            dropped.append(int(n))
             continue
         target = max(int(round(target_triangles * n / sizes.sum())), 1000) if target_triangles > 0 else 0
         one = {}
         try:
             parts.append(_skeleton_of_surface(piece, target, opts, name, one, progress if k == 0 else None))
             piece_info.append(one)
+            kept.append(int(n))
         except ExtractionError as exc:
             if k == 0:
                 raise
             warnings.append(f"image piece {k} ({n} triangles at {centre}) dropped: {exc}")
-    info.update({key: value for key, value in piece_info[0].items()})
-    if len(parts) > 1:
-        info["image_pieces"]["skeletons"] = len(parts)
+            dropped.append(int(n))
+    info.update(piece_info[0])
+    # the summary's pieces: those with a skeleton, and those dropped here or by largest
+    pieces_report.update(kept=kept, dropped=dropped + list(pieces_report.get("dropped", [])))
     if not warnings:
         info.pop("warnings")
     return concatenate(parts, name)
