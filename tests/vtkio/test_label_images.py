@@ -67,3 +67,26 @@ def test_every_piece_gets_its_skeleton_and_specks_are_reported(tmp_path):
     info = {}
     sk = extract_skeleton(image, info=info, largest=True)
     assert sk.n_components == 1 and len(info["image_pieces"]["dropped"]) == 2 and "warnings" not in info
+
+
+def test_a_surface_of_several_pieces_says_which_is_skeletonized():
+    """Surfaces still give the skeleton of their largest piece (tubemesh.extraction), but say so."""
+    from vtkmodules.vtkFiltersSources import vtkSphereSource
+
+    from tubemesh.vtkio.extraction_io import report_surface_pieces
+    from tubemesh.vtkio.surface_io import append_polydata, triangulate
+    spheres = []
+    for centre, resolution in (((0, 0, 0), 20), ((10, 0, 0), 8)):
+        s = vtkSphereSource()
+        s.SetCenter(*centre)
+        s.SetThetaResolution(resolution)
+        s.SetPhiResolution(resolution)
+        s.Update()
+        spheres.append(triangulate(s.GetOutput()))
+    info = {}
+    report_surface_pieces(append_polydata(spheres), info)
+    assert info["surface_pieces"] == {"kept": [720], "dropped": [96]}
+    assert "2 separate pieces; only the largest (720 triangles)" in info["warnings"][0]
+    info = {}
+    report_surface_pieces(spheres[0], info)
+    assert info == {}

@@ -7,9 +7,11 @@ SkeletonFromSurface filter and `tubemesh skeleton` alike.
 from __future__ import annotations
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 from vtkmodules.vtkCommonDataModel import vtkImageData, vtkPolyData
 
-from ..extraction import ExtractionError, ExtractionOptions, skeleton_from_triangles
+from ..extraction import ExtractionError, ExtractionOptions, clean_triangles, skeleton_from_triangles
 from ..options import SkeletonOptions
 from ..skeleton import RADIUS_ARRAY_NAMES, Skeleton
 from .arrays import points_of
@@ -46,9 +48,27 @@ def extract_skeleton(data, target_triangles=SkeletonOptions.target_triangles, sp
     opts = ExtractionOptions(spacing=float(spacing), prune_length=float(prune_length))
     if not isinstance(data, vtkImageData):
         surf = dataset_surface(data)
+        report_surface_pieces(surf, info)
         return _skeleton_of_surface(surf, int(target_triangles), opts, name, info, progress)
     surf = image_to_surface(data, threshold=threshold, label=label, largest=largest, info=info)
     return _skeleton_of_pieces(surface_pieces(surf), int(target_triangles), opts, name, info, progress)
+
+
+def report_surface_pieces(surf, info):
+    """The contraction (tubemesh.extraction.clean_triangles) keeps only the largest connected
+    piece of a surface: say so when there are more (info["surface_pieces"], a warning), counted
+    the way it counts them (vertices merged at its tolerance, pieces by triangles)."""
+    v, f = clean_triangles(*polydata_to_triangles(surf), largest_only=False)
+    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]]])
+    n_pieces, label = connected_components(coo_matrix((np.ones(len(e)), tuple(e.T)), shape=(len(v),) * 2),
+                                           directed=False)
+    if n_pieces < 2:
+        return
+    sizes = np.sort(np.bincount(label[f[:, 0]], minlength=n_pieces))[::-1]
+    info["surface_pieces"] = {"kept": [int(sizes[0])], "dropped": sizes[1:].astype(int).tolist()}
+    info.setdefault("warnings", []).append(
+        f"the surface has {n_pieces} separate pieces; only the largest ({sizes[0]} triangles) gets a skeleton, "
+        f"the others ({', '.join(map(str, sizes[1:6]))}{', ...' if n_pieces > 6 else ''} triangles) are dropped")
 
 
 def _skeleton_of_surface(surf, target_triangles, opts, name, info, progress):
