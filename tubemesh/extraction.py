@@ -1376,4 +1376,5 @@ def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None =
         check = details.pop("check")
         info.update(details, caps=int(len(s.caps)), genus=int(s.genus), triangles=int(len(s.faces)),
                     **check.summary())
+        info.setdefault("warnings", []).extend(f"skeleton self-check: {p}" for p in check.problems())
     return sk
