@@ -12,6 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from .conftest import case_path
+
 BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
 
 
@@ -77,3 +79,22 @@ def test_vs_peers_surface_and_gmsh(tmp_path):
     assert g["status"] == "ok", g["status"]
     assert g["elements"] > 100 and g["inverted"] == 0
     assert g["volume"] == pytest.approx(vol, rel=1e-9)   # the tets fill exactly the STL polyhedron
+
+
+@pytest.mark.slow
+def test_real_cases_one_case_measures_topology_validity_and_wall_distance():
+    """benchmarks/real_cases.py on the VMTK iliac surface (default options): the right
+    anatomy, a certified-valid mesh, and the wall within a local radius of the input both ways."""
+    real_cases = _load("real_cases")
+    case = next(c for c in real_cases.REAL_CASES if c[0] == "iliac surface")
+    case_path(*case[1].split("/"))   # skip where ../shared/cases is absent
+
+    class Args:
+        order, elements = 2, 1
+    import tempfile
+    with tempfile.TemporaryDirectory() as tmp:
+        row = real_cases.run_case(case, Args, Path(tmp))
+    assert "error" not in row, row
+    assert row["found"] == (3, 1, 0) and row["certified"] and row["min_sj"] > 0.4
+    assert row["in_beyond"] < 0.01 and row["out_beyond"] < 0.01
+    assert 0.0 < row["out_median"] < 0.15 and row["in_p95"] < 0.5

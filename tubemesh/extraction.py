@@ -1321,11 +1321,42 @@ def _finish(g: _Graph, s: _Surface, o: ExtractionOptions, name: str, tidy_ends: 
     # radius of the first point (from the end) whose sphere no longer touches the cap
     radii = _end_radii(p, e, radii, cap_nodes)
     radii = np.maximum(radii, 1e-6 * _diag(s.vertices))
-    sk = Skeleton(p, radii, e, name=name).validate()
+    sk = _reach_closed_ends(Skeleton(p, radii, e, name=name), inside, cap_nodes).validate()
     check = check_skeleton(sk, s.fine_vertices, s.fine_faces, inside, radius_fn, caps=len(caps),
                            caps_attached=attached, exempt=cap_nodes)
     return sk, dict(caps_attached=attached, graph_components=int(ncomp), ends_extended=int(extended),
                     check=check)
+
+
+#: closed ends are extended along the end direction up to this many radii, in steps of CAP_STEP
+CAP_SEARCH, CAP_STEP = 3.0, 0.05
+
+
+def _reach_closed_ends(sk: Skeleton, inside, cap_nodes) -> Skeleton:
+    """Skeleton whose closed ends reach the surface: extraction stops where the inscribed
+    sphere touches the end (like VMTK), about a radius short of a flat cap, and the mesh, which
+    ends at the endpoint's plane, would be a radius short of the vessel at each outlet. Each
+    endpoint that is not an open end's cap centre gets a point where the ray along its end
+    direction leaves the surface (within CAP_SEARCH radii; found in CAP_STEP radius steps),
+    with the endpoint's radius."""
+    ends, directions = sk.end_directions()
+    closed = ~np.isin(ends, np.asarray(cap_nodes, np.int64))
+    ends, directions = ends[closed], directions[closed]
+    if len(ends) == 0:
+        return sk
+    steps = np.arange(1, int(CAP_SEARCH / CAP_STEP) + 1) * CAP_STEP                       # (s,)
+    r = sk.radii[ends]
+    ray = sk.points[ends][:, None] + (steps[None, :, None] * r[:, None, None]) * directions[:, None]
+    out = ~inside(ray.reshape(-1, 3)).reshape(len(ends), len(steps))
+    first = np.where(out.any(axis=1), np.argmax(out, axis=1), -1)
+    reach = first > 0                        # the first step already outside: the end is at the cap
+    if not reach.any():
+        return sk
+    k = np.flatnonzero(reach)
+    tips = ray[k, first[k] - 1]
+    new = len(sk.points) + np.arange(len(k))
+    return Skeleton(np.vstack([sk.points, tips]), np.r_[sk.radii, r[k]],
+                    np.vstack([sk.edges, np.c_[ends[k], new]]), name=sk.name)
 
 
 def _better(a: dict, b: dict) -> bool:
@@ -1376,5 +1407,6 @@ def skeleton_from_triangles(vertices, faces, options: ExtractionOptions | None =
         check = details.pop("check")
         info.update(details, caps=int(len(s.caps)), genus=int(s.genus), triangles=int(len(s.faces)),
                     **check.summary())
-        info.setdefault("warnings", []).extend(f"skeleton self-check: {p}" for p in check.problems())
+        if not check.ok:
+            info.setdefault("warnings", []).extend(f"skeleton self-check: {p}" for p in check.problems())
     return sk

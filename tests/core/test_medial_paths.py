@@ -114,3 +114,15 @@ def test_decimation_keeps_the_surface_closed():
     assert surface_topology(*polydata_to_triangles(decimate(surf, 10000))) != (1, 0, 0)
     v, f = decimate_keeping_topology(surf, 10000, full)
     assert surface_topology(v, f) == surface_topology(*full) == (1, 0, 0)
+
+
+def test_closed_ends_reach_the_flat_caps():
+    """Extraction stops where the inscribed sphere touches a closed end (about a radius short of
+    a flat cap, like VMTK); the skeleton then gets a point on the cap, so the mesh, which ends
+    at the endpoint planes, fills the vessel to its outlets."""
+    pts, faces = jittered_tube(length=20.0, radius=1.0)
+    for method in ("contraction", "voronoi"):
+        sk = skeleton_from_triangles(pts, faces, ExtractionOptions(method=method))
+        z = np.sort(sk.points[sk.endpoints, 2])
+        assert z[0] < 0.1 and z[1] > 19.9, (method, z)
+        assert np.allclose(sk.radii[sk.endpoints], 1.0, atol=0.08)

@@ -23,10 +23,13 @@ def dense(ref, n=20):
 
 
 def compare(sk, ref):
-    """(mean distance / local radius, mean relative radius error) of sk's points to ref."""
+    """(mean distance / local radius, mean relative radius error) of sk's points to ref. The
+    endpoints are left out: ours reach the flat caps, VMTK's stop about a radius before them,
+    where the inscribed sphere touches the cap."""
     pts, rad = dense(ref)
-    d, i = cKDTree(pts).query(sk.points)
-    return float(np.mean(d / rad[i])), float(np.mean(np.abs(sk.radii - rad[i]) / rad[i]))
+    inner = sk.degree != 1
+    d, i = cKDTree(pts).query(sk.points[inner])
+    return float(np.mean(d / rad[i])), float(np.mean(np.abs(sk.radii[inner] - rad[i]) / rad[i]))
 
 
 def run_filter(data, **props):
@@ -88,7 +91,7 @@ def test_iliac_levelset_image_same_topology():
     ref = read_skeleton(case_path("iliac_bifurcation_vmtk", "aorta-centerline.vtp"))
     pts, rad = dense(ref)
     tree = cKDTree(pts)
-    p = sk.points * np.array([-1.0, -1.0, 1.0])
+    p = sk.points[sk.degree != 1] * np.array([-1.0, -1.0, 1.0])   # ends: see compare()
     shift = np.zeros(3)
     for _ in range(30):
         _, i = tree.query(p + shift)
@@ -96,7 +99,7 @@ def test_iliac_levelset_image_same_topology():
     d, i = tree.query(p + shift)
     assert np.linalg.norm(shift) < 3.0
     assert np.mean(d / rad[i]) < 0.10
-    assert np.mean(np.abs(sk.radii - rad[i]) / rad[i]) < 0.15
+    assert np.mean(np.abs(sk.radii[sk.degree != 1] - rad[i]) / rad[i]) < 0.15
 
 
 @pytest.mark.parametrize("name", ["artery.stl", "bifurcation.stl"])
@@ -332,11 +335,10 @@ def test_short_capped_tube_has_one_branch_on_its_axis(length, target):
     assert np.abs(sk.points[:, :2]).max() < 0.02  # on the axis (radius 1)
     # the 32-gon's inscribed radius is cos(pi/32) = 0.995
     assert np.abs(sk.radii / np.cos(np.pi / 32) - 1).max() < 0.02, sk.radii
-    # closed ends end where the inscribed sphere touches the cap (VMTK): about a radius in,
-    # both at the middle for a tube as long as wide
+    # closed ends reach the flat caps (to the 0.05-radius step of the search), so the mesh
+    # fills the tube to its ends; VMTK's stop about a radius in
     lo, hi = np.sort(sk.points[sk.endpoints, 2])
-    inner = min(0.9, length / 2)
-    assert inner - 0.05 <= lo <= 1.5 and length - 1.5 <= hi <= length - inner + 0.05, (lo, hi)
+    assert 0.0 <= lo <= 0.06 and length - 0.06 <= hi <= length, (lo, hi)
 
 
 def test_short_open_tube_ends_at_its_rims():
@@ -399,6 +401,6 @@ def test_short_bifurcation_keeps_its_three_branches():
     sk = extract_skeleton(boundary_to_vtk(mesh))
     assert (len(sk.junctions), len(sk.endpoints)) == (1, 3)
     pts, rad = dense(short, 40)
-    d, i = cKDTree(pts).query(sk.points)
+    d, i = cKDTree(pts).query(sk.points[sk.degree != 1])   # ends: see compare()
     assert np.mean(d / rad[i]) < 0.05 and np.max(d / rad[i]) < 0.15
     assert np.linalg.norm(sk.points[sk.junctions[0]] - jn) < 0.3 * y.radii[y.junctions[0]]

@@ -115,6 +115,7 @@ def _skeleton_of_pieces(pieces, target_triangles, opts, name, info, progress):
         one = {}
         try:
             parts.append(_skeleton_of_surface(piece, target, opts, name, one, progress if k == 0 else None))
+            warnings.extend(f"image piece {k}: {w}" if k else w for w in one.pop("warnings", []))
             piece_info.append(one)
             kept.append(int(n))
         except ExtractionError as exc:
