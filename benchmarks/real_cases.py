@@ -12,14 +12,19 @@ and from the files they write:
   scaled Jacobian, blocks that needed the softening fallback;
 * wall distance, relative to the local radius (radius of the nearest skeleton point): mesh
   wall -> input surface (each wall quad evaluated at 5 x 5 points) and input surface -> mesh
-  boundary (face centroids, area-weighted, to the wall and cap quads at 7 x 7 points):
+  boundary (face centroids, area-weighted, to the wall and cap quads at 17 x 17 points, so the
+  sampling adds < 0.05 r):
   median, p95, share > 1 r;
 * seconds of each command.
 
 Issue 14's acceptance: the right topology, certified valid, input -> mesh < 1 % beyond 1 r,
 mesh -> input p95 <= 0.15 r.
 
+Each case with a surface is meshed twice, side by side: the wall on the convolution surface
+(default) and on the input (`tubemesh mesh --lumen INPUT`, tubemesh.lumen).
+
     python benchmarks/real_cases.py [--only NAME ...] [--order 2] [--elements 1] [--keep DIR]
+                                    [--walls convolution lumen]
 """
 from __future__ import annotations
 
@@ -105,7 +110,7 @@ def wall_distances(mesh_path: Path, skeleton_path: Path, surface: tuple) -> dict
     skeleton_tree = cKDTree(sk.points)
     wall = face_samples(mesh, mesh.boundary_faces[mesh.boundary_ids == WALL], 4)
     d_out = surface_tree.query(wall)[0] / sk.radii[skeleton_tree.query(wall)[1]]
-    boundary = face_samples(mesh, mesh.boundary_faces, 6)
+    boundary = face_samples(mesh, mesh.boundary_faces, 16)
     d_in = cKDTree(boundary).query(centroid)[0] / sk.radii[skeleton_tree.query(centroid)[1]]
     order = np.argsort(d_in)
     cum = np.cumsum(area[order]) / area.sum()
@@ -115,12 +120,14 @@ def wall_distances(mesh_path: Path, skeleton_path: Path, surface: tuple) -> dict
                 in_beyond=float(area[d_in > 1].sum() / area.sum()))
 
 
-def run_case(case, args, work: Path) -> dict:
+def run_case(case, args, work: Path, wall: str = "convolution") -> dict:
+    """One case's row; wall "lumen" meshes with --lumen (the input surface, image or the
+    surface a centerline is measured against), "convolution" without."""
     name, rel, kind, expected, measure_against = case
     path = CASES / rel
     stem = Path(rel).stem.replace(".", "_")
-    sk_path, mesh_path = work / f"{stem}_skeleton.vtp", work / f"{stem}.vtu"
-    row = dict(name=name, kind=kind, expected=expected)
+    sk_path, mesh_path = work / f"{stem}_skeleton.vtp", work / f"{stem}_{wall}.vtu"
+    row = dict(name=name + (" [lumen]" if wall == "lumen" else ""), kind=kind, expected=expected)
     code, sk_sum, err, row["t_skeleton"] = run(["skeleton", str(path), "-o", str(sk_path)])
     if code != 0 or sk_sum is None:
         row["error"] = "skeleton: " + (err.splitlines()[-1] if err else f"exit {code}")
@@ -130,15 +137,16 @@ def run_case(case, args, work: Path) -> dict:
     row["check"] = sk_sum.get("check_passed")
     row["uncovered"] = sk_sum.get("uncovered_share")
     row["outside"] = (sk_sum.get("points_outside", 0) or 0) + (sk_sum.get("chords_outside", 0) or 0)
+    against = CASES / measure_against if measure_against else (path if kind != "centerline" else None)
+    lumen = ["--lumen", str(against)] if wall == "lumen" else []
     code, m_sum, err, row["t_mesh"] = run(["mesh", str(sk_path), "-o", str(mesh_path), "--order", str(args.order),
-                                           "--elements", str(args.elements)])
+                                           "--elements", str(args.elements), *lumen])
     if code != 0 or m_sum is None or m_sum.get("output") is None:
         row["error"] = "mesh: " + (err.splitlines()[-1] if err else f"exit {code}")
         return row
     row.update(elements=m_sum["elements"], min_sj=m_sum["min_scaled_jacobian"],
                certified=m_sum["certified_invalid"] == 0 and m_sum["uncertain"] == 0,
                fallback=m_sum.get("fallback", {}).get("fallback_blocks", 0))
-    against = CASES / measure_against if measure_against else (path if kind != "centerline" else None)
     if against is not None:
         row.update(wall_distances(mesh_path, sk_path, surface_triangles(against, kind)))
     return row
@@ -169,6 +177,8 @@ def main(argv=None):
     ap.add_argument("--order", type=int, default=2)
     ap.add_argument("--elements", type=int, default=1)
     ap.add_argument("--keep", type=Path, help="keep the skeletons and meshes in this folder")
+    ap.add_argument("--walls", nargs="+", default=["convolution", "lumen"], choices=["convolution", "lumen"],
+                    help="mesh each case with the wall on the convolution surface, on the input (--lumen), or both")
     args = ap.parse_args(argv)
     if not CASES.is_dir():
         print(f"{CASES} not found: nothing to measure")
@@ -177,7 +187,12 @@ def main(argv=None):
     with tempfile.TemporaryDirectory() as tmp:
         work = args.keep or Path(tmp)
         work.mkdir(parents=True, exist_ok=True)
-        rows = [fmt_row(run_case(c, args, work)) for c in cases]
+        rows = []
+        for c in cases:
+            for wall in args.walls:
+                if wall == "lumen" and c[2] == "centerline" and c[4] is None:
+                    continue                                   # no surface to put the wall on
+                rows.append(fmt_row(run_case(c, args, work, wall)))
     from _common import print_table
     print_table(["case", "expected e/j/c", "found", "method", "uncovered", "outside", "elements",
                  "certified valid", "min SJ", "mesh→input med/p95/>1r", "input→mesh med/p95/>1r (area)",

@@ -1328,32 +1328,43 @@ def _finish(g: _Graph, s: _Surface, o: ExtractionOptions, name: str, tidy_ends: 
                     check=check)
 
 
-#: closed ends are extended along the end direction up to this many radii, in steps of CAP_STEP
-CAP_SEARCH, CAP_STEP = 3.0, 0.05
+#: closed ends are extended along the end direction up to this many radii, in steps of
+#: CAP_STEP, while a disc of CAP_DISC radii around the new end stays inside
+CAP_SEARCH, CAP_STEP, CAP_DISC = 3.0, 0.05, 0.9
 
 
 def _reach_closed_ends(sk: Skeleton, inside, cap_nodes) -> Skeleton:
     """Skeleton whose closed ends reach the surface: extraction stops where the inscribed
     sphere touches the end (like VMTK), about a radius short of a flat cap, and the mesh, which
     ends at the endpoint's plane, would be a radius short of the vessel at each outlet. Each
-    endpoint that is not an open end's cap centre gets a point where the ray along its end
-    direction leaves the surface (within CAP_SEARCH radii; found in CAP_STEP radius steps),
-    with the endpoint's radius."""
+    endpoint that is not an open end's cap centre gets a point as far along its end direction
+    as the disc of CAP_DISC times its radius around it (the mesh's cap) stays inside the surface
+    (within CAP_SEARCH radii, in CAP_STEP radius steps): at a flat cap square to the vessel that
+    is the cap; at a tilted cap or a rounded end, where the cap's first point is met."""
     ends, directions = sk.end_directions()
     closed = ~np.isin(ends, np.asarray(cap_nodes, np.int64))
     ends, directions = ends[closed], directions[closed]
     if len(ends) == 0:
         return sk
-    steps = np.arange(1, int(CAP_SEARCH / CAP_STEP) + 1) * CAP_STEP                       # (s,)
+    # two unit vectors across each end direction, and the disc's rim points (8 around)
+    helper = np.where(np.abs(directions[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    u = np.cross(directions, helper)
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    w = np.cross(directions, u)
+    angle = np.linspace(0.0, 2 * np.pi, 8, endpoint=False)
+    rim = np.cos(angle)[None, :, None] * u[:, None] + np.sin(angle)[None, :, None] * w[:, None]   # (e, 8, 3)
+    disc = np.concatenate([np.zeros((len(ends), 1, 3)), CAP_DISC * rim], axis=1)                # (e, 9, 3)
+    steps = np.arange(1, int(CAP_SEARCH / CAP_STEP) + 1) * CAP_STEP                               # (s,)
     r = sk.radii[ends]
-    ray = sk.points[ends][:, None] + (steps[None, :, None] * r[:, None, None]) * directions[:, None]
-    out = ~inside(ray.reshape(-1, 3)).reshape(len(ends), len(steps))
+    centre = sk.points[ends][:, None] + (steps[None, :, None] * r[:, None, None]) * directions[:, None]
+    probe = centre[:, :, None] + r[:, None, None, None] * disc[:, None]                        # (e, s, 9, 3)
+    out = ~inside(probe.reshape(-1, 3)).reshape(len(ends), len(steps), -1).all(axis=2)
     first = np.where(out.any(axis=1), np.argmax(out, axis=1), -1)
-    reach = first > 0                        # the first step already outside: the end is at the cap
+    reach = first > 0                        # the first step already leaves: the end is at the cap
     if not reach.any():
         return sk
     k = np.flatnonzero(reach)
-    tips = ray[k, first[k] - 1]
+    tips = centre[k, first[k] - 1]
     new = len(sk.points) + np.arange(len(k))
     return Skeleton(np.vstack([sk.points, tips]), np.r_[sk.radii, r[k]],
                     np.vstack([sk.edges, np.c_[ends[k], new]]), name=sk.name)

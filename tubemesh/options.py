@@ -213,6 +213,10 @@ class MeshOptions(_Spec):
     optimise_below: float = option(OPTIMISE_BELOW, "scaled Jacobian below which the node optimisation works on "
                                    "an element's neighbourhood (elements not certified valid always are)",
                                    lo=0.0, hi=1.0, cli="--optimise-below")
+    lumen: Optional[str] = option(None, "the patient's lumen: a surface file (STL, VTP, ...) or segmentation "
+                                  "image of the vessel the skeleton came from; the wall nodes go onto it (a smooth "
+                                  "moving-least-squares fit, tubemesh.lumen) instead of onto the convolution "
+                                  "surface, which still shapes the blocks", cli="--lumen")
     fallback: str = option(FALLBACK_MODES[0], "the softening fallback, where blocks keep only part of their wall "
                            "curvature to stay valid (their wall nodes leave the surface; reported): if-needed "
                            "(only when the node optimisation cannot certify every element, with a warning), "

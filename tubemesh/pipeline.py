@@ -7,6 +7,8 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from .options import MeshOptions, SurfaceOptions
 from .skeleton import Skeleton
 
@@ -129,10 +131,20 @@ class MeshResult:
         return iter((self.mesh, self.blocks, self.surface, self.seconds))
 
 
+def lumen_surface(frame, local_skeleton, vertices, faces):
+    """LumenSurface of a triangle surface given in world coordinates (open ends capped for the
+    orientation), in frame's local coordinates (where the blocks and the mesher work), without
+    the flat caps at the skeleton's ends (tubemesh.lumen.end_cap_faces)."""
+    from .extraction import InsideTest, cap_boundary_loops
+    from .lumen import LumenSurface, end_cap_faces
+    v, f, _, _ = cap_boundary_loops(frame.to_local(np.asarray(vertices, float)), faces)
+    return LumenSurface(v, f, InsideTest(v, f), wall=~end_cap_faces(v, f, local_skeleton))
+
+
 def mesh_skeleton(skeleton: Skeleton, order: int = MeshOptions.order, elements=MeshOptions.elements,
                   grading: float = MeshOptions.grading, grading_kind: str = MeshOptions.grading_kind,
                   geometry_order=None, iso: float = DEFAULT_ISO, block_options: dict | None = None, progress=None,
-                  stage=None, report: dict | None = None, **mesh_options) -> MeshResult:
+                  stage=None, report: dict | None = None, lumen: tuple | None = None, **mesh_options) -> MeshResult:
     """Skeleton -> MeshResult (mesh, blocks, surface, seconds, report): the one orchestration the
     mesher filter, `tubemesh mesh` and `tubemesh demo` call.
 
@@ -141,8 +153,11 @@ def mesh_skeleton(skeleton: Skeleton, order: int = MeshOptions.order, elements=M
     keywords of mesh_blocks (wall_nodes, fallback, quality_floor, optimise, timings, ...).
     progress: mesh_blocks' callable(stage, fraction); stage: optional callable name -> context
     manager around the "surface", "blocks" and "mesh" stages (CLI progress). report: optional dict
-    filled as mesh_blocks fills it (also returned as result.report). An empty block structure
-    raises BlockStructureError.
+    filled as mesh_blocks fills it (also returned as result.report). lumen: optional
+    (vertices (n, 3), faces (m, 3)) of the patient's closed lumen surface, in the skeleton's
+    unit and frame: the wall nodes go onto it (tubemesh.lumen.LumenSurface) instead of the
+    convolution surface, which still shapes the blocks. An empty block structure raises
+    BlockStructureError.
     """
     from contextlib import nullcontext
 
@@ -155,9 +170,13 @@ def mesh_skeleton(skeleton: Skeleton, order: int = MeshOptions.order, elements=M
     frame, surface, blocks = local_surface_and_blocks(skeleton, iso, seconds, stage=stage, **(block_options or {}))
     if blocks.n_blocks == 0:
         raise BlockStructureError(EMPTY_BLOCKS)
+    wall = surface
+    if lumen is not None:
+        with stage("lumen"):
+            wall = lumen_surface(frame, frame.skeleton(skeleton), *lumen)
     t = time.perf_counter()
     with stage("mesh"):
-        mesh = mesh_blocks(blocks, surface, order=order, elements=elements, grading=grading,
+        mesh = mesh_blocks(blocks, wall, order=order, elements=elements, grading=grading,
                            grading_kind=grading_kind, geometry_order=geometry_order, progress=progress,
                            report=report, **mesh_options)
     seconds["mesh"] = time.perf_counter() - t

@@ -19,8 +19,8 @@ from ._common import (
 from ._options import add_options, check_options, options_of
 
 #: the MeshOptions fields `tubemesh mesh` takes (in --help order)
-MESH_CLI = ("order", "elements", "grading", "grading_kind", "geometry_order", "wall_nodes", "optimise_below",
-            "fallback", "quality_floor", "optimise")
+MESH_CLI = ("order", "elements", "grading", "grading_kind", "geometry_order", "wall_nodes", "lumen",
+            "optimise_below", "fallback", "quality_floor", "optimise")
 
 
 def register(subparsers):
@@ -48,6 +48,8 @@ def check_mesh_args(args) -> list:
     check_skeleton_args(args)
     check_block_args(args)
     check_options(args, MeshOptions, MESH_CLI)
+    if args.lumen is not None and not Path(args.lumen).is_file():
+        raise InputError(f"--lumen {args.lumen}: no such file")
     msh = Path(args.output).suffix.lower() == ".msh"
     if msh and args.order not in HEX_TYPES:    # refused now, not after minutes of meshing
         raise InputError(f"--order {args.order}: Gmsh .msh has hexahedra of order "
@@ -62,8 +64,12 @@ def run(args):
     progress = Progress(args.quiet)
     out = check_mesh_args(args)[0]
     sk = load_skeleton(args, progress)
+    mesh_options = options_of(args, MeshOptions, MESH_CLI)
+    lumen = mesh_options.pop("lumen")
+    if lumen is not None:
+        mesh_options["lumen"] = read_lumen(lumen, progress)
     try:
-        result = mesh_stages(sk, args, progress, options_of(args, MeshOptions, MESH_CLI))
+        result = mesh_stages(sk, args, progress, mesh_options)
     except ValidityError as exc:
         # a refusal, not a usage error: the block and skeleton point, and nothing written
         Progress.warning(f"tubemesh mesh: {exc}")
@@ -91,6 +97,16 @@ def run(args):
     if failed:
         progress.warning(f"--strict: {out} not written")
     return 1 if failed else 0
+
+
+def read_lumen(path, progress) -> tuple:
+    """(vertices, faces) of the --lumen surface or image, all its triangles (the fit needs them)."""
+    from ..vtkio.surface_io import load_triangles
+    with progress.stage("read lumen"):
+        try:
+            return load_triangles(Path(path), 0)
+        except (OSError, ValueError) as exc:
+            raise InputError(f"--lumen {path}: {exc}") from None
 
 
 def report_warnings(fallback, q, crossings, progress):

@@ -1,0 +1,126 @@
+"""The patient's lumen as a smooth implicit surface: the mesh wall on the input, not on the
+convolution surface of the skeleton.
+
+:class:`LumenSurface` is the implicit moving-least-squares (IMLS) surface of an oriented
+triangle surface (Kolluri 2008; Shen et al. 2004): at x, the weighted mean of the signed
+distances to the tangent planes of the nearby triangles,
+
+    f(x) = sum_i w_i(x) n_i . (c_i - x) / sum_i w_i(x),   w_i(x) = a_i exp(-|x - c_i|^2 / h_i^2),
+
+with c_i, n_i, a_i the centroid, outward unit normal and area of triangle i and h_i a
+bandwidth of a few triangle sizes. f > 0 inside, iso 0; the gradient is analytic. Near the
+surface f is the signed distance to it to within the triangles' chord error, and f is smooth
+where the triangles are not, so Newton projections (Algorithm 1) and the node optimisation
+work on it unchanged. The blocks are still built on the convolution surface (its tubular
+topology and junction blending); only the wall nodes go onto the lumen.
+
+Units: any length unit (the input's); everything scales with the triangles.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .surface import ImplicitSurface
+
+__all__ = ["LumenSurface", "end_cap_faces", "BANDWIDTH", "NEIGHBOURS"]
+
+#: h_i in units of the local triangle size (sqrt of the mean area of the 8 nearest triangles):
+#: below ~1.5 the field shows the facets, above ~4 it rounds off the curvature of thin vessels
+BANDWIDTH = 2.5
+#: triangles each evaluation sums over (the k nearest centroids, tapered to zero weight at the
+#: (k+1)-th): at BANDWIDTH 2.5 the 48th lies ~1.7 h away
+NEIGHBOURS = 48
+#: points per chunk of an evaluation ((chunk, NEIGHBOURS, 3) floats at a time)
+CHUNK = 20000
+
+
+#: a face belongs to an end cap if its centroid lies within CAP_DEPTH radii of the endpoint's
+#: plane, within CAP_REACH radii of the endpoint, and its normal is within ~25 deg of the end
+#: direction
+CAP_DEPTH, CAP_REACH, CAP_COS = 0.5, 2.5, 0.9
+
+
+def end_cap_faces(vertices, faces, skeleton) -> np.ndarray:
+    """(m,) bool: the faces of the flat caps at the skeleton's endpoints (skeleton in the unit
+    and frame of vertices (n, 3) float; faces (m, 3) int)."""
+    corners = np.asarray(vertices, float)[np.asarray(faces, np.int64)]
+    centroid = corners.mean(axis=1)
+    normal = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-300)
+    cap = np.zeros(len(corners), bool)
+    ends, directions = skeleton.end_directions()
+    for e, d in zip(ends, directions):     # loop over the skeleton's few endpoints
+        r = skeleton.radii[e]
+        rel = centroid - skeleton.points[e]
+        along = rel @ d
+        lateral = np.linalg.norm(rel - along[:, None] * d, axis=1)
+        cap |= (np.abs(along) < CAP_DEPTH * r) & (lateral < CAP_REACH * r) & (np.abs(normal @ d) > CAP_COS)
+    return cap
+
+
+class LumenSurface(ImplicitSurface):
+    """IMLS implicit surface of a closed triangle surface (see the module doc).
+
+    vertices: (n, 3) float; faces: (m, 3) int, closed (cap open ends first:
+    tubemesh.extraction.cap_boundary_loops); inside: callable (k, 3) -> (k,) bool for the same
+    surface, used once to orient the normals outward (the input's orientation is not trusted).
+    wall: optional (m,) bool, the faces that make the field (default all): leave the flat end
+    caps out, so the field continues the wall past them like an open tube and the mesh's own
+    cap planes cut it cleanly (in a cap the wall would be parallel to the plane its rim nodes
+    are projected in).
+    """
+
+    iso = 0.0
+
+    def __init__(self, vertices, faces, inside, wall=None):
+        v = np.asarray(vertices, float)
+        f = np.asarray(faces, np.int64)
+        if wall is not None:
+            f = f[np.asarray(wall, bool)]
+        corners = v[f]
+        cross = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+        double_area = np.linalg.norm(cross, axis=1)
+        keep = double_area > 1e-14 * max(double_area.max(), 1e-300)
+        self.centroids = corners[keep].mean(axis=1)
+        self.normals = cross[keep] / double_area[keep, None]
+        self.areas = 0.5 * double_area[keep]
+        self.tree = cKDTree(self.centroids)
+        size = np.sqrt(self.areas)
+        _, near = self.tree.query(self.centroids, k=min(8, len(size)))
+        local = size[near].mean(axis=1)
+        self.h2 = (BANDWIDTH * local) ** 2
+        # outward: a step of a tenth of the local size along the normal must leave the surface
+        probe = self.centroids + 0.1 * local[:, None] * self.normals
+        self.normals[inside(probe)] *= -1.0
+
+    def value_and_gradient(self, points):
+        x = np.asarray(points, float).reshape(-1, 3)
+        f = np.empty(len(x))
+        g = np.empty((len(x), 3))
+        for s in range(0, len(x), CHUNK):
+            f[s:s + CHUNK], g[s:s + CHUNK] = self._evaluate(x[s:s + CHUNK])
+        return f, g
+
+    def _evaluate(self, x):
+        k = min(NEIGHBOURS, len(self.areas) - 1)
+        dist, idx = self.tree.query(x, k=k + 1)
+        dist, idx = dist.reshape(len(x), k + 1), idx.reshape(len(x), k + 1)
+        # taper to 0 at the (k+1)-th neighbour: a triangle enters or leaves the k nearest with
+        # zero weight, so f is continuous (Newton would oscillate across a jump)
+        reach2 = np.maximum(dist[:, -1:] ** 2, 1e-300)
+        dist, idx = dist[:, :-1], idx[:, :-1]
+        taper = np.maximum(1.0 - dist ** 2 / reach2, 0.0)
+        d = self.centroids[idx] - x[:, None]                                   # (n, k, 3) c_i - x
+        q = dist ** 2 / self.h2[idx]
+        w = self.areas[idx] * np.exp(-(q - q.min(axis=1, keepdims=True))) * taper ** 2  # common factor cancels
+        n = self.normals[idx]
+        plane = np.einsum("nkd,nkd->nk", n, d)                                  # n_i . (c_i - x)
+        total = np.maximum(w.sum(axis=1), 1e-300)
+        f = (w * plane).sum(axis=1) / total
+        # grad w_i = w_i (c_i - x) (2 / h_i^2 + 4 / ((1 - t^2) reach^2)) (the reach held fixed);
+        # grad plane_i = -n_i
+        rate = 2.0 / self.h2[idx] + 4.0 / (np.maximum(taper, 1e-12) * reach2)
+        dw = (w * rate)[..., None] * d
+        grad = (np.einsum("nk,nkd->nd", plane - f[:, None], dw) - np.einsum("nk,nkd->nd", w, n)) / total[:, None]
+        return f, grad
