@@ -29,7 +29,7 @@ from .convolution import RADIUS_CONVENTIONS
 from .safety import InputError, check_number, range_text
 
 __all__ = ["option", "check_option", "help_text", "ReadOptions", "SurfaceOptions", "BlockOptions", "MeshOptions",
-           "SkeletonOptions", "STAGES"]
+           "SkeletonOptions", "WallOptions", "STAGES"]
 
 
 #: default quality_floor of mesh_blocks: blocks whose curved elements have a scaled Jacobian
@@ -213,10 +213,6 @@ class MeshOptions(_Spec):
     optimise_below: float = option(OPTIMISE_BELOW, "scaled Jacobian below which the node optimisation works on "
                                    "an element's neighbourhood (elements not certified valid always are)",
                                    lo=0.0, hi=1.0, cli="--optimise-below")
-    lumen: Optional[str] = option(None, "the patient's lumen: a surface file (STL, VTP, ...) or segmentation "
-                                  "image of the vessel the skeleton came from; the wall nodes go onto it (a smooth "
-                                  "moving-least-squares fit, tubemesh.lumen) instead of onto the convolution "
-                                  "surface, which still shapes the blocks", cli="--lumen")
     fallback: str = option(FALLBACK_MODES[0], "the softening fallback, where blocks keep only part of their wall "
                            "curvature to stay valid (their wall nodes leave the surface; reported): if-needed "
                            "(only when the node optimisation cannot certify every element, with a warning), "
@@ -253,5 +249,15 @@ class SkeletonOptions(_Spec):
                            vtk="LargestPiece", cli="--largest")
 
 
+@dataclass(frozen=True)
+class WallOptions(_Spec):
+    """Which surface the mesh wall lies on (``tubemesh mesh``; tubemesh.pipeline.mesh_skeleton)."""
+
+    lumen: Optional[str] = option(None, "the patient's lumen: a surface file (STL, VTP, ...) or segmentation "
+                                  "image of the vessel the skeleton came from; the wall nodes go onto it (a smooth "
+                                  "moving-least-squares fit, tubemesh.lumen) instead of onto the convolution "
+                                  "surface, which still shapes the blocks", cli="--lumen")
+
+
 #: every stage's spec, for the tests and documentation
-STAGES = (ReadOptions, SurfaceOptions, BlockOptions, MeshOptions, SkeletonOptions)
+STAGES = (ReadOptions, SurfaceOptions, BlockOptions, MeshOptions, WallOptions, SkeletonOptions)

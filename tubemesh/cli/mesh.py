@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..options import MeshOptions
+from ..options import MeshOptions, WallOptions
 from . import InputError, Progress, add_common, emit
 from ._common import (
     add_block_args,
@@ -19,8 +19,8 @@ from ._common import (
 from ._options import add_options, check_options, options_of
 
 #: the MeshOptions fields `tubemesh mesh` takes (in --help order)
-MESH_CLI = ("order", "elements", "grading", "grading_kind", "geometry_order", "wall_nodes", "lumen",
-            "optimise_below", "fallback", "quality_floor", "optimise")
+MESH_CLI = ("order", "elements", "grading", "grading_kind", "geometry_order", "wall_nodes", "optimise_below",
+            "fallback", "quality_floor", "optimise")
 
 
 def register(subparsers):
@@ -35,6 +35,7 @@ def register(subparsers):
     add_block_args(p)
     p.add_argument("-o", "--output", required=True, help="mesh file (.vtu, .vtk legacy 5.1, or .msh)")
     add_options(p, MeshOptions, MESH_CLI)
+    add_options(p, WallOptions, ("lumen",))
     p.add_argument("--strict", action="store_true",
                    help="exit 1 and write nothing if any element is not certified valid (invalid or uncertain) "
                         "or the boundary crosses itself")
@@ -65,9 +66,8 @@ def run(args):
     out = check_mesh_args(args)[0]
     sk = load_skeleton(args, progress)
     mesh_options = options_of(args, MeshOptions, MESH_CLI)
-    lumen = mesh_options.pop("lumen")
-    if lumen is not None:
-        mesh_options["lumen"] = read_lumen(lumen, progress)
+    if args.lumen is not None:
+        mesh_options["lumen"] = read_lumen(args.lumen, progress)
     try:
         result = mesh_stages(sk, args, progress, mesh_options)
     except ValidityError as exc:
