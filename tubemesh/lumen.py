@@ -29,8 +29,9 @@ __all__ = ["LumenSurface", "end_cap_faces", "BANDWIDTH", "NEIGHBOURS"]
 #: below ~1.5 the field shows the facets, above ~4 it rounds off the curvature of thin vessels
 BANDWIDTH = 2.5
 #: triangles each evaluation sums over (the k nearest centroids, tapered to zero weight at the
-#: (k+1)-th): at BANDWIDTH 2.5 the 48th lies ~1.7 h away
-NEIGHBOURS = 48
+#: (k+1)-th, so the taper, not the bandwidth, bounds the support): 24 meshed the five-outlet SV
+#: tree twice as fast as 48, with the wall as close to the input (benchmarks/README.md)
+NEIGHBOURS = 24
 #: points per chunk of an evaluation ((chunk, NEIGHBOURS, 3) floats at a time)
 CHUNK = 20000
 
