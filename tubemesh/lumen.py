@@ -109,9 +109,10 @@ class LumenSurface(ImplicitSurface):
         dist, idx = dist.reshape(len(x), k + 1), idx.reshape(len(x), k + 1)
         # taper to 0 at the (k+1)-th neighbour: a triangle enters or leaves the k nearest with
         # zero weight, so f is continuous (Newton would oscillate across a jump)
-        reach2 = np.maximum(dist[:, -1:] ** 2, 1e-300)
+        outer = self.centroids[idx[:, -1]] - x                                  # (n, 3) c_(k+1) - x
+        reach2 = np.maximum(dist[:, -1] ** 2, 1e-300)[:, None]
         dist, idx = dist[:, :-1], idx[:, :-1]
-        taper = np.maximum(1.0 - dist ** 2 / reach2, 0.0)
+        taper = np.maximum(1.0 - dist ** 2 / reach2, 1e-12)
         d = self.centroids[idx] - x[:, None]                                   # (n, k, 3) c_i - x
         q = dist ** 2 / self.h2[idx]
         w = self.areas[idx] * np.exp(-(q - q.min(axis=1, keepdims=True))) * taper ** 2  # common factor cancels
@@ -119,9 +120,10 @@ class LumenSurface(ImplicitSurface):
         plane = np.einsum("nkd,nkd->nk", n, d)                                  # n_i . (c_i - x)
         total = np.maximum(w.sum(axis=1), 1e-300)
         f = (w * plane).sum(axis=1) / total
-        # grad w_i = w_i (c_i - x) (2 / h_i^2 + 4 / ((1 - t^2) reach^2)) (the reach held fixed);
+        # grad w_i / w_i = 2 (c_i - x) / h_i^2 + 2 grad t_i / t_i, with t_i = 1 - |x - c_i|^2 / R^2,
+        # R = |x - c_(k+1)|: grad t_i = 2 (c_i - x) / R^2 - 2 |x - c_i|^2 (c_(k+1) - x) / R^4;
         # grad plane_i = -n_i
-        rate = 2.0 / self.h2[idx] + 4.0 / (np.maximum(taper, 1e-12) * reach2)
-        dw = (w * rate)[..., None] * d
+        grad_t = 2.0 * d / reach2[..., None] - (2.0 * dist ** 2 / reach2 ** 2)[..., None] * outer[:, None]
+        dw = w[..., None] * (2.0 * d / self.h2[idx][..., None] + 2.0 * grad_t / taper[..., None])
         grad = (np.einsum("nk,nkd->nd", plane - f[:, None], dw) - np.einsum("nk,nkd->nd", w, n)) / total[:, None]
         return f, grad

@@ -1,0 +1,77 @@
+"""The wall on the patient's lumen: the IMLS surface of the input triangles (tubemesh.lumen)."""
+import numpy as np
+import pytest
+
+from tubemesh.extraction import InsideTest, cap_boundary_loops
+from tubemesh.lumen import LumenSurface, end_cap_faces
+from tubemesh.skeleton import straight_tube
+
+from .test_medial_paths import jittered_tube
+
+
+def elliptic_tube(a=1.15, b=0.9, length=12.0, n_around=48, n_along=96):
+    """Closed triangulated tube along z with an elliptic cross-section (semi-axes a, b)."""
+    th = np.linspace(0, 2 * np.pi, n_around, endpoint=False)
+    z = np.linspace(0, length, n_along + 1)
+    T, Z = np.meshgrid(th, z)
+    pts = np.c_[a * np.cos(T).ravel(), b * np.sin(T).ravel(), Z.ravel()]
+    i, j = np.meshgrid(np.arange(n_along), np.arange(n_around), indexing="ij")
+    p00, p01 = i * n_around + j, i * n_around + (j + 1) % n_around
+    faces = np.vstack([np.c_[p00.ravel(), p01.ravel(), (p01 + n_around).ravel()],
+                       np.c_[p00.ravel(), (p01 + n_around).ravel(), (p00 + n_around).ravel()]])
+    pts, faces, _, _ = cap_boundary_loops(pts, faces)
+    return pts, faces
+
+
+@pytest.fixture(scope="module")
+def tube_lumen():
+    pts, faces = jittered_tube(length=10.0, radius=1.0, n_along=60, n_around=48)
+    return LumenSurface(pts, faces, InsideTest(pts, faces))
+
+
+def test_lumen_is_the_signed_distance_near_the_wall(tube_lumen):
+    rng = np.random.default_rng(3)
+    theta, z = rng.uniform(0, 2 * np.pi, 200), rng.uniform(3, 7, 200)
+    for rho in (0.85, 1.0, 1.1):
+        x = np.c_[rho * np.cos(theta), rho * np.sin(theta), z]
+        f, g = tube_lumen.value_and_gradient(x)
+        assert np.abs(f - (1.0 - rho)).max() < 0.03, rho            # inside positive, |grad| = 1
+        radial = np.c_[np.cos(theta), np.sin(theta), np.zeros_like(z)]
+        assert np.einsum("ij,ij->i", g, -radial).min() > 0.95, rho
+
+
+def test_lumen_gradient_is_the_derivative_of_its_value(tube_lumen):
+    x = np.array([[0.9, 0.1, 4.0], [-0.3, 0.95, 6.2], [0.0, -1.05, 5.0]])
+    _, g = tube_lumen.value_and_gradient(x)
+    h = 1e-6
+    fd = np.stack([(tube_lumen.value(x + h * e) - tube_lumen.value(x - h * e)) / (2 * h) for e in np.eye(3)], 1)
+    assert np.abs(g - fd).max() < 2e-3
+
+
+def test_end_caps_of_a_closed_tube_are_found():
+    pts, faces = jittered_tube(length=10.0, radius=1.0)
+    sk = straight_tube(10, length=10.0, radius=1.0)
+    cap = end_cap_faces(pts, faces, sk)
+    fan = np.arange(len(faces)) >= 2 * 80 * 24          # cap_boundary_loops appends the two fans
+    assert (cap == fan).all()
+
+
+def test_mesh_wall_on_an_elliptic_lumen():
+    """A round skeleton, an elliptic patient lumen (1.15 x 0.9): with the lumen the wall
+    nodes lie on the ellipse, every element certified valid; the convolution wall is round."""
+    from tubemesh.hexmesh import WALL
+    from tubemesh.pipeline import mesh_skeleton
+    from tubemesh.quality import element_quality
+    pts, faces = elliptic_tube()
+    sk = straight_tube(12, length=12.0, radius=1.0)
+    off = {}
+    for lumen in (None, (pts, faces)):
+        mesh = mesh_skeleton(sk, order=2, elements=1, lumen=lumen).mesh
+        q = element_quality(mesh)
+        assert q.n_invalid == 0
+        wall = np.unique(mesh.boundary_faces[mesh.boundary_ids == WALL])
+        x = mesh.points[wall]
+        inner = (x[:, 2] > 1) & (x[:, 2] < 11)
+        ellipse = np.hypot(x[inner, 0] / 1.15, x[inner, 1] / 0.9)
+        off[lumen is None] = np.abs(ellipse - 1.0).max()
+    assert off[False] < 0.02 and off[True] > 0.1, off
