@@ -11,7 +11,8 @@ and from the files they write:
 * the mesh: elements, certified valid (Bernstein certificate: 0 invalid, 0 uncertain), min
   scaled Jacobian, blocks that needed the softening fallback;
 * wall distance, relative to the local radius (radius of the nearest skeleton point): mesh
-  wall -> input surface (each wall quad evaluated at 5 x 5 points) and input surface -> mesh
+  wall -> input surface (each wall quad evaluated at 5 x 5 points; exact distance to the
+  input's triangles) and input surface -> mesh
   boundary (face centroids, area-weighted, to the wall and cap quads at 17 x 17 points, so the
   sampling adds < 0.05 r):
   median, p95, share > 1 r;
@@ -92,6 +93,33 @@ def face_samples(mesh, faces, m: int) -> np.ndarray:
     return np.einsum("ai,bj,fjix->fbax", phi, phi, x, optimize=True).reshape(-1, 3)
 
 
+def _segment_distance(x, a, b):
+    """(n, k) distance of points x (n, 1, 3) to segments a-b (n, k, 3)."""
+    ab = b - a
+    t = np.clip(np.einsum("nkd,nkd->nk", x - a, ab) / np.maximum(np.einsum("nkd,nkd->nk", ab, ab), 1e-300), 0, 1)
+    return np.linalg.norm(x - (a + t[..., None] * ab), axis=2)
+
+
+def distance_to_triangles(points, corners, tree, k: int = 12) -> np.ndarray:
+    """(n,) exact distance of points (n, 3) to the nearest of the k triangles corners (m, 3, 3)
+    whose centroids (KD-tree tree) are nearest: the plane distance where the foot lies in the
+    triangle, else the nearest edge. (Distances to sample points instead would add up to half
+    the sample spacing: 0.15 r on the coarse left coronary STL.)"""
+    _, idx = tree.query(points, k=k)
+    t = corners[idx]                                                   # (n, k, 3, 3)
+    x = points[:, None]
+    a, b, c = t[:, :, 0], t[:, :, 1], t[:, :, 2]
+    n = np.cross(b - a, c - a)
+    n /= np.maximum(np.linalg.norm(n, axis=2, keepdims=True), 1e-300)
+    h = np.einsum("nkd,nkd->nk", x - a, n)
+    foot = x - h[..., None] * n
+    inside = np.ones(h.shape, bool)
+    for p, q in ((a, b), (b, c), (c, a)):                              # the three edges
+        inside &= np.einsum("nkd,nkd->nk", np.cross(q - p, foot - p), n) >= 0
+    edge = np.minimum(np.minimum(_segment_distance(x, a, b), _segment_distance(x, b, c)), _segment_distance(x, c, a))
+    return np.where(inside, np.abs(h), edge).min(axis=1)
+
+
 def wall_distances(mesh_path: Path, skeleton_path: Path, surface: tuple) -> dict:
     """mesh wall -> surface and surface -> mesh boundary distances over the local radius."""
     from scipy.spatial import cKDTree
@@ -105,11 +133,9 @@ def wall_distances(mesh_path: Path, skeleton_path: Path, surface: tuple) -> dict
     v, f = surface
     corners = v[f]
     centroid, area = corners.mean(1), triangle_areas(v, f)
-    surface_tree = cKDTree(np.vstack([v, centroid, 0.5 * (corners[:, 0] + corners[:, 1]),
-                                      0.5 * (corners[:, 1] + corners[:, 2]), 0.5 * (corners[:, 2] + corners[:, 0])]))
     skeleton_tree = cKDTree(sk.points)
     wall = face_samples(mesh, mesh.boundary_faces[mesh.boundary_ids == WALL], 4)
-    d_out = surface_tree.query(wall)[0] / sk.radii[skeleton_tree.query(wall)[1]]
+    d_out = distance_to_triangles(wall, corners, cKDTree(centroid)) / sk.radii[skeleton_tree.query(wall)[1]]
     boundary = face_samples(mesh, mesh.boundary_faces, 16)
     d_in = cKDTree(boundary).query(centroid)[0] / sk.radii[skeleton_tree.query(centroid)[1]]
     order = np.argsort(d_in)

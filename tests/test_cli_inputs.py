@@ -59,3 +59,14 @@ def test_vmtk_centerline_through_the_command(tmp_path, capsys, name):
 def test_intensity_image_is_refused_with_the_way_out(tmp_path, capsys):
     code, _, err = _skeleton(capsys, case_path("iliac_bifurcation_vmtk", "aorta.mha"), "-o", tmp_path / "c.vtp", "-q")
     assert code == 2 and "give Threshold (--threshold) or Label (--label)" in err
+
+
+@pytest.mark.slow
+def test_skeleton_strict_refuses_a_skeleton_that_fails_its_check(tmp_path):
+    """The side-branch SV case's flattened trunk leaves 6.6 % of its wall more than a radius
+    from the skeleton's tube: a warning naming where, and with --strict exit 1, nothing written."""
+    src = case_path("vessel_side_branch_sv", "model-2-70-deg.vtp")
+    out = tmp_path / "sk.vtp"
+    assert main(["skeleton", str(src), "-o", str(out), "-q", "--strict"]) == 1
+    assert not out.exists()
+    assert main(["skeleton", str(src), "-o", str(out), "-q"]) == 0 and out.exists()

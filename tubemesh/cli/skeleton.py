@@ -26,6 +26,10 @@ def register(subparsers):
     add_options(p, SkeletonOptions, ("method", "target_triangles", "spacing", "prune_length"))
     add_options(p, ReadOptions, READ_CLI)                    # for a centerline or skeleton file
     add_options(p, SkeletonOptions, ("threshold", "label", "largest"))
+    p.add_argument("--strict", action="store_true",
+                   help="exit 1 and write nothing if the skeleton's self-check fails (points or chords "
+                        "outside the surface, surface more than a radius from the skeleton's tube, an open "
+                        "end without an endpoint)")
     add_common(p)
     p.set_defaults(func=run)
     return p
@@ -100,10 +104,14 @@ def run(args):
             raise InputError(prefixed(path, exc)) from None
     for text in info.pop("warnings", []):
         progress.warning(f"{path}: {text}")
-    with progress.stage("write"):
-        write_all([(out, lambda tmp: write_skeleton(sk, tmp))])
-    summary = {"input": str(path), "kind": kind, "output": str(args.output), **sk.summary()}
+    failed = args.strict and info.get("check_passed") is False
+    if not failed:             # --strict never writes a skeleton that fails its check
+        with progress.stage("write"):
+            write_all([(out, lambda tmp: write_skeleton(sk, tmp))])
+    summary = {"input": str(path), "kind": kind, "output": None if failed else str(args.output), **sk.summary()}
     summary.update({k: v for k, v in info.items() if k != "area_history"})
     summary["seconds"] = progress.seconds
     emit(summary, args.json)
-    return 0
+    if failed:
+        progress.warning(f"--strict: the skeleton's self-check failed; {out} not written")
+    return 1 if failed else 0
