@@ -28,6 +28,11 @@ __all__ = ["LumenSurface", "end_cap_faces", "BANDWIDTH", "NEIGHBOURS"]
 #: h_i in units of the local triangle size (sqrt of the mean area of the 8 nearest triangles):
 #: below ~1.5 the field shows the facets, above ~4 it rounds off the curvature of thin vessels
 BANDWIDTH = 2.5
+#: ... and at most this share of the local radius of curvature (angle between neighbouring
+#: normals over their distance): a coarse surface (10 triangles around a vessel) would otherwise
+#: be averaged over most of its circumference and shrink (left coronary STL: median 6 % of the
+#: radius inside)
+CURVATURE_SHARE = 0.5
 #: triangles each evaluation sums over (the k nearest centroids, tapered to zero weight at the
 #: (k+1)-th, so the taper, not the bandwidth, bounds the support): 24 meshed the five-outlet SV
 #: tree twice as fast as 48, with the wall as close to the input (benchmarks/README.md)
@@ -90,10 +95,14 @@ class LumenSurface(ImplicitSurface):
         size = np.sqrt(self.areas)
         _, near = self.tree.query(self.centroids, k=min(8, len(size)))
         local = size[near].mean(axis=1)
-        self.h2 = (BANDWIDTH * local) ** 2
         # outward: a step of a tenth of the local size along the normal must leave the surface
         probe = self.centroids + 0.1 * local[:, None] * self.normals
         self.normals[inside(probe)] *= -1.0
+        # curvature from the turn of the normal towards the neighbours (orientation now agrees)
+        turn = np.linalg.norm(self.normals[near[:, 1:]] - self.normals[:, None], axis=2)
+        gap = np.linalg.norm(self.centroids[near[:, 1:]] - self.centroids[:, None], axis=2)
+        curvature = np.median(turn / np.maximum(gap, 1e-300), axis=1)
+        self.h2 = np.minimum(BANDWIDTH * local, CURVATURE_SHARE / np.maximum(curvature, 1e-300)) ** 2
 
     def value_and_gradient(self, points):
         x = np.asarray(points, float).reshape(-1, 3)

@@ -37,7 +37,7 @@ def test_lumen_is_the_signed_distance_near_the_wall(tube_lumen):
         f, g = tube_lumen.value_and_gradient(x)
         assert np.abs(f - (1.0 - rho)).max() < 0.03, rho            # inside positive, |grad| = 1
         radial = np.c_[np.cos(theta), np.sin(theta), np.zeros_like(z)]
-        assert np.einsum("ij,ij->i", g, -radial).min() > 0.95, rho
+        assert np.einsum("ij,ij->i", g, -radial).min() > 0.9, rho     # jittered facets tilt it
 
 
 def test_lumen_gradient_is_the_derivative_of_its_value(tube_lumen):
