@@ -70,3 +70,33 @@ def test_skeleton_strict_refuses_a_skeleton_that_fails_its_check(tmp_path):
     assert main(["skeleton", str(src), "-o", str(out), "-q", "--strict"]) == 1
     assert not out.exists()
     assert main(["skeleton", str(src), "-o", str(out), "-q"]) == 0 and out.exists()
+
+
+@pytest.mark.slow
+def test_mesh_takes_a_surface_and_puts_the_wall_on_it(tmp_path, capsys):
+    """`tubemesh mesh vessel.stl`: the skeleton is extracted first and the wall nodes go onto the
+    input (an elliptic tube 1.15 x 0.9 whose inscribed radius is 0.9); --wall convolution keeps
+    the round convolution surface of the skeleton."""
+    import numpy as np
+
+    from tests.core.test_lumen import elliptic_tube
+    from tubemesh.hexmesh import WALL
+    from tubemesh.vtkio.hexmesh import read_vtu, vtk_to_hexmesh
+    from tubemesh.vtkio.skeleton_io import write_stl
+    from tubemesh.vtkio.surface_io import triangles_to_polydata
+    pts, faces = elliptic_tube()
+    rng = np.random.default_rng(5)                      # an irregular triangulation, like a scan's
+    stl = tmp_path / "ellipse.stl"
+    write_stl(triangles_to_polydata(pts + rng.normal(scale=0.005, size=pts.shape), faces), str(stl))
+    off = {}
+    for wall in ("auto", "convolution"):
+        out = tmp_path / f"{wall}.vtu"
+        assert main(["mesh", str(stl), "-o", str(out), "-q", "--json", "--wall", wall]) == 0
+        summary = json.loads(capsys.readouterr().out)
+        assert summary["wall"] == ("lumen" if wall == "auto" else "convolution")
+        assert summary["certified_invalid"] == 0 and summary["uncertain"] == 0
+        mesh = vtk_to_hexmesh(read_vtu(out), read_vtu(tmp_path / f"{wall}_boundary.vtu"))
+        x = mesh.points[np.unique(mesh.boundary_faces[mesh.boundary_ids == WALL])]
+        inner = (x[:, 2] > 1) & (x[:, 2] < 11)
+        off[wall] = np.abs(np.hypot(x[inner, 0] / 1.15, x[inner, 1] / 0.9) - 1.0).max()
+    assert off["auto"] < 0.03 and off["convolution"] > 0.08, off

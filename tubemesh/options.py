@@ -53,6 +53,8 @@ OPTIMISE_BELOW = 0.5
 #: mesh and, where the self-check (tubemesh.skeleton_check) fails, takes the minimal paths over
 #: the interior Voronoi diagram instead (tubemesh.medial_paths) if they pass it or do better
 SKELETON_METHODS = ("auto", "contraction", "voronoi")
+#: values of `tubemesh mesh --wall`, the default first
+WALL_SURFACES = ("auto", "convolution")
 #: grading functions of the mesher (tubemesh.mesher.grading: paper eqs. 10, 11)
 GRADING_KINDS = ("quadratic", "cubic")
 
@@ -253,6 +255,10 @@ class SkeletonOptions(_Spec):
 class WallOptions(_Spec):
     """Which surface the mesh wall lies on (``tubemesh mesh``; tubemesh.pipeline.mesh_skeleton)."""
 
+    wall: str = option(WALL_SURFACES[0], "which surface the wall nodes lie on: auto (the patient's lumen when "
+                       "the input is a surface or image, or --lumen is given; else the convolution surface) or "
+                       "convolution (always the convolution surface of the skeleton)", choices=WALL_SURFACES,
+                       cli="--wall")
     lumen: Optional[str] = option(None, "the patient's lumen: a surface file (STL, VTP, ...) or segmentation "
                                   "image of the vessel the skeleton came from; the wall nodes go onto it (a smooth "
                                   "moving-least-squares fit, tubemesh.lumen) instead of onto the convolution "

@@ -35,7 +35,7 @@ def register(subparsers):
     add_block_args(p)
     p.add_argument("-o", "--output", required=True, help="mesh file (.vtu, .vtk legacy 5.1, or .msh)")
     add_options(p, MeshOptions, MESH_CLI)
-    add_options(p, WallOptions, ("lumen",))
+    add_options(p, WallOptions, ("wall", "lumen"))
     p.add_argument("--strict", action="store_true",
                    help="exit 1 and write nothing if any element is not certified valid (invalid or uncertain) "
                         "or the boundary crosses itself")
@@ -49,6 +49,7 @@ def check_mesh_args(args) -> list:
     check_skeleton_args(args)
     check_block_args(args)
     check_options(args, MeshOptions, MESH_CLI)
+    check_options(args, WallOptions, ("wall", "lumen"))
     if args.lumen is not None and not Path(args.lumen).is_file():
         raise InputError(f"--lumen {args.lumen}: no such file")
     msh = Path(args.output).suffix.lower() == ".msh"
@@ -64,10 +65,10 @@ def run(args):
     from ..quality import element_quality, validity_counts
     progress = Progress(args.quiet)
     out = check_mesh_args(args)[0]
-    sk = load_skeleton(args, progress)
+    sk, lumen = skeleton_and_lumen(args, progress)
     mesh_options = options_of(args, MeshOptions, MESH_CLI)
-    if args.lumen is not None:
-        mesh_options["lumen"] = read_lumen(args.lumen, progress)
+    if lumen is not None:
+        mesh_options["lumen"] = read_lumen(lumen, progress)
     try:
         result = mesh_stages(sk, args, progress, mesh_options)
     except ValidityError as exc:
@@ -87,7 +88,8 @@ def run(args):
         with progress.stage("write"):
             write_mesh(mesh, out)
     summary = {"output": None if failed else str(out), "blocks": bs.n_blocks, "elements": mesh.n_cells, "nodes": mesh.n_points,
-               "order": mesh.order, "min_scaled_jacobian": float(q.scaled_jacobian.min()),
+               "order": mesh.order, "wall": "lumen" if "lumen" in mesh_options else "convolution",
+               "min_scaled_jacobian": float(q.scaled_jacobian.min()),
                "invalid_elements": int(q.n_invalid), **validity_counts(q),
                "wall_self_intersections": crossings.count, **mesh.summary(),
                "optimisation": optimisation_summary(fallback), "fallback": fallback_summary(fallback),
@@ -97,6 +99,36 @@ def run(args):
     if failed:
         progress.warning(f"--strict: {out} not written")
     return 1 if failed else 0
+
+
+def skeleton_and_lumen(args, progress) -> tuple:
+    """(Skeleton, lumen file or None). A surface or segmentation image as input gets its skeleton
+    extracted first (the defaults of `tubemesh skeleton`, its warnings printed) and, with --wall
+    auto, is the lumen the wall goes on; --lumen names one for a skeleton input."""
+    from ..skeleton import SkeletonError
+    from ._common import prefixed
+    from .skeleton import read_input
+    path = Path(args.skeleton)
+    lumen = args.lumen
+    if path.suffix.lower() in (".swc", ".csv", ".json"):
+        return load_skeleton(args, progress), (None if args.wall == "convolution" else lumen)
+    with progress.stage("read"):
+        try:
+            data, kind = read_input(path)
+        except SkeletonError as exc:
+            raise InputError(prefixed(path, exc)) from None
+    if kind in ("skeleton", "centerline"):
+        return load_skeleton(args, progress), (None if args.wall == "convolution" else lumen)
+    from ..vtkio.extraction_io import extract_skeleton
+    info = {}
+    with progress.stage("skeleton"):
+        try:
+            sk = extract_skeleton(data, info=info, name=path.stem)
+        except SkeletonError as exc:
+            raise InputError(prefixed(path, exc)) from None
+    for text in info.pop("warnings", []):
+        progress.warning(f"{path}: {text}")
+    return sk, (None if args.wall == "convolution" else (lumen or path))
 
 
 def read_lumen(path, progress) -> tuple:
