@@ -83,3 +83,23 @@ def test_mesher_filter_reports_progress(tube_poly):
     f.AddObserver(vtkCommand.ProgressEvent, lambda obj, ev: seen.append(obj.GetProgress()))
     f.Update()
     assert len(seen) >= 5 and seen == sorted(seen) and seen[-1] == pytest.approx(1.0)
+
+
+def test_mesher_filter_puts_the_wall_on_a_connected_lumen():
+    """Port 1 (optional): a lumen surface; the wall nodes go onto it (an elliptic tube 1.15 x 0.9
+    around a round skeleton of radius 1), every element certified valid."""
+    from tests.core.test_lumen import elliptic_tube
+    from tubemesh.hexmesh import WALL
+    from tubemesh.vtkio.surface_io import triangles_to_polydata
+    pts, faces = elliptic_tube()
+    sk = skeleton_to_polydata(straight_tube(12, length=12.0, radius=1.0))
+    f = HighOrderHexMesher()
+    f.SetInputDataObject(0, sk)
+    f.SetInputDataObject(1, triangles_to_polydata(pts, faces))
+    f.SetOrder(2)
+    f.Update()
+    mesh = f.mesh
+    assert element_quality(mesh).n_invalid == 0
+    x = mesh.points[np.unique(mesh.boundary_faces[mesh.boundary_ids == WALL])]
+    inner = (x[:, 2] > 1) & (x[:, 2] < 11)
+    assert np.abs(np.hypot(x[inner, 0] / 1.15, x[inner, 1] / 0.9) - 1.0).max() < 0.02

@@ -5,6 +5,9 @@ skeleton (iso value IsoValue) -> block structure (tubemesh.blocks) -> mesh_block
 
 Input (port 0): skeleton vtkPolyData (polylines or 2-point lines) with a radius point array
 (``Radius``, ``radius``, ``radii``, ``MaximumInscribedSphereRadius`` or ``RadiusArrayName``).
+Input (port 1, optional): the patient's lumen, a triangle-surface vtkPolyData in the skeleton's
+frame; when connected, the wall nodes go onto it (tubemesh.lumen) instead of onto the
+convolution surface, which still shapes the blocks (``tubemesh mesh --lumen``).
 
 Output port 0: vtkUnstructuredGrid of VTK_LAGRANGE_HEXAHEDRON (72) cells in VTK node order
 (VTK_HEXAHEDRON at order 1), cell data BlockId, BranchId, WallCurvatureShare (1 where the wall
@@ -18,7 +21,9 @@ component names = stage names).
 Usage with plain VTK::
 
     f = HighOrderHexMesher(); f.SetInputConnection(reader.GetOutputPort())
-    f.SetOrder(3); f.SetElementsPerBlock(2); f.SetGrading(0.5); f.Update()
+    f.SetOrder(3); f.SetElementsPerBlock(2); f.SetGrading(0.5)
+    f.SetInputConnection(1, surface_reader.GetOutputPort())    # optional: the wall on the lumen
+    f.Update()
     mesh, boundary = f.GetOutputDataObject(0), f.GetOutputDataObject(1)
 """
 from __future__ import annotations
@@ -52,12 +57,19 @@ class HighOrderHexMesher(TubemeshAlgorithm):
     OPTIONS = (MeshOptions, ReadOptions, (SurfaceOptions, ("iso",)), BlockOptions)
 
     def __init__(self):
-        TubemeshAlgorithm.__init__(self, nInputPorts=1, inputType="vtkPolyData", nOutputPorts=2,
+        TubemeshAlgorithm.__init__(self, nInputPorts=2, inputType="vtkPolyData", nOutputPorts=2,
                                    outputType="vtkUnstructuredGrid")
         self.mesh = self.blocks = self.surface = None
         self.seconds = {}
 
     # ------------------------------------------------------------ pipeline
+    def FillInputPortInformation(self, port, info):
+        from vtkmodules.vtkCommonExecutionModel import vtkAlgorithm
+        info.Set(vtkAlgorithm.INPUT_REQUIRED_DATA_TYPE(), "vtkPolyData")
+        if port == 1:
+            info.Set(vtkAlgorithm.INPUT_IS_OPTIONAL(), 1)
+        return 1
+
     def FillOutputPortInformation(self, port, info):
         info.Set(vtkDataObject.DATA_TYPE_NAME(), "vtkUnstructuredGrid")
         return 1
@@ -67,10 +79,15 @@ class HighOrderHexMesher(TubemeshAlgorithm):
         from .. import pipeline
         poly = vtkPolyData.GetData(inInfo[0], 0)
         skeleton = self.input_skeleton(poly)
+        lumen = None
+        if inInfo[1].GetNumberOfInformationObjects() > 0:
+            from ..vtkio.surface_io import polydata_to_triangles
+            lumen = polydata_to_triangles(vtkPolyData.GetData(inInfo[1], 0))
         stages = {}
         result = pipeline.mesh_skeleton(                             # in the local frame: see tubemesh.frame
             skeleton, iso=self.options(SurfaceOptions).iso,
-            block_options=dataclasses.asdict(self.options(BlockOptions)), stage=self._stage_progress, timings=stages, **dataclasses.asdict(self.options(MeshOptions)),
+            block_options=dataclasses.asdict(self.options(BlockOptions)), stage=self._stage_progress, timings=stages,
+            lumen=lumen, **dataclasses.asdict(self.options(MeshOptions)),
             progress=lambda stage, f: self.UpdateProgress(0.15 + 0.75 * min(f, 1.0)))
         mesh, blocks, surface = result.mesh, result.blocks, result.surface
         if mesh.n_cells == 0:
