@@ -18,11 +18,14 @@ direction of travel along the branch; corner k sits at angle 45 + 90 k degrees o
 """
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from ..options import BlockOptions
 from ..skeleton import Skeleton
 from ..surface import ImplicitSurface, ProjectionError, ray_to_surface
+from .adapt import MAX_ATTEMPTS, Adaptations, SectionMissError, bad_blocks, next_adaptations
 from .junction import SQUARE, JunctionGeometry, face_frame, orient_cube
 from .smoothing import laplacian_smooth, optimise_vertices
 from .structure import FACES, BlockStructure, BlockStructureError
@@ -42,6 +45,8 @@ NESTED_PORT_SETBACK = 0.15
 OPTIMISE_NEAR_JUNCTION = 3.0
 #: the vertices of blocks whose corner scaled Jacobian is below this are optimised too, wherever they are
 POOR_BLOCK_SJ = 0.35
+#: a cross-section dropped by blocks.adapt takes the points within this many radii (arc length) with it
+SKIP_REACH = 0.5
 
 
 def _unit(v):
@@ -51,8 +56,11 @@ def _unit(v):
 
 
 class _Builder:
-    def __init__(self, skeleton: Skeleton, core_ratio, min_spacing, separation):
+    def __init__(self, skeleton: Skeleton, core_ratio, min_spacing, separation, adapt: Adaptations | None = None):
         self.sk = skeleton
+        self.adapt = adapt or Adaptations()
+        self.where = (-1,) * 5    # provenance of the blocks being added (see add_block)
+        self.bwhere = []
         self.core = core_ratio
         self.min_spacing = min_spacing
         self.separation = separation
@@ -60,7 +68,7 @@ class _Builder:
         self.blocks = []          # list of (8,) int
         self.bpoint, self.bsegment, self.bbranch, self.bkind = [], [], [], []
         self.caps = []            # (section ids (8,), endpoint point id, plane normal, plane point)
-        self.sections = []        # (section ids (8,), plane normal, centre) of every cross-section
+        self.sections = []        # (section ids (8,), plane normal, centre, point) of every cross-section
         self.port = {}            # (junction point, neighbour point) -> (section (8,), u, v, n)
         self.edge_id = {}
         for k, (a, b) in enumerate(skeleton.edges):
@@ -80,6 +88,9 @@ class _Builder:
         return np.arange(base, base + len(pts))
 
     def add_block(self, corners, point, segment=-1, branch=-1, kind=(1, 1, 2)):
+        """Append a block; its provenance is self.where (adapt.next_adaptations: kind, junction,
+        port, section points)."""
+        self.bwhere.append(self.where)
         self.blocks.append(np.asarray(corners, np.int64))
         self.bpoint.append(point)
         self.bsegment.append(segment)
@@ -140,6 +151,12 @@ class _Builder:
             ok[-1] = False
         if chain[0] == chain[-1]:
             ok[-1] = False  # a closed loop: the last point is the first
+        if self.adapt.skip:
+            # sections dropped by an earlier attempt (blocks.adapt): none within SKIP_REACH radii
+            # of arc length either, else the next point of a finely subdivided edge takes its place
+            at = np.flatnonzero(np.isin(chain, list(self.adapt.skip)))
+            near = (np.abs(s[:, None] - s[at][None]) < SKIP_REACH * R[:, None]).any(axis=1)
+            ok &= ~(near & (deg != 1))
         keep = inner[ok]
         # thin to a minimum spacing relative to the radius; keep endpoints
         if self.min_spacing > 0 and len(keep) > 1:
@@ -194,6 +211,7 @@ class _Builder:
         outer = self.add_vertices(X + g.corner * size * _unit(corners) @ R.T)
         self.junction_corners.append(outer)
         cidx = {tuple(c.astype(int)): k for k, c in enumerate(corners)}
+        self.where = (0, x, -1, -1, -1)
         # inner cube (canonical corner order)
         self.add_block(inner[[cidx[c] for c in [(-1, -1, -1), (1, -1, -1), (1, 1, -1), (-1, 1, -1),
                                                  (-1, -1, 1), (1, -1, 1), (1, 1, 1), (-1, 1, 1)]]], x, kind=(1, 1, 1))
@@ -213,12 +231,16 @@ class _Builder:
                 self.glue_faces[(x, self.first_points[x][port_of_face[f]])] = np.r_[c, o]
                 continue
             if f not in port_of_face:
+                self.where = (0, x, -1, -1, -1)
                 self.add_block(np.r_[c, o], x, kind=(1, 1, 0))
                 continue
             b = port_of_face[f]
+            nb = self.first_points[x][b]
+            self.where = (0, x, nb, -1, -1)
+            tilt_frac = self.adapt.tilt.get((x, nb), g.tilt)
             uw, vw, nw = R @ u, R @ v, R @ n
             # tilt the port (and halfway the middle square) towards the branch direction
-            tilt = _unit((1 - g.tilt) * nw + g.tilt * dirs[b])
+            tilt = _unit((1 - tilt_frac) * nw + tilt_frac * dirs[b])
             rot_mid = _rotation_between(nw, _unit(nw + tilt))
             rot_port = _rotation_between(nw, tilt)
             um, vm, nm = rot_mid @ uw, rot_mid @ vw, rot_mid @ nw
@@ -227,9 +249,8 @@ class _Builder:
             d = _UNIT[:, :1] * uw + _UNIT[:, 1:] * vw
             m = self.add_vertices(X + size * (g.mid_depth * nm + np.sqrt(2) * g.mid_half * dm))
             self.add_block(np.r_[c, m], x, kind=(1, 1, 2))
-            nb = self.first_points[x][b]
             rb = sk.radii[nb]
-            if self.nested and rb < g.nest_ratio * size:
+            if self.nested and x not in self.adapt.plain_ports and rb < g.nest_ratio * size:
                 # thin branch: a nested port. The face's outer ring (cube corners) stays on the
                 # junction's wall; a ring p of about the branch's size sits inside it and takes the
                 # branch, so the first branch blocks need not taper from the whole cube face.
@@ -289,7 +310,7 @@ class _Builder:
         renum[used] = np.arange(used.sum())
         remap = lambda ids: renum[alias[np.asarray(ids)]]
         self.caps = [(remap(sec), p, nrm, org) for sec, p, nrm, org in self.caps]
-        self.sections = [(remap(sec), nrm, org) for sec, nrm, org in self.sections]
+        self.sections = [(remap(sec), nrm, org, p) for sec, nrm, org, p in self.sections]
         self.port = {k: (remap(sec), u, v, n) for k, (sec, u, v, n) in self.port.items()}
         self.junction_interior = [remap(ids) for ids in self.junction_interior]
         self.junction_corners = [remap(ids) for ids in self.junction_corners]
@@ -322,42 +343,30 @@ class _Builder:
             raise BlockStructureError(f"branch through skeleton points {chain[[0, -1]].tolist()} has no direction")
         return _unit(t)
 
-    @staticmethod
-    def _untangle_sections(pos, rad, nrm, pid, where, start_cap, end_cap, margin=1.05):
-        """Drop cross-sections whose plane cuts the neighbouring section's disc.
-
-        Two consecutive sections A, B are apart if A's ring lies behind B's plane and B's ring in
-        front of A's. A kinked skeleton end (a hook within a radius, common in extracted
-        centerlines) is trimmed: the cap moves to the last section before the hook.
-        Returns the kept (pos, rad, nrm, pid, where) and {section index: endpoint} for caps.
-        """
-        cap_pt = {}
-        if start_cap:
-            cap_pt[0] = int(pid[0])
-        if end_cap:
-            cap_pt[len(pos) - 1] = int(pid[-1])
-        keep = list(range(len(pos)))
-        while len(keep) > 1:
-            k = np.asarray(keep)
-            a, b = k[:-1], k[1:]
-            sin = np.sqrt(np.clip(1 - np.einsum("ij,ij->i", nrm[a], nrm[b]) ** 2, 0, 1))
-            gap_b = np.einsum("ij,ij->i", pos[b] - pos[a], nrm[b])     # A's centre behind B's plane
-            gap_a = np.einsum("ij,ij->i", pos[b] - pos[a], nrm[a])
-            bad = (gap_b <= margin * rad[a] * sin) | (gap_a <= margin * rad[b] * sin)
-            if not bad.any():
-                break
-            i = int(np.flatnonzero(bad)[0])
-            if i == len(a) - 1 and end_cap:      # hook at the end: the previous section is the cap
-                cap_pt[int(a[i])] = cap_pt.pop(int(b[i]))
-                keep.remove(int(b[i]))
-            elif i == 0 and start_cap:
-                cap_pt[int(b[i])] = cap_pt.pop(int(a[i]))
-                keep.remove(int(a[i]))
+    def untangle_with_ports(self, chain, pos, rad, nrm, jstart, jend, start_cap, end_cap):
+        """untangle_sections of a branch's sections between its ports (which stay): (kept
+        indices into pos, {kept position of a cap: True at the end})."""
+        V = np.concatenate(self.verts) if (jstart or jend) else None
+        ports = []
+        for on, j, nb, sign in ((jstart, chain[0], chain[1], 1.0), (jend, chain[-1], chain[-2], -1.0)):
+            if on:
+                sec, _, _, n = self.port[(int(j), int(nb))]
+                c = V[sec].mean(axis=0)
+                ports.append((c, float(np.linalg.norm(V[sec[4:]] - c, axis=1).mean()), sign * n))
             else:
-                keep.remove(int(b[i]) if i < len(a) - 1 or not end_cap else int(a[i]))
-        k = np.asarray(keep, dtype=np.int64)
-        caps = {int(np.flatnonzero(k == i)[0]): p for i, p in cap_pt.items() if i in keep}
-        return pos[k], rad[k], nrm[k], pid[k], where[k], caps
+                ports.append(None)
+        first, last = ports
+        P = np.r_[[first[0]] if first else np.zeros((0, 3)), pos, [last[0]] if last else np.zeros((0, 3))]
+        Rr = np.r_[[first[1]] if first else [], rad, [last[1]] if last else []]
+        N = np.r_[[first[2]] if first else np.zeros((0, 3)), nrm, [last[2]] if last else np.zeros((0, 3))]
+        fixed = np.zeros(len(P), bool)
+        fixed[0], fixed[-1] = bool(first), bool(last)
+        k, caps = untangle_sections(P, Rr, N, fixed, start_cap and not first, end_cap and not last)
+        off = 1 if first else 0
+        inner = (k >= off) & (k < off + len(pos))
+        pos_of = {int(v): i for i, v in enumerate(k[inner] - off)}
+        caps = {pos_of[int(k[i]) - off]: e for i, e in caps.items()}
+        return k[inner] - off, caps
 
     def build_branch(self, bid, chain, keep):
         sk = self.sk
@@ -380,10 +389,9 @@ class _Builder:
         s_sec = np.interp(where, np.arange(len(chain)), s_chain)
         near = np.abs(s_chain[None, :] - s_sec[:, None]) <= 2.0 * rad[:, None]
         rad_eff = np.maximum(rad, np.where(near, sk.radii[chain][None, :], 0.0).max(axis=1)) if len(rad) else rad
-        keep_ids = np.arange(len(pos))
-        _, _, _, kept, _, caps = self._untangle_sections(pos, rad_eff, nrm, keep_ids, where,
-                                                         sk.degree[start] == 1, sk.degree[end] == 1 and not loop)
-        caps = {i: int(pid[v]) for i, v in caps.items()}   # cap -> its endpoint (kept if a hook moved it)
+        kept, caps = self.untangle_with_ports(chain, pos, rad_eff, nrm, jstart, jend,
+                                              sk.degree[start] == 1, sk.degree[end] == 1 and not loop)
+        caps = {i: int(pid[-1] if v else pid[0]) for i, v in caps.items()}   # cap -> its endpoint
         pos, rad, nrm, pid, where = pos[kept], rad[kept], nrm[kept], pid[kept], where[kept]
         # start frame: the port's, else any direction normal to the first section
         if jstart:
@@ -422,7 +430,7 @@ class _Builder:
             uu = np.cos(ang) * us[i] + np.sin(ang) * np.cross(nrm[i], us[i])
             sec = self.section(pos[i], uu, np.cross(nrm[i], uu), rad[i])
             sections.append(sec)
-            self.sections.append((sec, nrm[i], pos[i]))
+            self.sections.append((sec, nrm[i], pos[i], int(pid[i])))
             if i in caps:
                 self.caps.append((sec, int(caps[i]), nrm[i], pos[i]))
         if loop:
@@ -441,7 +449,56 @@ class _Builder:
             k = int(np.clip(np.floor(0.5 * (at[i] + at[i + 1])), 0, len(chain) - 2))
             seg = self.edge_id.get((int(chain[k]), int(chain[k + 1])), -1)
             b_owner = owner[i + 1] if sk.degree[owner[i + 1]] < 3 else owner[i]
+            port = ((start, int(chain[1])) if i == 0 and sec0 is not None else
+                    (end, int(chain[-2])) if i == len(secs) - 2 and jend else (-1, -1))
+            self.where = (1, *port, int(owner[i]), int(owner[i + 1]))
             self.connect(secs[i], secs[i + 1], int(b_owner), seg, bid)
+
+
+def untangle_sections(pos, rad, nrm, fixed, start_cap, end_cap, margin=1.05):
+    """Drop cross-sections whose plane cuts the neighbouring section's disc.
+
+    pos, nrm: (n, 3) centres and unit normals; rad: (n,) disc radii; fixed: (n,) bool, entries
+    that stay (the ports at junction ends); start_cap / end_cap: the first / last entry is an
+    endpoint's cap. Two consecutive sections A, B are apart if A's disc lies behind B's plane
+    and B's in front of A's. Of a tangled pair the downstream one goes, unless the upstream one
+    has already cost two (a section tilted against its branch would otherwise eat the rest of
+    it); a cap that would go (a hook at a kinked skeleton end) moves to its neighbour instead.
+    Pairs of which neither can go are left to the block check.
+    Returns (kept indices (k,) into the entries, {kept position of a cap: True at the end /
+    False at the start}).
+    """
+    keep = list(range(len(pos)))
+    cap = {"start": 0 if start_cap else None, "end": len(pos) - 1 if end_cap else None}
+    stuck, hits = set(), {}
+    while len(keep) > 1:
+        k = np.asarray(keep)
+        a, b = k[:-1], k[1:]
+        sin = np.sqrt(np.clip(1 - np.einsum("ij,ij->i", nrm[a], nrm[b]) ** 2, 0, 1))
+        gap_b = np.einsum("ij,ij->i", pos[b] - pos[a], nrm[b])     # A's centre behind B's plane
+        gap_a = np.einsum("ij,ij->i", pos[b] - pos[a], nrm[a])
+        bad = (gap_b <= margin * rad[a] * sin) | (gap_a <= margin * rad[b] * sin)
+        bad &= ~np.isin(a, list(stuck))
+        if not bad.any():
+            break
+        i = int(np.flatnonzero(bad)[0])
+        x, y = int(a[i]), int(b[i])
+        # the downstream one goes, unless x already cost two of them: then x is the culprit
+        order = ((x, y), (y, x)) if hits.get(x, 0) >= 2 else ((y, x), (x, y))
+        for go, stay in order:
+            role = next((r for r, c in cap.items() if c == go), None)
+            if fixed[go] or (role is not None and (fixed[stay] or stay in cap.values())):
+                continue
+            if role is not None:
+                cap[role] = stay                         # a hook: the neighbour becomes the cap
+            keep.remove(go)
+            hits[stay] = hits.get(stay, 0) + 1
+            break
+        else:
+            stuck.add(int(a[i]))
+    k = np.asarray(keep, dtype=np.int64)
+    caps = {int(np.flatnonzero(k == c)[0]): r == "end" for r, c in cap.items() if c is not None}
+    return k, caps
 
 
 def _chain_length(sk, chain):
@@ -535,17 +592,33 @@ def _project_plane(surface, x, normal, origin, tol=1e-10, max_iter=50, max_step=
 def build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = None, **options) -> BlockStructure:
     """Coarse conforming hex blocks of a skeleton; see _build_block_structure for the options.
 
-    Thin branches first get nested ports (a ring of the branch's own size inside the cube face);
-    where that gives an invalid structure, the plain ports are used instead.
+    Where the construction gives inverted blocks or a cross-section that misses the surface,
+    it is adapted there and repeated (blocks.adapt: sections dropped, ports turned or made
+    plain, cubes shrunk), up to MAX_ATTEMPTS times; info["adaptations"] lists what changed.
+    With validate=False the first construction is returned as it is.
     """
-    if options.get("nested_ports", False) and options.get("validate", True):
+    if not options.get("validate", True):
+        return _build_block_structure(skeleton, surface, **options)
+    options = {**options, "validate": False}
+    ad, skips = Adaptations(), {}
+    for _ in range(MAX_ATTEMPTS):
         try:
-            return _build_block_structure(skeleton, surface, **options)
-        except BlockStructureError as exc:
-            if "inverted" not in str(exc) and "volume" not in str(exc):
+            bs = _build_block_structure(skeleton, surface, adapt=ad, **options)
+        except SectionMissError as exc:
+            if exc.point < 0 or exc.point in ad.skip:
                 raise
-        options = {**options, "nested_ports": False}
-    return _build_block_structure(skeleton, surface, **options)
+            ad = replace(ad, skip=ad.skip | {exc.point}, log=ad.log + (f"section at {exc.point} missed the wall",))
+            continue
+        bad = bad_blocks(bs)
+        if not len(bad):
+            break
+        new = next_adaptations(ad, bs.info["provenance"], bad, bs.info["builder_degree"], skips,
+                               options.get("nested_ports", False))
+        if new is None:
+            break
+        ad = new
+    bs.info["adaptations"] = list(ad.log)
+    return bs.validate()
 
 
 #: settings of the curved placement (builder option curved_placement={} uses these; measured
@@ -561,7 +634,8 @@ def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None =
                           min_angle: float = BlockOptions.min_angle,
                           optimise: bool = True, junction_spacing: float = 0.05,
                           slide_corners: bool = False, nested_ports: bool = False,
-                          merge_clusters: bool = True, curved_placement: dict | None = None) -> BlockStructure:
+                          merge_clusters: bool = True, curved_placement: dict | None = None,
+                          adapt: Adaptations | None = None) -> BlockStructure:
     """Coarse conforming hex blocks of a skeleton.
 
     skeleton: validated Skeleton (junctions of 3..6 branches, cycles allowed).
@@ -612,7 +686,7 @@ def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None =
     if junction_spacing > 0 and len(skeleton.junctions):
         skeleton, o2 = subdivide_junction_edges(skeleton, junction_spacing)
         origin = origin[o2]
-    B = _Builder(skeleton, core_ratio, min_spacing, separation)
+    B = _Builder(skeleton, core_ratio, min_spacing, separation, adapt)
     B.surface = surface if project else None
     B.nested = nested_ports
     B.origin = origin
@@ -638,6 +712,7 @@ def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None =
     glue = [c for c, k in zip(oriented, keeps)
             if len(k) == 0 and sk.degree[c[0]] >= 3 and sk.degree[c[-1]] >= 3 and c[0] != c[-1]]
     sizes = B.junction_sizes([(int(c[0]), int(c[-1])) for c in glue])
+    sizes = {j: s * B.adapt.size_scale(j) for j, s in sizes.items()}
     keeps = [B.kept_points(c, sizes) for c in oriented]
     glue = [c for c, k in zip(oriented, keeps)
             if len(k) == 0 and sk.degree[c[0]] >= 3 and sk.degree[c[-1]] >= 3 and c[0] != c[-1]
@@ -701,6 +776,7 @@ def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None =
     bs = BlockStructure(V, blocks, bfaces, ids, tuple(names), origin[np.asarray(B.bpoint)], seg_user[seg],
                         np.asarray(B.bbranch), endpoint_of_boundary,
                         info={"block_axis_kind": kinds, "junction_size": sizes,
+                              "provenance": np.asarray(B.bwhere, np.int64).reshape(-1, 5), "builder_degree": sk.degree,
                               "kept_points": [c[k].tolist() for c, k in zip(oriented, keeps)]})
     if project and surface is not None:
         _project_wall(bs, B, surface)
@@ -745,9 +821,11 @@ def _project_wall(bs: BlockStructure, B: _Builder, surface: ImplicitSurface):
     wall = bs.wall_vertex
     nrm = np.zeros((len(V), 3))
     org = np.zeros((len(V), 3))
-    for sec, n, c in B.sections:
+    owner = -np.ones(len(V), np.int64)
+    for sec, n, c, p in B.sections:
         nrm[sec[4:]] = n
         org[sec[4:]] = c
+        owner[sec[4:]] = p
     plain = wall & (np.linalg.norm(nrm, axis=1) < 1e-9)
     con = np.flatnonzero(wall & ~plain)
     n_con = _unit(nrm[con])
@@ -760,9 +838,9 @@ def _project_wall(bs: BlockStructure, B: _Builder, surface: ImplicitSurface):
     if not ok.all():
         v = con[np.flatnonzero(~ok)[0]]
         b = np.flatnonzero((bs.blocks == v).any(1))[0]
-        raise BlockStructureError(
-            f"a cross-section near skeleton point {bs.block_point[b]} does not meet the surface in its plane "
-            "(is the radius there far from the vessel's?)")
+        raise SectionMissError(
+            f"a cross-section near skeleton point {bs.block_point[b]} does not meet the vessel wall in its plane "
+            "(the radius there is far from the surface's, or the skeleton kinks there)", owner[v])
     V[con] = x
     idx = np.flatnonzero(plain)
     if idx.size:

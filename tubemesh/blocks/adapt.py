@@ -1,0 +1,111 @@
+"""Adapt the block construction where it fails, instead of refusing the skeleton.
+
+The builder places junction cubes, ports and cross-sections by fixed rules. On real and random
+skeletons those rules sometimes give inverted blocks (a first cross-section tilted against its
+port, a cube too big for a kinked branch) or a cross-section whose plane misses the surface.
+Such failures are local, so the remedy is local too: the blocks that fail name the junction,
+port or cross-sections they come from (the builder's per-block provenance), and the next
+attempt changes only those:
+
+* a block between two cross-sections, or between a port and the first section of its branch:
+  that section is dropped (the branch's next point takes it), up to MAX_SKIPS per branch end;
+* a block of a junction cube or port (or a port whose sections are used up): the port is
+  turned fully towards its branch, then the junction's ports are made plain, then the cube is
+  shrunk (SIZE_STEPS);
+* a cross-section that misses the surface in its plane is dropped.
+
+Attempts stop at the first structure without an inverted block, or when no change is left; the
+last error is then raised with what was tried.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .structure import BlockStructureError
+
+#: cube size factors tried, in turn, at a junction whose blocks stay inverted
+SIZE_STEPS = (0.8, 0.62, 0.48)
+#: cross-sections dropped at most per failing location before the junction is adapted instead
+MAX_SKIPS = 3
+#: attempts of one build (each a whole construction: ~0.1-1 s)
+MAX_ATTEMPTS = 10
+
+
+@dataclass(frozen=True)
+class Adaptations:
+    """Changes to the construction rules, keyed by point ids of the builder's skeleton.
+
+    skip: points that get no cross-section; tilt: (junction, first branch point) -> fraction of
+    the port normal turned towards the branch (JunctionGeometry.tilt otherwise); plain_ports:
+    junctions whose thin branches get plain, not nested, ports; size_step: junction -> index
+    into SIZE_STEPS (cube size factor); log: what was changed, for the report.
+    """
+
+    skip: frozenset = frozenset()
+    tilt: dict = field(default_factory=dict)
+    plain_ports: frozenset = frozenset()
+    size_step: dict = field(default_factory=dict)
+    log: tuple = ()
+
+    def size_scale(self, junction: int) -> float:
+        k = self.size_step.get(int(junction))
+        return 1.0 if k is None else SIZE_STEPS[k]
+
+
+class SectionMissError(BlockStructureError):
+    """A cross-section's ring does not meet the surface in its plane; point: the builder's
+    skeleton point of the section."""
+
+    def __init__(self, message, point):
+        super().__init__(message)
+        self.point = int(point)
+
+
+def bad_blocks(bs, tol: float = 1e-12) -> np.ndarray:
+    """Indices of blocks that validate() would refuse for their shape: a corner scaled Jacobian
+    <= 0 or a volume <= tol * (extent)^3."""
+    scale = np.ptp(bs.vertices, axis=0).max()
+    return np.flatnonzero((bs.corner_scaled_jacobian() <= 0) | (bs.block_volumes() <= tol * scale ** 3))
+
+
+def _adapt_junction(ad: Adaptations, x: int, port: int, has_nested: bool) -> Adaptations | None:
+    """The next change at junction x (port: first point of the failing branch, -1 for the cube):
+    full tilt of the port, plain ports, then smaller cubes; None when all are used."""
+    if port >= 0 and ad.tilt.get((x, port), 0.0) < 1.0:
+        return replace(ad, tilt={**ad.tilt, (x, port): 1.0}, log=ad.log + (f"port {x}->{port} turned",))
+    if has_nested and x not in ad.plain_ports:
+        return replace(ad, plain_ports=ad.plain_ports | {x}, log=ad.log + (f"junction {x} plain ports",))
+    k = ad.size_step.get(x, -1) + 1
+    if k < len(SIZE_STEPS):
+        return replace(ad, size_step={**ad.size_step, x: k}, log=ad.log + (f"junction {x} cube x{SIZE_STEPS[k]}",))
+    return None
+
+
+def next_adaptations(ad: Adaptations, provenance: np.ndarray, bad: np.ndarray, degree: np.ndarray,
+                     skips: dict, has_nested: bool) -> Adaptations | None:
+    """Adaptations for the next attempt, from the failing blocks, or None if nothing is left.
+
+    provenance: (nb, 5) int per block, the builder's (kind, junction, port, a, b): kind 0 a block
+    of junction's cube (port: the first point of the branch whose port it belongs to, or -1),
+    kind 1 a block between the sections of points a and b (a junction id for a port section;
+    junction/port: the port it touches, or -1). bad: failing block ids; degree: (n_points,) of
+    the builder's skeleton; skips: {location: sections dropped there}, updated in place.
+    Each failing location changes once per attempt.
+    """
+    new, changed = ad, False
+    for kind, j, port, a, b in sorted({tuple(map(int, provenance[i])) for i in bad}):
+        step = None
+        if kind == 1:
+            # between two sections: drop one that is not a cap (a port section stays)
+            key = j if j >= 0 else a
+            drop = [p for p in (b, a) if degree[p] == 2 and p not in new.skip]
+            if drop and skips.get(key, 0) < MAX_SKIPS:
+                skips[key] = skips.get(key, 0) + 1
+                step = replace(new, skip=new.skip | {drop[0]}, log=new.log + (f"section at {drop[0]} dropped",))
+        if step is None and j >= 0:
+            step = _adapt_junction(new, j, port, has_nested)
+        if step is not None:
+            new, changed = step, True
+    return new if changed else None
