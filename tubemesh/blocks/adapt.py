@@ -29,8 +29,11 @@ from .structure import BlockStructureError
 SIZE_STEPS = (0.8, 0.62, 0.48)
 #: cross-sections dropped at most per failing location before the junction is adapted instead
 MAX_SKIPS = 3
+#: small-angle thresholds (degrees, blocks.topology.split_small_angles) tried in turn at a
+#: junction whose cube is used up: its branches are then split where their tubes separate (or not)
+ANGLE_STEPS = (40.0, 80.0, 25.0)
 #: attempts of one build (each a whole construction: ~0.1-1 s)
-MAX_ATTEMPTS = 10
+MAX_ATTEMPTS = 16
 
 
 @dataclass(frozen=True)
@@ -40,13 +43,16 @@ class Adaptations:
     skip: points that get no cross-section; tilt: (junction, first branch point) -> fraction of
     the port normal turned towards the branch (JunctionGeometry.tilt otherwise); plain_ports:
     junctions whose thin branches get plain, not nested, ports; size_step: junction -> index
-    into SIZE_STEPS (cube size factor); log: what was changed, for the report.
+    into SIZE_STEPS (cube size factor); min_angle: junction of the *user's* skeleton -> index
+    into ANGLE_STEPS (its small-angle threshold; changes the builder's skeleton, so the other
+    changes start afresh); log: what was changed, for the report.
     """
 
     skip: frozenset = frozenset()
     tilt: dict = field(default_factory=dict)
     plain_ports: frozenset = frozenset()
     size_step: dict = field(default_factory=dict)
+    min_angle: dict = field(default_factory=dict)
     log: tuple = ()
 
     def size_scale(self, junction: int) -> float:
@@ -83,16 +89,27 @@ def _adapt_junction(ad: Adaptations, x: int, port: int, has_nested: bool) -> Ada
     return None
 
 
+def _next_angle(ad: Adaptations, user_junction: int) -> Adaptations | None:
+    """A fresh start with the next small-angle threshold at a user junction, or None."""
+    k = ad.min_angle.get(user_junction, -1) + 1
+    if k >= len(ANGLE_STEPS):
+        return None
+    return Adaptations(min_angle={**ad.min_angle, user_junction: k},
+                       log=ad.log + (f"junction at skeleton point {user_junction}: min angle {ANGLE_STEPS[k]:g}",))
+
+
 def next_adaptations(ad: Adaptations, provenance: np.ndarray, bad: np.ndarray, degree: np.ndarray,
-                     skips: dict, has_nested: bool) -> Adaptations | None:
+                     skips: dict, has_nested: bool, origin: np.ndarray) -> Adaptations | None:
     """Adaptations for the next attempt, from the failing blocks, or None if nothing is left.
 
     provenance: (nb, 5) int per block, the builder's (kind, junction, port, a, b): kind 0 a block
     of junction's cube (port: the first point of the branch whose port it belongs to, or -1),
     kind 1 a block between the sections of points a and b (a junction id for a port section;
     junction/port: the port it touches, or -1). bad: failing block ids; degree: (n_points,) of
-    the builder's skeleton; skips: {location: sections dropped there}, updated in place.
-    Each failing location changes once per attempt.
+    the builder's skeleton; skips: {location: sections dropped there}, updated in place (and
+    cleared on a new threshold); origin: (n_points,) user point of each builder point.
+    Each failing location changes once per attempt; a junction with nothing left to change gets
+    the next small-angle threshold (alone: that attempt starts afresh).
     """
     new, changed = ad, False
     for kind, j, port, a, b in sorted({tuple(map(int, provenance[i])) for i in bad}):
@@ -106,6 +123,11 @@ def next_adaptations(ad: Adaptations, provenance: np.ndarray, bad: np.ndarray, d
                 step = replace(new, skip=new.skip | {drop[0]}, log=new.log + (f"section at {drop[0]} dropped",))
         if step is None and j >= 0:
             step = _adapt_junction(new, j, port, has_nested)
+            if step is None:
+                fresh = _next_angle(ad, int(origin[j]))
+                if fresh is not None:
+                    skips.clear()
+                    return fresh
         if step is not None:
             new, changed = step, True
     return new if changed else None

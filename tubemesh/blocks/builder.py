@@ -25,7 +25,7 @@ import numpy as np
 from ..options import BlockOptions
 from ..skeleton import Skeleton
 from ..surface import ImplicitSurface, ProjectionError, ray_to_surface
-from .adapt import MAX_ATTEMPTS, Adaptations, SectionMissError, bad_blocks, next_adaptations
+from .adapt import ANGLE_STEPS, MAX_ATTEMPTS, Adaptations, SectionMissError, bad_blocks, next_adaptations
 from .junction import SQUARE, JunctionGeometry, face_frame, orient_cube
 from .smoothing import laplacian_smooth, optimise_vertices
 from .structure import FACES, BlockStructure, BlockStructureError
@@ -613,7 +613,7 @@ def build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = 
         if not len(bad):
             break
         new = next_adaptations(ad, bs.info["provenance"], bad, bs.info["builder_degree"], skips,
-                               options.get("nested_ports", False))
+                               options.get("nested_ports", False), bs.info["builder_origin"])
         if new is None:
             break
         ad = new
@@ -678,8 +678,9 @@ def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None =
             "skeleton.components() separately")
     user = skeleton
     origin = np.arange(user.n_points)
-    if min_angle > 0 and len(user.junctions):
-        skeleton, origin = split_small_angles(user, min_angle, separation)
+    per_junction = {j: ANGLE_STEPS[k] for j, k in adapt.min_angle.items()} if adapt else {}
+    if (min_angle > 0 or per_junction) and len(user.junctions):
+        skeleton, origin = split_small_angles(user, min_angle, separation, per_junction=per_junction)
     if merge_clusters and len(skeleton.junctions) >= 3:
         skeleton, o3 = merge_junction_clusters(skeleton, separation=separation, names=origin)
         origin = origin[o3]
@@ -777,6 +778,7 @@ def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None =
                         np.asarray(B.bbranch), endpoint_of_boundary,
                         info={"block_axis_kind": kinds, "junction_size": sizes,
                               "provenance": np.asarray(B.bwhere, np.int64).reshape(-1, 5), "builder_degree": sk.degree,
+                              "builder_origin": origin,
                               "kept_points": [c[k].tolist() for c, k in zip(oriented, keeps)]})
     if project and surface is not None:
         _project_wall(bs, B, surface)

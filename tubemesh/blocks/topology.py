@@ -46,10 +46,12 @@ def _chains_at(sk: Skeleton, x: int):
 
 
 def split_small_angles(skeleton: Skeleton, min_angle: float = 60.0, separation: float = 1.05,
-                       max_rounds: int = 12):
+                       max_rounds: int = 12, per_junction: dict | None = None):
     """Move junctions of small-angle branch pairs downstream to where the tubes separate.
 
     min_angle: degrees; pairs of branches closer than this at a junction are split.
+    per_junction: {input junction point: degrees} overriding min_angle there (blocks.adapt
+        picks them where a junction's blocks fail).
     Returns (skeleton, origin): the new skeleton and, per new point, the index of the point of
     the input skeleton it came from (a moved junction maps to its original junction).
     """
@@ -75,7 +77,7 @@ def split_small_angles(skeleton: Skeleton, min_angle: float = 60.0, separation: 
             np.fill_diagonal(cos, -2)
             a, b = np.unravel_index(np.argmax(cos), cos.shape)
             angle = np.degrees(np.arccos(cos[a, b]))
-            if angle >= min_angle:
+            if angle >= (per_junction or {}).get(int(origin[x]), min_angle):
                 continue
             ca, Pa, Ra, sa = data[a]
             cb, Pb, Rb, sb = data[b]
