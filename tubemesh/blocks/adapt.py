@@ -19,6 +19,7 @@ last error is then raised with what was tried.
 """
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -131,3 +132,22 @@ def next_adaptations(ad: Adaptations, provenance: np.ndarray, bad: np.ndarray, d
         if step is not None:
             new, changed = step, True
     return new if changed else None
+
+
+def refusal_message(bs, bad: np.ndarray, ad: Adaptations) -> str:
+    """One line for a structure whose blocks still fold after the adaptations: where (the user's
+    skeleton point of the worst block, and whether it is a junction), how badly, what was tried,
+    and what in the skeleton to change."""
+    sj = bs.corner_scaled_jacobian()
+    worst = int(bad[np.argmin(sj[bad])])
+    kind = int(bs.info["provenance"][worst, 0]) if "provenance" in bs.info else 1
+    where = (f"at the junction at skeleton point {bs.block_point[worst]}" if kind == 0
+             else f"near skeleton point {bs.block_point[worst]}")
+    tried = Counter(entry.split(" ")[0] if not entry.startswith("junction at") else "angle" for entry in ad.log)
+    parts = [f"{tried['section']} cross-sections dropped" if tried["section"] else "",
+             f"{tried['port'] + tried['junction']} junction ports or cubes changed" if tried["port"] + tried["junction"] else "",
+             f"{tried['angle']} small-angle thresholds tried" if tried["angle"] else ""]
+    parts = ", ".join(p for p in parts if p) or "nothing left to change there"
+    return (f"the hex blocks fold {where} ({len(bad)} blocks inverted, worst scaled Jacobian {sj[worst]:.2g}) "
+            f"even after adapting the construction ({parts}): the skeleton bends, kinks or changes radius "
+            "sharply there, or branches leave a junction almost together; smooth or resample the skeleton there")

@@ -25,11 +25,25 @@ import numpy as np
 from ..options import BlockOptions
 from ..skeleton import Skeleton
 from ..surface import ImplicitSurface, ProjectionError, ray_to_surface
-from .adapt import ANGLE_STEPS, MAX_ATTEMPTS, Adaptations, SectionMissError, bad_blocks, next_adaptations
+from .adapt import (
+    ANGLE_STEPS,
+    MAX_ATTEMPTS,
+    Adaptations,
+    SectionMissError,
+    bad_blocks,
+    next_adaptations,
+    refusal_message,
+)
 from .junction import SQUARE, JunctionGeometry, face_frame, orient_cube
 from .smoothing import laplacian_smooth, optimise_vertices
 from .structure import FACES, BlockStructure, BlockStructureError
-from .topology import cube_sizes, merge_junction_clusters, split_small_angles, subdivide_junction_edges
+from .topology import (
+    cube_sizes,
+    merge_junction_clusters,
+    overlapping_branches,
+    split_small_angles,
+    subdivide_junction_edges,
+)
 
 _UNIT = SQUARE / np.sqrt(2.0)          # (4, 2) unit diagonals
 _MIRROR_I = np.array([1, 0, 3, 2, 5, 4, 7, 6])
@@ -618,6 +632,8 @@ def build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = 
             break
         ad = new
     bs.info["adaptations"] = list(ad.log)
+    if len(bad):
+        raise BlockStructureError(refusal_message(bs, bad, ad))
     return bs.validate()
 
 
@@ -684,6 +700,13 @@ def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None =
     if merge_clusters and len(skeleton.junctions) >= 3:
         skeleton, o3 = merge_junction_clusters(skeleton, separation=separation, names=origin)
         origin = origin[o3]
+    clash = overlapping_branches(skeleton)
+    if clash is not None:
+        a, b = origin[list(clash)]
+        raise BlockStructureError(
+            f"the vessels at skeleton points {a} and {b} overlap away from any junction (their tubes "
+            "intersect), so the surface joins what the skeleton keeps apart: is the input a vessel tree? "
+            "Move the branches apart, or join them with a junction")
     if junction_spacing > 0 and len(skeleton.junctions):
         skeleton, o2 = subdivide_junction_edges(skeleton, junction_spacing)
         origin = origin[o2]

@@ -462,3 +462,40 @@ def _merge(sk: Skeleton, chains, short, bad, names, max_degree, radius_rule):
     renum = -np.ones(len(pts), np.int64)
     renum[keep] = np.arange(keep.sum())
     return Skeleton(pts[keep], rad[keep], renum[e], name=sk.name), org[keep]
+
+
+#: overlapping_branches: tubes closer than this fraction of r_p + r_q (centre to centre) overlap
+OVERLAP_FRACTION = 0.8
+#: ... unless both points lie within this many (r_p + r_q), plus 1.5 junction radii, of one
+#: junction, where branches leaving it at a small angle still share their tube
+OVERLAP_NEAR_JUNCTION = 3.0
+
+
+def overlapping_branches(sk: Skeleton):
+    """The first pair of points (ids in sk) of different branches whose tubes overlap away from
+    the junctions (the surface of such a skeleton joins vessels the skeleton keeps apart, so
+    no mesh of it has the skeleton's topology), or None.
+
+    Junction points are not tested; pairs within OVERLAP_NEAR_JUNCTION of a common junction are
+    exempt (fused small-angle branches; the builder splits them).
+    """
+    label = -np.ones(sk.n_points, np.int64)
+    for k, c in enumerate(sk.branches):
+        label[c[1:-1]] = k
+        label[c[[0, -1]][sk.degree[c[[0, -1]]] < 3]] = k
+    P, R = sk.points, sk.radii
+    pairs = cKDTree(P).query_pairs(2.0 * OVERLAP_FRACTION * R.max(), output_type="ndarray")
+    if not len(pairs):
+        return None
+    a, b = pairs[:, 0], pairs[:, 1]
+    rs = R[a] + R[b]
+    hit = (label[a] >= 0) & (label[b] >= 0) & (label[a] != label[b])
+    hit &= np.linalg.norm(P[a] - P[b], axis=1) < OVERLAP_FRACTION * rs
+    a, b, rs = a[hit], b[hit], rs[hit]
+    J = sk.junctions
+    if len(a) and len(J):
+        reach = OVERLAP_NEAR_JUNCTION * rs[:, None] + 1.5 * R[J][None]
+        near = ((np.linalg.norm(P[a][:, None] - P[J][None], axis=2) < reach)
+                & (np.linalg.norm(P[b][:, None] - P[J][None], axis=2) < reach)).any(axis=1)
+        a, b = a[~near], b[~near]
+    return (int(a[0]), int(b[0])) if len(a) else None

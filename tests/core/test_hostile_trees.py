@@ -1,0 +1,60 @@
+"""Hostile random trees (tests/core/hostile_trees.py) and the adaptive block construction."""
+import numpy as np
+import pytest
+
+from tubemesh.blocks import BlockStructureError
+from tubemesh.blocks.builder import untangle_sections
+from tubemesh.frame import LocalFrame
+from tubemesh.pipeline import block_structure
+
+from .hostile_trees import TIERS, hostile_tree
+
+#: trees per tier drawn by the property test (seeds 0..N-1)
+TREES_PER_TIER = 8
+#: share of each tier's trees that must get a valid block structure. Measured on seeds 0-7
+#: with the adaptive construction: 8, 8, 7 and 7 of 8 (before it: 8, 7, 5, 6); the floor lets
+#: one more tree per tier be refused
+VALID_FLOOR = {"mild": 7 / 8, "moderate": 6 / 8, "hostile": 5 / 8, "near-colliding": 5 / 8}
+
+
+@pytest.mark.parametrize("tier", list(TIERS))
+def test_trees_are_seeded_valid_skeletons_of_their_tier(tier):
+    t = TIERS[tier]
+    a, b = hostile_tree(3, tier), hostile_tree(3, tier)
+    assert np.array_equal(a.points, b.points) and np.array_equal(a.edges, b.edges)
+    c = hostile_tree(4, tier)
+    assert c.n_points != a.n_points or not np.allclose(c.points, a.points)
+    trees = [hostile_tree(s, tier) for s in range(6)]
+    assert all(sk.n_components == 1 and sk.n_cycles == 0 for sk in trees)
+    assert max(int(sk.degree.max()) for sk in trees) <= t.max_degree
+    assert sum(len(sk.junctions) for sk in trees) >= 6          # trees, not tubes
+
+
+def test_untangle_drops_the_tilted_section_not_the_rest_of_the_branch():
+    """A section tilted against its branch cuts the discs of all its downstream neighbours;
+    it goes, not they (a real side branch lost all but one section that way)."""
+    x = np.arange(8.0)
+    pos = np.c_[x, 0 * x, 0 * x]
+    nrm = np.tile([1.0, 0, 0], (8, 1))
+    nrm[2] = [np.cos(1.3), np.sin(1.3), 0]
+    keep, caps = untangle_sections(pos, np.full(8, 1.0), nrm, np.zeros(8, bool), True, True)
+    assert 2 not in keep.tolist() and len(keep) >= 6
+    assert caps == {0: False, len(keep) - 1: True}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("tier", list(TIERS))
+def test_hostile_trees_get_blocks_or_a_named_refusal(tier):
+    valid = 0
+    for seed in range(TREES_PER_TIER):
+        sk = hostile_tree(seed, tier)
+        try:
+            bs = block_structure(LocalFrame.of(sk).skeleton(sk))
+        except BlockStructureError as exc:
+            msg = str(exc)
+            assert "skeleton point" in msg and "\n" not in msg, msg
+            continue
+        valid += 1
+        assert bs.corner_scaled_jacobian().min() > 0
+        assert len(bs.boundary_names) == 1 + len(sk.endpoints)
+    assert valid >= VALID_FLOOR[tier] * TREES_PER_TIER, f"{tier}: {valid} of {TREES_PER_TIER} valid"
