@@ -147,6 +147,9 @@ def main(argv=None):
         print(f"\n{label} outcomes other than valid, all tiers:")
         for k, n in kinds.most_common():
             print(f"  {n:3d}  {k}")
+        for tier, r in res.items():
+            for seed, outcome, detail in r["examples"]:
+                print(f"    {tier} seed {seed}: {outcome}: {detail[:160]}")
 
 
 if __name__ == "__main__":

@@ -171,7 +171,8 @@ class BlockOptions(_Spec):
                                 "kept point get no cross-section (0 keeps every point; endpoints are always kept)",
                                 lo=0.0, vtk="MinSpacing", cli="--min-spacing")
     min_angle: float = option(60.0, "degrees; two branches leaving a junction at a smaller angle get their "
-                              "junction moved to where their tubes separate", lo=0.0, hi=180.0, hi_open=True,
+                              "junction moved to where their tubes separate (a junction whose blocks fold tries "
+                              "other angles by itself)", lo=0.0, hi=180.0, hi_open=True,
                               vtk="MinAngle", cli="--min-angle")
     inlet: Optional[int] = option(None, "skeleton endpoint that is the inlet (BoundaryId 1; automatic: the "
                                   "endpoint with the largest radius)", lo=0, integer=True,

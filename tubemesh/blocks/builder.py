@@ -59,6 +59,9 @@ NESTED_PORT_SETBACK = 0.15
 OPTIMISE_NEAR_JUNCTION = 3.0
 #: the vertices of blocks whose corner scaled Jacobian is below this are optimised too, wherever they are
 POOR_BLOCK_SJ = 0.35
+#: valid block structures with a corner scaled Jacobian below this are adapted further (blocks.adapt):
+#: the curved mesh of such thin corners often folds (the SynthAorta cases are all above 0.3)
+ADAPT_BELOW = 0.15
 #: a cross-section dropped by blocks.adapt takes the points within this many radii (arc length) with it
 SKIP_REACH = 0.5
 
@@ -608,13 +611,15 @@ def build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = 
 
     Where the construction gives inverted blocks or a cross-section that misses the surface,
     it is adapted there and repeated (blocks.adapt: sections dropped, ports turned or made
-    plain, cubes shrunk), up to MAX_ATTEMPTS times; info["adaptations"] lists what changed.
+    plain, cubes shrunk, other small-angle thresholds), up to MAX_ATTEMPTS times; so is a valid
+    structure whose corner scaled Jacobian is below ADAPT_BELOW somewhere (the best one is
+    kept). info["adaptations"] lists what changed.
     With validate=False the first construction is returned as it is.
     """
     if not options.get("validate", True):
         return _build_block_structure(skeleton, surface, **options)
     options = {**options, "validate": False}
-    ad, skips = Adaptations(), {}
+    ad, skips, best, bs = Adaptations(), {}, None, None
     for _ in range(MAX_ATTEMPTS):
         try:
             bs = _build_block_structure(skeleton, surface, adapt=ad, **options)
@@ -622,15 +627,26 @@ def build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = 
             if exc.point < 0 or exc.point in ad.skip:
                 raise
             ad = replace(ad, skip=ad.skip | {exc.point}, log=ad.log + (f"section at {exc.point} missed the wall",))
+            miss, bs = exc, None
             continue
         bad = bad_blocks(bs)
         if not len(bad):
-            break
+            sj = bs.corner_scaled_jacobian()
+            if best is None or sj.min() > best[0]:
+                best = (sj.min(), bs, ad)
+            if sj.min() >= ADAPT_BELOW:
+                break
+            bad = np.flatnonzero(sj < ADAPT_BELOW)    # valid but poor: the curved mesh may fold there
         new = next_adaptations(ad, bs.info["provenance"], bad, bs.info["builder_degree"], skips,
                                options.get("nested_ports", False), bs.info["builder_origin"])
         if new is None:
             break
         ad = new
+    if best is not None:
+        _, bs, ad = best
+        bad = bad[:0]
+    elif bs is None:
+        raise miss
     bs.info["adaptations"] = list(ad.log)
     if len(bad):
         raise BlockStructureError(refusal_message(bs, bad, ad))
