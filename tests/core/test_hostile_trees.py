@@ -11,10 +11,10 @@ from .hostile_trees import TIERS, hostile_tree
 
 #: trees per tier drawn by the property test (seeds 0..N-1)
 TREES_PER_TIER = 8
-#: share of each tier's trees that must get a valid block structure. Measured on seeds 0-7
-#: with the adaptive construction: 8, 8, 7 and 7 of 8 (before it: 8, 7, 5, 6); the floor lets
-#: one more tree per tier be refused
-VALID_FLOOR = {"mild": 7 / 8, "moderate": 6 / 8, "hostile": 5 / 8, "near-colliding": 5 / 8}
+#: share of each tier's trees that must get a valid block structure. Seeds 0-7 gave 8, 8, 8 and 7
+#: valid structures with the adaptive construction (before it, commit 2f2f6cd: 8, 7, 7 and 6);
+#: each floor lets one more tree of its tier be refused
+VALID_FLOOR = {"mild": 7 / 8, "moderate": 7 / 8, "hostile": 7 / 8, "near-colliding": 6 / 8}
 
 
 @pytest.mark.parametrize("tier", list(TIERS))
