@@ -85,10 +85,10 @@ def generator():
     return mod
 
 
-def run_tier(tier, trees, order, elements, verbose) -> dict:
+def run_tier(tier, trees, order, elements, verbose, first_seed=0) -> dict:
     hostile_tree = generator().hostile_tree
     counts, kinds, t0, examples = Counter(), Counter(), time.perf_counter(), []
-    for seed in range(trees):
+    for seed in range(first_seed, first_seed + trees):
         sk = hostile_tree(seed, tier)
         outcome, detail = run_tree(sk, order, elements)
         counts[outcome] += 1
@@ -113,7 +113,8 @@ def table(results: dict, label: str = "") -> list:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--trees", type=int, default=25, help="trees per tier (seeds 0..N-1)")
+    ap.add_argument("--trees", type=int, default=25, help="trees per tier (seeds S..S+N-1)")
+    ap.add_argument("--first-seed", type=int, default=0, help="S, the first seed")
     ap.add_argument("--tiers", default="mild,moderate,hostile,near-colliding")
     ap.add_argument("--order", type=int, default=2)
     ap.add_argument("--elements", type=int, default=1)
@@ -127,11 +128,13 @@ def main(argv=None):
         sys.path.insert(0, str(Path(a.tubemesh).resolve()))
     base = None
     if a.baseline:
-        cmd = [sys.executable, __file__, "--trees", str(a.trees), "--tiers", a.tiers, "--order", str(a.order),
+        cmd = [sys.executable, __file__, "--trees", str(a.trees), "--first-seed", str(a.first_seed),
+               "--tiers", a.tiers, "--order", str(a.order),
                "--elements", str(a.elements), "--tubemesh", a.baseline, "--json"]
         base = json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True).stdout.splitlines()[-1])
     import tubemesh
-    results = {t: run_tier(t, a.trees, a.order, a.elements, a.verbose and not a.json) for t in a.tiers.split(",")}
+    results = {t: run_tier(t, a.trees, a.order, a.elements, a.verbose and not a.json, a.first_seed)
+               for t in a.tiers.split(",")}
     if a.json:
         print(json.dumps(results))
         return

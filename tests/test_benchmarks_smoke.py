@@ -77,3 +77,13 @@ def test_vs_peers_surface_and_gmsh(tmp_path):
     assert g["status"] == "ok", g["status"]
     assert g["elements"] > 100 and g["inverted"] == 0
     assert g["volume"] == pytest.approx(vol, rel=1e-9)   # the tets fill exactly the STL polyhedron
+
+
+def test_hostile_trees_benchmark_classifies_one_tree(capsys):
+    """benchmarks/hostile_trees.py on one mild tree: meshed certified valid with the right
+    topology, and a refusal's numbers are counted as one kind."""
+    ht = _load("hostile_trees")
+    sk = ht.generator().hostile_tree(0, "mild")
+    assert ht.run_tree(sk, 2, 1) == ("valid", "")
+    assert ht.refusal_kind("block 12 near skeleton point 3 (scaled Jacobian -0.05)") == \
+        "block # near skeleton point # (scaled Jacobian #)"
