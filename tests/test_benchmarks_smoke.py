@@ -98,3 +98,13 @@ def test_real_cases_one_case_measures_topology_validity_and_wall_distance():
     assert row["found"] == (3, 1, 0) and row["certified"] and row["min_sj"] > 0.4
     assert row["in_beyond"] < 0.01 and row["out_beyond"] < 0.01
     assert 0.0 < row["out_median"] < 0.15 and row["in_p95"] < 0.5
+
+
+def test_hostile_trees_benchmark_classifies_one_tree(capsys):
+    """benchmarks/hostile_trees.py on one mild tree: meshed certified valid with the right
+    topology, and a refusal's numbers are counted as one kind."""
+    ht = _load("hostile_trees")
+    sk = ht.generator().hostile_tree(0, "mild")
+    assert ht.run_tree(sk, 2, 1) == ("valid", "")
+    assert ht.refusal_kind("block 12 near skeleton point 3 (scaled Jacobian -0.05)") == \
+        "block # near skeleton point # (scaled Jacobian #)"
