@@ -12,13 +12,14 @@ import json
 import sys
 import time
 
-COMMANDS = ("demo", "skeleton", "surface", "blocks", "mesh", "quality")
+COMMANDS = ("demo", "skeleton", "surface", "blocks", "mesh", "batch", "quality")
 
 EPILOG = """examples:
   tubemesh demo -o demo_out
   tubemesh skeleton vessel.stl -o skeleton.vtp
   tubemesh mesh skeleton.vtp -o mesh.vtu --order 3 --elements 2 --grading 0.5
   tubemesh quality mesh.vtu --strict
+  tubemesh batch 'cases/*.vtp' -o meshes --order 3 --workers 4
 """
 
 

@@ -59,10 +59,19 @@ def check_mesh_args(args) -> list:
 
 
 def run(args):
+    progress = Progress(args.quiet)
+    summary, code = mesh_summary(args, progress)
+    emit(summary, args.json)
+    return code
+
+
+def mesh_summary(args, progress) -> tuple:
+    """Mesh one skeleton as `tubemesh mesh` does (checks, stages, atomic write, warnings on stderr):
+    (summary dict, exit code 0 or 1). Bad input raises (InputError etc., exit 2 in main); a
+    ValidityError refusal is exit code 1 with the summary's "error"."""
     from ..intersections import self_intersections
     from ..mesher.core import ValidityError
     from ..quality import element_quality, validity_counts
-    progress = Progress(args.quiet)
     out = check_mesh_args(args)[0]
     sk = load_skeleton(args, progress)
     mesh_options = options_of(args, MeshOptions, MESH_CLI)
@@ -73,8 +82,7 @@ def run(args):
     except ValidityError as exc:
         # a refusal, not a usage error: the block and skeleton point, and nothing written
         Progress.warning(f"tubemesh mesh: {exc}")
-        emit({"output": None, "error": str(exc), "seconds": progress.seconds}, args.json)
-        return 1
+        return {"output": None, "error": str(exc), "seconds": progress.seconds}, 1
     mesh, bs, fallback = result.mesh, result.blocks, result.report
     if mesh.n_cells == 0:
         raise InputError(f"{args.skeleton}: the mesh has no elements; nothing written")
@@ -92,11 +100,10 @@ def run(args):
                "wall_self_intersections": crossings.count, **mesh.summary(),
                "optimisation": optimisation_summary(fallback), "fallback": fallback_summary(fallback),
                "seconds": progress.seconds}
-    emit(summary, args.json)
     report_warnings(fallback, q, crossings, progress)
     if failed:
         progress.warning(f"--strict: {out} not written")
-    return 1 if failed else 0
+    return summary, 1 if failed else 0
 
 
 def read_lumen(path, progress) -> tuple:
