@@ -186,8 +186,8 @@ def finished_rows(outdir) -> dict:
 # ------------------------------------------------------------------ the batch
 def mesh_many(inputs, outdir, client=None, workers=None, resume=False, report=None, **options) -> list:
     """Mesh every case of `inputs` (files, globs, manifests or case dicts, see expand_inputs) into
-    `outdir`; returns the rows (COLUMNS; status "ok" or "failed" with its reason), in input order,
-    also written to OUTDIR/summary.csv and summary.json.
+    `outdir` (created if missing); returns the rows (COLUMNS; status "ok" or "failed" with its
+    reason), in input order, also written to OUTDIR/summary.csv and summary.json.
 
     client: a dask.distributed Client (any scheduler); else workers > 1 starts a LocalCluster of
     that many one-thread worker processes; else (or without dask, see NO_DASK) the cases run one
@@ -196,6 +196,7 @@ def mesh_many(inputs, outdir, client=None, workers=None, resume=False, report=No
     options: `tubemesh mesh` options for every case (field names: order=2, elements=1, ...); a
     manifest's per-case options override them."""
     outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
     check_writable_dir(outdir, option=f"-o {outdir}")
     cases = expand_inputs(inputs)
     names = case_names(cases)

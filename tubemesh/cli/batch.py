@@ -80,7 +80,6 @@ def run(args):
         raise InputError(f"--workers must be an integer >= 1, got {args.workers}")
     options = mesh_options(args)
     outdir = Path(args.output)
-    outdir.mkdir(parents=True, exist_ok=True)
     client = client_of(args)
     try:
         rows = mesh_many(args.inputs, outdir, client=client, workers=args.workers, resume=args.resume,
