@@ -163,7 +163,7 @@ def test_plugin_ranges_come_from_the_spec():
 
 # --------------------------------------------------------------------------------------- CLI
 CLI = {"mesh": ["x.csv", "-o", "y.vtu"], "blocks": ["x.csv", "-o", "y.vtu"], "surface": ["x.csv", "-o", "y.vtp"],
-       "skeleton": ["x.stl", "-o", "y.vtp"], "demo": []}
+       "skeleton": ["x.stl", "-o", "y.vtp"], "demo": [], "batch": ["x.csv", "-o", "out"]}
 
 
 def _cli_options(command):
@@ -172,6 +172,7 @@ def _cli_options(command):
     from tubemesh.options import ReadOptions
     skeleton_based = [(ReadOptions, _common.READ_CLI), (SurfaceOptions, _common.SURFACE_CLI)]
     return {"mesh": skeleton_based + [(BlockOptions, _common.BLOCK_CLI), (MeshOptions, mesh.MESH_CLI)],
+            "batch": skeleton_based + [(BlockOptions, _common.BLOCK_CLI), (MeshOptions, mesh.MESH_CLI)],
             "blocks": skeleton_based + [(BlockOptions, _common.BLOCK_CLI)],
             "surface": skeleton_based + [(SurfaceOptions, ("sample_spacing",))],
             "skeleton": [(ReadOptions, _common.READ_CLI), (SkeletonOptions, skeleton.SKELETON_CLI)],

@@ -74,8 +74,8 @@ def read_manifest(path) -> list | None:
         except json.JSONDecodeError:
             return None                   # the case's reader says why
         data = data.get("cases") if isinstance(data, dict) else data
-        if not isinstance(data, list):
-            return None
+        if not isinstance(data, list) or not any(isinstance(row, dict) and "input" in row for row in data):
+            return None                   # not a manifest: a (bad) skeleton, its case says why
         rows = data
     for k, row in enumerate(rows, 1):
         if not isinstance(row, dict) or not row.get("input"):
