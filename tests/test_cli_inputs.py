@@ -68,7 +68,7 @@ def test_skeleton_strict_refuses_a_skeleton_that_fails_its_check(tmp_path):
     src = case_path("vessel_side_branch_sv", "model-2-70-deg.vtp")
     out = tmp_path / "sk.vtp"
     assert main(["skeleton", str(src), "-o", str(out), "-q", "--strict"]) == 1
-    assert not out.exists()                 # (without --strict it is written: real_cases' smoke test)
+    assert not out.exists()                 # (a run without --strict writes it: the other skeleton CLI tests)
 
 
 @pytest.mark.slow
