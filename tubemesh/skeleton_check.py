@@ -102,12 +102,13 @@ def _tube_samples(skeleton: Skeleton, step: float = CHORD_STEP) -> tuple:
     return pts, rad, edge, (t == 0) | (t == 1)
 
 
-def tube_excess(skeleton: Skeleton, points) -> np.ndarray:
+def tube_excess(skeleton: Skeleton, points, tube=None) -> np.ndarray:
     """(k,) float: how far each of points (k, 3) lies outside the tube of the skeleton's radii
     (distance to the nearest sampled tube point minus its radius), over that radius; <= 0
     inside. The nearest of NEAREST samples in the sense of the excess is used, so a point
-    beside a thick vessel is not judged by a thin branch that happens to be closer."""
-    samples, rad, _, _ = _tube_samples(skeleton)
+    beside a thick vessel is not judged by a thin branch that happens to be closer.
+    tube: the skeleton's _tube_samples if already computed."""
+    samples, rad, _, _ = _tube_samples(skeleton) if tube is None else tube
     k = min(NEAREST, len(samples))
     dist, idx = cKDTree(samples).query(np.asarray(points, float), k=k)
     dist, idx = dist.reshape(len(points), k), idx.reshape(len(points), k)
@@ -131,7 +132,8 @@ def check_skeleton(skeleton: Skeleton, vertices, faces, inside, distance, caps: 
 
     out_pts = off_surface(skeleton.points, skeleton.radii)
     out_pts[np.asarray(exempt, np.int64)] = False
-    samples, rad, edge, at_end = _tube_samples(skeleton)
+    tube = _tube_samples(skeleton)
+    samples, rad, edge, at_end = tube
     chord_out_s = off_surface(samples[~at_end], rad[~at_end])
     chord_out = np.zeros(len(skeleton.edges), bool)
     chord_out[np.unique(edge[~at_end][chord_out_s])] = True
@@ -141,7 +143,7 @@ def check_skeleton(skeleton: Skeleton, vertices, faces, inside, distance, caps: 
     corners = v[f]
     centroid = corners.mean(axis=1)
     area = 0.5 * np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1)
-    excess = tube_excess(skeleton, centroid)
+    excess = tube_excess(skeleton, centroid, tube)
     far = excess > UNCOVERED_RADII
     share = float(area[far].sum() / max(area.sum(), 1e-300))
     at = centroid[np.argmax(excess)] if far.any() else None
