@@ -220,6 +220,14 @@ def write_vtu_for_mfem(mesh, path):
 
 
 # ------------------------------------------------------------------ analysis / output
+def segment_distance(x, a, b):
+    """Distance of points x to segments a-b, all (..., 3) arrays broadcast together: (...)."""
+    ab = b - a
+    w = x - a
+    t = np.clip(np.sum(w * ab, axis=-1) / np.maximum(np.sum(ab * ab, axis=-1), 1e-300), 0.0, 1.0)
+    return np.linalg.norm(w - t[..., None] * ab, axis=-1)
+
+
 def fit_rate(x, y, last: int = 3) -> float:
     """Slope of log y against log x over the last `last` finite positive points (NaN if < 2)."""
     x, y = np.asarray(x, float), np.asarray(y, float)

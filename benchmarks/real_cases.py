@@ -42,6 +42,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 CASES = ROOT.parent / "shared" / "cases"
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from _common import print_table, segment_distance  # noqa: E402
 
 #: (name, input file, kind, (ends, junctions, cycles) expected, surface to measure against)
 REAL_CASES = (
@@ -93,13 +95,6 @@ def face_samples(mesh, faces, m: int) -> np.ndarray:
     return np.einsum("ai,bj,fjix->fbax", phi, phi, x, optimize=True).reshape(-1, 3)
 
 
-def _segment_distance(x, a, b):
-    """(n, k) distance of points x (n, 1, 3) to segments a-b (n, k, 3)."""
-    ab = b - a
-    t = np.clip(np.einsum("nkd,nkd->nk", x - a, ab) / np.maximum(np.einsum("nkd,nkd->nk", ab, ab), 1e-300), 0, 1)
-    return np.linalg.norm(x - (a + t[..., None] * ab), axis=2)
-
-
 def distance_to_triangles(points, corners, tree, k: int = 12) -> np.ndarray:
     """(n,) exact distance of points (n, 3) to the nearest of the k triangles corners (m, 3, 3)
     whose centroids (KD-tree tree) are nearest: the plane distance where the foot lies in the
@@ -116,7 +111,7 @@ def distance_to_triangles(points, corners, tree, k: int = 12) -> np.ndarray:
     inside = np.ones(h.shape, bool)
     for p, q in ((a, b), (b, c), (c, a)):                              # the three edges
         inside &= np.einsum("nkd,nkd->nk", np.cross(q - p, foot - p), n) >= 0
-    edge = np.minimum(np.minimum(_segment_distance(x, a, b), _segment_distance(x, b, c)), _segment_distance(x, c, a))
+    edge = np.minimum(np.minimum(segment_distance(x, a, b), segment_distance(x, b, c)), segment_distance(x, c, a))
     return np.where(inside, np.abs(h), edge).min(axis=1)
 
 
@@ -219,7 +214,6 @@ def main(argv=None):
                 if wall == "lumen" and c[2] == "centerline" and c[4] is None:
                     continue                                   # no surface to put the wall on
                 rows.append(fmt_row(run_case(c, args, work, wall)))
-    from _common import print_table
     print_table(["case", "expected e/j/c", "found", "method", "uncovered", "outside", "elements",
                  "certified valid", "min SJ", "mesh→input med/p95/>1r", "input→mesh med/p95/>1r (area)",
                  "seconds skel + mesh"], rows)

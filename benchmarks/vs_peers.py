@@ -46,7 +46,17 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import SYNTHAORTA, fallback_text, fmt, have, mesh_with_report, print_table, skeleton_of, warn  # noqa: E402
+from _common import (  # noqa: E402
+    SYNTHAORTA,
+    fallback_text,
+    fmt,
+    have,
+    mesh_with_report,
+    print_table,
+    segment_distance,
+    skeleton_of,
+    warn,
+)
 
 CASES = ("aorta1", "iliac")
 ISO = 0.1
@@ -100,14 +110,6 @@ def cap_planes(mesh):
 
 
 # ------------------------------------------------------------------ surface for Gmsh
-def _segment_distance(x, a, b):
-    """Distances (n, m) of points x (n, 3) to segments a-b (m, 3); b = inf-free."""
-    ab = b - a
-    w = x[:, None, :] - a[None]
-    s = np.clip(np.einsum("nmk,mk->nm", w, ab) / np.maximum(np.einsum("mk,mk->m", ab, ab), 1e-300), 0, 1)
-    return np.linalg.norm(w - s[..., None] * ab[None], axis=2)
-
-
 def capped_surface(skeleton, caps, spacing, stl_path):
     """Convolution iso-surface (extended ends) cut at the cap planes and closed; written as STL.
 
@@ -141,7 +143,7 @@ def capped_surface(skeleton, caps, spacing, stl_path):
     poly = src.GetOutputDataObject(0)
     x = points_of(poly)
     E = skeleton.edges
-    d_edges = _segment_distance(x, skeleton.points[E[:, 0]], skeleton.points[E[:, 1]])   # (n, m)
+    d_edges = segment_distance(x[:, None], skeleton.points[E[:, 0]][None], skeleton.points[E[:, 1]][None])  # (n, m)
     ends = skeleton.endpoints
     far = 1e3 * float(skeleton.radii.max())
     tail = np.full(len(x), -far)
@@ -149,7 +151,7 @@ def capped_surface(skeleton, caps, spacing, stl_path):
         e = ends[np.argmin(np.linalg.norm(skeleton.points[ends] - c, axis=1))]
         own = np.flatnonzero((E == e).any(1))
         tail_len = (3.0 / rho_star(ISO) + 2.0) * float(skeleton.radii[e])   # extension + kernel support
-        d_half = _segment_distance(x, c[None], (c + tail_len * nrm)[None])[:, 0]
+        d_half = segment_distance(x, c, c + tail_len * nrm)
         others = np.delete(d_edges, own, axis=1).min(axis=1) if len(E) > len(own) else np.full(len(x), np.inf)
         mine = np.minimum(d_half, d_edges[:, own].min(axis=1)) < others
         s = (x - c) @ nrm
