@@ -176,15 +176,14 @@ def _trace(pred, target, in_tree) -> list:
     return path
 
 
-def covering_tree(graph: MedialGraph, root=None, cover_scale: float = COVER_SCALE,
-                  progress=None) -> np.ndarray:
+def covering_tree(graph: MedialGraph, root=None, cover_scale: float = COVER_SCALE) -> np.ndarray:
     """Edges (m, 2) int between graph.points: the union of the minimal paths (cost length / r^2)
     from the root to the medial vertices that no earlier path covers, farthest (in path length
     from the root) first; a vertex v is covered once |v - p| + r(v) <= cover_scale * R(p) for a path
     point p, R(p) the radius of the largest path sphere that contains p.
 
     root: index of the start vertex; default: the target farthest from the widest vertex, at
-    one end of the vessel. progress: optional callable(paths done: int).
+    one end of the vessel.
     """
     n = len(graph.points)
     e = graph.edges
@@ -225,7 +224,7 @@ def covering_tree(graph: MedialGraph, root=None, cover_scale: float = COVER_SCAL
 
     cover(np.array([root]))
     edges = []
-    for count in range(MAX_PATHS):
+    for _ in range(MAX_PATHS):
         if covered.all():
             break
         target = int(np.argmax(np.where(covered, -1.0, from_root)))
@@ -233,6 +232,4 @@ def covering_tree(graph: MedialGraph, root=None, cover_scale: float = COVER_SCAL
         edges.extend(zip(path[1:], path[:-1]))
         cover(np.asarray(path, np.int64))
         covered[target] = True
-        if progress is not None:
-            progress(count + 1)
     return np.asarray(edges, np.int64).reshape(-1, 2)
