@@ -1,0 +1,125 @@
+"""Optimisation rounds of mesh_blocks: where curved elements are not certified valid or below a
+scaled-Jacobian target, patches around them are optimised (tubemesh.mesher.optimise) in rounds of
+growing patches and denser samples until every element is certified valid, then quality rounds
+that raise the worst scaled Jacobian and are kept only if the minimum rises."""
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import ValidityError, block_name
+
+#: per optimisation round (while any element is still not certified valid): node-neighbour layers
+#: of the patches and sample points per axis of the objective as p + this (a fold that hides
+#: between the samples of one round, e.g. on a wall edge between two nodes, is seen by a later one)
+PATCH_LAYERS = (1, 2, 2, 3)
+ROUND_SAMPLES = (1, 2, 2, 2)
+#: once every element is certified valid, up to QUALITY_ROUNDS rounds only raise the worst
+#: scaled Jacobian (below OPTIMISE_BELOW): one layer around those elements and p + 1 samples per
+#: axis (SynthAorta 11, n = 2, p = 3: min SJ 0.083 -> 0.420 in 4 s; with 2 layers and p + 2
+#: samples 0.206 in 23 s, the patch objective trading its worst element for the many others);
+#: a round must raise the minimum by QUALITY_GAIN to be kept and to go on
+QUALITY_LAYERS = 1
+QUALITY_ROUNDS = 3
+QUALITY_GAIN = 0.005
+
+
+def element_checks(points, cells, p):
+    """(certified valid (nc,) bool, min scaled Jacobian (nc,)) per element, as tubemesh.quality
+    defines them: validity by the Bernstein certificate of det J (uncertain counts as not valid).
+    Sub-cubes are split only to settle the sign (rtol = inf): the floor test needs no tight
+    minimum, and the final quality check refines anyway. Beyond the certified orders
+    (tubemesh.validity.MAX_CERTIFIED_ORDER) every element is uncertain, so the fallback goes by
+    the sign of det J at the samples there (Gauss points, nodes, the (3p)^3 grid): not a proof."""
+    from ..quality import VALID, jacobian_metrics
+    from ..validity import MAX_CERTIFIED_ORDER
+    m = jacobian_metrics(points, cells, p, rtol=np.inf)
+    ok = m["validity"] == VALID if p <= MAX_CERTIFIED_ORDER else m["min_det_j"] > 0
+    return ok, m["scaled_jacobian"]
+
+
+def optimise_rounds(points, cells, p, qf, qi, surface, tol, lobatto, below, bs, block_id, progress) -> dict:
+    """Optimise the nodes around elements that are not certified valid or below `below` (in
+    place in points): validity rounds growing the patch (PATCH_LAYERS) while any element stays
+    not valid, then quality rounds (QUALITY_ROUNDS). Returns the report entries; raises
+    ValidityError naming the block of an element that stays not valid."""
+    from .optimise import boundary_constraints
+    ok, sj = element_checks(points, cells, p)
+    seeds = ~ok | (sj < below)
+    info = {"optimise_rounds": 0, "optimised_elements": 0, "optimise_moved_nodes": 0,
+            "optimise_max_move": 0.0, "optimise_iterations": 0}
+    if not seeds.any():
+        return info
+    run = _Rounds(points, cells, p, boundary_constraints(len(points), qf, qi, points), surface, tol, lobatto,
+                  info, progress)
+    dense = np.empty(0, np.int64)
+    for rnd, layers in enumerate(PATCH_LAYERS):
+        if ok.all():
+            break
+        start = points.copy()
+        run.commit(start, *run(seeds, layers, ROUND_SAMPLES[rnd], dense, ok, sj))
+        # elements still not valid get the coefficient barrier from now on (a fold between the
+        # samples of one round cannot hide there again)
+        dense = np.union1d(dense, np.flatnonzero(~ok))
+        seeds = ~ok
+    if not ok.all():
+        e = int(np.flatnonzero(~ok)[np.argmin(sj[~ok])])
+        raise ValidityError(
+            f"{int((~ok).sum())} element(s) stay not certified valid after {len(PATCH_LAYERS)} optimisation "
+            f"rounds; the worst (element {e}, scaled Jacobian {sj[e]:.3g}) is in "
+            f"{block_name(bs, block_id[e])}. Try more elements per block there, or the softening "
+            f"fallback (its wall leaves the surface there).")
+    # every element is valid: rounds that only raise the worst scaled Jacobian, each kept if the
+    # mesh stays valid and its minimum rises by QUALITY_GAIN (the patch objective is a sum: it
+    # may trade one element's quality for its neighbours'), else undone and the last
+    for _ in range(QUALITY_ROUNDS):
+        if not (sj < below).any():
+            break
+        start, before = points.copy(), (ok.copy(), sj.copy())
+        done = run(sj < below, QUALITY_LAYERS, 1, dense, ok, sj)
+        if not ok.all() or sj.min() < before[1].min() + QUALITY_GAIN:
+            points[:] = start
+            ok[:], sj[:] = before
+            break
+        run.commit(start, *done)
+    run.finish()
+    w = int(np.argmin(sj))
+    info["worst_element"] = {"element": w, "scaled_jacobian": float(sj[w]), "block": int(block_id[w]),
+                             "skeleton_point": int(bs.block_point[block_id[w]]) if bs.block_point is not None else -1}
+    return info
+
+
+class _Rounds:
+    """Optimisation rounds over the mesh (points changed in place) and the report's totals of
+    the rounds kept."""
+
+    def __init__(self, points, cells, p, con, surface, tol, lobatto, info, progress):
+        self.points, self.cells, self.p, self.con = points, cells, p, con
+        self.surface, self.tol, self.lobatto, self.info, self.progress = surface, tol, lobatto, info, progress
+        self.touched = np.zeros(len(cells), bool)
+        self.moved = np.zeros(len(points), bool)
+
+    def __call__(self, seeds, layers, extra_samples, dense, ok, sj):
+        """Optimise the patch of `layers` node layers around the seed elements with p +
+        extra_samples samples per axis (and the coefficient barrier in `dense`); ok, sj updated
+        in place. Returns (patch, OptimisationReport) for commit()."""
+        from .optimise import optimise_nodes, patch_of
+        patch = np.flatnonzero(patch_of(self.cells, len(self.points), np.flatnonzero(seeds), layers))
+        new, rep = optimise_nodes(self.points, self.cells, self.p, self.con, self.surface, patch, self.tol,
+                                  lobatto=self.lobatto, samples=self.p + extra_samples, dense=dense)
+        self.points[:] = new
+        ok[patch], sj[patch] = element_checks(self.points, self.cells[patch], self.p)
+        if self.progress is not None:
+            self.progress("optimise", min(1.0, (self.info["optimise_rounds"] + 1) / len(PATCH_LAYERS)))
+        return patch, rep
+
+    def commit(self, start, patch, rep):
+        """Count a kept round in the report (its nodes moved from `start`)."""
+        self.moved |= np.linalg.norm(self.points - start, axis=1) > 0
+        self.touched[patch] = True
+        self.info["optimise_max_move"] = max(self.info["optimise_max_move"], rep.max_move)
+        self.info["optimise_iterations"] += rep.iterations
+        self.info["optimise_rounds"] += 1
+
+    def finish(self):
+        self.info["optimised_elements"] = int(self.touched.sum())
+        self.info["optimise_moved_nodes"] = int(self.moved.sum())
