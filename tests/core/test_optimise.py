@@ -7,6 +7,7 @@ import pytest
 from tubemesh.mesher import mesh_blocks
 from tubemesh.mesher import optimise as opt
 from tubemesh.mesher.core import REL_TOL, ValidityError
+from tubemesh.mesher.lbfgs import minimise_in_box
 from tubemesh.quality import element_quality
 
 
@@ -114,7 +115,7 @@ def test_minimise_in_box_finds_the_constrained_minimum_of_a_quadratic():
 
     def fun(x):
         return 0.5 * x @ H @ x - b @ x, H @ x - b
-    res = opt.minimise_in_box(fun, np.zeros(n), lo, hi, 500, 1e-14)
+    res = minimise_in_box(fun, np.zeros(n), lo, hi, 500, 1e-14)
     x = res.x
     assert (x >= lo).all() and (x <= hi).all() and (x[:5] == 0).all()
     g = H @ x - b
