@@ -169,7 +169,7 @@ def _contraction_graph(s: _Surface, o: ExtractionOptions) -> tuple:
             # a tube about as long as wide contracts to a blob shorter than one cluster: its
             # skeleton is a short piece of its long axis, grown to the ends below
             g, k, surgery = _axis_graph(x, vc, fc, radius_fn, inside, samples, stree), 1, "axis"
-    if o.surgery == "paths" and surgery == "tree":
+    if surgery == "tree":
         g2 = _path_graph(g, mesh_edges, x, vc, rx, o, genus, radius_fn, inside, samples, stree, d_raw)
         if g2 is not None:
             g, surgery = g2, "paths"
@@ -196,9 +196,9 @@ def _voronoi_graph(s: _Surface, o: ExtractionOptions) -> tuple:
 
 def _tidy(g: _Graph, radius_fn, o: ExtractionOptions, protect=()):
     """Prune stubs, merge close junctions, prune again (the stubs a merge leaves)."""
-    _prune(g, radius_fn, o.prune_length, protect=protect, mode=o.prune_mode)
+    _prune(g, radius_fn, o.prune_length, protect=protect)
     _merge_junctions(g, radius_fn, o.merge_length)
-    _prune(g, radius_fn, o.prune_length, protect=protect, mode=o.prune_mode)
+    _prune(g, radius_fn, o.prune_length, protect=protect)
 
 
 def _finish(g: _Graph, s: _Surface, o: ExtractionOptions, name: str, tidy_ends: bool = False) -> tuple:

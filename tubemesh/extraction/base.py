@@ -22,8 +22,6 @@ class ExtractionOptions:
     spacing:        distance between consecutive output skeleton points, in local radii.
     prune_length:   terminal branches that stick out of their parent vessel by less than
                     prune_length local radii are removed as contraction artefacts.
-    prune_mode:     "ball" (the tip's inscribed sphere vs the junction's sphere) or "length"
-                    (branch length minus the junction radius).
     merge_length:   junctions closer than merge_length times their radius are merged.
     cluster_size:   radius of the clusters of contracted vertices, in local radii.
     max_iterations: contraction iterations at most.
@@ -33,14 +31,6 @@ class ExtractionOptions:
     junction_ball:  branch points closer to a junction than junction_ball times its radius are
                     replaced by a straight segment before resampling.
     max_turn:       points where the skeleton turns by more than this many degrees are smoothed.
-    radius_weighted_tree: weight cluster-graph edges by length / inscribed radius ** power
-                    (True) or by length only (default: measured more robust on the case set;
-                    the weighted tree avoids carina bridges on some decimated surfaces but can
-                    merge junctions closer than a radius).
-    radius_weight_power: the power above.
-    surgery:        "tree" (minimum spanning tree of the clusters of all contracted vertices) or
-                    "paths" (then re-routed along minimal paths of cost length / r^2 between the
-                    tree's endpoints, kept when the endpoint and junction counts are unchanged).
     path_cluster_size: cluster size (local radii) used to thin the minimal paths into a tree.
     extend_ends:    track endpoints of closed ends on until their inscribed sphere touches the
                     end cap (contraction leaves them short of it).
@@ -57,8 +47,6 @@ class ExtractionOptions:
                     (benchmarks/skeleton_sensitivity.py: SynthAorta 003 with VTK 9.2's
                     triangulation 0.20 local radii from the authors' axis with it, 0.07 without).
     method:         "auto", "contraction" or "voronoi" (see :func:`skeleton_from_triangles`).
-    embedding:      "contracted" (cluster mean of the contracted vertices) or "original"
-                    (centroid of the original positions of the absorbed vertices).
     """
 
     spacing: float = SkeletonOptions.spacing              # the user options' defaults (tubemesh.options)
@@ -70,14 +58,9 @@ class ExtractionOptions:
     s_l: float = 2.0
     keep_cycles: bool = True
     center: bool = False
-    embedding: str = "contracted"
-    prune_mode: str = "ball"
     wl0_factor: float = 1.0
     junction_ball: float = 1.0
     max_turn: float = 40.0
-    radius_weighted_tree: bool = False
-    radius_weight_power: float = 0.5
-    surgery: str = "paths"
     path_cluster_size: float = 0.5
     extend_ends: bool = True
     sliver_max_cot: float = 1000.0

@@ -67,11 +67,11 @@ def _branch_length(points, chain):
     return float(np.linalg.norm(np.diff(points[chain], axis=0), axis=1).sum())
 
 
-def _prune(g: _Graph, radius_fn, factor: float, protect=(), mode="ball"):
+def _prune(g: _Graph, radius_fn, factor: float, protect=()):
     """Remove terminal branches sticking out of the parent by < factor * their radius.
 
-    mode "ball": the tip's inscribed sphere sticks out of the union of the other points' spheres
-    by less than factor tip radii; mode "length": branch length minus the junction radius.
+    "Sticking out": the tip's inscribed sphere sticks out of the union of the other points'
+    spheres by less than factor tip radii.
     Stubs shorter than 1.5 junction radii whose tip radius is below 0.3 of the junction's (tip on
     a wall) are removed too."""
     protect = set(int(p) for p in protect)
@@ -90,15 +90,12 @@ def _prune(g: _Graph, radius_fn, factor: float, protect=(), mode="ball"):
                 continue
             r = radius_fn(g.points[ch])
             r_tip = float(np.median(r[1:])) if len(ch) > 1 else float(r[0])
-            if mode == "ball":
-                # how far the tip's inscribed sphere sticks out of the union of the spheres of
-                # the rest of the skeleton (a spurious stub lies inside its parent vessel)
-                others = np.ones(len(g.points), bool)
-                others[ch[1:]] = False
-                q = g.points[others]
-                excess = float(np.min(np.linalg.norm(q - g.points[ch[-1]], axis=1) + r_tip - all_r[others]))
-            else:
-                excess = _branch_length(g.points, ch) - r[0]
+            # how far the tip's inscribed sphere sticks out of the union of the spheres of the
+            # rest of the skeleton (a spurious stub lies inside its parent vessel)
+            others = np.ones(len(g.points), bool)
+            others[ch[1:]] = False
+            q = g.points[others]
+            excess = float(np.min(np.linalg.norm(q - g.points[ch[-1]], axis=1) + r_tip - all_r[others]))
             # a short stub whose tip sits on a wall (radius collapsing) is no vessel either
             wall_stub = r_tip < 0.3 * r[0] and _branch_length(g.points, ch) < 1.5 * r[0]
             if excess < factor * max(r_tip, 1e-300) or wall_stub:

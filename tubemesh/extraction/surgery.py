@@ -31,30 +31,22 @@ def _tree_graph(ids, mesh_edges, x, vc, rx, o, genus, radius_fn, inside, samples
     lab = -np.ones(len(x), np.int64)
     lab[ids] = lab_s
     cx = _group_mean(lab_s, xs, k)
-    ce = _group_mean(lab_s, vc[ids], k)
     he = np.sort(lab[mesh_edges], axis=1)
     he = he[(he >= 0).all(1) & (he[:, 0] != he[:, 1])]
     he = np.unique(he, axis=0)
     if len(he) == 0:
         raise _SingleCluster("the contracted surface fell into a single cluster: no tube found (is the "
                              "input a vessel surface? if so, raise TargetTriangles / --target-triangles)")
-    # edge weight: length, optionally over the inscribed radius along it
+    # edge weight: length (weighted by the inscribed radius along it, the tree was measured less
+    # robust on the case set: it can merge junctions closer than a radius)
     length = np.linalg.norm(cx[he[:, 0]] - cx[he[:, 1]], axis=1) + 1e-12 * _diag(vc)
-    w = length
-    if o.radius_weighted_tree:
-        d_c = radius_fn(cx) * inside(cx)
-        mid = 0.5 * (cx[he[:, 0]] + cx[he[:, 1]])
-        d_m = radius_fn(mid) * inside(mid)
-        eff = np.minimum(np.minimum(d_c[he[:, 0]], d_c[he[:, 1]]), d_m)
-        floor = 0.02 * np.median(d_c[d_c > 0]) if (d_c > 0).any() else 1.0
-        w = length / np.maximum(eff, floor) ** o.radius_weight_power
-    tree = _tree_edges(k, he, w, genus, o.keep_cycles)
-    g = _Graph(cx if o.embedding == "contracted" else ce, tree)
+    tree = _tree_edges(k, he, length, genus, o.keep_cycles)
+    g = _Graph(cx, tree)
     g.points = _medial(g.points, g.edges, samples, stree, inside=inside)
     _place_junctions(g, x, d_raw, radius_fn, inside)
-    _prune(g, radius_fn, o.prune_length, mode=o.prune_mode)
+    _prune(g, radius_fn, o.prune_length)
     _merge_junctions(g, radius_fn, o.merge_length)
-    _prune(g, radius_fn, o.prune_length, mode=o.prune_mode)
+    _prune(g, radius_fn, o.prune_length)
     _place_junctions(g, x, d_raw, radius_fn, inside)
     return g, k
 
