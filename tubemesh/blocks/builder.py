@@ -653,10 +653,6 @@ def build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = 
     return bs.validate()
 
 
-#: settings of the curved placement (builder option curved_placement={} uses these; measured
-#: best on SynthAorta, see blocks/curved_placement.py)
-CURVED_DEFAULTS = {"penalty": "softplus", "beta": 20.0, "target": 0.3, "accept": "count", "linear_floor": 0.15,
-                   "active_below": None, "samples": "nodes"}
 
 
 def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = None, *,
@@ -694,7 +690,7 @@ def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None =
         elements before the mesher's fallback, 4.2 % instead of 9.9 % of the wall nodes moved
         by it; min linear block SJ over all 50 cases 0.200 instead of 0.178).
     curved_placement: None (default) or a dict of blocks.curved_placement.optimise_curved
-        options over CURVED_DEFAULTS ({} = those): after the linear optimisation, place the same
+        options ({}: its defaults): after the linear optimisation, place the same
         movable vertices for the curved order-2 blocks (an exact affine model of their
         Jacobians). SynthAorta 1,4,..,49 at p = n = 2 without the fallback: 36 -> 27 invalid
         curved blocks (all 50: 142 -> 108), side branches 5:1 / 3:1 valid without the fallback
@@ -845,7 +841,7 @@ def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None =
             from .curved_placement import optimise_curved
             try:
                 bs.info["curved_placement"] = optimise_curved(bs, surface, near & ~bs.wall_vertex,
-                                                              **{**CURVED_DEFAULTS, **curved_placement})
+                                                              **curved_placement)
             except Exception as exc:              # the curved mesh cannot be built: keep the linear placement
                 bs.info["curved_placement"] = {"error": str(exc)[:200]}
     if validate:

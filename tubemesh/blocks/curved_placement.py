@@ -16,17 +16,7 @@ W the (fixed) derivative of the trilinear weights. optimise_curved maximises a s
 the scaled Jacobian at the elements' Gauss points and nodes (those the mesher's validity check
 uses) over the movable interior vertices, with the analytic gradient (L-BFGS).
 
-Measured (curved-placement branch, builder option curved_placement={} = builder.CURVED_DEFAULTS:
-softplus hinge of (0.3 - sj) at the element nodes, beta 20, plus the linear corner soft-min;
-kept only if fewer blocks are invalid and the linear corner SJ stays >= min(0.15, before)):
-SynthAorta 1,4,..,49, p = n = 2, no fallback: 36 -> 27 invalid curved blocks, min linear SJ
-0.200 -> 0.242, fallback-moved wall nodes 3.6 -> 2.8 % (max 10.6 -> 6.9 %); all 50: 142 -> 108-110,
-4.4 -> 3.5 % (max 15.3 -> 9.4 %); p3n2 39 -> 35, p4n1 44 -> 35; side 5:1 / 3:1 / Y60 / six-furcation
-become valid without the fallback. Limit: of the 142 invalid blocks only 78 can be made valid
-even by moving their own 4 interior vertices with the neighbours ignored (the rest fold because
-of the fixed wall). Cost: + ~0.4 s per SynthAorta case (block_structure 0.19 -> 0.60 s mean,
-max 1.0 s, measured side by side on a loaded 2-core machine), L-BFGS 35-120 iterations. The
-optimum is non-convex: numerically equivalent runs differ by +-2-3 blocks on 17 cases.
+Measured: benchmarks/README.md, "Curved placement of interior block vertices".
 """
 from __future__ import annotations
 
@@ -119,18 +109,16 @@ def curved_sj(V, blocks, W, JD, gradient=False):
     return sj, dsj
 
 
-def optimise_curved(bs, surface, movable, order: int = 2, elements: int = 2, target: float = 0.6,
-                    beta: float = 12.0, max_iter: int = 200, linear_weight: float = 1.0,
-                    block_weight: str = "sum", curved_only_where_bent: bool = True,
-                    penalty: str = "exp", linear_floor: float = 0.0, accept: str = "min",
-                    linear_target: float | None = None, drop_rounds: int = 0, drop_below: float = 0.0,
-                    drop_weight: float = 0.0, active_below: float | None = None,
-                    samples: str = "all", continuation=(), watch_below: float | None = None,
-                    skip_above: float | None = 0.2) -> dict:
-    """Move the movable (interior) vertices in place to raise the soft-min scaled Jacobian of the
-    curved order-`order` blocks (elements per edge `elements`) plus linear_weight times the
-    linear corner objective of optimise_vertices. Kept only if the curved minimum rises and the
-    linear corner minimum stays > 0. Returns before/after minima and timing."""
+def optimise_curved(bs, surface, movable, order: int = 2, elements: int = 2, target: float = 0.3,
+                    beta: float = 20.0, max_iter: int = 200, linear_weight: float = 1.0,
+                    linear_floor: float = 0.15, samples: str = "nodes", skip_above: float | None = 0.2) -> dict:
+    """Move the movable (interior) vertices in place to raise the curved order-`order` blocks'
+    scaled Jacobian (elements per edge `elements`, at `samples` of curved_model): a softplus
+    hinge of (target - sj) with sharpness beta, plus linear_weight times the linear corner
+    objective of optimise_vertices. Kept when fewer curved blocks are invalid (or as many and a
+    higher minimum) and the linear corner minimum stays above min(linear_floor, before) and 0;
+    skipped when the curved minimum is already >= skip_above. Returns before/after minima and
+    timing."""
     t0 = time.perf_counter()
     idx = np.flatnonzero(movable)
     if idx.size == 0:
@@ -139,111 +127,29 @@ def optimise_curved(bs, surface, movable, order: int = 2, elements: int = 2, tar
     model = curved_model(bs, surface, order, elements, None, samples=samples)
     t_model = time.perf_counter() - t0
     W, JD = model["W"], model["JD"]
-    if active_below is not None:
-        # only the interior vertices of blocks whose curved quality is low move
-        sjall = curved_sj(V0, bs.blocks, W, JD).min(1)
-        act = np.zeros(bs.n_vertices, bool)
-        act[bs.blocks[sjall < active_below].ravel()] = True
-        idx = np.flatnonzero(movable & act)
-        if idx.size == 0:
-            return {"n_movable": 0}
     touch = np.flatnonzero(np.isin(bs.blocks, idx).any(1))
     JD = np.ascontiguousarray(JD[:, :, touch])
     blocks = bs.blocks[touch]
-    if curved_only_where_bent:
-        bent = np.abs(JD).max(axis=(0, 1, 3)) > 1e-12 * float(np.abs(JD).max() or 1.0)
-        if watch_below is not None:
-            # blocks whose curved quality has a margin keep only the linear term
-            bent &= curved_sj(V0, blocks, W, JD).min(1) < watch_below
-        JD = np.ascontiguousarray(JD[:, :, bent])
-        cblocks = blocks[bent]
-    else:
-        cblocks = blocks
+    # only the blocks whose wall bends carry the curved term
+    bent = np.abs(JD).max(axis=(0, 1, 3)) > 1e-12 * float(np.abs(JD).max() or 1.0)
+    JD = np.ascontiguousarray(JD[:, :, bent])
+    cblocks = blocks[bent]
     scale = float(np.median(np.linalg.norm(V0[blocks[:, 0]] - V0[blocks[:, 6]], axis=1)))
-    flat_c = blocks[:, _C]
-    ns = JD.shape[-1]
-    # per-sample weight: every block counts the same as the 8 corners of its linear version
-    wc = 8.0 / ns if block_weight == "mean" else 1.0
-
-    lt = target if linear_target is None else linear_target
-    bw = np.ones((len(cblocks), 1))                             # per-block weight of the curved term
-
-    cur = {"beta": beta}
-    # scatter matrices: per-corner gradients -> movable vertices
-    from scipy.sparse import csr_matrix
-    pos = np.full(bs.n_vertices, -1)
-    pos[idx] = np.arange(idx.size)
-
-    def scatter(ids):
-        r = pos[ids.reshape(-1)]
-        k = np.flatnonzero(r >= 0)
-        return csr_matrix((np.ones(k.size), (r[k], k)), shape=(idx.size, ids.size))
-    Sc, Sl = scatter(cblocks), scatter(flat_c)
-
-    def fun(z):
-        beta = cur["beta"]
-        V = V0.copy()
-        V[idx] = z.reshape(-1, 3) * scale
-        sj, dsj = curved_sj(V, cblocks, W, JD, gradient=True)
-        if penalty == "exp":
-            w = bw * wc * np.exp(-beta * (sj - target))         # (nsel, ns): d f / d (-sj)
-            f = w.sum() / beta
-        else:                                                   # softplus: ~ hinge (target - sj)+
-            z = -beta * (sj - target)
-            f = (bw * wc * np.logaddexp(0.0, z)).sum() / beta
-            w = bw * wc * 0.5 * (1.0 + np.tanh(0.5 * z))
-        G = -(w * dsj)                                          # (3x, 3a, nsel, ns)
-        G = G.transpose(0, 2, 1, 3).reshape(3 * len(cblocks), -1)  # ((x, nsel), (a, s))
-        dVb = (G @ W.T).reshape(3, len(cblocks), 8).transpose(1, 2, 0)   # (nsel, 8, 3)
-        grad = Sc @ dVb.reshape(-1, 3)                          # (n_movable, 3)
-        if linear_weight:
-            sjl, gl = corner_quality(V, blocks, gradient=True)
-            wl = linear_weight * np.exp(-beta * (sjl - lt))
-            f += wl.sum() / beta
-            grad -= Sl @ (wl[..., None, None] * gl).reshape(-1, 3)
-        return f, grad.ravel() * scale
-
     sj0 = curved_sj(V0, cblocks, W, JD)
     before = float(sj0.min())
     if skip_above is not None and before >= skip_above:
         return {"curved_min_before": before, "kept": False, "skipped": True, "invalid_before": 0, "invalid_after": 0,
                 "model_seconds": t_model, "seconds": time.perf_counter() - t0}
     lin_before = float(corner_quality(V0, blocks).min())
-    best = None
-    nit = 0
-    for rnd in range(drop_rounds + 1):
-        # each round from the start; blocks that stayed below drop_below get drop_weight
-        z0 = V0[idx].ravel() / scale
-        for b in tuple(continuation):      # smoother objectives first (beta continuation)
-            cur["beta"] = b
-            res = minimize(fun, z0, jac=True, method="L-BFGS-B", options={"maxiter": max_iter})
-            z0 = res.x
-            nit += int(res.nit)
-        cur["beta"] = beta
-        res = minimize(fun, z0, jac=True, method="L-BFGS-B", options={"maxiter": max_iter})
-        nit += int(res.nit)
-        msg = str(res.message)
-        cand = V0.copy()
-        cand[idx] = res.x.reshape(-1, 3) * scale
-        sj1 = curved_sj(cand, cblocks, W, JD)
-        key = (int((sj1.min(1) <= 0).sum()), -float(sj1.min()))
-        if best is None or key < best[0]:
-            best = (key, cand, sj1)
-        hopeless = sj1.min(1) < drop_below
-        if not hopeless.any() or (bw[hopeless] == drop_weight).all():
-            break
-        bw[hopeless] = drop_weight
-    _, cand, sj1 = best
+    fun = _objective(V0, idx, blocks, cblocks, W, JD, scale, target, beta, linear_weight)
+    res = minimize(fun, V0[idx].ravel() / scale, jac=True, method="L-BFGS-B", options={"maxiter": max_iter})
+    cand = V0.copy()
+    cand[idx] = res.x.reshape(-1, 3) * scale
+    sj1 = curved_sj(cand, cblocks, W, JD)
     after = float(sj1.min())
     lin_after = float(corner_quality(cand, blocks).min())
-    bmin0 = sj0.min(1)
-    bmin1 = sj1.min(1)
-    lin_ok = lin_after > min(linear_floor, lin_before) and lin_after > 0
-    if accept == "min":
-        kept = after > before and lin_ok
-    else:                                                       # fewer invalid blocks
-        n0, n1 = int((bmin0 <= 0).sum()), int((bmin1 <= 0).sum())
-        kept = lin_ok and (n1 < n0 or (n1 == n0 and after > before))
+    n0, n1 = int((sj0.min(1) <= 0).sum()), int((sj1.min(1) <= 0).sum())
+    kept = lin_after > min(linear_floor, lin_before) and lin_after > 0 and (n1 < n0 or (n1 == n0 and after > before))
     if kept:
         saved = V0[idx].copy()
         V0[idx] = cand[idx]
@@ -253,7 +159,42 @@ def optimise_curved(bs, surface, movable, order: int = 2, elements: int = 2, tar
             V0[idx] = saved
             kept = False
     return {"curved_min_before": before, "curved_min_after": after, "kept": kept,
-            "linear_min_before": lin_before, "linear_min_after": lin_after,
-            "invalid_before": int((bmin0 <= 0).sum()), "invalid_after": int((bmin1 <= 0).sum()),
-            "iterations": nit, "message": msg, "model_seconds": t_model, "model_error": model["model_error"],
-            "seconds": time.perf_counter() - t0, "n_blocks": len(blocks), "n_bent": len(cblocks), "n_movable": int(idx.size)}
+            "linear_min_before": lin_before, "linear_min_after": lin_after, "invalid_before": n0, "invalid_after": n1,
+            "iterations": int(res.nit), "message": str(res.message), "model_seconds": t_model,
+            "model_error": model["model_error"], "seconds": time.perf_counter() - t0, "n_blocks": len(blocks),
+            "n_bent": len(cblocks), "n_movable": int(idx.size)}
+
+
+def _objective(V0, idx, blocks, cblocks, W, JD, scale, target, beta, linear_weight):
+    """f(z) -> (value, gradient) of optimise_curved over the movable vertices idx, z = their
+    positions / scale (flat): softplus(beta (target - sj)) / beta summed over the curved samples
+    of cblocks, plus the exponential corner soft-min of the linear blocks."""
+    from scipy.sparse import csr_matrix
+    pos = np.full(len(V0), -1)
+    pos[idx] = np.arange(idx.size)
+
+    def scatter(ids):
+        # per-corner gradients -> movable vertices
+        r = pos[ids.reshape(-1)]
+        k = np.flatnonzero(r >= 0)
+        return csr_matrix((np.ones(k.size), (r[k], k)), shape=(idx.size, ids.size))
+    Sc, Sl = scatter(cblocks), scatter(blocks[:, _C])
+
+    def fun(z):
+        V = V0.copy()
+        V[idx] = z.reshape(-1, 3) * scale
+        sj, dsj = curved_sj(V, cblocks, W, JD, gradient=True)
+        t = -beta * (sj - target)
+        f = np.logaddexp(0.0, t).sum() / beta                   # ~ hinge (target - sj)+
+        w = 0.5 * (1.0 + np.tanh(0.5 * t))
+        G = -(w * dsj)                                          # (3x, 3a, nsel, ns)
+        G = G.transpose(0, 2, 1, 3).reshape(3 * len(cblocks), -1)  # ((x, nsel), (a, s))
+        dVb = (G @ W.T).reshape(3, len(cblocks), 8).transpose(1, 2, 0)   # (nsel, 8, 3)
+        grad = Sc @ dVb.reshape(-1, 3)                          # (n_movable, 3)
+        if linear_weight:
+            sjl, gl = corner_quality(V, blocks, gradient=True)
+            wl = linear_weight * np.exp(-beta * (sjl - target))
+            f += wl.sum() / beta
+            grad -= Sl @ (wl[..., None, None] * gl).reshape(-1, 3)
+        return f, grad.ravel() * scale
+    return fun
