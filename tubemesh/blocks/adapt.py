@@ -100,7 +100,7 @@ def _next_angle(ad: Adaptations, user_junction: int) -> Adaptations | None:
 
 
 def next_adaptations(ad: Adaptations, provenance: np.ndarray, bad: np.ndarray, degree: np.ndarray,
-                     skips: dict, has_nested: bool, origin: np.ndarray) -> Adaptations | None:
+                     skips: dict, has_nested: bool, origin: np.ndarray, fixed: bool = False) -> Adaptations | None:
     """Adaptations for the next attempt, from the failing blocks, or None if nothing is left.
 
     provenance: (nb, 5) int per block, the builder's (kind, junction, port, a, b): kind 0 a block
@@ -110,7 +110,9 @@ def next_adaptations(ad: Adaptations, provenance: np.ndarray, bad: np.ndarray, d
     the builder's skeleton; skips: {location: sections dropped there}, updated in place (and
     cleared on a new threshold); origin: (n_points,) user point of each builder point.
     Each failing location changes once per attempt; a junction with nothing left to change gets
-    the next small-angle threshold (alone: that attempt starts afresh).
+    the next small-angle threshold (alone: that attempt starts afresh). fixed: the block topology
+    is a cohort's (tubemesh.cohort): no section is dropped and no threshold changed, only ports
+    turned and cubes shrunk.
     """
     new, changed = ad, False
     for kind, j, port, a, b in sorted({tuple(map(int, provenance[i])) for i in bad}):
@@ -119,12 +121,12 @@ def next_adaptations(ad: Adaptations, provenance: np.ndarray, bad: np.ndarray, d
             # between two sections: drop one that is not a cap (a port section stays)
             key = j if j >= 0 else a
             drop = [p for p in (b, a) if degree[p] == 2 and p not in new.skip]
-            if drop and skips.get(key, 0) < MAX_SKIPS:
+            if drop and skips.get(key, 0) < MAX_SKIPS and not fixed:
                 skips[key] = skips.get(key, 0) + 1
                 step = replace(new, skip=new.skip | {drop[0]}, log=new.log + (f"section at {drop[0]} dropped",))
         if step is None and j >= 0:
             step = _adapt_junction(new, j, port, has_nested)
-            if step is None:
+            if step is None and not fixed:
                 fresh = _next_angle(ad, int(origin[j]))
                 if fresh is not None:
                     skips.clear()

@@ -96,6 +96,9 @@ class _Builder:
         self.glue_faces = {}      # (junction, neighbour) -> (8,) inner + outer face corners, ccw about n
         self.junction_interior = []  # vertex ids inside junction cubes (may be smoothed)
         self.junction_corners = []   # outer cube corners (on the wall)
+        self.layout = None           # cohort.Layout: the cohort plan's sections, faces, turns, order
+        self.faces_at = {}           # (junction, first branch point) -> cube face (bs.info["cohort"])
+        self.n_sections = {}         # branch id -> cross-sections built
 
     # -------------------------------------------------------------- helpers
     def add_vertices(self, pts) -> np.ndarray:
@@ -221,7 +224,13 @@ class _Builder:
         X = sk.points[x]
         dirs = _unit(targets - X)
         weights = np.array([sk.radii[t] for t in self.first_points[x]])
-        R, faces = orient_cube(dirs, weights)
+        if self.layout is None:
+            R, faces = orient_cube(dirs, weights)
+        else:                     # a cohort: the class's face for each branch, the best rotation for them
+            from ..cohort import orient_cube_fixed
+            faces = np.array([self.layout.faces[(x, f)] for f in self.first_points[x]])
+            R = orient_cube_fixed(dirs, weights, faces)
+        self.faces_at.update({(x, f): int(k) for f, k in zip(self.first_points[x], faces)})
         corners = np.array([[sx, sy, sz] for sz in (-1, 1) for sy in (-1, 1) for sx in (-1, 1)], float)
         inner = self.add_vertices(X + g.inner * size * corners @ R.T)
         self.junction_interior.append(inner)
@@ -317,6 +326,8 @@ class _Builder:
             rev = np.r_[fb[:4][[0, 3, 2, 1]], fb[4:][[0, 3, 2, 1]]]   # ccw about a's normal
             cost = [np.linalg.norm(V[fa] - V[np.r_[np.roll(rev[:4], -m), np.roll(rev[4:], -m)]], axis=1).sum() for m in range(4)]
             m = int(np.argmin(cost))
+            if self.layout is not None:   # a cohort: the class's quarter turn of the shared face
+                m = self.layout.turn(self.layout.branch(c), m)
             fb2 = np.r_[np.roll(rev[:4], -m), np.roll(rev[4:], -m)]
             V[fa] = 0.5 * (V[fa] + V[fb2])
             alias[fb2] = fa
@@ -409,6 +420,10 @@ class _Builder:
         kept, caps = self.untangle_with_ports(chain, pos, rad_eff, nrm, jstart, jend,
                                               sk.degree[start] == 1, sk.degree[end] == 1 and not loop)
         caps = {i: int(pid[-1] if v else pid[0]) for i, v in caps.items()}   # cap -> its endpoint
+        if self.layout is not None and len(kept) < len(pos):
+            from ..cohort import CohortError
+            raise CohortError(f"the planned cross-sections of branch {bid} tangle (its plane cuts a neighbour's disc)")
+        self.n_sections[bid] = len(kept)
         pos, rad, nrm, pid, where = pos[kept], rad[kept], nrm[kept], pid[kept], where[kept]
         # start frame: the port's, else any direction normal to the first section
         if jstart:
@@ -441,6 +456,9 @@ class _Builder:
             theta = np.arctan2(np.cross(tu, target_u) @ t_end, tu @ target_u)
             shift = int(np.round(theta / (np.pi / 2)))
             resid = theta - shift * np.pi / 2
+            if self.layout is not None:   # a cohort: the class's quarter turns, the rest spread
+                shift = self.layout.turn(bid, shift)
+                resid = (theta - shift * np.pi / 2 + np.pi) % (2 * np.pi) - np.pi
         sections = []
         for i in range(len(pos)):
             ang = resid * frac[i]
@@ -619,12 +637,13 @@ def build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = 
     if not options.get("validate", True):
         return _build_block_structure(skeleton, surface, **options)
     options = {**options, "validate": False}
+    fixed = options.get("cohort") is not None      # a cohort's topology: no section dropped
     ad, skips, best, bs = Adaptations(), {}, None, None
     for _ in range(MAX_ATTEMPTS):
         try:
             bs = _build_block_structure(skeleton, surface, adapt=ad, **options)
         except SectionMissError as exc:
-            if exc.point < 0 or exc.point in ad.skip:
+            if exc.point < 0 or exc.point in ad.skip or fixed:
                 raise
             ad = replace(ad, skip=ad.skip | {exc.point}, log=ad.log + (f"section at {exc.point} missed the wall",))
             miss, bs = exc, None
@@ -638,7 +657,7 @@ def build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = 
                 break
             bad = np.flatnonzero(sj < ADAPT_BELOW)    # valid but poor: the curved mesh may fold there
         new = next_adaptations(ad, bs.info["provenance"], bad, bs.info["builder_degree"], skips,
-                               options.get("nested_ports", False), bs.info["builder_origin"])
+                               options.get("nested_ports", False), bs.info["builder_origin"], fixed)
         if new is None:
             break
         ad = new
@@ -667,7 +686,7 @@ def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None =
                           optimise: bool = True, junction_spacing: float = 0.05,
                           slide_corners: bool = False, nested_ports: bool = False,
                           merge_clusters: bool = True, curved_placement: dict | None = None,
-                          adapt: Adaptations | None = None) -> BlockStructure:
+                          adapt: Adaptations | None = None, cohort=None, cohort_probe: bool = False) -> BlockStructure:
     """Coarse conforming hex blocks of a skeleton.
 
     skeleton: validated Skeleton (junctions of 3..6 branches, cycles allowed).
@@ -701,6 +720,10 @@ def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None =
         (3:1: min SJ -0.10 -> 0.34). Costs seconds: SynthAorta 1,8,..,50 block_structure mean
         0.65 -> 5.7 s (max 11.9 s) on a loaded 2-core machine (benchmarks/bench_curved_placement.py),
         ~0.4 s more per case with one BLAS thread on an idle one.
+    cohort: a cohort.CohortPlan: the plan's sections per branch (evenly by arc length), cube faces
+        and turns, everything in its canonical order, so every skeleton of the plan's class gets the
+        same blocks array (cohort.CohortError if this one cannot). cohort_probe (or a plan):
+        info["cohort"] records the build in canonical order (cohort.record) for cohort.plan_class.
     block_point / block_segment refer to the input skeleton.
     """
     skeleton.validate()
@@ -726,7 +749,11 @@ def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None =
     if junction_spacing > 0 and len(skeleton.junctions):
         skeleton, o2 = subdivide_junction_edges(skeleton, junction_spacing)
         origin = origin[o2]
+    layout = None
+    if cohort is not None:
+        skeleton, origin, layout = _plan_layout(skeleton, origin, cohort, inlet, core_ratio, separation, adapt)
     B = _Builder(skeleton, core_ratio, min_spacing, separation, adapt)
+    B.layout = layout
     B.surface = surface if project else None
     B.nested = nested_ports
     B.origin = origin
@@ -738,6 +765,8 @@ def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None =
         if sk.degree[c[0]] < 3 and sk.degree[c[-1]] >= 3:
             c = c[::-1]
         oriented.append(c)
+    if layout is not None:
+        oriented = list(layout.topology.chains)
     B.branches_at = {int(j): [c for c in oriented if c[0] == j or c[-1] == j] for j in sk.junctions}
     for j in sk.junctions:
         lst = []
@@ -747,21 +776,17 @@ def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None =
             if c[-1] == j and c[0] != j:
                 lst.append(c)
         B.branches_at[int(j)] = lst
-    sizes = {int(j): float(sk.radii[j]) for j in sk.junctions}
-    keeps = [B.kept_points(c, sizes) for c in oriented]
-    glue = [c for c, k in zip(oriented, keeps)
-            if len(k) == 0 and sk.degree[c[0]] >= 3 and sk.degree[c[-1]] >= 3 and c[0] != c[-1]]
-    sizes = B.junction_sizes([(int(c[0]), int(c[-1])) for c in glue])
-    sizes = {j: s * B.adapt.size_scale(j) for j, s in sizes.items()}
-    keeps = [B.kept_points(c, sizes) for c in oriented]
-    glue = [c for c, k in zip(oriented, keeps)
-            if len(k) == 0 and sk.degree[c[0]] >= 3 and sk.degree[c[-1]] >= 3 and c[0] != c[-1]
-            and _chain_length(sk, c) <= 1.5 * (sizes[int(c[0])] + sizes[int(c[-1])])]
+    if layout is None:
+        keeps, glue, sizes = _keeps_and_glue(B, sk, oriented)
+    else:
+        keeps, glue = layout.keeps, layout.glue
+        sizes = B.junction_sizes([(int(c[0]), int(c[-1])) for c in glue])
+        sizes = {j: s * B.adapt.size_scale(j) for j, s in sizes.items()}
     for c in glue:
         B.glued |= {(int(c[0]), int(c[1])), (int(c[-1]), int(c[-2]))}
     # junction cubes, with target directions towards the first kept point of each branch
     B.first_points = {}
-    for j in sk.junctions:
+    for j in (sk.junctions if layout is None else layout.topology.junctions):
         j = int(j)
         targets, firsts = [], []
         for c, k in zip(oriented, keeps):
@@ -799,6 +824,8 @@ def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None =
             raise BlockStructureError(f"the inlet must be a skeleton endpoint (endpoints: {origin[ends].tolist()})")
         inlet_pt = int(inlet)
     outlets = [int(e) for e in ends if e != inlet_pt]
+    if layout is not None:        # a cohort: outlet k is the same vessel in every case
+        outlets = [int(e) for e in layout.topology.endpoints[1:]]
     names = ["wall"] + (["inlet"] if inlet_pt >= 0 else []) + [f"outlet_{k + 1}" for k in range(len(outlets))]
     cap_id = {inlet_pt: 1, **{e: 2 + k for k, e in enumerate(outlets)}}
     ids = np.zeros(len(bfaces), np.int64)
@@ -819,6 +846,8 @@ def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None =
                               "provenance": np.asarray(B.bwhere, np.int64).reshape(-1, 5), "builder_degree": sk.degree,
                               "builder_origin": origin,
                               "kept_points": [c[k].tolist() for c, k in zip(oriented, keeps)]})
+    if layout is not None or cohort_probe:
+        bs.info["cohort"] = _cohort_info(B, sk, oriented, glue, origin, inlet_pt)
     if project and surface is not None:
         _project_wall(bs, B, surface)
     if smooth_iterations and B.junction_interior:
@@ -851,6 +880,61 @@ def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None =
     if validate:
         bs.validate()
     return bs
+
+
+def _keeps_and_glue(B: _Builder, sk: Skeleton, oriented) -> tuple:
+    """(kept indices per branch, glued junction-to-junction chains, {junction: cube size}): the
+    builder's own choice, kept_points with cube size = radius to find the glued links, then
+    again with the sizes those allow."""
+    sizes = {int(j): float(sk.radii[j]) for j in sk.junctions}
+    keeps = [B.kept_points(c, sizes) for c in oriented]
+    glue = [c for c, k in zip(oriented, keeps)
+            if len(k) == 0 and sk.degree[c[0]] >= 3 and sk.degree[c[-1]] >= 3 and c[0] != c[-1]]
+    sizes = B.junction_sizes([(int(c[0]), int(c[-1])) for c in glue])
+    sizes = {j: s * B.adapt.size_scale(j) for j, s in sizes.items()}
+    keeps = [B.kept_points(c, sizes) for c in oriented]
+    glue = [c for c, k in zip(oriented, keeps)
+            if len(k) == 0 and sk.degree[c[0]] >= 3 and sk.degree[c[-1]] >= 3 and c[0] != c[-1]
+            and _chain_length(sk, c) <= 1.5 * (sizes[int(c[0])] + sizes[int(c[-1])])]
+    return keeps, glue, sizes
+
+
+def _plan_layout(sk: Skeleton, origin, plan, inlet, core_ratio, separation, adapt):
+    """(skeleton, origin, cohort.Layout): the builder skeleton resampled to a cohort plan
+    (cohort.plan_layout), the room for sections measured as the builder does (kept_points with
+    no thinning, cube sizes of the plan's glued links)."""
+    from ..cohort import plan_layout
+    scale = (adapt or Adaptations()).size_scale
+
+    def sizes_of(pairs):
+        sizes = _Builder(sk, core_ratio, 0.0, separation).junction_sizes(pairs)
+        return {j: s * scale(j) for j, s in sizes.items()}
+
+    def admissible(dense, topo, sizes):
+        T = _Builder(dense, core_ratio, 0.0, separation)
+        T.branches_at = {int(j): [topo.chains[b] for b in topo.at_junction(int(j))] for j in dense.junctions}
+        return [T.kept_points(c, sizes) for c in topo.chains]
+
+    return plan_layout(sk, origin, plan, inlet, admissible, sizes_of)
+
+
+def _cohort_info(B: _Builder, sk: Skeleton, oriented, glue, origin, inlet_pt) -> dict:
+    """bs.info["cohort"]: this build in canonical order (cohort.record), or {"error": why} for a
+    skeleton without a branch order (cycles)."""
+    from ..cohort import CohortError, canonical_topology, record
+    if B.layout is not None:
+        topo = B.layout.topology
+    else:
+        try:
+            topo = canonical_topology(sk, inlet_pt, names=origin)
+        except CohortError as exc:
+            return {"error": str(exc)}
+    key = lambda c: frozenset((int(c[0]), int(c[-1])))   # noqa: E731  (a tree: its two ends name a branch)
+    built = {key(c): B.n_sections.get(b, 0) for b, c in enumerate(oriented)}
+    glued = {key(c) for c in glue}
+    own = B.layout.own_turns if B.layout is not None else {}
+    return record(topo, [built[key(c)] for c in topo.chains], [key(c) in glued for c in topo.chains], B.faces_at,
+                  [own.get(b) for b in range(len(topo.chains))], int(origin[topo.endpoints[0]]))
 
 
 def _project_wall(bs: BlockStructure, B: _Builder, surface: ImplicitSurface):
