@@ -9,7 +9,15 @@ import types
 
 import pytest
 
-from tubemesh.options import STAGES, BlockOptions, MeshOptions, SkeletonOptions, SurfaceOptions, check_option
+from tubemesh.options import (
+    STAGES,
+    BatchOptions,
+    BlockOptions,
+    MeshOptions,
+    SkeletonOptions,
+    SurfaceOptions,
+    check_option,
+)
 from tubemesh.safety import InputError
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
@@ -168,11 +176,12 @@ CLI = {"mesh": ["x.csv", "-o", "y.vtu"], "blocks": ["x.csv", "-o", "y.vtu"], "su
 
 def _cli_options(command):
     """[(spec, field names)] of the options a command takes."""
-    from tubemesh.cli import _common, demo, mesh, skeleton
+    from tubemesh.cli import _common, batch, demo, mesh, skeleton
     from tubemesh.options import ReadOptions
     skeleton_based = [(ReadOptions, _common.READ_CLI), (SurfaceOptions, _common.SURFACE_CLI)]
     return {"mesh": skeleton_based + [(BlockOptions, _common.BLOCK_CLI), (MeshOptions, mesh.MESH_CLI)],
-            "batch": skeleton_based + [(BlockOptions, _common.BLOCK_CLI), (MeshOptions, mesh.MESH_CLI)],
+            "batch": skeleton_based + [(BlockOptions, _common.BLOCK_CLI), (MeshOptions, mesh.MESH_CLI),
+                                       (BatchOptions, batch.BATCH_CLI)],
             "blocks": skeleton_based + [(BlockOptions, _common.BLOCK_CLI)],
             "surface": skeleton_based + [(SurfaceOptions, ("sample_spacing",))],
             "skeleton": [(ReadOptions, _common.READ_CLI), (SkeletonOptions, skeleton.SKELETON_CLI)],

@@ -12,6 +12,7 @@ whose outputs and "ok" row exist. Nothing here imports VTK or Dask at import tim
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import functools
 import glob
@@ -20,14 +21,19 @@ import json
 import os
 import sys
 import time
+from collections import Counter
 from pathlib import Path
 
+from .options import BatchOptions
 from .safety import InputError, atomic_outputs, check_writable_dir, one_line
 
 #: summary columns, in this order (a row may lack the counts: a failed case)
 COLUMNS = ("case", "input", "status", "reason", "output", "boundary", "blocks", "elements", "nodes", "order",
            "min_scaled_jacobian", "invalid_elements", "certified_valid", "uncertain", "wall_self_intersections",
            "seconds")
+#: the further columns of a --consistent batch: the case's topology class (1, 2, ... in input
+#: order), whether it joined it (its cells are the class's), why not, and its cells' SHA-1
+COHORT_COLUMNS = ("topology_class", "joined", "cohort_note", "cells_sha1")
 SUMMARY_FILES = ("summary.csv", "summary.json")
 NO_DASK = "dask.distributed is not installed (pip install 'tubemesh[batch]')"
 
@@ -136,22 +142,44 @@ def options_argv(options: dict) -> list:
     return argv
 
 
-def mesh_case(skeleton, output, argv=()) -> dict:
+def mesh_case(skeleton, output, argv=(), cohort=None, note=None, inlet=None) -> dict:
     """Mesh one skeleton file into `output` (.vtu) and its _boundary.vtu, as `tubemesh mesh
     SKELETON -o OUTPUT ARGV -q` does. Returns the case's row (COLUMNS); any failure is a row with
-    status "failed" and the one-line reason (`tubemesh mesh` prints it after "error: ")."""
+    status "failed" and the one-line reason (`tubemesh mesh` prints it after "error: ").
+
+    cohort: a cohort.CohortPlan: the blocks follow it (row "joined" True and "cells_sha1"); if the
+    case cannot take it, it is meshed on its own instead ("joined" False, "cohort_note" why).
+    inlet: the class's inlet (user point id) for the cohort attempt (with_inlet). note: a case of a
+    --consistent batch meshed on its own from the start: why."""
+    start = time.perf_counter()
+    if cohort is not None:
+        row = _mesh_row(skeleton, output, with_inlet(argv, inlet), cohort)
+        if row["status"] == "ok":
+            row["joined"] = True
+        else:
+            note = f"meshed on its own: {row['reason']}"
+    if cohort is None or row["status"] != "ok":
+        row = _mesh_row(skeleton, output, argv, None)
+        if note is not None:
+            row.update(joined=False, cohort_note=note)
+    row["seconds"] = round(time.perf_counter() - start, 3)
+    return row
+
+
+def _mesh_row(skeleton, output, argv, cohort) -> dict:
     from .cli import Progress
     from .cli._common import boundary_path
     from .cli.mesh import mesh_summary
     start = time.perf_counter()
     row = {"case": Path(output).stem, "input": str(skeleton), "status": "failed", "reason": ""}
     try:
-        args = mesh_parser()[0].parse_args(["mesh", str(skeleton), "-o", str(output), *argv, "-q"])
+        args = case_args(skeleton, argv, output)
+        args.cohort = cohort
         summary, code = mesh_summary(args, Progress(quiet=True))
     except Exception as exc:      # noqa: BLE001  (a case never stops the batch; the reason is its row)
         row["reason"] = one_line(exc)
     else:
-        row.update({k: v for k, v in summary.items() if k in COLUMNS and not isinstance(v, dict)})
+        row.update({k: v for k, v in summary.items() if k in COLUMNS + COHORT_COLUMNS and not isinstance(v, dict)})
         if code == 0:
             row.update(status="ok", output=str(output), boundary=str(boundary_path(output)))
         else:
@@ -160,13 +188,24 @@ def mesh_case(skeleton, output, argv=()) -> dict:
     return row
 
 
+def case_args(skeleton, argv, output=None) -> argparse.Namespace:
+    """The parsed `tubemesh mesh SKELETON -o OUTPUT ARGV -q` arguments (InputError if bad)."""
+    return mesh_parser()[0].parse_args(["mesh", str(skeleton), "-o", str(output or "probe.vtu"), *argv, "-q"])
+
+
+def with_inlet(argv, inlet) -> list:
+    """argv with --inlet INLET unless it names one (a manifest's inlet wins)."""
+    argv = list(argv)
+    return argv if inlet is None or "--inlet" in argv else argv + ["--inlet", str(int(inlet))]
+
+
 # ------------------------------------------------------------------ summary
-def write_summary(rows, outdir):
-    """OUTDIR/summary.csv (COLUMNS) and summary.json (the rows), written together atomically."""
+def write_summary(rows, outdir, columns=COLUMNS):
+    """OUTDIR/summary.csv (columns) and summary.json (the rows), written together atomically."""
     outdir = Path(outdir)
     with atomic_outputs(*(outdir / f for f in SUMMARY_FILES)) as (csv_tmp, json_tmp):
         with open(csv_tmp, "w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=COLUMNS, extrasaction="ignore")
+            writer = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
             writer.writeheader()
             writer.writerows(rows)
         Path(json_tmp).write_text(json.dumps(rows, indent=2, default=float))
@@ -184,7 +223,8 @@ def finished_rows(outdir) -> dict:
 
 
 # ------------------------------------------------------------------ the batch
-def mesh_many(inputs, outdir, client=None, workers=None, resume=False, report=None, **options) -> list:
+def mesh_many(inputs, outdir, client=None, workers=None, resume=False, report=None,
+              consistent: bool = BatchOptions.consistent, **options) -> list:
     """Mesh every case of `inputs` (files, globs, manifests or case dicts, see expand_inputs) into
     `outdir` (created if missing); returns the rows (COLUMNS; status "ok" or "failed" with its
     reason), in input order, also written to OUTDIR/summary.csv and summary.json.
@@ -193,6 +233,8 @@ def mesh_many(inputs, outdir, client=None, workers=None, resume=False, report=No
     that many one-thread worker processes; else (or without dask, see NO_DASK) the cases run one
     after another in this process. resume: skip cases with an "ok" row and their outputs.
     report(text): called with one line per finished case (the CLI prints it on stderr).
+    consistent: cases of one topology class get the same blocks and node numbering, so their
+    meshes share the `cells` array (tubemesh.cohort; rows get COHORT_COLUMNS; see plan_cohort).
     options: `tubemesh mesh` options for every case (field names: order=2, elements=1, ...); a
     manifest's per-case options override them."""
     outdir = Path(outdir)
@@ -205,53 +247,203 @@ def mesh_many(inputs, outdir, client=None, workers=None, resume=False, report=No
              for c, n in zip(cases, names)]
     done = finished_rows(outdir) if resume else {}
     rows = {n: done[n] for n in names if n in done}
-    todo = [(n, t) for n, t in zip(names, tasks) if n not in done]
     report = report or (lambda text: None)
+    columns = COLUMNS + COHORT_COLUMNS if consistent else COLUMNS
     if done:
         report(f"resume: {len(rows)} of {len(names)} cases already done")
 
+    number = {}                   # case -> its topology class (--consistent)
+
     def finished(name, row):
+        if consistent:
+            row["topology_class"] = number.get(name, "")
         rows[name] = row
-        write_summary([rows[n] for n in names if n in rows], outdir)
+        write_summary([rows[n] for n in names if n in rows], outdir, columns)
         tail = "" if row["status"] == "ok" else f": {row['reason']}"
         report(f"{len(rows)}/{len(names)} {name} {row['status']} ({row['seconds']:.1f} s){tail}")
 
-    run_cases(todo, finished, client, workers, report)
-    write_summary([rows[n] for n in names], outdir)
-    return [rows[n] for n in names]
+    todo = [(n, t) for n, t in zip(names, tasks) if n not in done]
+    with task_runner(client, workers, len(todo), report) as run:
+        if consistent and todo:
+            todo, number = plan_cohort(run, names, tasks, report, todo)
+        run(mesh_case, todo, finished)
+    out = [rows[n] for n in names]
+    if consistent:
+        check_shared_cells(out)
+    write_summary(out, outdir, columns)
+    return out
 
 
-def run_cases(todo, finished, client, workers, report):
-    """Run [(name, (skeleton, output, argv))] with mesh_case, calling finished(name, row) as each
-    ends: on `client`, on a LocalCluster of `workers` processes, or serially."""
-    if client is None and (workers or 1) > 1 and len(todo) > 1:
+@contextlib.contextmanager
+def task_runner(client, workers, n_tasks, report):
+    """A run(fn, todo, finished, lost=None) calling fn(*args) for every (name, args) of todo and
+    finished(name, result) as each ends: on `client`, on a LocalCluster of `workers` processes
+    (kept for every run of the batch), or serially. lost(name, exc) -> result of a task lost with
+    its worker (default: a failed row)."""
+    if client is None and (workers or 1) > 1 and n_tasks > 1:
         if not dask_available():
-            report(f"{NO_DASK}; running the {len(todo)} cases one after another")
+            report(f"{NO_DASK}; running the {n_tasks} cases one after another")
         else:
             from dask.distributed import Client, LocalCluster
-            with LocalCluster(n_workers=min(workers, len(todo)), threads_per_worker=1, processes=True,
+            with LocalCluster(n_workers=min(workers, n_tasks), threads_per_worker=1, processes=True,
                               dashboard_address=None) as cluster, Client(cluster) as local:
-                return run_on_dask(todo, finished, local)
+                yield functools.partial(run_on_dask, client=local)
+            return
     if client is not None:
-        return run_on_dask(todo, finished, client)
-    for name, task in todo:
-        finished(name, mesh_case(*task))
+        yield functools.partial(run_on_dask, client=client)
+        return
+    yield run_serially
 
 
-def run_on_dask(todo, finished, client):
-    """One Dask task per case; a task lost with its worker is a failed row, not a stopped batch."""
+def run_serially(fn, todo, finished, lost=None):
+    for name, args in todo:
+        finished(name, fn(*args))
+
+
+def _lost_row(name, skeleton, exc) -> dict:
+    return {"case": name, "input": str(skeleton), "status": "failed", "seconds": 0.0,
+            "reason": f"dask: {one_line(exc)}"}
+
+
+def run_on_dask(fn, todo, finished, lost=None, client=None):
+    """One Dask task per case; a task lost with its worker is lost(name, exc) (a failed row), not a
+    stopped batch."""
     from dask.distributed import as_completed
-    futures = {client.submit(mesh_case, *task, pure=False, key=f"tubemesh-{name}-{os.getpid()}-{time.time_ns()}"): name
-               for name, task in todo}
-    skeletons = {name: task[0] for name, task in todo}
+    stage = getattr(fn, "__name__", "task")
+    futures = {client.submit(fn, *args, pure=False, key=f"tubemesh-{stage}-{name}-{os.getpid()}-{time.time_ns()}"): name
+               for name, args in todo}
+    first = {name: args[0] for name, args in todo}
     for future in as_completed(futures):
         name = futures[future]
         try:
-            row = future.result()
+            result = future.result()
         except Exception as exc:   # noqa: BLE001
-            row = {"case": name, "input": str(skeletons[name]), "status": "failed", "seconds": 0.0,
-                   "reason": f"dask: {one_line(exc)}"}
-        finished(name, row)
+            result = lost(name, exc) if lost is not None else _lost_row(name, first[name], exc)
+        finished(name, result)
+
+
+# ------------------------------------------------------------------ --consistent
+def probe_case(skeleton, argv) -> dict:
+    """A --consistent batch's first look at a case: {"key": cohort.topology_key, "inlet": its
+    default inlet (the user's point id), "record": its own blocks in canonical order (builder
+    cohort_probe; None if they cannot be built)}, or {"error": why it cannot be read}."""
+    from . import pipeline
+    from .cli._common import block_options
+    from .cohort import default_inlet, topology_key
+    try:
+        args = case_args(skeleton, argv)
+        sk = _case_skeleton(args)
+    except Exception as exc:      # noqa: BLE001  (the mesh task reports it as its failure)
+        return {"error": one_line(exc)}
+    key = topology_key(sk)
+    if not key:
+        return {"key": ""}
+    probe = {"key": key, "inlet": int(args.inlet if args.inlet is not None else default_inlet(sk)), "record": None}
+    try:
+        _, _, bs = pipeline.local_surface_and_blocks(sk, args.iso, cohort_probe=True, **block_options(args))
+        probe["record"] = bs.info.get("cohort")
+    except Exception as exc:      # noqa: BLE001  (its class's plan may still fit it)
+        probe["note"] = one_line(exc)
+    return probe
+
+
+def check_case(skeleton, argv, plan) -> dict:
+    """{"record": the case's blocks with `plan` (canonical order, its own turns)} or {"error": why
+    it cannot take the plan, "branch": the canonical branch at fault or -1}."""
+    from . import pipeline
+    from .cli._common import block_options
+    try:
+        args = case_args(skeleton, argv)
+        args.cohort = plan
+        _, _, bs = pipeline.local_surface_and_blocks(_case_skeleton(args), args.iso, **block_options(args))
+        return {"record": bs.info["cohort"]}
+    except Exception as exc:      # noqa: BLE001  (meshed on its own, flagged)
+        return {"error": one_line(exc), "branch": int(getattr(exc, "branch", -1))}
+
+
+def _case_skeleton(args):
+    from .cli import Progress
+    from .cli.mesh import skeleton_and_lumen
+    return skeleton_and_lumen(args, Progress(quiet=True))[0]
+
+
+def _lost_probe(name, exc) -> dict:
+    return {"error": f"dask: {one_line(exc)}", "branch": -1}
+
+
+def check_class(run, cls, skeletons, argvs) -> dict:
+    """{case: check_case result} of a class's members with its plan."""
+    checks = {}
+    run(check_case, [(n, (skeletons[n], with_inlet(argvs[n], cls.inlet), cls.plan)) for n in cls.members],
+        checks.__setitem__, _lost_probe)
+    return checks
+
+
+def settle_plan(run, cls, skeletons, argvs) -> dict:
+    """Check every member against the class's plan; where members fail on a branch (no room,
+    tangled sections), try one section less there for the whole class and keep whichever plan
+    more members take; the free turns then take the members' majority. Sets cls.plan; returns
+    {case: why it cannot join}."""
+    from .cohort import fewer_sections, fix_turns
+    checks = check_class(run, cls, skeletons, argvs)
+    failed = {n: c for n, c in checks.items() if "error" in c}
+    fewer = fewer_sections(cls.plan, [c["branch"] for c in failed.values()]) if failed else None
+    if fewer is not None:
+        first, cls.plan = cls.plan, fewer
+        again = check_class(run, cls, skeletons, argvs)
+        if sum("error" in c for c in again.values()) < len(failed):
+            checks = again
+        else:
+            cls.plan = first
+    cls.plan = fix_turns(cls.plan, [c["record"] for c in checks.values() if "record" in c])
+    return {n: c["error"] for n, c in checks.items() if "error" in c}
+
+
+def plan_cohort(run, names, tasks, report, todo) -> list:
+    """The mesh tasks of a --consistent batch: every case probed (probe_case), grouped into
+    topology classes (cohort.group_cases), each class's plan settled (settle_plan); a case joins
+    with its class's plan and inlet, or is meshed on its own with a note (no class, no plan, or
+    its check failed). Every case is probed (--resume too), so the plans do not depend on which
+    cases are left. Returns (todo as [(name, mesh_case arguments)], {case: class number})."""
+    from .cohort import group_cases
+    skeletons = {n: t[0] for n, t in zip(names, tasks)}
+    argvs = {n: tuple(t[2]) for n, t in zip(names, tasks)}
+    report(f"consistent: probing the topology of {len(names)} cases")
+    probes = {}
+    run(probe_case, [(n, (skeletons[n], list(argvs[n]))) for n in names], probes.__setitem__, _lost_probe)
+    classes, alone = group_cases({n: probes[n] for n in names}, argvs)
+    notes, joins = {n: f"meshed on its own: {why}" for n, why in alone.items()}, {}
+    for cls in classes:
+        if cls.plan is None:
+            notes.update({n: "meshed on its own: no member of its class has a block structure of its own"
+                          for n in cls.members})
+            continue
+        failed = settle_plan(run, cls, skeletons, argvs)
+        notes.update({n: f"meshed on its own: {why}" for n, why in failed.items()})
+        joins.update({n: cls for n in cls.members if n not in failed})
+        report(f"consistent: class {cls.number}: {len(cls.members)} cases, {len(cls.members) - len(failed)} join "
+               f"(inlet {cls.inlet}, {sum(cls.plan.sections)} cross-sections)")
+    number = {n: cls.number for cls in classes for n in cls.members}
+    out = []
+    for name, (skeleton, output, argv) in todo:
+        cls = joins.get(name)
+        args = (skeleton, output, argv, cls.plan if cls else None, notes.get(name), cls.inlet if cls else None)
+        out.append((name, args))
+    return out, number
+
+
+def check_shared_cells(rows):
+    """Every joined row of a class has the class's cells (SHA-1); one that does not is flagged
+    (never expected: the plan fixes the blocks, hence the cells)."""
+    by_class = {}
+    for r in rows:
+        if r.get("joined") and r.get("cells_sha1"):
+            by_class.setdefault(r.get("topology_class"), []).append(r)
+    for members in by_class.values():
+        common = Counter(r["cells_sha1"] for r in members).most_common(1)[0][0]
+        for r in members:
+            if r["cells_sha1"] != common:
+                r.update(joined=False, cohort_note="its cells differ from its class's (please report this)")
 
 
 def dask_available() -> bool:

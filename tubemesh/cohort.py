@@ -34,7 +34,11 @@ from .blocks.structure import BlockStructureError
 
 class CohortError(BlockStructureError):
     """A skeleton that cannot take its class's plan (other topology, no room for the planned
-    sections, ...): mesh it on its own."""
+    sections, ...): mesh it on its own. branch: the canonical branch at fault, or -1."""
+
+    def __init__(self, message, branch: int = -1):
+        super().__init__(message)
+        self.branch = int(branch)
 
 
 # ------------------------------------------------------------------ topology
@@ -305,12 +309,12 @@ def plan_layout(sk, origin, plan: CohortPlan, inlet, admissible, sizes_of):
     for b, (c, span, m) in enumerate(zip(topo.chains, spans, plan.sections)):
         kind = branch_kind(sk, c)
         if m and span is None:
-            raise CohortError(f"branch {b} has no room for the {m} cross-sections of its class")
+            raise CohortError(f"branch {b} has no room for the {m} cross-sections of its class", b)
         lo, hi = span if m else (0.0, 0.0)
         if kind == "ee":
             lo, hi = 0.0, float(_arclength(sk.points[c])[-1])
         if m > 1 and hi - lo < 1e-3 * float(sk.radii[c].min()):
-            raise CohortError(f"branch {b} has room for 1 of the {m} cross-sections of its class")
+            raise CohortError(f"branch {b} has room for 1 of the {m} cross-sections of its class", b)
         positions.append(section_positions(kind, lo, hi, int(m)))
     new, new_origin, chains, kept = resample(sk, origin, topo.chains, positions)
     # the same canonical order (the old point ids stay; ties are not broken anew)
@@ -318,7 +322,7 @@ def plan_layout(sk, origin, plan: CohortPlan, inlet, admissible, sizes_of):
     keeps = [np.flatnonzero(np.isin(c, k)) for c, k in zip(chains, kept)]
     for b, (k, m) in enumerate(zip(keeps, plan.sections)):
         if len(k) != m:
-            raise CohortError(f"branch {b} has room for {len(k)} of the {m} cross-sections of its class")
+            raise CohortError(f"branch {b} has room for {len(k)} of the {m} cross-sections of its class", b)
     glue = [c for c, g in zip(topo2.chains, plan.glued) if g]
     faces = {}
     for j, fs in zip(topo2.junctions, plan.faces):
@@ -437,3 +441,60 @@ def record(topology: Topology, sections, glued, faces_at, turns, inlet: int) -> 
         faces.append(canonical_faces([faces_at[(j, f)] for f in firsts]))
     return {"signature": topology.signature, "inlet": int(inlet), "sections": [int(s) for s in sections],
             "glued": [bool(g) for g in glued], "faces": faces, "turns": list(turns)}
+
+
+# ------------------------------------------------------------------ classes of a batch
+@dataclass
+class TopologyClass:
+    """The cases of one topology class in a batch: number (1-based, in input order), key
+    (topology_key and the mesh arguments, which change the cells too), the inlet every member
+    takes (the user's point id most of its default inlets share), the plan (None until
+    planned: no member built), members (case names, input order)."""
+
+    number: int
+    key: tuple
+    inlet: int | None
+    plan: CohortPlan | None
+    members: list
+
+    def validate(self) -> "TopologyClass":
+        if self.number < 1 or not self.members:
+            raise ValueError("a class has a number >= 1 and members")
+        if self.plan is not None:
+            self.plan.validate()
+        return self
+
+
+def group_cases(probes: dict, argvs: dict) -> tuple:
+    """([TopologyClass], {case: why it has no class}) of the probes {case: {"key", "inlet",
+    "record"} or {"error"}} (in input order) and their mesh arguments {case: tuple}.
+
+    A class's plan comes from the records of its members whose default inlet is the class's
+    (another inlet orders the branches otherwise); the members that took another inlet join
+    with the class's (batch passes --inlet)."""
+    classes, alone = {}, {}
+    for case, p in probes.items():
+        if p.get("error") or not p.get("key"):
+            alone[case] = p.get("error") or "no branch order from an inlet (cycles or disconnected parts)"
+            continue
+        classes.setdefault((p["key"], tuple(argvs[case])), []).append(case)
+    out = []
+    for number, (key, members) in enumerate(classes.items(), 1):
+        inlet = _most_common([probes[c]["inlet"] for c in members])
+        records = [probes[c]["record"] for c in members
+                   if probes[c]["inlet"] == inlet and probes[c].get("record") and "error" not in probes[c]["record"]]
+        plan = plan_class(records) if records else None
+        out.append(TopologyClass(number, key, inlet, plan, list(members)).validate())
+    return out, alone
+
+
+def fewer_sections(plan: CohortPlan, branches) -> CohortPlan | None:
+    """plan with one section less on each of `branches` (those at fault in its members' builds:
+    no room, tangled), or None if none can lose one (a branch to an end keeps its cap)."""
+    sections = list(plan.sections)
+    for b in set(int(b) for b in branches if b >= 0):
+        if sections[b] > 1:
+            sections[b] -= 1
+    if tuple(sections) == plan.sections:
+        return None
+    return CohortPlan(plan.signature, tuple(sections), plan.glued, plan.faces).validate()

@@ -29,7 +29,8 @@ from .convolution import RADIUS_CONVENTIONS
 from .safety import InputError, check_number, range_text
 
 __all__ = ["option", "check_option", "help_text", "ReadOptions", "SurfaceOptions", "BlockOptions", "MeshOptions",
-           "SkeletonOptions", "WallOptions", "STAGES"]
+           "SkeletonOptions", "WallOptions", "BatchOptions",
+           "STAGES"]
 
 
 #: default quality_floor of mesh_blocks: blocks whose curved elements have a scaled Jacobian
@@ -266,5 +267,15 @@ class WallOptions(_Spec):
                                   "surface, which still shapes the blocks", cli="--lumen")
 
 
+@dataclass(frozen=True)
+class BatchOptions(_Spec):
+    """How ``tubemesh batch`` relates its cases (tubemesh.batch.mesh_many)."""
+
+    consistent: bool = option(False, "skeletons of the same topology (junctions and ends, branches matched in "
+                              "order from the inlet) get the same blocks and node numbering, so their meshes share "
+                              "one cells array (tubemesh.cohort); the summary says each case's topology class and "
+                              "flags a case meshed on its own", cli="--consistent")
+
+
 #: every stage's spec, for the tests and documentation
-STAGES = (ReadOptions, SurfaceOptions, BlockOptions, MeshOptions, WallOptions, SkeletonOptions)
+STAGES = (ReadOptions, SurfaceOptions, BlockOptions, MeshOptions, WallOptions, SkeletonOptions, BatchOptions)

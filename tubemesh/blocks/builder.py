@@ -422,7 +422,7 @@ class _Builder:
         caps = {i: int(pid[-1] if v else pid[0]) for i, v in caps.items()}   # cap -> its endpoint
         if self.layout is not None and len(kept) < len(pos):
             from ..cohort import CohortError
-            raise CohortError(f"the planned cross-sections of branch {bid} tangle (its plane cuts a neighbour's disc)")
+            raise CohortError(f"the planned cross-sections of branch {bid} tangle (a plane cuts a neighbour's disc)", bid)
         self.n_sections[bid] = len(kept)
         pos, rad, nrm, pid, where = pos[kept], rad[kept], nrm[kept], pid[kept], where[kept]
         # start frame: the port's, else any direction normal to the first section

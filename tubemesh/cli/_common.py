@@ -50,6 +50,8 @@ def block_options(args) -> dict:
     opts = options_of(args, BlockOptions, BLOCK_CLI)
     if getattr(args, "curved_placement", False):
         opts["curved_placement"] = {}
+    if getattr(args, "cohort", None) is not None:    # set by tubemesh.batch --consistent, not a flag
+        opts["cohort"] = args.cohort
     return opts
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from ..options import BlockOptions, MeshOptions, ReadOptions, SurfaceOptions
+from ..options import BatchOptions, BlockOptions, MeshOptions, ReadOptions, SurfaceOptions
 from . import InputError, Progress, add_common, emit
 from ._common import BLOCK_CLI, READ_CLI, SURFACE_CLI
 from ._options import add_options, check_options, options_of
@@ -32,11 +32,14 @@ def register(subparsers):
     where.add_argument("--scheduler", metavar="ADDRESS",
                        help="run on a running Dask scheduler (dask scheduler / dask worker ADDRESS, dask-jobqueue)")
     p.add_argument("--resume", action="store_true", help="skip the cases whose outputs and 'ok' summary row exist")
+    add_options(p, BatchOptions, BATCH_CLI)
     add_batch_options(p)
     add_common(p)
     p.set_defaults(func=run)
 
 
+#: the BatchOptions fields `tubemesh batch` takes
+BATCH_CLI = ("consistent",)
 #: the `tubemesh mesh` options a batch passes to every case, by spec (its --help order)
 BATCH_OPTIONS = ((ReadOptions, READ_CLI), (SurfaceOptions, SURFACE_CLI), (BlockOptions, BLOCK_CLI),
                  (MeshOptions, MESH_CLI))
@@ -83,14 +86,21 @@ def run(args):
     client = client_of(args)
     try:
         rows = mesh_many(args.inputs, outdir, client=client, workers=args.workers, resume=args.resume,
-                         report=None if args.quiet else print_report, **options)
+                         report=None if args.quiet else print_report,
+                         **options_of(args, BatchOptions, BATCH_CLI), **options)
     finally:
         if client is not None:
             client.close()
     failed = [r for r in rows if r["status"] != "ok"]
     for r in failed:              # even with --quiet: a failed case is never silent
         Progress.warning(f"case {r['case']} failed: {r['reason']}")
-    emit({"cases": len(rows), "ok": len(rows) - len(failed), "failed": len(failed),
-          "summary": str(outdir / "summary.csv"), "elements": sum(r.get("elements") or 0 for r in rows)},
-         args.json)
+    summary = {"cases": len(rows), "ok": len(rows) - len(failed), "failed": len(failed),
+               "summary": str(outdir / "summary.csv"), "elements": sum(r.get("elements") or 0 for r in rows)}
+    if args.consistent:
+        alone = [r["case"] for r in rows if r["status"] == "ok" and not r.get("joined")]
+        for case in alone:        # a case outside its class's numbering is never silent either
+            Progress.warning(f"case {case}: {next(r['cohort_note'] for r in rows if r['case'] == case)}")
+        summary.update(classes=len({r["topology_class"] for r in rows if r.get("topology_class") not in (None, "")}),
+                       joined=sum(bool(r.get("joined")) for r in rows), alone=len(alone))
+    emit(summary, args.json)
     return 1 if failed else 0

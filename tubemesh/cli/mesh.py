@@ -102,6 +102,11 @@ def mesh_summary(args, progress) -> tuple:
                "wall_self_intersections": crossings.count, **mesh.summary(),
                "optimisation": optimisation_summary(fallback), "fallback": fallback_summary(fallback),
                "seconds": progress.seconds}
+    if getattr(args, "cohort", None) is not None:    # a cohort's cases share their cells: say which
+        import hashlib
+
+        import numpy as np
+        summary["cells_sha1"] = hashlib.sha1(np.ascontiguousarray(mesh.cells, np.int64).tobytes()).hexdigest()
     report_warnings(fallback, q, crossings, progress)
     if failed:
         progress.warning(f"--strict: {out} not written")
