@@ -338,7 +338,8 @@ def probe_case(skeleton, argv) -> dict:
     key = topology_key(sk)
     if not key:
         return {"key": ""}
-    probe = {"key": key, "inlet": int(args.inlet if args.inlet is not None else default_inlet(sk)), "record": None}
+    probe = {"key": key, "inlet": int(args.inlet if args.inlet is not None else default_inlet(sk)),
+             "endpoints": [int(e) for e in sk.endpoints], "record": None}
     try:
         _, _, bs = pipeline.local_surface_and_blocks(sk, args.iso, cohort_probe=True, **block_options(args))
         probe["record"] = bs.info.get("cohort")
@@ -371,28 +372,31 @@ def _lost_probe(name, exc) -> dict:
     return {"error": f"dask: {one_line(exc)}", "branch": -1}
 
 
-def check_class(run, cls, skeletons, argvs) -> dict:
-    """{case: check_case result} of a class's members with its plan."""
+def check_class(run, cls, skeletons, argvs, members=None) -> dict:
+    """{case: check_case result} of a class's members (or of `members`) with its plan."""
     checks = {}
-    run(check_case, [(n, (skeletons[n], with_inlet(argvs[n], cls.inlet), cls.plan)) for n in cls.members],
-        checks.__setitem__, _lost_probe)
+    run(check_case, [(n, (skeletons[n], with_inlet(argvs[n], cls.inlets[n]), cls.plan))
+                     for n in (cls.members if members is None else members)], checks.__setitem__, _lost_probe)
     return checks
 
 
 def settle_plan(run, cls, skeletons, argvs) -> dict:
     """Check every member against the class's plan; where members fail on a branch (no room,
     tangled sections), try one section less there for the whole class and keep whichever plan
-    more members take; the free turns then take the members' majority. Sets cls.plan; returns
-    {case: why it cannot join}."""
+    more members take (the failed members are checked first: if none of them takes it, the
+    others are not checked again); the free turns then take the members' majority. Sets
+    cls.plan; returns {case: why it cannot join}."""
     from .cohort import fewer_sections, fix_turns
     checks = check_class(run, cls, skeletons, argvs)
     failed = {n: c for n, c in checks.items() if "error" in c}
     fewer = fewer_sections(cls.plan, [c["branch"] for c in failed.values()]) if failed else None
     if fewer is not None:
         first, cls.plan = cls.plan, fewer
-        again = check_class(run, cls, skeletons, argvs)
-        if sum("error" in c for c in again.values()) < len(failed):
-            checks = again
+        again = check_class(run, cls, skeletons, argvs, list(failed))
+        if any("error" not in c for c in again.values()):
+            again.update(check_class(run, cls, skeletons, argvs, [n for n in cls.members if n not in failed]))
+        if sum("error" in c for c in again.values()) < len(failed) and len(again) == len(checks):
+            checks = {n: again[n] for n in cls.members}
         else:
             cls.plan = first
     cls.plan = fix_turns(cls.plan, [c["record"] for c in checks.values() if "record" in c])
@@ -421,13 +425,14 @@ def plan_cohort(run, names, tasks, report, todo) -> list:
         failed = settle_plan(run, cls, skeletons, argvs)
         notes.update({n: f"meshed on its own: {why}" for n, why in failed.items()})
         joins.update({n: cls for n in cls.members if n not in failed})
+        inlets = sorted(set(cls.inlets.values()))
         report(f"consistent: class {cls.number}: {len(cls.members)} cases, {len(cls.members) - len(failed)} join "
-               f"(inlet {cls.inlet}, {sum(cls.plan.sections)} cross-sections)")
+               f"(inlet {', '.join(map(str, inlets))}; {sum(cls.plan.sections)} cross-sections)")
     number = {n: cls.number for cls in classes for n in cls.members}
     out = []
     for name, (skeleton, output, argv) in todo:
         cls = joins.get(name)
-        args = (skeleton, output, argv, cls.plan if cls else None, notes.get(name), cls.inlet if cls else None)
+        args = (skeleton, output, argv, cls.plan if cls else None, notes.get(name), cls.inlets[name] if cls else None)
         out.append((name, args))
     return out, number
 

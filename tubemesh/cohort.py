@@ -76,7 +76,7 @@ def topology_key(sk) -> str:
     """The graph of junctions and ends of a skeleton, whatever its inlet: the smallest rooted
     signature over its endpoints ("" for a skeleton without a branch order: cycles, parts)."""
     try:
-        return min(canonical_topology(sk, int(e)).signature for e in sk.endpoints)
+        return min((canonical_topology(sk, int(e)).signature for e in sk.endpoints), default="")
     except CohortError:
         return ""
 
@@ -96,6 +96,8 @@ def canonical_topology(sk, inlet: int | None = None, names=None) -> Topology:
                           f"({sk.n_components} parts, {sk.n_cycles} cycles)")
     names = np.arange(sk.n_points) if names is None else np.asarray(names)
     root = default_inlet(sk) if inlet is None else int(inlet)
+    if sk.degree[root] != 1:
+        raise CohortError(f"the inlet {root} is not an endpoint")
     out = {}                                         # node -> [(chain from node, far node)]
     for c in sk.branches:
         out.setdefault(int(c[0]), []).append((c, int(c[-1])))
@@ -447,44 +449,57 @@ def record(topology: Topology, sections, glued, faces_at, turns, inlet: int) -> 
 @dataclass
 class TopologyClass:
     """The cases of one topology class in a batch: number (1-based, in input order), key
-    (topology_key and the mesh arguments, which change the cells too), the inlet every member
-    takes (the user's point id most of its default inlets share), the plan (None until
-    planned: no member built), members (case names, input order)."""
+    (topology_key and the mesh arguments but --inlet, which change the cells too), plan (None:
+    no member's own blocks could be built), members (case names, input order) and the inlet
+    each takes (the user's point id most members' default inlets share, where that point is one
+    of the member's endpoints: cohorts of one generator number their points alike; else its own
+    default inlet)."""
 
     number: int
     key: tuple
-    inlet: int | None
     plan: CohortPlan | None
-    members: list
+    inlets: dict
+
+    @property
+    def members(self) -> list:
+        return list(self.inlets)
 
     def validate(self) -> "TopologyClass":
-        if self.number < 1 or not self.members:
+        if self.number < 1 or not self.inlets:
             raise ValueError("a class has a number >= 1 and members")
         if self.plan is not None:
             self.plan.validate()
         return self
 
 
+def _without_inlet(argv) -> tuple:
+    argv = list(argv)
+    while "--inlet" in argv:
+        k = argv.index("--inlet")
+        del argv[k:k + 2]
+    return tuple(argv)
+
+
 def group_cases(probes: dict, argvs: dict) -> tuple:
     """([TopologyClass], {case: why it has no class}) of the probes {case: {"key", "inlet",
-    "record"} or {"error"}} (in input order) and their mesh arguments {case: tuple}.
+    "endpoints", "record"} or {"error"}} (in input order) and their mesh arguments {case: argv}.
 
-    A class's plan comes from the records of its members whose default inlet is the class's
-    (another inlet orders the branches otherwise); the members that took another inlet join
-    with the class's (batch passes --inlet)."""
-    classes, alone = {}, {}
+    A class's plan comes from the records of the members that took the class's inlet by
+    default (another inlet orders the branches otherwise)."""
+    groups, alone = {}, {}
     for case, p in probes.items():
         if p.get("error") or not p.get("key"):
             alone[case] = p.get("error") or "no branch order from an inlet (cycles or disconnected parts)"
             continue
-        classes.setdefault((p["key"], tuple(argvs[case])), []).append(case)
+        groups.setdefault((p["key"], _without_inlet(argvs[case])), []).append(case)
     out = []
-    for number, (key, members) in enumerate(classes.items(), 1):
-        inlet = _most_common([probes[c]["inlet"] for c in members])
-        records = [probes[c]["record"] for c in members
-                   if probes[c]["inlet"] == inlet and probes[c].get("record") and "error" not in probes[c]["record"]]
+    for number, (key, members) in enumerate(groups.items(), 1):
+        common = _most_common([probes[c]["inlet"] for c in members])
+        inlets = {c: common if common in probes[c]["endpoints"] else probes[c]["inlet"] for c in members}
+        records = [probes[c]["record"] for c in members if probes[c]["inlet"] == inlets[c]
+                   and probes[c].get("record") and "error" not in probes[c]["record"]]
         plan = plan_class(records) if records else None
-        out.append(TopologyClass(number, key, inlet, plan, list(members)).validate())
+        out.append(TopologyClass(number, key, plan, inlets).validate())
     return out, alone
 
 
