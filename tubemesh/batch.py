@@ -372,40 +372,44 @@ def _lost_probe(name, exc) -> dict:
     return {"error": f"dask: {one_line(exc)}", "branch": -1}
 
 
-def check_class(run, cls, skeletons, argvs, members=None) -> dict:
-    """{case: check_case result} of a class's members (or of `members`) with its plan."""
+def check_members(run, jobs, skeletons, argvs) -> dict:
+    """{case: check_case result} of jobs [(class, plan, members)], all in one run (one round of
+    tasks however many classes)."""
     checks = {}
-    run(check_case, [(n, (skeletons[n], with_inlet(argvs[n], cls.inlets[n]), cls.plan))
-                     for n in (cls.members if members is None else members)], checks.__setitem__, _lost_probe)
+    run(check_case, [(n, (skeletons[n], with_inlet(argvs[n], cls.inlets[n]), plan))
+                     for cls, plan, members in jobs for n in members], checks.__setitem__, _lost_probe)
     return checks
 
 
-def settle_plan(run, cls, skeletons, argvs) -> dict:
-    """Check every member against the class's plan; where members fail on a branch (no room,
-    tangled sections), try one section less there for the whole class and keep whichever plan
-    more members take (the failed members are checked first: if none of them takes it, the
-    others are not checked again); the free turns then take the members' majority. Sets
-    cls.plan; returns {case: why it cannot join}."""
+def settle_plans(run, classes, skeletons, argvs) -> dict:
+    """Check every member against its class's plan; where members fail on a branch (no room,
+    tangled sections), try one section less there for the whole class and keep it if more members
+    take it (the failed members are checked first: if none of them takes it, the others are not
+    checked again); the free turns then take the members' majority. Sets each cls.plan; returns
+    {case: why it cannot join its class}."""
     from .cohort import fewer_sections, fix_turns
-    checks = check_class(run, cls, skeletons, argvs)
-    failed = {n: c for n, c in checks.items() if "error" in c}
-    fewer = fewer_sections(cls.plan, [c["branch"] for c in failed.values()]) if failed else None
-    if fewer is not None:
-        first, cls.plan = cls.plan, fewer
-        again = check_class(run, cls, skeletons, argvs, list(failed))
-        if any("error" not in c for c in again.values()):
-            again.update(check_class(run, cls, skeletons, argvs, [n for n in cls.members if n not in failed]))
-        if sum("error" in c for c in again.values()) < len(failed) and len(again) == len(checks):
-            checks = {n: again[n] for n in cls.members}
-        else:
-            cls.plan = first
-    cls.plan = fix_turns(cls.plan, [c["record"] for c in checks.values() if "record" in c])
+    planned = [c for c in classes if c.plan is not None]
+    checks = check_members(run, [(c, c.plan, c.members) for c in planned], skeletons, argvs)
+    failed = {cls.number: [n for n in cls.members if "error" in checks[n]] for cls in planned}
+    retry = [(cls, fewer_sections(cls.plan, [checks[n]["branch"] for n in failed[cls.number]]))
+             for cls in planned if failed[cls.number]]
+    retry = [(cls, plan) for cls, plan in retry if plan is not None]
+    again = check_members(run, [(cls, plan, failed[cls.number]) for cls, plan in retry], skeletons, argvs)
+    retry = [(cls, plan) for cls, plan in retry if any("error" not in again[n] for n in failed[cls.number])]
+    again.update(check_members(run, [(cls, plan, [n for n in cls.members if n not in failed[cls.number]])
+                                     for cls, plan in retry], skeletons, argvs))
+    for cls, plan in retry:
+        if sum("error" in again[n] for n in cls.members) < len(failed[cls.number]):
+            cls.plan = plan
+            checks.update({n: again[n] for n in cls.members})
+    for cls in planned:
+        cls.plan = fix_turns(cls.plan, [checks[n]["record"] for n in cls.members if "record" in checks[n]])
     return {n: c["error"] for n, c in checks.items() if "error" in c}
 
 
 def plan_cohort(run, names, tasks, report, todo) -> list:
     """The mesh tasks of a --consistent batch: every case probed (probe_case), grouped into
-    topology classes (cohort.group_cases), each class's plan settled (settle_plan); a case joins
+    topology classes (cohort.group_cases), the classes' plans settled (settle_plans); a case joins
     with its class's plan and inlet, or is meshed on its own with a note (no class, no plan, or
     its check failed). Every case is probed (--resume too), so the plans do not depend on which
     cases are left. Returns (todo as [(name, mesh_case arguments)], {case: class number})."""
@@ -416,18 +420,20 @@ def plan_cohort(run, names, tasks, report, todo) -> list:
     probes = {}
     run(probe_case, [(n, (skeletons[n], list(argvs[n]))) for n in names], probes.__setitem__, _lost_probe)
     classes, alone = group_cases({n: probes[n] for n in names}, argvs)
-    notes, joins = {n: f"meshed on its own: {why}" for n, why in alone.items()}, {}
+    notes = {n: f"meshed on its own: {why}" for n, why in alone.items()}
+    failed = settle_plans(run, classes, skeletons, argvs)
+    notes.update({n: f"meshed on its own: {why}" for n, why in failed.items()})
+    joins = {}
     for cls in classes:
         if cls.plan is None:
             notes.update({n: "meshed on its own: no member of its class has a block structure of its own"
                           for n in cls.members})
             continue
-        failed = settle_plan(run, cls, skeletons, argvs)
-        notes.update({n: f"meshed on its own: {why}" for n, why in failed.items()})
         joins.update({n: cls for n in cls.members if n not in failed})
-        inlets = sorted(set(cls.inlets.values()))
-        report(f"consistent: class {cls.number}: {len(cls.members)} cases, {len(cls.members) - len(failed)} join "
-               f"(inlet {', '.join(map(str, inlets))}; {sum(cls.plan.sections)} cross-sections)")
+        inlets = ", ".join(map(str, sorted(set(cls.inlets.values()))))
+        report(f"consistent: class {cls.number}: {len(cls.members)} cases, "
+               f"{sum(n not in failed for n in cls.members)} join (inlet {inlets}; {sum(cls.plan.sections)} "
+               "cross-sections)")
     number = {n: cls.number for cls in classes for n in cls.members}
     out = []
     for name, (skeleton, output, argv) in todo:

@@ -20,7 +20,8 @@ def register(subparsers):
                     "counts, quality, seconds). A failing case never stops the batch; the exit code is 0 only "
                     "if every case succeeded, else 1.",
         epilog="examples:\n  tubemesh batch 'cases/*.vtp' -o meshes --order 3 --workers 4\n"
-               "  tubemesh batch manifest.csv -o meshes --scheduler tcp://10.0.0.1:8786 --resume")
+               "  tubemesh batch manifest.csv -o meshes --scheduler tcp://10.0.0.1:8786 --resume\n"
+               "  tubemesh batch 'aortas/*.vtp' -o meshes --order 3 --elements 2 --consistent")
     p.add_argument("inputs", nargs="+", metavar="INPUT",
                    help="skeleton files, glob patterns (quote them), or CSV/JSON manifests: a column/key 'input' "
                         "and optional per-case mesh options (order, elements, grading, ...)")
