@@ -19,7 +19,7 @@ all of them for a topology class:
   class gets the same blocks array, hence the same mesh `cells`. A case that cannot take the
   plan raises CohortError (the batch then meshes it on its own and flags it).
 
-Pure numpy; the builder is imported lazily (it imports this module's helpers at build time).
+Pure numpy / scipy, no VTK; the builder imports this module lazily (only with a plan or a probe).
 """
 from __future__ import annotations
 
@@ -276,6 +276,12 @@ class Layout:
     index: dict
     own_turns: dict = field(default_factory=dict)
 
+    def validate(self) -> "Layout":
+        nb = len(self.topology.chains)
+        if len(self.keeps) != nb or any(len(k) != m for k, m in zip(self.keeps, self.plan.sections)):
+            raise CohortError("a layout keeps the plan's sections on every branch")
+        return self
+
     def branch(self, chain) -> int:
         """Canonical index of a chain of the resampled skeleton (either direction)."""
         c = [int(x) for x in chain]
@@ -332,7 +338,7 @@ def plan_layout(sk, origin, plan: CohortPlan, inlet, admissible, sizes_of):
             c = topo2.chains[b]
             faces[(int(j), int(c[1]) if int(c[0]) == j else int(c[-2]))] = int(f)
     index = {(int(c[0]), int(c[1])): b for b, c in enumerate(topo2.chains)}
-    return new, new_origin, Layout(plan, topo2, keeps, glue, faces, index)
+    return new, new_origin, Layout(plan, topo2, keeps, glue, faces, index).validate()
 
 
 def check_signature(plan: CohortPlan, topology: Topology):
