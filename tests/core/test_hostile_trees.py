@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from tubemesh.blocks import BlockStructureError
-from tubemesh.blocks.builder import untangle_sections
+from tubemesh.blocks.construction import untangle_sections
 from tubemesh.frame import LocalFrame
 from tubemesh.pipeline import block_structure
 
