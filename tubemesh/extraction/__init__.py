@@ -72,7 +72,7 @@ from .surface_mesh import (
     surface_topology,
     triangle_areas,
 )
-from .surgery import _axis_graph, _length_kept, _path_graph, _tree_graph
+from .surgery import Contracted, _axis_graph, _length_kept, _path_graph, _tree_graph
 
 __all__ = ["InsideTest", "inside_closed_surface", "ExtractionError", "ExtractionOptions", "ContractionResult",
            "clean_triangles", "boundary_loops", "cap_boundary_loops", "cotangent_laplacian", "contract_mesh",
@@ -148,29 +148,29 @@ def _contraction_graph(s: _Surface, o: ExtractionOptions) -> tuple:
 
     con, rx, d_raw = contract()
     x = con.points
+    c = Contracted(x, rx, d_raw, mesh_edges)
     contraction = "clamped"
     surgery = "tree"
     try:
         if _length_kept(x, vc) < o.min_length_kept:
             raise _SingleCluster("the contraction shortened the surface")
-        g, k = _tree_graph(np.arange(len(x)), mesh_edges, x, vc, rx, o, genus, radius_fn, inside,
-                           samples, stree, d_raw)
+        g, k = _tree_graph(np.arange(len(x)), mesh_edges, c, s, o, genus)
     except _SingleCluster:
         # obtuse slivers (a decimated short tube): with their negative cotangent clamped away the
         # wall contracts along the vessel as fast as across it, down to a point. Contract again
         # with the triangles' exact (scaled) cotangents, which do not shorten the vessel
         con, rx, d_raw = contract(obtuse="scale", max_cot=o.sliver_max_cot)
         x = con.points
+        c = Contracted(x, rx, d_raw, mesh_edges)
         contraction = "scaled"
         try:
-            g, k = _tree_graph(np.arange(len(x)), mesh_edges, x, vc, rx, o, genus, radius_fn, inside,
-                               samples, stree, d_raw)
+            g, k = _tree_graph(np.arange(len(x)), mesh_edges, c, s, o, genus)
         except _SingleCluster:
             # a tube about as long as wide contracts to a blob shorter than one cluster: its
             # skeleton is a short piece of its long axis, grown to the ends below
             g, k, surgery = _axis_graph(x, vc, fc, radius_fn, inside, samples, stree), 1, "axis"
     if surgery == "tree":
-        g2 = _path_graph(g, mesh_edges, x, vc, rx, o, genus, radius_fn, inside, samples, stree, d_raw)
+        g2 = _path_graph(g, c, s, o)
         if g2 is not None:
             g, surgery = g2, "paths"
     details = dict(iterations=con.iterations, area_ratio=con.area_ratio, area_history=con.history, clusters=k,

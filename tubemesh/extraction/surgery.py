@@ -2,7 +2,7 @@
 paths, junction placement, the axis of a short tube); tubemesh.extraction step 4."""
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.sparse import coo_matrix
@@ -13,12 +13,25 @@ from .graph import _branch_length, _cluster, _Graph, _group_mean, _medial, _merg
 from .surface_mesh import _diag, triangle_areas
 
 
-def _tree_graph(ids, mesh_edges, x, vc, rx, o, genus, radius_fn, inside, samples, stree, d_raw,
-                min_count=4):
-    """Cluster the contracted vertices ids (at o.cluster_size local radii; clusters of fewer
+@dataclass
+class Contracted:
+    """A contracted surface: points x (n, 3) (the contracted closed surface's vertices), rx (n,)
+    their smoothed local radii, d_raw (n,) their raw distances to the surface, mesh_edges
+    (m, 2) the closed surface's edges."""
+
+    x: np.ndarray
+    rx: np.ndarray
+    d_raw: np.ndarray
+    mesh_edges: np.ndarray
+
+
+def _tree_graph(ids, edges, c: Contracted, s, o, genus, min_count=4):
+    """Cluster the contracted vertices ids of c (at o.cluster_size local radii; clusters of fewer
     than min_count vertices are stragglers, see :func:`_cluster`), join clusters that share
-    one of mesh_edges, reduce to a tree (plus genus cycles), refine and prune.
-    Returns (_Graph, number of clusters)."""
+    one of edges (c.mesh_edges or a subset of paths), reduce to a tree (plus genus cycles),
+    refine and prune. s: the extraction's _Surface (closed_vertices, radius_fn, inside,
+    samples, sample_tree). Returns (_Graph, number of clusters)."""
+    x, rx, d_raw, radius_fn, inside = c.x, c.rx, c.d_raw, s.radius_fn, s.inside
     xs = x[ids]
     lab_s = _cluster(xs, o.cluster_size * rx[ids], np.argsort(-rx[ids], kind="stable"), min_count=min_count)
     k = int(lab_s.max()) + 1
@@ -31,7 +44,7 @@ def _tree_graph(ids, mesh_edges, x, vc, rx, o, genus, radius_fn, inside, samples
     lab = -np.ones(len(x), np.int64)
     lab[ids] = lab_s
     cx = _group_mean(lab_s, xs, k)
-    he = np.sort(lab[mesh_edges], axis=1)
+    he = np.sort(lab[edges], axis=1)
     he = he[(he >= 0).all(1) & (he[:, 0] != he[:, 1])]
     he = np.unique(he, axis=0)
     if len(he) == 0:
@@ -39,10 +52,10 @@ def _tree_graph(ids, mesh_edges, x, vc, rx, o, genus, radius_fn, inside, samples
                              "input a vessel surface? if so, raise TargetTriangles / --target-triangles)")
     # edge weight: length (weighted by the inscribed radius along it, the tree was measured less
     # robust on the case set: it can merge junctions closer than a radius)
-    length = np.linalg.norm(cx[he[:, 0]] - cx[he[:, 1]], axis=1) + 1e-12 * _diag(vc)
+    length = np.linalg.norm(cx[he[:, 0]] - cx[he[:, 1]], axis=1) + 1e-12 * _diag(s.closed_vertices)
     tree = _tree_edges(k, he, length, genus, o.keep_cycles)
     g = _Graph(cx, tree)
-    g.points = _medial(g.points, g.edges, samples, stree, inside=inside)
+    g.points = _medial(g.points, g.edges, s.samples, s.sample_tree, inside=inside)
     _place_junctions(g, x, d_raw, radius_fn, inside)
     _prune(g, radius_fn, o.prune_length)
     _merge_junctions(g, radius_fn, o.merge_length)
@@ -51,12 +64,13 @@ def _tree_graph(ids, mesh_edges, x, vc, rx, o, genus, radius_fn, inside, samples
     return g, k
 
 
-def _path_graph(g, mesh_edges, x, vc, rx, o, genus, radius_fn, inside, samples, stree, d_raw):
+def _path_graph(g, c: Contracted, s, o):
     """Re-route the skeleton along minimal paths (VMTK-like): from the thickest endpoint of g,
-    Dijkstra over the contracted mesh with cost length / r^2 (r = distance to the surface,
+    Dijkstra over the contracted mesh c with cost length / r^2 (r = distance to the surface s,
     tiny outside), keep the union of the paths to the other endpoints and rebuild the tree
     from it. Returns the new graph, or None if its endpoint or junction count differs from g's."""
     from scipy.sparse.csgraph import dijkstra
+    x, mesh_edges, radius_fn, inside = c.x, c.mesh_edges, s.radius_fn, s.inside
     sk = g.skeleton()
     if sk.n_cycles:
         return None
@@ -80,7 +94,7 @@ def _path_graph(g, mesh_edges, x, vc, rx, o, genus, radius_fn, inside, samples, 
     ends = sk.endpoints
     if len(ends) < 2:
         return None
-    r_in = d_raw * inside(x)
+    r_in = c.d_raw * inside(x)
     pos = r_in[r_in > 0]
     if not len(pos):
         return None
@@ -115,7 +129,7 @@ def _path_graph(g, mesh_edges, x, vc, rx, o, genus, radius_fn, inside, samples, 
     # (and keep every cluster: a thin branch's short path has only a few vertices, none of them
     # a contraction straggler)
     try:
-        g2, _ = _tree_graph(ids, pe, x, vc, rx, o2, 0, radius_fn, inside, samples, stree, d_raw, min_count=1)
+        g2, _ = _tree_graph(ids, pe, c, s, o2, 0, min_count=1)
     except _SingleCluster:  # the paths are shorter than one cluster: keep the tree
         return None
     sk2 = g2.skeleton()
