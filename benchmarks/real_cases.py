@@ -13,8 +13,8 @@ and from the files they write:
 * wall distance, relative to the local radius (radius of the nearest skeleton point): mesh
   wall -> input surface (each wall quad evaluated at 5 x 5 points; exact distance to the
   input's triangles) and input surface -> mesh
-  boundary (face centroids, area-weighted, to the wall and cap quads at 17 x 17 points, so the
-  sampling adds < 0.05 r):
+  boundary (face centroids, area-weighted, exact distance to the wall and cap quads triangulated
+  at 17 x 17 points, so the sampling adds < 0.001 r):
   median, p95, share > 1 r;
 * seconds of each command.
 
@@ -95,7 +95,24 @@ def face_samples(mesh, faces, m: int) -> np.ndarray:
     return np.einsum("ai,bj,fjix->fbax", phi, phi, x, optimize=True).reshape(-1, 3)
 
 
-def distance_to_triangles(points, corners, tree, k: int = 12) -> np.ndarray:
+def face_triangles(mesh, faces, m: int) -> np.ndarray:
+    """(len(faces) 2 m^2, 3, 3) corners of the triangles of the (m+1) x (m+1) sample grid of each
+    boundary quad (face_samples): distances to them are exact to the grid's chord error
+    (~(r / m)^2 / 8r, below 1e-3 r at m = 16), where distances to the sample points themselves
+    would add up to half the grid's diagonal (~0.03 r on one-element-per-block quads)."""
+    x = face_samples(mesh, faces, m).reshape(-1, m + 1, m + 1, 3)
+    a, b, c, d = x[:, :-1, :-1], x[:, 1:, :-1], x[:, 1:, 1:], x[:, :-1, 1:]
+    return np.concatenate([np.stack([a, b, c], axis=-2).reshape(-1, 3, 3),
+                           np.stack([a, c, d], axis=-2).reshape(-1, 3, 3)])
+
+
+def distance_to_triangles(points, corners, tree, k: int = 12, chunk: int = 20000) -> np.ndarray:
+    """_distance_to_triangles over chunks of points (bounded memory)."""
+    return np.concatenate([_distance_to_triangles(points[s:s + chunk], corners, tree, k)
+                           for s in range(0, len(points), chunk)] or [np.zeros(0)])
+
+
+def _distance_to_triangles(points, corners, tree, k: int = 12) -> np.ndarray:
     """(n,) exact distance of points (n, 3) to the nearest of the k triangles corners (m, 3, 3)
     whose centroids (KD-tree tree) are nearest: the plane distance where the foot lies in the
     triangle, else the nearest edge. (Distances to sample points instead would add up to half
@@ -131,8 +148,9 @@ def wall_distances(mesh_path: Path, skeleton_path: Path, surface: tuple) -> dict
     skeleton_tree = cKDTree(sk.points)
     wall = face_samples(mesh, mesh.boundary_faces[mesh.boundary_ids == WALL], 4)
     d_out = distance_to_triangles(wall, corners, cKDTree(centroid)) / sk.radii[skeleton_tree.query(wall)[1]]
-    boundary = face_samples(mesh, mesh.boundary_faces, 16)
-    d_in = cKDTree(boundary).query(centroid)[0] / sk.radii[skeleton_tree.query(centroid)[1]]
+    boundary = face_triangles(mesh, mesh.boundary_faces, 16)
+    d_in = (distance_to_triangles(centroid, boundary, cKDTree(boundary.mean(axis=1)))
+            / sk.radii[skeleton_tree.query(centroid)[1]])
     order = np.argsort(d_in)
     cum = np.cumsum(area[order]) / area.sum()
     weighted = lambda q: float(d_in[order][np.searchsorted(cum, q)])  # noqa: E731
