@@ -142,6 +142,10 @@ def _expand_ranges(starts, counts):
     return np.repeat(starts, counts) + offsets, owner
 
 
+#: offset of InsideTest's ray origins, in units of the surface's box (irrational ratios)
+RAY_JITTER = 1e-9 * np.array([np.sqrt(2.0), np.pi / 2.0, np.e / 3.0])
+
+
 class InsideTest:
     """Point-in-closed-surface test, orientation-free: parity of the crossings of rays along
     +x, +y and +z (majority vote). The triangles are binned once on a grid x grid raster of
@@ -172,7 +176,10 @@ class InsideTest:
         return np.clip(((c - self.box_lo[ax]) / self.size[ax] * self.grid).astype(np.int64), 0, self.grid - 1)
 
     def __call__(self, points) -> np.ndarray:
-        p = np.atleast_2d(np.asarray(points, float))
+        # the rays start a hair off the points (RAY_JITTER of the box, irrational ratios): a ray
+        # through a shared edge or vertex counted every triangle there, so points on the axis of
+        # a symmetric tube (rays along its vertex columns) came out inside or not at random
+        p = np.atleast_2d(np.asarray(points, float)) + RAY_JITTER * self.size
         tri, lo, hi = self.tri, self.lo, self.hi
         votes = np.zeros(len(p), np.int64)
         for axis in range(3):
