@@ -15,11 +15,13 @@ from tubemesh.extraction import (
 )
 
 
-def tube(length=20.0, radius=1.0, n_around=24, n_along=80, capped=True, bend=0.0):
-    """Triangulated cylinder along z (optionally bent in x by bend * z^2), capped or open."""
+def tube(length=20.0, radius=1.0, n_around=24, n_along=80, capped=True, bend=0.0, tilt=0.0):
+    """Triangulated cylinder along z (optionally bent in x by bend * z^2), capped or open; tilt
+    (radians): the far end is cut by the plane z = length + tan(tilt) y instead of z = length."""
     th = np.linspace(0, 2 * np.pi, n_around, endpoint=False)
     z = np.linspace(0, length, n_along + 1)
     T, Z = np.meshgrid(th, z)
+    Z = Z * (1.0 + np.tan(tilt) * radius * np.sin(T) / length)
     pts = np.c_[radius * np.cos(T).ravel() + bend * Z.ravel() ** 2, radius * np.sin(T).ravel(), Z.ravel()]
     i, j = np.meshgrid(np.arange(n_along), np.arange(n_around), indexing="ij")
     a = i * n_around + j
@@ -92,6 +94,26 @@ def test_open_tube_endpoints_at_cap_centres():
     assert np.allclose(ends, [0.0, 20.0], atol=1e-6)
     assert np.all(np.linalg.norm(sk.points[sk.endpoints][:, :2], axis=1) < 1e-6)
     assert np.allclose(sk.radii[sk.endpoints], 1.0, rtol=0.05)
+
+
+@pytest.mark.parametrize("capped", [True, False])
+def test_tilted_cap_end_in_the_cap_plane(capped):
+    """A tube cut at 25 deg to its axis (flat cap face, or open loop): the skeleton's end is the
+    cap's centroid and its end direction the cap's normal, so the mesh's outlet lies in the cap."""
+    tilt = np.radians(25.0)
+    v, f = tube(length=12.0, n_around=32, n_along=60, capped=capped, tilt=tilt)
+    info = {}
+    sk = skeleton_from_triangles(v, f, info=info)
+    ends, d = sk.end_directions()
+    far = int(np.argmax(sk.points[ends][:, 2]))
+    normal = np.array([0.0, -np.sin(tilt), np.cos(tilt)])
+    # the cap's centroid: (0, 0, 12) for the ellipse the plane cuts from the cylinder
+    assert np.linalg.norm(sk.points[ends[far]] - [0.0, 0.0, 12.0]) < 0.02
+    assert np.degrees(np.arccos(d[far] @ normal)) < 2.0
+    near = 1 - far
+    assert np.linalg.norm(sk.points[ends[near]]) < 0.02 and d[near] @ [0, 0, -1] > np.cos(np.radians(2.0))
+    assert info["ends_on_caps"] == 2
+    assert (sk.points[:, 2] > -1e-9).all() and (sk.points[:, 2] <= 12.0 + np.tan(tilt) * sk.points[:, 1] + 1e-9).all()
 
 
 def test_bent_tube_stays_on_axis():

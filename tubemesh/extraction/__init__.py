@@ -56,6 +56,7 @@ from ..medial_paths import covering_tree, interior_voronoi
 from ..skeleton import Skeleton
 from ..skeleton_check import check_skeleton
 from .base import ExtractionError, ExtractionOptions, _SingleCluster
+from .caps import Cap, ends_on_caps, flat_cap, loop_normals
 from .contraction import ContractionResult, contract_mesh, cotangent_laplacian
 from .ends import _attach_caps, _end_radii, _extend_ends, _points_at, _reach_closed_ends, _resample_graph
 from .graph import _center_points, _Graph, _medial, _merge_junctions, _prune, _tangents, _unkink
@@ -86,6 +87,7 @@ class _Surface:
     vertices, faces:     (n, 3) float, (m, 3) int, cleaned, as passed (maybe decimated).
     closed_vertices, closed_faces: the same with every boundary loop capped (contraction input).
     caps, cap_radii:     (k,) int indices of the cap centres in closed_vertices, (k,) float.
+    cap_normals:         (k, 3) unit normals of the open ends' loop planes (sign arbitrary).
     genus:               genus of the closed surface.
     inside:              InsideTest of the closed surface.
     fine_vertices, fine_faces: the full-resolution surface (distance_surface, or the above).
@@ -98,6 +100,7 @@ class _Surface:
     closed_faces: np.ndarray
     caps: np.ndarray
     cap_radii: np.ndarray
+    cap_normals: np.ndarray
     genus: int
     inside: InsideTest
     fine_vertices: np.ndarray
@@ -122,7 +125,9 @@ class _Surface:
         vd, fd = (v, f) if distance_surface is None else clean_triangles(*distance_surface, largest_only=False)
         samples = _surface_samples(vd, fd)
         vc, fc, caps, cap_r = cap_boundary_loops(v, f)
-        return cls(v, f, vc, fc, caps, cap_r, surface_genus(vc, fc), InsideTest(vc, fc), vd, fd, samples,
+        b, lab = boundary_loops(f, len(v))
+        cap_n = loop_normals(v, b, lab, vc[caps]) if len(caps) else np.zeros((0, 3))
+        return cls(v, f, vc, fc, caps, cap_r, cap_n, surface_genus(vc, fc), InsideTest(vc, fc), vd, fd, samples,
                    cKDTree(samples))
 
 
@@ -244,11 +249,40 @@ def _finish(g: _Graph, s: _Surface, o: ExtractionOptions, name: str, tidy_ends: 
     # radius of the first point (from the end) whose sphere no longer touches the cap
     radii = _end_radii(p, e, radii, cap_nodes)
     radii = np.maximum(radii, 1e-6 * _diag(s.vertices))
-    sk = _reach_closed_ends(Skeleton(p, radii, e, name=name), inside, cap_nodes).validate()
+    sk, on_caps = _ends_in_cap_planes(Skeleton(p, radii, e, name=name), s, cap_nodes)
+    cap_nodes = np.array([on_caps.get(int(c), int(c)) for c in cap_nodes], np.int64)
+    placed = np.array(sorted(on_caps.values()), np.int64)
+    sk = _reach_closed_ends(sk, inside, np.union1d(cap_nodes, placed)).validate()
     check = check_skeleton(sk, s.fine_vertices, s.fine_faces, inside, radius_fn, caps=len(caps),
-                           caps_attached=attached, exempt=cap_nodes)
+                           caps_attached=attached, exempt=np.union1d(cap_nodes, placed))
     return sk, dict(caps_attached=attached, graph_components=int(ncomp), ends_extended=int(extended),
-                    check=check)
+                    ends_on_caps=len(on_caps), check=check)
+
+
+def _ends_in_cap_planes(sk: Skeleton, s: _Surface, cap_nodes) -> tuple:
+    """ends_on_caps for every endpoint with a cap plane: an open end's loop (cap_nodes, at the
+    loop centroids) or a flat cap face near a closed end (caps.flat_cap on the fine surface).
+    Returns (Skeleton, {old endpoint id: new id}) for the ends placed."""
+    ends, directions = sk.end_directions()
+    if len(ends) == 0:
+        return sk, {}
+    centres = s.closed_vertices[s.caps]
+    corners = s.fine_vertices[s.fine_faces]
+    cross = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    area = 0.5 * np.linalg.norm(cross, axis=1)
+    normal = cross / np.maximum(2.0 * area, 1e-300)[:, None]
+    centroid = corners.mean(axis=1)
+    caps, open_ends = {}, set(np.asarray(cap_nodes).tolist())
+    for end, d in zip(ends, directions):             # the skeleton's few endpoints
+        if int(end) in open_ends:
+            j = int(np.argmin(np.linalg.norm(centres - sk.points[end], axis=1)))
+            n = s.cap_normals[j] if s.cap_normals[j] @ d > 0 else -s.cap_normals[j]
+            caps[int(end)] = Cap(sk.points[end].copy(), n / np.linalg.norm(n)).validate()
+        else:
+            cap = flat_cap(centroid, normal, area, sk.points[end], d, sk.radii[end])
+            if cap is not None:
+                caps[int(end)] = cap
+    return ends_on_caps(sk, caps)
 
 
 def _better(a: dict, b: dict) -> bool:

@@ -1,0 +1,196 @@
+"""The input's inlet and outlet planes, and skeleton ends placed in them (tubemesh.extraction
+step 5): the mesh ends at the plane through each endpoint normal to its end direction, so an
+endpoint at the cap's centroid with the cap's normal as end direction puts the mesh's inlet and
+outlet sections in the input's cap planes.
+
+A cap is either an open end's boundary loop (plane fitted to the loop's points) or a flat cap
+face of a closed surface, found near each endpoint as the plane that the most triangle area
+lies in (a consensus over seed triangles, so noisy caps of tetrahedral-mesh exteriors, whose
+normals scatter by 10-20 deg, are found as well as exactly flat ones). Rounded closed ends have
+no such plane and keep :func:`tubemesh.extraction.ends._reach_closed_ends`.
+
+Units: any length unit (the input's); tolerances are in local radii.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..skeleton import Skeleton
+
+#: a flat cap is looked for within this many radii of an endpoint ...
+CAP_SEARCH = 3.0
+#: ... among triangles whose normal is within acos(CAP_FACING) of the end direction (the wall
+#: near an end faces sideways; a cap cut at up to 60 deg to the vessel still counts)
+CAP_FACING = 0.5
+#: a triangle lies in a candidate plane if its centroid is within CAP_THICKNESS radii of it and
+#: its normal within acos(CAP_NORMAL) of the plane's normal (SimVascular exteriors: caps 2-6 %
+#: of their size out of plane, normals scattered up to ~25 deg)
+CAP_THICKNESS, CAP_NORMAL = 0.06, np.cos(np.radians(30.0))
+#: a plane is a cap if at least this share of pi r^2 lies in it (a dome's flattest patch holds a
+#: few percent; a cap at least the vessel's section)
+CAP_MIN_AREA = 0.4
+#: ... and if its centroid is within this many radii of the end's axis line (a flat patch of a
+#: neighbouring vessel or of the far side of a bend is not this end's cap)
+CAP_LATERAL = 1.0
+#: seed triangles tried per endpoint
+CAP_SEEDS = 300
+#: the end is blended from the cap plane back over this many radii (a straight piece of
+#: END_STRAIGHT radii along the cap normal, then a cubic to the old skeleton), so the end
+#: direction the blocks take (the chord over the last 0.75 radii) is the cap normal and the
+#: turn from the vessel's axis is spread over a few radii
+END_BLEND, END_STRAIGHT = 3.0, 1.0
+
+
+@dataclass(frozen=True)
+class Cap:
+    """A plane an end of the input lies in: centroid (3,) and outward unit normal (3,), in the
+    input's unit and frame; area of the cap face (0 for an open end's loop)."""
+
+    centroid: np.ndarray
+    normal: np.ndarray
+    area: float = 0.0
+
+    def validate(self) -> "Cap":
+        if self.centroid.shape != (3,) or self.normal.shape != (3,) or not np.isfinite(self.centroid).all():
+            raise ValueError("a cap needs a finite centroid (3,) and normal (3,)")
+        if abs(np.linalg.norm(self.normal) - 1.0) > 1e-9:
+            raise ValueError("a cap's normal must be a unit vector")
+        return self
+
+
+def loop_normals(vertices, boundary_edges, labels, centroids) -> np.ndarray:
+    """(k, 3) unit normals of the least-squares planes of k boundary loops: the smallest
+    principal axis of each loop's edge midpoints about its centroid (k, 3), edge-length weighted
+    (boundary_edges (b, 2) int, labels (b,) loop of each edge; see surface_mesh.boundary_loops).
+    The sign is arbitrary (oriented by the caller)."""
+    v = np.asarray(vertices, float)
+    mid = 0.5 * (v[boundary_edges[:, 0]] + v[boundary_edges[:, 1]])
+    w = np.linalg.norm(v[boundary_edges[:, 1]] - v[boundary_edges[:, 0]], axis=1)
+    rel = mid - centroids[labels]
+    cov = np.zeros((len(centroids), 3, 3))
+    np.add.at(cov, labels, w[:, None, None] * rel[:, :, None] * rel[:, None, :])
+    return np.linalg.eigh(cov)[1][:, :, 0]          # eigenvalues ascending: the plane's normal
+
+
+def flat_cap(centroids, normals, areas, point, direction, radius) -> Cap | None:
+    """The flat cap of the end at point (3,) with outward direction (3,) and radius, or None.
+
+    centroids, normals, areas: (m, 3), (m, 3) unit, (m,) of the surface's triangles. The cap is
+    the plane, among those of CAP_SEEDS seed triangles near the end, that holds the most
+    triangle area (within CAP_THICKNESS radii, normals within 30 deg), refitted twice to its
+    triangles (area-weighted centroid, smallest principal axis); None if it holds less than
+    CAP_MIN_AREA pi r^2 (a rounded end)."""
+    rel = centroids - point
+    near = (np.einsum("ij,ij->i", rel, rel) < (CAP_SEARCH * radius) ** 2) & (np.abs(normals @ direction) > CAP_FACING)
+    idx = np.flatnonzero(near)
+    if len(idx) == 0:
+        return None
+    c, n, a = centroids[idx], normals[idx], areas[idx]
+    seeds = idx[:: max(1, len(idx) // CAP_SEEDS)] if len(idx) > CAP_SEEDS else idx
+    sn, sc = normals[seeds], centroids[seeds]
+    # (seeds, m): is triangle j in seed i's plane?
+    height = sn @ c.T - np.einsum("sd,sd->s", sn, sc)[:, None]
+    inside = (np.abs(height) < CAP_THICKNESS * radius) & (np.abs(sn @ n.T) > CAP_NORMAL)
+    best = int(np.argmax(inside.astype(float) @ a))
+    member = inside[best]
+    for _ in range(2):                      # refit the plane to its triangles, take them again
+        w = a[member]
+        centre = (w[:, None] * c[member]).sum(axis=0) / w.sum()
+        d = c[member] - centre
+        normal = np.linalg.eigh((w[:, None, None] * d[:, :, None] * d[:, None, :]).sum(axis=0))[1][:, 0]
+        normal = normal if normal @ direction > 0 else -normal
+        member = (np.abs((c - centre) @ normal) < CAP_THICKNESS * radius) & (np.abs(n @ normal) > CAP_NORMAL)
+        if not member.any():
+            return None
+    area = float(a[member].sum())
+    w = a[member]
+    centre = (w[:, None] * c[member]).sum(axis=0) / w.sum()
+    off = centre - point
+    if area < CAP_MIN_AREA * np.pi * radius ** 2 or np.linalg.norm(off - (off @ direction) * direction) > CAP_LATERAL * radius:
+        return None
+    return Cap(centre, normal, area).validate()
+
+
+def _end_chain(sk: Skeleton, end: int) -> np.ndarray:
+    """The skeleton point ids from endpoint end to the other end of its branch."""
+    chain = next(ch for ch in sk.branches if end in (ch[0], ch[-1]))
+    return np.asarray(chain if chain[0] == end else chain[::-1], np.int64)
+
+
+def _hermite(a, ta, b, tb, t):
+    """(len(t), 3) points of the cubic Hermite curve from a (3,) with tangent ta to b with
+    tangent tb (tangents scaled by the chord) at parameters t (k,) in [0, 1]."""
+    t = np.asarray(t, float)[:, None]
+    chord = np.linalg.norm(b - a)
+    h00, h10, h01, h11 = 2 * t**3 - 3 * t**2 + 1, t**3 - 2 * t**2 + t, -2 * t**3 + 3 * t**2, t**3 - t**2
+    return h00 * a + h10 * chord * ta + h01 * b + h11 * chord * tb
+
+
+def _end_on_cap(sk: Skeleton, end: int, cap: Cap):
+    """(ids to drop (k,), new points (q, 3), new radii (q,), new edges (q + 1, 2) with the new
+    points numbered len(sk.points) + 0..q-1) that put endpoint end at cap.centroid with the
+    cap's normal as its end direction; None where the branch is too short to blend."""
+    chain = _end_chain(sk, end)
+    p, r = sk.points[chain], float(sk.radii[end])
+    depth = (cap.centroid - p) @ cap.normal                       # below the cap plane: > 0
+    deep = np.flatnonzero(depth[1:] >= END_BLEND * r) + 1
+    k = int(deep[0]) if len(deep) else int(np.argmax(depth[1:])) + 1
+    straight = END_STRAIGHT * r
+    if depth[k] < straight + 0.5 * r:
+        return None
+    base, tip = p[k], cap.centroid - straight * cap.normal
+    after = p[k + 1] if k + 1 < len(p) else p[k]
+    t_base = p[k - 1] - after
+    t_base /= max(np.linalg.norm(t_base), 1e-300)
+    steps = np.linalg.norm(np.diff(p[:k + 1], axis=0), axis=1)
+    n_int = max(1, int(round(np.linalg.norm(tip - base) / max(np.median(steps), 1e-300))))
+    curve = _hermite(base, t_base, tip, cap.normal, np.arange(1, n_int + 1) / n_int)   # ends at tip
+    new = np.vstack([curve, cap.centroid[None]])
+    arc = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(np.vstack([base, new]), axis=0), axis=1))][1:]
+    radii = sk.radii[chain[k]] + (r - sk.radii[chain[k]]) * arc / arc[-1]
+    # the endpoint keeps its id (moved to the centroid): the new points are the rest
+    ids = np.r_[chain[k], len(sk.points) + np.arange(len(new) - 1), end]
+    return chain[:k][1:], new[:-1], radii[:-1], (cap.centroid, radii[-1]), np.c_[ids[:-1], ids[1:]]
+
+
+def ends_on_caps(sk: Skeleton, caps: dict) -> tuple:
+    """(Skeleton, {old endpoint id: new id}) with each endpoint e of caps ({e: Cap}) at its
+    cap's centroid and its last END_STRAIGHT radii along the cap's normal, blended back into the
+    old skeleton by a cubic over END_BLEND radii below the cap plane (the points there are
+    replaced, at the branch's spacing; radii interpolated from the blend's start to the end).
+    Ends on branches too short to blend are left as they are (not in the returned map)."""
+    points, radii = sk.points.copy(), sk.radii.copy()
+    drop, extra_p, extra_r, extra_e, done = [], [], [], [], []
+    touched = set()
+    for end, cap in caps.items():                      # the skeleton's few endpoints
+        out = _end_on_cap(sk, int(end), cap)
+        if out is None:
+            continue
+        gone, new_p, new_r, (tip, tip_r), edges = out
+        mine = set(gone.tolist()) | set(edges[edges < len(sk.points)].ravel().tolist())
+        if mine & touched:                             # a tube too short for both its ends' blends
+            continue
+        touched |= mine
+        offset = sum(len(q) for q in extra_p)          # this end's new points follow the others'
+        edges = np.where(edges >= len(sk.points), edges + offset, edges)
+        drop.append(gone)
+        extra_p.append(new_p)
+        extra_r.append(new_r)
+        extra_e.append(edges)
+        points[end], radii[end] = tip, tip_r
+        done.append(int(end))
+    if not done:
+        return sk, {}
+    gone = np.concatenate([np.zeros(0, np.int64), *drop]).astype(np.int64)
+    points = np.vstack([points, *extra_p])
+    radii = np.r_[radii, np.concatenate(extra_r)]
+    keep = np.ones(len(points), bool)
+    keep[gone] = False
+    # the old edges into the dropped points and each moved end's one edge make way for the blend
+    edges = sk.edges[~(np.isin(sk.edges, gone) | np.isin(sk.edges, done)).any(axis=1)]
+    edges = np.vstack([edges, *extra_e])
+    new_id = np.cumsum(keep) - 1
+    out = Skeleton(points[keep], radii[keep], new_id[edges], name=sk.name)
+    return out, {e: int(new_id[e]) for e in done}
