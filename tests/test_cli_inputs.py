@@ -99,3 +99,39 @@ def test_mesh_takes_a_surface_and_puts_the_wall_on_it(tmp_path, capsys):
         inner = (x[:, 2] > 1) & (x[:, 2] < 11)
         off[wall] = np.abs(np.hypot(x[inner, 0] / 1.15, x[inner, 1] / 0.9) - 1.0).max()
     assert off["auto"] < 0.03 and off["convolution"] > 0.08, off
+
+
+def test_surface_of_a_surface_is_the_fitted_lumen(tmp_path, capsys):
+    """`tubemesh surface vessel.stl`: the fitted lumen the mesh wall goes on (the input's
+    triangles with their wall vertices on the fit, FitOffset how far each moved): on a jittered
+    elliptic tube the fit lies on the ellipse, within a fraction of the jitter; --wall
+    convolution writes the round convolution surface of the extracted skeleton instead."""
+    import numpy as np
+    from vtkmodules.util.numpy_support import vtk_to_numpy
+
+    from tests.core.test_lumen import elliptic_tube
+    from tubemesh.vtkio.skeleton_io import write_stl
+    from tubemesh.vtkio.surface_io import read_surface, triangles_to_polydata
+    pts, faces = elliptic_tube()
+    rng = np.random.default_rng(5)
+    jitter = rng.normal(scale=0.005, size=pts.shape)
+    stl = tmp_path / "ellipse.stl"
+    write_stl(triangles_to_polydata(pts + jitter, faces), str(stl))
+    def ellipse_error(x):                                # (median, p95) away from the caps
+        inner = (x[:, 2] > 1) & (x[:, 2] < 11)
+        return np.percentile(np.abs(np.hypot(x[inner, 0] / 1.15, x[inner, 1] / 0.9) - 1.0), [50, 95])
+
+    err = {"input": ellipse_error(pts + jitter)}          # measured: 0.0034, 0.0101
+    for wall in ("auto", "convolution"):
+        out = tmp_path / f"{wall}.vtp"
+        assert main(["surface", str(stl), "-o", str(out), "-q", "--json", "--wall", wall]) == 0
+        assert json.loads(capsys.readouterr().out)["surface"] == ("lumen" if wall == "auto" else "convolution")
+        poly = read_surface(out)
+        x = vtk_to_numpy(poly.GetPoints().GetData())
+        err[wall] = ellipse_error(x)
+        if wall == "auto":
+            offset = vtk_to_numpy(poly.GetPointData().GetArray("FitOffset"))
+            assert len(offset) == len(x) and 0.001 < np.median(np.abs(offset)) < 0.005   # jitter sigma 0.005
+    # the fit smooths part of the jitter away; the round convolution surface misses the ellipse
+    assert (err["auto"] < 0.85 * err["input"]).all() and err["auto"][1] < 0.009, err
+    assert err["convolution"][1] > 0.08, err

@@ -141,6 +141,31 @@ def lumen_surface(frame, local_skeleton, vertices, faces):
     return LumenSurface(v, f, InsideTest(v, f), wall=~end_cap_faces(v, f, local_skeleton))
 
 
+def fitted_lumen(skeleton: Skeleton, vertices, faces) -> tuple:
+    """The fitted lumen the mesh wall goes on, shown on the input's own triangles: (vertices
+    (n, 3) with every vertex of a wall triangle moved onto the LumenSurface of (vertices (n, 3),
+    faces (m, 3)) by Newton projection (the flat caps' inner vertices and any vertex whose
+    projection does not converge stay), offset (n,) the distance each vertex moved, in the
+    input's unit; positive outward). skeleton: the input's, same unit and frame."""
+    from .extraction import cap_boundary_loops
+    from .frame import LocalFrame
+    from .lumen import end_cap_faces
+    frame = LocalFrame.of(skeleton)
+    local_sk = frame.skeleton(skeleton)
+    lumen = lumen_surface(frame, local_sk, vertices, faces)
+    v = frame.to_local(np.asarray(vertices, float))
+    f = np.asarray(faces, np.int64)
+    vc, fc, _, _ = cap_boundary_loops(v, f)       # as lumen_surface saw them (open loops capped)
+    wall = np.zeros(len(v), bool)
+    wall[f[~end_cap_faces(vc, fc, local_sk)[:len(f)]].ravel()] = True
+    moved = v.copy()
+    pr = lumen.project_to_surface(v[wall], strict=False)
+    moved[np.flatnonzero(wall)[pr.converged]] = pr.points[pr.converged]
+    _, g = lumen.value_and_gradient(v)
+    outward = -np.einsum("ij,ij->i", moved - v, g) / np.maximum(np.linalg.norm(g, axis=1), 1e-300)
+    return frame.to_world(moved), outward * frame.scale
+
+
 def mesh_skeleton(skeleton: Skeleton, order: int = MeshOptions.order, elements=MeshOptions.elements,
                   grading: float = MeshOptions.grading, grading_kind: str = MeshOptions.grading_kind,
                   geometry_order=None, iso: float = DEFAULT_ISO, block_options: dict | None = None, progress=None,

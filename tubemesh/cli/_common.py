@@ -17,8 +17,8 @@ BLOCK_CLI = ("inlet", "min_spacing", "min_angle")
 
 def add_skeleton_args(p):
     p.add_argument("skeleton", help="skeleton file (.vtp/.vtk polylines with a radius array, .swc, .csv, .json); "
-                                    "`tubemesh mesh` also takes a vessel surface or segmentation image (its skeleton "
-                                    "is extracted first, and the wall goes on it)")
+                                    "`tubemesh mesh` and `tubemesh surface` also take a vessel surface or segmentation "
+                                    "image (its skeleton is extracted first, and the wall goes on it)")
     add_options(p, ReadOptions, READ_CLI)
     add_options(p, SurfaceOptions, SURFACE_CLI)
 
