@@ -347,10 +347,19 @@ if _HexMesher is not None:
                 with cell data BlockId, BranchId, WallCurvatureShare (below 1 where the validity fallback
                 softened the wall), HigherOrderDegrees; output 1 Boundary: the
                 boundary quads with BoundaryId (0 wall, 1 inlet, 1 + k outlet k). Builds the
-                convolution surface and the block structure itself. Show the mesh with
+                convolution surface and the block structure itself. The optional second input
+                Lumen (the vessel surface) puts the wall on the patient's lumen (WallSurface
+                auto; convolution ignores it). Show the mesh with
                 Nonlinear Subdivision Level >= 2 to see the curved elements.""")
     @smproperty.xml('<OutputPort name="Mesh" index="0" />')
     @smproperty.xml('<OutputPort name="Boundary" index="1" />')
+    # the second input, declared first (the decorators apply bottom-up): the optional lumen surface
+    @smproperty.input(name="Lumen", port_index=1)
+    @smdomain.datatype(dataTypes=["vtkPolyData"], composite_data_supported=False)
+    @_tooltip("Optional: the patient's lumen surface (triangles, in the skeleton's frame, e.g. the surface "
+              "Skeleton From Surface took). With WallSurface auto the wall nodes go onto a smooth fit of it "
+              "instead of onto the convolution surface, which still shapes the blocks.")
+    @smhint.xml("<Optional />")
     @smproperty.input(name="Input", port_index=0)
     @smdomain.datatype(dataTypes=["vtkPolyData"], composite_data_supported=False)
     # the block-structure options (as on Block Structure: both filters build the same blocks) under the gear

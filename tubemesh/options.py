@@ -259,7 +259,7 @@ class WallOptions(_Spec):
     wall: str = option(WALL_SURFACES[0], "which surface the wall nodes lie on: auto (the patient's lumen when "
                        "the input is a surface or image, or --lumen is given; else the convolution surface) or "
                        "convolution (always the convolution surface of the skeleton)", choices=WALL_SURFACES,
-                       cli="--wall")
+                       vtk="WallSurface", cli="--wall")
     lumen: Optional[str] = option(None, "the patient's lumen: a surface file (STL, VTP, ...) or segmentation "
                                   "image of the vessel the skeleton came from; the wall nodes go onto it (a smooth "
                                   "moving-least-squares fit, tubemesh.lumen) instead of onto the convolution "

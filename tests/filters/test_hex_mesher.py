@@ -103,3 +103,25 @@ def test_mesher_filter_puts_the_wall_on_a_connected_lumen():
     x = mesh.points[np.unique(mesh.boundary_faces[mesh.boundary_ids == WALL])]
     inner = (x[:, 2] > 1) & (x[:, 2] < 11)
     assert np.abs(np.hypot(x[inner, 0] / 1.15, x[inner, 1] / 0.9) - 1.0).max() < 0.02
+
+
+def test_mesher_filter_wall_surface_convolution_ignores_the_lumen():
+    """WallSurface convolution (WallOptions.wall): port 1 stays connected but the wall stays on
+    the round convolution surface, > 8 % off the elliptic lumen; the property takes the spec's
+    choices only."""
+    from tests.core.test_lumen import elliptic_tube
+    from tubemesh.hexmesh import WALL
+    from tubemesh.vtkio.surface_io import triangles_to_polydata
+    pts, faces = elliptic_tube()
+    f = HighOrderHexMesher()
+    f.SetInputDataObject(0, skeleton_to_polydata(straight_tube(12, length=12.0, radius=1.0)))
+    f.SetInputDataObject(1, triangles_to_polydata(pts, faces))
+    assert f.GetWallSurface() == "auto"
+    f.SetWallSurface("convolution")
+    with pytest.raises(ValueError, match="WallSurface"):
+        f.SetWallSurface("lumen")
+    f.SetOrder(2)
+    f.Update()
+    x = f.mesh.points[np.unique(f.mesh.boundary_faces[f.mesh.boundary_ids == WALL])]
+    inner = (x[:, 2] > 1) & (x[:, 2] < 11)
+    assert np.abs(np.hypot(x[inner, 0] / 1.15, x[inner, 1] / 0.9) - 1.0).max() > 0.08

@@ -198,3 +198,47 @@ def test_plugin_readme_pvpython_example_runs(tmp_path):
                              tmp_path, prelude=False)
     assert res["cells"] > 300 and out.stat().st_size > 100_000
     assert seconds < LIMIT
+
+
+def test_mesher_lumen_input_and_wall_surface(tmp_path):
+    """High Order Hex Mesher's optional second input Lumen in pvpython: a round skeleton of
+    radius 1 inside an elliptic lumen 1.15 x 0.9; WallSurface auto (the default) puts the wall on
+    the ellipse, convolution keeps the round tube; without Lumen the filter runs as before."""
+
+    from tests.core.test_lumen import elliptic_tube
+    from tubemesh.skeleton import straight_tube, write_json
+    from tubemesh.vtkio.skeleton_io import write_polydata
+    from tubemesh.vtkio.surface_io import triangles_to_polydata
+    write_json(straight_tube(12, length=12.0, radius=1.0), tmp_path / "tube.json")
+    write_polydata(triangles_to_polydata(*elliptic_tube()), str(tmp_path / "lumen.vtp"))
+    res, _, seconds = run(f'''
+        import numpy as np
+        from paraview import servermanager as sm
+        from vtkmodules.util.numpy_support import vtk_to_numpy as np_of
+        r = TubemeshSkeletonReader(FileName={str(tmp_path / "tube.json")!r})
+        lumen = XMLPolyDataReader(FileName=[{str(tmp_path / "lumen.vtp")!r}])
+        d = HighOrderHexMesher(Input=r).GetProperty("WallSurface").SMProperty.GetDomain("list")
+        hints = HighOrderHexMesher(Input=r).GetProperty("Lumen").SMProperty.GetHints()
+        out = {{"choices": [d.GetString(i) for i in range(d.GetNumberOfStrings())],
+                "optional": hints is not None and hints.FindNestedElementByName("Optional") is not None}}
+        for name, kw in (("auto", dict(Lumen=lumen)), ("convolution", dict(Lumen=lumen, WallSurface="convolution")),
+                         ("none", {{}})):
+            m = HighOrderHexMesher(Input=r, Order=2, **kw)
+            m.UpdatePipeline()
+            b = sm.Fetch(m, idx=1)
+            x = np_of(b.GetPoints().GetData())
+            wall = np_of(b.GetCellData().GetArray("BoundaryId")) == 0
+            ids = np.unique(np_of(b.GetCellData().GetArray("BoundaryId")))
+            # the wall quads' nodes, from the cells' point ids
+            conn = np_of(b.GetCells().GetConnectivityArray()).reshape(b.GetNumberOfCells(), -1)
+            p = x[np.unique(conn[wall])]
+            inner = (p[:, 2] > 1) & (p[:, 2] < 11)
+            out[name] = [float(np.abs(np.hypot(p[inner, 0] / 1.15, p[inner, 1] / 0.9) - 1.0).max()),
+                         str(m.WallSurface[0]), ids.tolist()]
+        report(**out)
+    ''', tmp_path)
+    assert res["choices"] == ["auto", "convolution"] and res["optional"]
+    assert res["auto"][0] < 0.02 and res["auto"][1] == "auto"
+    assert res["convolution"][0] > 0.08 and res["convolution"][1] == "convolution"
+    assert res["none"][0] > 0.08 and res["none"][2] == [0, 1, 2]
+    assert seconds < LIMIT

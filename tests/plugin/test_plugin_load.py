@@ -123,7 +123,7 @@ def test_proxy_defaults_match_the_filters(tmp_path):
             cls = getattr(cls, "_pv_original_func", cls)
             base = cls.__mro__[1]()
             for prop in proxy.ListProperties():
-                if prop in ("Input", "FileName", "ReloadPythonModule") or (label, prop) in translated:
+                if prop in ("Input", "Lumen", "FileName", "ReloadPythonModule") or (label, prop) in translated:
                     continue
                 getter = getattr(base, "Get" + prop, None)
                 value = proxy.GetPropertyValue(prop)

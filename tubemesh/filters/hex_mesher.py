@@ -6,8 +6,9 @@ skeleton (iso value IsoValue) -> block structure (tubemesh.blocks) -> mesh_block
 Input (port 0): skeleton vtkPolyData (polylines or 2-point lines) with a radius point array
 (``Radius``, ``radius``, ``radii``, ``MaximumInscribedSphereRadius`` or ``RadiusArrayName``).
 Input (port 1, optional): the patient's lumen, a triangle-surface vtkPolyData in the skeleton's
-frame; when connected, the wall nodes go onto it (tubemesh.lumen) instead of onto the
-convolution surface, which still shapes the blocks (``tubemesh mesh --lumen``).
+frame; when connected and WallSurface is auto (the default), the wall nodes go onto it
+(tubemesh.lumen) instead of onto the convolution surface, which still shapes the blocks
+(``tubemesh mesh --lumen``); WallSurface convolution ignores it.
 
 Output port 0: vtkUnstructuredGrid of VTK_LAGRANGE_HEXAHEDRON (72) cells in VTK node order
 (VTK_HEXAHEDRON at order 1), cell data BlockId, BranchId, WallCurvatureShare (1 where the wall
@@ -35,7 +36,7 @@ from contextlib import contextmanager
 from vtkmodules.vtkCommonCore import vtkDoubleArray
 from vtkmodules.vtkCommonDataModel import vtkDataObject, vtkPolyData, vtkUnstructuredGrid
 
-from ..options import BlockOptions, MeshOptions, ReadOptions, SurfaceOptions
+from ..options import BlockOptions, MeshOptions, ReadOptions, SurfaceOptions, WallOptions
 from ..vtkio.hexmesh import boundary_to_vtk, hexmesh_to_vtk
 from ._base import TubemeshAlgorithm
 from ._errors import fails_cleanly
@@ -49,12 +50,13 @@ class HighOrderHexMesher(TubemeshAlgorithm):
       GradingKind, GeometryOrder (0 = max(Order, 4)), WallNodes: MeshOptions;
       IsoValue: SurfaceOptions.iso; CoreRatio, MinSpacing, MinAngle, Inlet (-1 = automatic):
       BlockOptions, as on the BlockStructureFilter, so that both filters build the same blocks;
-      RadiusArrayName ("" = the usual names): ReadOptions.
+      RadiusArrayName ("" = the usual names): ReadOptions; WallSurface (auto | convolution):
+      WallOptions.wall.
     After Update(), ``mesh`` (HexMesh), ``blocks`` (BlockStructure), ``surface`` and
     ``seconds`` (dict) hold the last result.
     """
 
-    OPTIONS = (MeshOptions, ReadOptions, (SurfaceOptions, ("iso",)), BlockOptions)
+    OPTIONS = (MeshOptions, ReadOptions, (SurfaceOptions, ("iso",)), BlockOptions, (WallOptions, ("wall",)))
 
     def __init__(self):
         TubemeshAlgorithm.__init__(self, nInputPorts=2, inputType="vtkPolyData", nOutputPorts=2,
@@ -80,7 +82,7 @@ class HighOrderHexMesher(TubemeshAlgorithm):
         poly = vtkPolyData.GetData(inInfo[0], 0)
         skeleton = self.input_skeleton(poly)
         lumen = None
-        if inInfo[1].GetNumberOfInformationObjects() > 0:
+        if inInfo[1].GetNumberOfInformationObjects() > 0 and self.options(WallOptions).wall != "convolution":
             from ..vtkio.surface_io import polydata_to_triangles
             lumen = polydata_to_triangles(vtkPolyData.GetData(inInfo[1], 0))
         stages = {}
