@@ -181,8 +181,9 @@ def mesh_skeleton(skeleton: Skeleton, order: int = MeshOptions.order, elements=M
     filled as mesh_blocks fills it (also returned as result.report). lumen: optional
     (vertices (n, 3), faces (m, 3)) of the patient's closed lumen surface, in the skeleton's
     unit and frame: the wall nodes go onto it (tubemesh.lumen.LumenSurface) instead of the
-    convolution surface, which still shapes the blocks. An empty block structure raises
-    BlockStructureError.
+    convolution surface, which still shapes the blocks, and the skeleton's ends are put in its
+    cap planes first (tubemesh.extraction.caps.ends_in_cap_planes; point ids keep their
+    meaning). An empty block structure raises BlockStructureError.
     """
     from contextlib import nullcontext
 
@@ -192,6 +193,11 @@ def mesh_skeleton(skeleton: Skeleton, order: int = MeshOptions.order, elements=M
     seconds, report = {}, ({} if report is None else report)
     stage = stage or (lambda name: nullcontext())
     skeleton.validate()
+    if lumen is not None:
+        # the mesh's inlet and outlets in the lumen's cap planes (a centerline made elsewhere
+        # stops short of them; an extracted skeleton is there already and stays as it is)
+        from .extraction.caps import ends_in_cap_planes
+        skeleton = ends_in_cap_planes(skeleton, *lumen)[0].validate()
     frame, surface, blocks = local_surface_and_blocks(skeleton, iso, seconds, stage=stage, **(block_options or {}))
     if blocks.n_blocks == 0:
         raise BlockStructureError(EMPTY_BLOCKS)

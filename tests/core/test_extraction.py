@@ -189,3 +189,25 @@ def test_scaled_cotangents_keep_the_obtuse_sliver_weight():
     off = lap - diags(lap.diagonal())
     assert 5.0 < np.abs(off.data).max() <= 2 * 5.0 + 1e-9
     assert np.allclose(np.asarray(lap.sum(axis=1)).ravel(), 0)
+
+
+def test_centerline_ends_moved_into_the_lumen_cap_planes_keep_their_ids():
+    """A centerline made elsewhere stops a radius short of both caps (one cut at 25 deg):
+    ends_in_cap_planes moves each end to its cap's centroid along the cap's normal, every
+    point keeps its id (the middle ones their place), and a second pass changes nothing."""
+    from tubemesh.extraction.caps import ends_in_cap_planes
+    from tubemesh.skeleton import Skeleton
+    tilt = np.radians(25.0)
+    v, f = tube(length=12.0, n_around=32, n_along=60, tilt=tilt)
+    z = np.linspace(1.0, 11.0, 11)
+    sk = Skeleton(np.c_[np.zeros(11), np.zeros(11), z], np.ones(11), np.c_[np.arange(10), np.arange(1, 11)])
+    out, caps = ends_in_cap_planes(sk, v, f)
+    assert sorted(caps) == [0, 10] and len(out.points) >= 11
+    assert np.allclose(out.points[[0, 10]], [[0, 0, 0], [0, 0, 12]], atol=1e-3)
+    ends, d = out.end_directions()
+    normal = {0: np.array([0.0, 0.0, -1.0]), 10: np.array([0.0, -np.sin(tilt), np.cos(tilt)])}
+    for e, de in zip(ends, d):
+        assert np.degrees(np.arccos(min(1.0, de @ normal[int(e)]))) < 0.5
+    assert np.allclose(out.points[5], sk.points[5])            # beyond both blends: untouched
+    again, _ = ends_in_cap_planes(out, v, f)
+    assert np.array_equal(again.points, out.points) and np.array_equal(again.edges, out.edges)

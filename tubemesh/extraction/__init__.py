@@ -25,7 +25,11 @@ Pipeline (paper §2.1 and §4.1; Au et al. 2008, "Skeleton extraction by mesh co
    to thick stubs hung on a thin junction), thinned at 0.5 local radii, and kept when that
    keeps its topology.
 5. Ends: open ends end at their cap centres; closed ends are tracked on until the inscribed
-   sphere touches the end cap (a tail stuck on the wall is dropped first). Branches are
+   sphere touches the end cap (a tail stuck on the wall is dropped first). At the end, every
+   endpoint with a cap plane (an open end's loop, or a flat cap face) is put at the cap's
+   centroid with the cap's normal as its end direction (``caps``), so the mesh's inlet and
+   outlets lie in the input's caps; a rounded end stops where the mesh's cap disc of 0.9 radii
+   would leave the surface. Branches are
    smoothed, resampled at a spacing tied to the radius and pushed back onto the medial axis
    (optionally re-centred in their cross-sections; off by default); the radius of each point
    is its distance to the surface (KD-tree of vertices, edge midpoints and face centroids).
@@ -40,7 +44,7 @@ aortic arch) were replaced by monotone or path-based ones.
 Units: any length unit; the skeleton is in the unit of the input vertices.
 
 Modules: ``base`` (errors, options), ``surface_mesh`` (cleaning, loops, caps, genus, the inside
-test), ``contraction`` (step 3), ``graph`` and ``surgery`` (step 4), ``ends`` (step 5); the
+test), ``contraction`` (step 3), ``graph`` and ``surgery`` (step 4), ``ends`` and ``caps`` (step 5); the
 Voronoi paths are :mod:`tubemesh.medial_paths`, the self-check :mod:`tubemesh.skeleton_check`.
 This package holds the driver: both methods and the choice between them.
 """
@@ -56,7 +60,7 @@ from ..medial_paths import covering_tree, interior_voronoi
 from ..skeleton import Skeleton
 from ..skeleton_check import check_skeleton
 from .base import ExtractionError, ExtractionOptions, _SingleCluster
-from .caps import Cap, ends_on_caps, flat_cap, loop_normals
+from .caps import ends_in_cap_planes
 from .contraction import ContractionResult, contract_mesh, cotangent_laplacian
 from .ends import _attach_caps, _end_radii, _extend_ends, _points_at, _reach_closed_ends, _resample_graph
 from .graph import _center_points, _Graph, _medial, _merge_junctions, _prune, _tangents, _unkink
@@ -87,7 +91,6 @@ class _Surface:
     vertices, faces:     (n, 3) float, (m, 3) int, cleaned, as passed (maybe decimated).
     closed_vertices, closed_faces: the same with every boundary loop capped (contraction input).
     caps, cap_radii:     (k,) int indices of the cap centres in closed_vertices, (k,) float.
-    cap_normals:         (k, 3) unit normals of the open ends' loop planes (sign arbitrary).
     genus:               genus of the closed surface.
     inside:              InsideTest of the closed surface.
     fine_vertices, fine_faces: the full-resolution surface (distance_surface, or the above).
@@ -100,7 +103,6 @@ class _Surface:
     closed_faces: np.ndarray
     caps: np.ndarray
     cap_radii: np.ndarray
-    cap_normals: np.ndarray
     genus: int
     inside: InsideTest
     fine_vertices: np.ndarray
@@ -125,9 +127,7 @@ class _Surface:
         vd, fd = (v, f) if distance_surface is None else clean_triangles(*distance_surface, largest_only=False)
         samples = _surface_samples(vd, fd)
         vc, fc, caps, cap_r = cap_boundary_loops(v, f)
-        b, lab = boundary_loops(f, len(v))
-        cap_n = loop_normals(v, b, lab, vc[caps]) if len(caps) else np.zeros((0, 3))
-        return cls(v, f, vc, fc, caps, cap_r, cap_n, surface_genus(vc, fc), InsideTest(vc, fc), vd, fd, samples,
+        return cls(v, f, vc, fc, caps, cap_r, surface_genus(vc, fc), InsideTest(vc, fc), vd, fd, samples,
                    cKDTree(samples))
 
 
@@ -249,40 +249,13 @@ def _finish(g: _Graph, s: _Surface, o: ExtractionOptions, name: str, tidy_ends: 
     # radius of the first point (from the end) whose sphere no longer touches the cap
     radii = _end_radii(p, e, radii, cap_nodes)
     radii = np.maximum(radii, 1e-6 * _diag(s.vertices))
-    sk, on_caps = _ends_in_cap_planes(Skeleton(p, radii, e, name=name), s, cap_nodes)
-    cap_nodes = np.array([on_caps.get(int(c), int(c)) for c in cap_nodes], np.int64)
-    placed = np.array(sorted(on_caps.values()), np.int64)
-    sk = _reach_closed_ends(sk, inside, np.union1d(cap_nodes, placed)).validate()
-    check = check_skeleton(sk, s.fine_vertices, s.fine_faces, inside, radius_fn, caps=len(caps),
-                           caps_attached=attached, exempt=np.union1d(cap_nodes, placed))
+    sk, caps = ends_in_cap_planes(Skeleton(p, radii, e, name=name), s.fine_vertices, s.fine_faces)
+    placed = np.union1d(cap_nodes, np.array(sorted(caps), np.int64))     # on the surface: not tested
+    sk = _reach_closed_ends(sk, inside, placed).validate()
+    check = check_skeleton(sk, s.fine_vertices, s.fine_faces, inside, radius_fn, caps=len(s.caps),
+                           caps_attached=attached, exempt=placed)
     return sk, dict(caps_attached=attached, graph_components=int(ncomp), ends_extended=int(extended),
-                    ends_on_caps=len(on_caps), check=check)
-
-
-def _ends_in_cap_planes(sk: Skeleton, s: _Surface, cap_nodes) -> tuple:
-    """ends_on_caps for every endpoint with a cap plane: an open end's loop (cap_nodes, at the
-    loop centroids) or a flat cap face near a closed end (caps.flat_cap on the fine surface).
-    Returns (Skeleton, {old endpoint id: new id}) for the ends placed."""
-    ends, directions = sk.end_directions()
-    if len(ends) == 0:
-        return sk, {}
-    centres = s.closed_vertices[s.caps]
-    corners = s.fine_vertices[s.fine_faces]
-    cross = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-    area = 0.5 * np.linalg.norm(cross, axis=1)
-    normal = cross / np.maximum(2.0 * area, 1e-300)[:, None]
-    centroid = corners.mean(axis=1)
-    caps, open_ends = {}, set(np.asarray(cap_nodes).tolist())
-    for end, d in zip(ends, directions):             # the skeleton's few endpoints
-        if int(end) in open_ends:
-            j = int(np.argmin(np.linalg.norm(centres - sk.points[end], axis=1)))
-            n = s.cap_normals[j] if s.cap_normals[j] @ d > 0 else -s.cap_normals[j]
-            caps[int(end)] = Cap(sk.points[end].copy(), n / np.linalg.norm(n)).validate()
-        else:
-            cap = flat_cap(centroid, normal, area, sk.points[end], d, sk.radii[end])
-            if cap is not None:
-                caps[int(end)] = cap
-    return ends_on_caps(sk, caps)
+                    ends_on_caps=len(caps), check=check)
 
 
 def _better(a: dict, b: dict) -> bool:

@@ -129,9 +129,12 @@ def _hermite(a, ta, b, tb, t):
 
 
 def _end_on_cap(sk: Skeleton, end: int, cap: Cap):
-    """(ids to drop (k,), new points (q, 3), new radii (q,), new edges (q + 1, 2) with the new
-    points numbered len(sk.points) + 0..q-1) that put endpoint end at cap.centroid with the
-    cap's normal as its end direction; None where the branch is too short to blend."""
+    """The blend that puts endpoint end at cap.centroid with the cap's normal as its end
+    direction: (ids (q,) of the points along it from the base towards the end, existing ones
+    first, then number_new of new ones (numbered from len(sk.points) by the caller), their
+    positions (q, 3) and radii (q,), number_new, the endpoint's radius), or None where the
+    branch is too short to blend. The existing points between the base and the end are reused
+    in their order, so every skeleton id keeps its meaning (an --inlet given by id, say)."""
     chain = _end_chain(sk, end)
     p, r = sk.points[chain], float(sk.radii[end])
     depth = (cap.centroid - p) @ cap.normal                       # below the cap plane: > 0
@@ -145,52 +148,90 @@ def _end_on_cap(sk: Skeleton, end: int, cap: Cap):
     t_base = p[k - 1] - after
     t_base /= max(np.linalg.norm(t_base), 1e-300)
     steps = np.linalg.norm(np.diff(p[:k + 1], axis=0), axis=1)
-    n_int = max(1, int(round(np.linalg.norm(tip - base) / max(np.median(steps), 1e-300))))
-    curve = _hermite(base, t_base, tip, cap.normal, np.arange(1, n_int + 1) / n_int)   # ends at tip
-    new = np.vstack([curve, cap.centroid[None]])
-    arc = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(np.vstack([base, new]), axis=0), axis=1))][1:]
+    reuse = chain[1:k][::-1]                                      # from the base towards the end
+    needed = max(1, int(round(np.linalg.norm(tip - base) / max(np.median(steps), 1e-300))))
+    n = max(needed, len(reuse))
+    curve = _hermite(base, t_base, tip, cap.normal, np.arange(1, n + 1) / n)   # its last point: tip
+    arc = np.cumsum(np.linalg.norm(np.diff(np.vstack([base, curve, cap.centroid]), axis=0), axis=1))
     radii = sk.radii[chain[k]] + (r - sk.radii[chain[k]]) * arc / arc[-1]
-    # the endpoint keeps its id (moved to the centroid): the new points are the rest
-    ids = np.r_[chain[k], len(sk.points) + np.arange(len(new) - 1), end]
-    return chain[:k][1:], new[:-1], radii[:-1], (cap.centroid, radii[-1]), np.c_[ids[:-1], ids[1:]]
+    return reuse, curve, radii[:-1], n - len(reuse), radii[-1]
 
 
-def ends_on_caps(sk: Skeleton, caps: dict) -> tuple:
-    """(Skeleton, {old endpoint id: new id}) with each endpoint e of caps ({e: Cap}) at its
-    cap's centroid and its last END_STRAIGHT radii along the cap's normal, blended back into the
-    old skeleton by a cubic over END_BLEND radii below the cap plane (the points there are
-    replaced, at the branch's spacing; radii interpolated from the blend's start to the end).
-    Ends on branches too short to blend are left as they are (not in the returned map)."""
-    points, radii = sk.points.copy(), sk.radii.copy()
-    drop, extra_p, extra_r, extra_e, done = [], [], [], [], []
-    touched = set()
+def ends_on_caps(sk: Skeleton, caps: dict) -> Skeleton:
+    """Skeleton with each endpoint e of caps ({e: Cap}) at its cap's centroid and its last
+    END_STRAIGHT radii along the cap's normal, blended back into the old skeleton by a cubic over
+    END_BLEND radii below the cap plane (the points there moved onto it, more appended where
+    the branch's spacing needs them; radii interpolated from the blend's start to the end).
+    Every point keeps its id. Ends on branches too short to blend, or whose blend would meet
+    another end's (a short tube), are left as they are."""
+    points, radii, edges = sk.points.copy(), sk.radii.copy(), [sk.edges]
+    drop_edges, touched, count = [], set(), len(sk.points)
     for end, cap in caps.items():                      # the skeleton's few endpoints
         out = _end_on_cap(sk, int(end), cap)
-        if out is None:
+        if out is None or touched & set(out[0].tolist()) or int(end) in touched:
             continue
-        gone, new_p, new_r, (tip, tip_r), edges = out
-        mine = set(gone.tolist()) | set(edges[edges < len(sk.points)].ravel().tolist())
-        if mine & touched:                             # a tube too short for both its ends' blends
-            continue
-        touched |= mine
-        offset = sum(len(q) for q in extra_p)          # this end's new points follow the others'
-        edges = np.where(edges >= len(sk.points), edges + offset, edges)
-        drop.append(gone)
-        extra_p.append(new_p)
-        extra_r.append(new_r)
-        extra_e.append(edges)
-        points[end], radii[end] = tip, tip_r
-        done.append(int(end))
-    if not done:
+        reuse, curve, curve_r, n_new, end_r = out
+        touched |= set(reuse.tolist()) | {int(end)}
+        ids = np.r_[reuse, count + np.arange(n_new)].astype(np.int64)
+        points = np.vstack([points, np.zeros((n_new, 3))])
+        radii = np.r_[radii, np.zeros(n_new)]
+        points[ids], radii[ids] = curve, curve_r
+        points[end], radii[end] = cap.centroid, end_r
+        if n_new:        # the new points go between the last reused one (or the base) and the end
+            last = int(reuse[-1]) if len(reuse) else int(_end_chain(sk, int(end))[1])
+            drop_edges.append((min(last, int(end)), max(last, int(end))))
+            path = np.r_[last, ids[len(reuse):], end]
+            edges.append(np.c_[path[:-1], path[1:]])
+        count += n_new
+    e = np.vstack(edges)
+    if drop_edges:
+        key = np.sort(e, axis=1)
+        gone = (key[:, None, :] == np.asarray(drop_edges)[None]).all(axis=2).any(axis=1)
+        e = e[~gone]
+    return Skeleton(points, radii, e, name=sk.name)
+
+
+def _placed(sk: Skeleton, end: int, direction, cap: Cap) -> bool:
+    """Is endpoint end already in cap's plane (at its centroid, along its normal)?"""
+    r = sk.radii[end]
+    return bool(np.linalg.norm(sk.points[end] - cap.centroid) < 1e-3 * r and direction @ cap.normal > np.cos(1e-2))
+
+
+def ends_in_cap_planes(sk: Skeleton, vertices, faces) -> tuple:
+    """(Skeleton, {endpoint id: Cap} of the ends placed) with the ends of sk put in the cap
+    planes of the triangle surface vertices (n, 3), faces (m, 3) (same unit and frame) by
+    ends_on_caps: an open end's boundary loop (centroid and least-squares plane) within
+    CAP_SEARCH radii of the endpoint and CAP_LATERAL of its axis, else a flat cap face
+    (flat_cap). Ends already there, and rounded ends, are left alone."""
+    from .surface_mesh import boundary_loops, cap_boundary_loops
+    v, f = np.asarray(vertices, float), np.asarray(faces, np.int64)
+    ends, directions = sk.end_directions()
+    if len(ends) == 0:
         return sk, {}
-    gone = np.concatenate([np.zeros(0, np.int64), *drop]).astype(np.int64)
-    points = np.vstack([points, *extra_p])
-    radii = np.r_[radii, np.concatenate(extra_r)]
-    keep = np.ones(len(points), bool)
-    keep[gone] = False
-    # the old edges into the dropped points and each moved end's one edge make way for the blend
-    edges = sk.edges[~(np.isin(sk.edges, gone) | np.isin(sk.edges, done)).any(axis=1)]
-    edges = np.vstack([edges, *extra_e])
-    new_id = np.cumsum(keep) - 1
-    out = Skeleton(points[keep], radii[keep], new_id[edges], name=sk.name)
-    return out, {e: int(new_id[e]) for e in done}
+    vc, _, centre_ids, _ = cap_boundary_loops(v, f)
+    centres = vc[centre_ids]
+    b, lab = boundary_loops(f, len(v))
+    loop_n = loop_normals(v, b, lab, centres) if len(centres) else np.zeros((0, 3))
+    corners = v[f]
+    cross = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    area = 0.5 * np.linalg.norm(cross, axis=1)
+    normal = cross / np.maximum(2.0 * area, 1e-300)[:, None]
+    centroid = corners.mean(axis=1)
+    caps, moved = {}, {}
+    for end, d in zip(ends, directions):             # the skeleton's few endpoints
+        p, r = sk.points[end], sk.radii[end]
+        cap = None
+        if len(centres):
+            off = centres - p
+            lateral = np.linalg.norm(off - np.outer(off @ d, d), axis=1)
+            ok = np.flatnonzero((np.linalg.norm(off, axis=1) < CAP_SEARCH * r) & (lateral < CAP_LATERAL * r))
+            if len(ok):
+                j = int(ok[np.argmin(np.linalg.norm(off[ok], axis=1))])
+                cap = Cap(centres[j], loop_n[j] if loop_n[j] @ d > 0 else -loop_n[j]).validate()
+        if cap is None:
+            cap = flat_cap(centroid, normal, area, p, d, r)
+        if cap is not None:
+            caps[int(end)] = cap
+            if not _placed(sk, int(end), d, cap):
+                moved[int(end)] = cap
+    return ends_on_caps(sk, moved), caps
