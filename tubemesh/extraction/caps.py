@@ -132,7 +132,7 @@ def _end_on_cap(sk: Skeleton, end: int, cap: Cap):
     """The blend that puts endpoint end at cap.centroid with the cap's normal as its end
     direction: (ids (q,) of the points along it from the base towards the end, existing ones
     first, then number_new of new ones (numbered from len(sk.points) by the caller), their
-    positions (q, 3) and radii (q,), number_new, the endpoint's radius), or None where the
+    positions (q, 3) and radii (q,), number_new, the endpoint's radius, the base's id), or None where the
     branch is too short to blend. The existing points between the base and the end are reused
     in their order, so every skeleton id keeps its meaning (an --inlet given by id, say)."""
     chain = _end_chain(sk, end)
@@ -154,24 +154,28 @@ def _end_on_cap(sk: Skeleton, end: int, cap: Cap):
     curve = _hermite(base, t_base, tip, cap.normal, np.arange(1, n + 1) / n)   # its last point: tip
     arc = np.cumsum(np.linalg.norm(np.diff(np.vstack([base, curve, cap.centroid]), axis=0), axis=1))
     radii = sk.radii[chain[k]] + (r - sk.radii[chain[k]]) * arc / arc[-1]
-    return reuse, curve, radii[:-1], n - len(reuse), radii[-1]
+    return reuse, curve, radii[:-1], n - len(reuse), radii[-1], int(chain[k])
 
 
-def ends_on_caps(sk: Skeleton, caps: dict) -> Skeleton:
-    """Skeleton with each endpoint e of caps ({e: Cap}) at its cap's centroid and its last
-    END_STRAIGHT radii along the cap's normal, blended back into the old skeleton by a cubic over
+def ends_on_caps(sk: Skeleton, caps: dict) -> tuple:
+    """(Skeleton, set of the endpoints moved) with each endpoint e of caps ({e: Cap}) at its
+    cap's centroid and its last END_STRAIGHT radii along the cap's normal, blended back into the old skeleton by a cubic over
     END_BLEND radii below the cap plane (the points there moved onto it, more appended where
     the branch's spacing needs them; radii interpolated from the blend's start to the end).
     Every point keeps its id. Ends on branches too short to blend, or whose blend would meet
-    another end's (a short tube), are left as they are."""
+    another end's (a short tube), are left as they are (not in the returned set)."""
     points, radii, edges = sk.points.copy(), sk.radii.copy(), [sk.edges]
-    drop_edges, touched, count = [], set(), len(sk.points)
+    drop_edges, touched, done, count = [], set(), set(), len(sk.points)
     for end, cap in caps.items():                      # the skeleton's few endpoints
         out = _end_on_cap(sk, int(end), cap)
-        if out is None or touched & set(out[0].tolist()) or int(end) in touched:
+        if out is None:
             continue
-        reuse, curve, curve_r, n_new, end_r = out
-        touched |= set(reuse.tolist()) | {int(end)}
+        reuse, curve, curve_r, n_new, end_r, base = out
+        mine = set(reuse.tolist()) | {int(end), base}
+        if mine & touched:                            # a short tube: the other end's blend is here
+            continue
+        touched |= mine
+        done.add(int(end))
         ids = np.r_[reuse, count + np.arange(n_new)].astype(np.int64)
         points = np.vstack([points, np.zeros((n_new, 3))])
         radii = np.r_[radii, np.zeros(n_new)]
@@ -188,7 +192,7 @@ def ends_on_caps(sk: Skeleton, caps: dict) -> Skeleton:
         key = np.sort(e, axis=1)
         gone = (key[:, None, :] == np.asarray(drop_edges)[None]).all(axis=2).any(axis=1)
         e = e[~gone]
-    return Skeleton(points, radii, e, name=sk.name)
+    return Skeleton(points, radii, e, name=sk.name), done
 
 
 def _placed(sk: Skeleton, end: int, direction, cap: Cap) -> bool:
@@ -198,11 +202,12 @@ def _placed(sk: Skeleton, end: int, direction, cap: Cap) -> bool:
 
 
 def ends_in_cap_planes(sk: Skeleton, vertices, faces) -> tuple:
-    """(Skeleton, {endpoint id: Cap} of the ends placed) with the ends of sk put in the cap
+    """(Skeleton, {endpoint id: Cap} of the ends in their cap planes) with the ends of sk put in the cap
     planes of the triangle surface vertices (n, 3), faces (m, 3) (same unit and frame) by
     ends_on_caps: an open end's boundary loop (centroid and least-squares plane) within
     CAP_SEARCH radii of the endpoint and CAP_LATERAL of its axis, else a flat cap face
-    (flat_cap). Ends already there, and rounded ends, are left alone."""
+    (flat_cap). Ends already there, rounded ends and ends too short to blend are left alone (only
+    the first are in the returned dict)."""
     from .surface_mesh import boundary_loops, cap_boundary_loops
     v, f = np.asarray(vertices, float), np.asarray(faces, np.int64)
     ends, directions = sk.end_directions()
@@ -217,7 +222,7 @@ def ends_in_cap_planes(sk: Skeleton, vertices, faces) -> tuple:
     area = 0.5 * np.linalg.norm(cross, axis=1)
     normal = cross / np.maximum(2.0 * area, 1e-300)[:, None]
     centroid = corners.mean(axis=1)
-    caps, moved = {}, {}
+    caps, moved = {}, {}                             # in their plane already / to be moved
     for end, d in zip(ends, directions):             # the skeleton's few endpoints
         p, r = sk.points[end], sk.radii[end]
         cap = None
@@ -231,7 +236,6 @@ def ends_in_cap_planes(sk: Skeleton, vertices, faces) -> tuple:
         if cap is None:
             cap = flat_cap(centroid, normal, area, p, d, r)
         if cap is not None:
-            caps[int(end)] = cap
-            if not _placed(sk, int(end), d, cap):
-                moved[int(end)] = cap
-    return ends_on_caps(sk, moved), caps
+            (caps if _placed(sk, int(end), d, cap) else moved)[int(end)] = cap
+    out, done = ends_on_caps(sk, moved)
+    return out, {**caps, **{e: moved[e] for e in done}}
