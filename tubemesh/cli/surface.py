@@ -10,6 +10,9 @@ from . import InputError, Progress, add_common, emit
 from ._common import add_skeleton_args, check_skeleton_args, output_paths, write_all
 from ._options import add_options, check_options, options_of
 
+#: --field with the fitted lumen (refused before any work where --lumen says so)
+FIELD_REFUSAL = "--field: the fitted lumen has no sampled field; add --wall convolution"
+
 
 def register(subparsers):
     p = subparsers.add_parser("surface", help="convolution surface of a skeleton, or the fitted lumen of a surface",
@@ -36,6 +39,8 @@ def check_surface_args(args) -> list:
     check_options(args, WallOptions, ("wall", "lumen"))
     if args.lumen is not None and not Path(args.lumen).is_file():
         raise InputError(f"--lumen {args.lumen}: no such file")
+    if args.field and args.lumen is not None and args.wall != "convolution":
+        raise InputError(FIELD_REFUSAL)
     outs = output_paths(args, "polydata", "surface")
     if args.field:
         outs.append(check_output_path(args.field, "image", inputs=[args.skeleton], what="sampled field",
@@ -50,7 +55,7 @@ def run(args):
     outs = check_surface_args(args)
     sk, lumen = skeleton_and_lumen(args, progress)
     if lumen is not None and args.field:
-        raise InputError("--field: the fitted lumen has no sampled field; add --wall convolution")
+        raise InputError(FIELD_REFUSAL)
     if lumen is not None:
         surf, field, wall = _fitted_lumen(sk, read_lumen(lumen, progress), progress), None, "lumen"
     else:
