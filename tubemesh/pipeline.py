@@ -141,6 +141,31 @@ def lumen_surface(frame, local_skeleton, vertices, faces):
     return LumenSurface(v, f, InsideTest(v, f), wall=~end_cap_faces(v, f, local_skeleton))
 
 
+def fitted_lumen(skeleton: Skeleton, vertices, faces) -> tuple:
+    """The fitted lumen the mesh wall goes on, shown on the input's own triangles: (vertices
+    (n, 3) with every vertex of a wall triangle moved onto the LumenSurface of (vertices (n, 3),
+    faces (m, 3)) by Newton projection (the flat caps' inner vertices and any vertex whose
+    projection does not converge stay), offset (n,) the distance each vertex moved, in the
+    input's unit; positive outward). skeleton: the input's, same unit and frame."""
+    from .extraction import cap_boundary_loops
+    from .frame import LocalFrame
+    from .lumen import end_cap_faces
+    frame = LocalFrame.of(skeleton)
+    local_sk = frame.skeleton(skeleton)
+    lumen = lumen_surface(frame, local_sk, vertices, faces)
+    v = frame.to_local(np.asarray(vertices, float))
+    f = np.asarray(faces, np.int64)
+    vc, fc, _, _ = cap_boundary_loops(v, f)       # as lumen_surface saw them (open loops capped)
+    wall = np.zeros(len(v), bool)
+    wall[f[~end_cap_faces(vc, fc, local_sk)[:len(f)]].ravel()] = True
+    moved = v.copy()
+    pr = lumen.project_to_surface(v[wall], strict=False)
+    moved[np.flatnonzero(wall)[pr.converged]] = pr.points[pr.converged]
+    _, g = lumen.value_and_gradient(v)
+    outward = -np.einsum("ij,ij->i", moved - v, g) / np.maximum(np.linalg.norm(g, axis=1), 1e-300)
+    return frame.to_world(moved), outward * frame.scale
+
+
 def mesh_skeleton(skeleton: Skeleton, order: int = MeshOptions.order, elements=MeshOptions.elements,
                   grading: float = MeshOptions.grading, grading_kind: str = MeshOptions.grading_kind,
                   geometry_order=None, iso: float = DEFAULT_ISO, block_options: dict | None = None, progress=None,
@@ -156,8 +181,9 @@ def mesh_skeleton(skeleton: Skeleton, order: int = MeshOptions.order, elements=M
     filled as mesh_blocks fills it (also returned as result.report). lumen: optional
     (vertices (n, 3), faces (m, 3)) of the patient's closed lumen surface, in the skeleton's
     unit and frame: the wall nodes go onto it (tubemesh.lumen.LumenSurface) instead of the
-    convolution surface, which still shapes the blocks. An empty block structure raises
-    BlockStructureError.
+    convolution surface, which still shapes the blocks, and the skeleton's ends are put in its
+    cap planes first (tubemesh.extraction.caps.ends_in_cap_planes; point ids keep their
+    meaning). An empty block structure raises BlockStructureError.
     """
     from contextlib import nullcontext
 
@@ -167,6 +193,11 @@ def mesh_skeleton(skeleton: Skeleton, order: int = MeshOptions.order, elements=M
     seconds, report = {}, ({} if report is None else report)
     stage = stage or (lambda name: nullcontext())
     skeleton.validate()
+    if lumen is not None:
+        # the mesh's inlet and outlets in the lumen's cap planes (a centerline made elsewhere
+        # stops short of them; an extracted skeleton is there already and stays as it is)
+        from .extraction.caps import ends_in_cap_planes
+        skeleton = ends_in_cap_planes(skeleton, *lumen)[0].validate()
     frame, surface, blocks = local_surface_and_blocks(skeleton, iso, seconds, stage=stage, **(block_options or {}))
     if blocks.n_blocks == 0:
         raise BlockStructureError(EMPTY_BLOCKS)

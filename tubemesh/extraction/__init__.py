@@ -25,7 +25,11 @@ Pipeline (paper §2.1 and §4.1; Au et al. 2008, "Skeleton extraction by mesh co
    to thick stubs hung on a thin junction), thinned at 0.5 local radii, and kept when that
    keeps its topology.
 5. Ends: open ends end at their cap centres; closed ends are tracked on until the inscribed
-   sphere touches the end cap (a tail stuck on the wall is dropped first). Branches are
+   sphere touches the end cap (a tail stuck on the wall is dropped first). At the end, every
+   endpoint with a cap plane (an open end's loop, or a flat cap face) is put at the cap's
+   centroid with the cap's normal as its end direction (``caps``), so the mesh's inlet and
+   outlets lie in the input's caps; a rounded end stops where the mesh's cap disc of 0.9 radii
+   would leave the surface. Branches are
    smoothed, resampled at a spacing tied to the radius and pushed back onto the medial axis
    (optionally re-centred in their cross-sections; off by default); the radius of each point
    is its distance to the surface (KD-tree of vertices, edge midpoints and face centroids).
@@ -40,7 +44,7 @@ aortic arch) were replaced by monotone or path-based ones.
 Units: any length unit; the skeleton is in the unit of the input vertices.
 
 Modules: ``base`` (errors, options), ``surface_mesh`` (cleaning, loops, caps, genus, the inside
-test), ``contraction`` (step 3), ``graph`` and ``surgery`` (step 4), ``ends`` (step 5); the
+test), ``contraction`` (step 3), ``graph`` and ``surgery`` (step 4), ``ends`` and ``caps`` (step 5); the
 Voronoi paths are :mod:`tubemesh.medial_paths`, the self-check :mod:`tubemesh.skeleton_check`.
 This package holds the driver: both methods and the choice between them.
 """
@@ -56,6 +60,7 @@ from ..medial_paths import covering_tree, interior_voronoi
 from ..skeleton import Skeleton
 from ..skeleton_check import check_skeleton
 from .base import ExtractionError, ExtractionOptions, _SingleCluster
+from .caps import ends_in_cap_planes
 from .contraction import ContractionResult, contract_mesh, cotangent_laplacian
 from .ends import _attach_caps, _end_radii, _extend_ends, _points_at, _reach_closed_ends, _resample_graph
 from .graph import _center_points, _Graph, _medial, _merge_junctions, _prune, _tangents, _unkink
@@ -244,11 +249,13 @@ def _finish(g: _Graph, s: _Surface, o: ExtractionOptions, name: str, tidy_ends: 
     # radius of the first point (from the end) whose sphere no longer touches the cap
     radii = _end_radii(p, e, radii, cap_nodes)
     radii = np.maximum(radii, 1e-6 * _diag(s.vertices))
-    sk = _reach_closed_ends(Skeleton(p, radii, e, name=name), inside, cap_nodes).validate()
-    check = check_skeleton(sk, s.fine_vertices, s.fine_faces, inside, radius_fn, caps=len(caps),
-                           caps_attached=attached, exempt=cap_nodes)
+    sk, caps = ends_in_cap_planes(Skeleton(p, radii, e, name=name), s.fine_vertices, s.fine_faces)
+    placed = np.union1d(cap_nodes, np.array(sorted(caps), np.int64))     # on the surface: not tested
+    sk = _reach_closed_ends(sk, inside, placed).validate()
+    check = check_skeleton(sk, s.fine_vertices, s.fine_faces, inside, radius_fn, caps=len(s.caps),
+                           caps_attached=attached, exempt=placed)
     return sk, dict(caps_attached=attached, graph_components=int(ncomp), ends_extended=int(extended),
-                    check=check)
+                    ends_on_caps=len(caps), check=check)
 
 
 def _better(a: dict, b: dict) -> bool:
