@@ -117,29 +117,15 @@ def skeleton_and_lumen(args, progress) -> tuple:
     """(Skeleton, lumen file or None). A surface or segmentation image as input gets its skeleton
     extracted first (the defaults of `tubemesh skeleton`, its warnings printed) and, with --wall
     auto, is the lumen the wall goes on; --lumen names one for a skeleton input."""
-    from ..skeleton import SkeletonError
-    from ._common import prefixed
-    from .skeleton import read_input
+    from .skeleton import extracted, read_input_stage
     path = Path(args.skeleton)
     lumen = args.lumen
     if path.suffix.lower() in (".swc", ".csv", ".json"):
         return load_skeleton(args, progress), (None if args.wall == "convolution" else lumen)
-    with progress.stage("read"):
-        try:
-            data, kind = read_input(path)
-        except SkeletonError as exc:
-            raise InputError(prefixed(path, exc)) from None
+    data, kind = read_input_stage(path, progress)
     if kind in ("skeleton", "centerline"):
         return load_skeleton(args, progress), (None if args.wall == "convolution" else lumen)
-    from ..vtkio.extraction_io import extract_skeleton
-    info = {}
-    with progress.stage("skeleton"):
-        try:
-            sk = extract_skeleton(data, info=info, name=path.stem)
-        except SkeletonError as exc:
-            raise InputError(prefixed(path, exc)) from None
-    for text in info.pop("warnings", []):
-        progress.warning(f"{path}: {text}")
+    sk, _ = extracted(data, path, progress)
     return sk, (None if args.wall == "convolution" else (lumen or path))
 
 

@@ -65,6 +65,36 @@ def read_input(path):
     return read_surface(path), "surface"
 
 
+def read_input_stage(path, progress) -> tuple:
+    """read_input in the "read" stage: (data, kind); a file that is no skeleton input exits 2
+    naming it."""
+    from ..skeleton import SkeletonError
+    from ._common import prefixed
+    with progress.stage("read"):
+        try:
+            return read_input(path)
+        except SkeletonError as exc:
+            raise InputError(prefixed(path, exc)) from None
+
+
+def extracted(data, path, progress, **options) -> tuple:
+    """(Skeleton, info) extracted from a surface or image (vtkio.extraction_io.extract_skeleton
+    with these options) in the "skeleton" stage, its warnings printed; a failure exits 2 naming
+    the file."""
+    from ..skeleton import SkeletonError
+    from ..vtkio.extraction_io import extract_skeleton
+    from ._common import prefixed
+    info = {}
+    with progress.stage("skeleton"):
+        try:
+            sk = extract_skeleton(data, info=info, name=path.stem, **options)
+        except SkeletonError as exc:
+            raise InputError(prefixed(path, exc)) from None
+    for text in info.pop("warnings", []):
+        progress.warning(f"{path}: {text}")
+    return sk, info
+
+
 def passed_through(data, kind, args, path, progress):
     """(Skeleton, summary entries) of a skeleton file or centerline: the checks every skeleton
     gets, after the repair if --repair (its changes a warning and "repaired" in the summary)."""
@@ -79,31 +109,23 @@ def passed_through(data, kind, args, path, progress):
 
 def run(args):
     from ..skeleton import SkeletonError
-    from ..vtkio.extraction_io import extract_skeleton
     from ..vtkio.skeleton_io import write_skeleton
     from ._common import prefixed, write_all
 
     progress = Progress(args.quiet)
     path = Path(args.input)
     out = check_skeleton_command_args(args)
-    info = {}
-    with progress.stage("read"):
-        try:
-            data, kind = read_input(path)
-        except SkeletonError as exc:
-            raise InputError(prefixed(path, exc)) from None
-    with progress.stage(kind if kind in ("skeleton", "centerline") else "skeleton"):
-        try:
-            if kind in ("skeleton", "centerline"):
+    data, kind = read_input_stage(path, progress)
+    if kind in ("skeleton", "centerline"):
+        with progress.stage(kind):
+            try:
                 sk, info = passed_through(data, kind, args, path, progress)
-            else:
-                sk = extract_skeleton(data, args.target_triangles, args.spacing, args.prune_length,
-                                      args.threshold, args.label, info=info, name=path.stem,
-                                      largest=args.largest, method=args.method)
-        except SkeletonError as exc:
-            raise InputError(prefixed(path, exc)) from None
-    for text in info.pop("warnings", []):
-        progress.warning(f"{path}: {text}")
+            except SkeletonError as exc:
+                raise InputError(prefixed(path, exc)) from None
+    else:
+        sk, info = extracted(data, path, progress, target_triangles=args.target_triangles, spacing=args.spacing,
+                             prune_length=args.prune_length, threshold=args.threshold, label=args.label,
+                             largest=args.largest, method=args.method)
     failed = args.strict and info.get("check_passed") is False
     if not failed:             # --strict never writes a skeleton that fails its check
         with progress.stage("write"):
