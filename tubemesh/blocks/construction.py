@@ -14,7 +14,7 @@ from ..surface import ray_to_surface
 from .adapt import Adaptations
 from .junction import SQUARE, JunctionGeometry, face_frame, orient_cube
 from .structure import BlockStructureError
-from .topology import cube_sizes
+from .topology import _unit, cube_sizes, discs_clear
 
 _UNIT = SQUARE / np.sqrt(2.0)          # (4, 2) unit diagonals
 
@@ -26,12 +26,6 @@ PORT_RAY_REACH = 3.0
 NESTED_PORT_SETBACK = 0.15
 #: a cross-section dropped by blocks.adapt takes the points within this many radii (arc length) with it
 SKIP_REACH = 0.5
-
-
-def _unit(v):
-    v = np.asarray(v, float)
-    n = np.linalg.norm(v, axis=-1, keepdims=True)
-    return v / np.where(n > 0, n, 1.0)
 
 
 class _Builder:
@@ -160,25 +154,9 @@ class _Builder:
         sk = self.sk
         P, R = sk.points[chain], sk.radii[chain]
         tang = _unit(np.gradient(P, axis=0)) if len(P) > 1 else np.zeros_like(P)
-        a = np.eye(3)[np.argmin(np.abs(tang), axis=1)]
-        e1 = _unit(np.cross(tang, a))
-        e2 = np.cross(tang, e1)
-        th = np.linspace(0, 2 * np.pi, 12, endpoint=False)
-        ring = P[:, None] + R[:, None, None] * (np.cos(th)[None, :, None] * e1[:, None] + np.sin(th)[None, :, None] * e2[:, None])
-        ring = ring.reshape(-1, 3)
-        ok = np.ones(len(chain), bool)
-        for other in self.branches_at[int(x)]:
-            if other is chain:
-                continue
-            o = other if other[0] == x else other[::-1]
-            Q, Rq = sk.points[o], sk.radii[o]
-            qa, ab = Q[:-1], np.diff(Q, axis=0)
-            t = np.clip(np.einsum("pij,ij->pi", ring[:, None] - qa[None], ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0, 1)
-            d = np.linalg.norm(ring[:, None] - (qa[None] + t[..., None] * ab[None]), axis=2)
-            rq = Rq[:-1][None] * (1 - t) + Rq[1:][None] * t
-            clear = (d >= self.separation * rq).all(axis=1).reshape(len(chain), -1).all(axis=1)
-            ok &= clear
-        return ok
+        axes = [(sk.points[o], sk.radii[o]) for o in
+                (other if other[0] == x else other[::-1] for other in self.branches_at[int(x)] if other is not chain)]
+        return discs_clear(P, R, tang, axes, self.separation)
 
     def build_junction(self, x, size, targets):
         """Cube around junction x; targets: neighbour-side target points per branch (k, 3)."""

@@ -181,6 +181,8 @@ def cube_sizes(sk: Skeleton, glued=()):
 
 
 def _unit(v):
+    """Unit vectors of v (..., 3) (zero rows stay zero)."""
+    v = np.asarray(v, float)
     n = np.linalg.norm(v, axis=-1, keepdims=True)
     return v / np.where(n > 0, n, 1.0)
 
@@ -205,10 +207,12 @@ def _samples(sk: Skeleton, chain, samples=16):
     return Q, RQ, tang
 
 
-def _separated(sk: Skeleton, Q, RQ, tang, x, chain, branches_at, separation):
-    """(len(Q),) bool: the disc of radius RQ normal to tang at each Q stays separation * r away
-    from the axis of every other branch at junction x (r interpolated along it), as the
-    builder's _Builder.separated asks of a point that gets a cross-section."""
+def discs_clear(Q, RQ, tang, axes, separation):
+    """(len(Q),) bool: the disc of radius RQ (len(Q),) normal to the unit tangent tang (len(Q), 3)
+    at each point Q (len(Q), 3), sampled by 12 ring points, stays separation * r away from each
+    of the axes, polylines (points (k, 3), radii (k,)) with r interpolated along them. The one
+    test of whether a point near a junction is clear of the other branches there (the builder
+    gives it a cross-section, topology asks whether a glued chain has room for one)."""
     a = np.eye(3)[np.argmin(np.abs(tang), axis=1)]
     e1 = _unit(np.cross(tang, a))
     e2 = np.cross(tang, e1)
@@ -216,13 +220,8 @@ def _separated(sk: Skeleton, Q, RQ, tang, x, chain, branches_at, separation):
     ring = Q[:, None] + RQ[:, None, None] * (np.cos(th)[None, :, None] * e1[:, None]
                                              + np.sin(th)[None, :, None] * e2[:, None])
     ring = ring.reshape(-1, 3)
-    key = tuple(chain.tolist())
     ok = np.ones(len(Q), bool)
-    for o in branches_at[int(x)]:
-        if tuple(o.tolist()) in (key, key[::-1]):
-            continue
-        Qo, Ro = sk.points[o], sk.radii[o].copy()
-        Ro[0] = Ro[1]   # the subdivided first piece carries the branch's radius
+    for Qo, Ro in axes:
         qa, ab = Qo[:-1], np.diff(Qo, axis=0)
         u = np.clip(np.einsum("pij,ij->pi", ring[:, None] - qa[None], ab)
                     / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0, 1)
@@ -230,6 +229,20 @@ def _separated(sk: Skeleton, Q, RQ, tang, x, chain, branches_at, separation):
         rq = Ro[:-1][None] * (1 - u) + Ro[1:][None] * u
         ok &= (d >= separation * rq).all(axis=1).reshape(len(Q), -1).all(axis=1)
     return ok
+
+
+def _separated(sk: Skeleton, Q, RQ, tang, x, chain, branches_at, separation):
+    """discs_clear of the discs at Q against every other branch at junction x (the subdivided
+    first piece of each carries the branch's radius)."""
+    key = tuple(chain.tolist())
+    axes = []
+    for o in branches_at[int(x)]:
+        if tuple(o.tolist()) in (key, key[::-1]):
+            continue
+        Ro = sk.radii[o].copy()
+        Ro[0] = Ro[1]
+        axes.append((sk.points[o], Ro))
+    return discs_clear(Q, RQ, tang, axes, separation)
 
 
 def _clears(sk: Skeleton, chain, size, depth, separation, branches_at):

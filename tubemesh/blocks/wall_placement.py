@@ -7,9 +7,10 @@ import numpy as np
 
 from ..surface import ImplicitSurface, ProjectionError
 from .adapt import SectionMissError
-from .construction import _Builder, _unit
+from .construction import _Builder
 from .smoothing import optimise_vertices
 from .structure import BlockStructure, BlockStructureError
+from .topology import _unit
 
 
 def _project_plane(surface, x, normal, origin, tol=1e-10, max_iter=50, max_step=None):
