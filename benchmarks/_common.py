@@ -219,6 +219,47 @@ def write_vtu_for_mfem(mesh, path):
     return path
 
 
+def boundary_face_points(mesh, face, uv):
+    """Points of boundary faces of an order-p HexMesh at face parameters.
+
+    face: (m,) int rows of mesh.boundary_faces; uv: (m, 2) in [0, 1]^2 (u along the face's i
+    nodes, v along j). Returns (m, 3), each face's Lagrange map at its own (u, v).
+    """
+    from tubemesh.lagrange import equispaced_nodes, lagrange_basis
+    p = int(mesh.order)
+    X = mesh.points[np.asarray(mesh.boundary_faces)[face]].reshape(-1, p + 1, p + 1, 3)   # (m, j, i, 3)
+    pu = lagrange_basis(equispaced_nodes(p), uv[:, 0])
+    pv = lagrange_basis(equispaced_nodes(p), uv[:, 1])
+    return np.einsum("mi,mj,mjix->mx", pu, pv, X)
+
+
+def boundary_triangles(mesh, subdivisions):
+    """Closed triangulation of the boundary of an order-p HexMesh (wall and caps).
+
+    Each boundary face is evaluated with its Lagrange map at (s + 1)^2 equispaced points,
+    s = subdivisions, and split into 2 s^2 triangles (normal i x j, outward); points shared
+    between faces are merged. Returns verts (nv, 3), tris (nt, 3) int, tri_face (nt,) int (the
+    boundary face of each triangle, so mesh.boundary_ids[tri_face] is its tag) and tri_uv
+    (nt, 3, 2) (the face parameters of its three corners, for curving edge midpoints).
+    """
+    from tubemesh.lagrange import equispaced_nodes, lagrange_basis
+    p, m = int(mesh.order), int(subdivisions)
+    phi = lagrange_basis(equispaced_nodes(p), np.linspace(0.0, 1.0, m + 1))         # (m+1, p+1)
+    X = mesh.points[np.asarray(mesh.boundary_faces)].reshape(-1, p + 1, p + 1, 3)   # (nf, j, i, 3)
+    S = np.einsum("ai,bj,fjix->fbax", phi, phi, X, optimize=True).reshape(-1, 3)    # (nf (m+1)^2, 3)
+    g = np.arange((m + 1) ** 2).reshape(m + 1, m + 1)                                # [b (j), a (i)]
+    q00, q10, q11, q01 = g[:-1, :-1].ravel(), g[:-1, 1:].ravel(), g[1:, 1:].ravel(), g[1:, :-1].ravel()
+    local = np.r_[np.c_[q00, q10, q11], np.c_[q00, q11, q01]]                        # (2 m^2, 3)
+    nf = len(mesh.boundary_faces)
+    tris = (local[None] + (np.arange(nf) * (m + 1) ** 2)[:, None, None]).reshape(-1, 3)
+    tri_face = np.repeat(np.arange(nf), len(local))
+    uv = np.c_[(g.ravel() % (m + 1)), (g.ravel() // (m + 1))] / m                    # (grid point) -> (u, v)
+    tri_uv = np.broadcast_to(uv[local], (nf,) + local.shape + (2,)).reshape(-1, 3, 2)
+    tol = 1e-9 * float(np.ptp(S, axis=0).max())
+    _, first, inv = np.unique(np.round(S / tol).astype(np.int64), axis=0, return_index=True, return_inverse=True)
+    return S[first], inv.ravel()[tris], tri_face, tri_uv
+
+
 # ------------------------------------------------------------------ analysis / output
 def segment_distance(x, a, b):
     """Distance of points x to segments a-b, all (..., 3) arrays broadcast together: (...)."""

@@ -48,6 +48,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import (  # noqa: E402
     SYNTHAORTA,
+    boundary_triangles,
     fallback_text,
     fmt,
     have,
@@ -197,23 +198,10 @@ def boundary_stl(mesh, subdivisions, stl_path):
     """
     from vtkmodules.vtkFiltersCore import vtkMassProperties
 
-    from tubemesh.lagrange import equispaced_nodes, lagrange_basis
     from tubemesh.vtkio.skeleton_io import write_polydata
     from tubemesh.vtkio.surface_io import triangles_to_polydata
     t0 = time.perf_counter()
-    p, m = int(mesh.order), int(subdivisions)
-    phi = lagrange_basis(equispaced_nodes(p), np.linspace(0.0, 1.0, m + 1))         # (m+1, p+1)
-    X = mesh.points[np.asarray(mesh.boundary_faces)].reshape(-1, p + 1, p + 1, 3)   # (nf, j, i, 3)
-    S = np.einsum("ai,bj,fjix->fbax", phi, phi, X, optimize=True).reshape(-1, 3)    # (nf (m+1)^2, 3)
-    g = np.arange((m + 1) ** 2).reshape(m + 1, m + 1)                                # [b (j), a (i)]
-    q00, q10, q11, q01 = g[:-1, :-1].ravel(), g[:-1, 1:].ravel(), g[1:, 1:].ravel(), g[1:, :-1].ravel()
-    local = np.r_[np.c_[q00, q10, q11], np.c_[q00, q11, q01]]                        # (2 m^2, 3)
-    nf = len(mesh.boundary_faces)
-    tris = (local[None] + (np.arange(nf) * (m + 1) ** 2)[:, None, None]).reshape(-1, 3)
-    tol = 1e-9 * float(np.ptp(S, axis=0).max())
-    _, first, inv = np.unique(np.round(S / tol).astype(np.int64), axis=0, return_index=True, return_inverse=True)
-    tris = inv.ravel()[tris]
-    verts = S[first]
+    verts, tris, _, _ = boundary_triangles(mesh, subdivisions)
     e = np.sort(np.r_[tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]], axis=1)
     _, cnt = np.unique(e, axis=0, return_counts=True)
     poly = triangles_to_polydata(verts, tris)
