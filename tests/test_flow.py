@@ -1,0 +1,161 @@
+"""benchmarks/flow.py (issue 19): the exact Poiseuille formulas, the wall-shear evaluation and the
+Gmsh peer's boundary, in numpy; then the MFEM solve itself (skipped without `mfem`, i.e. in CI,
+which installs only .[test,batch]) on the straight tube, where the answer is known.
+"""
+import importlib
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
+
+
+def _load(name):
+    if str(BENCH) not in sys.path:
+        sys.path.insert(0, str(BENCH))
+    return importlib.import_module(name)
+
+
+flow = _load("flow")
+common = _load("_common")
+
+
+def _disc(n=200):
+    """Midpoint rule on the unit disc in polar coordinates: points (m, 3) at z = 0, weights (m,)."""
+    r = (np.arange(n) + 0.5) / n
+    t = (np.arange(4 * n) + 0.5) * 2 * np.pi / (4 * n)
+    R, T = np.meshgrid(r, t, indexing="ij")
+    w = (R / n * 2 * np.pi / (4 * n)).ravel()
+    return np.c_[(R * np.cos(T)).ravel(), (R * np.sin(T)).ravel(), np.zeros(R.size)], w
+
+
+def test_poiseuille_profile_flux_pressure_and_wss():
+    x, w = _disc()
+    u, p = flow.poiseuille(x, 1.0, 0.7, 2.0, 3.0)
+    assert w @ u[:, 2] == pytest.approx(math.pi * 0.7, rel=1e-4)          # Q = pi R^2 U
+    assert flow.poiseuille(np.array([[0, 0, 0.0]]), 1.0, 0.7, 2.0, 3.0)[0][0, 2] == pytest.approx(1.4)
+    assert flow.poiseuille(np.array([[1.0, 0, 3.0]]), 1.0, 0.7, 2.0, 3.0)[1][0] == 0.0
+    # p = G (L - z), G = 8 mu U / R^2; WSS = mu |du/dr| at R = 4 mu U / R = 4 mu Q / (pi R^3)
+    assert p[0] == pytest.approx(8 * 2.0 * 0.7 * 3.0)
+    h = 1e-6
+    dudr = (flow.poiseuille(np.array([[1.0 - h, 0, 0]]), 1.0, 0.7, 2.0, 3.0)[0][0, 2]) / h
+    assert flow.poiseuille_wss(2.0, math.pi * 0.7, 1.0) == pytest.approx(2.0 * dudr, rel=1e-5)
+
+
+def test_parabolic_inflow_has_the_mean_velocity_and_points_inward():
+    x, w = _disc()
+    n = np.array([0, 0, -1.0])                      # outward normal of an inlet at z = 0
+    u = flow.parabolic_inflow(x, [0, 0, 0], n, 1.0, 0.5)
+    assert w @ u[:, 2] == pytest.approx(math.pi * 0.5, rel=1e-4)
+    assert np.abs(u[:, :2]).max() == 0.0 and u[:, 2].min() >= 0.0
+    far = flow.parabolic_inflow(np.array([[1.5, 0, 0.0], [0, 0, 5.0]]), [0, 0, 0], n, 1.0, 0.5)
+    assert far[0, 2] == 0.0 and far[1, 2] == pytest.approx(1.0)   # distance from the axis, not the centre
+
+
+def test_tet_p2_basis_is_nodal_and_its_gradient_is_right():
+    nodes = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [.5, 0, 0], [0, .5, 0], [0, 0, .5],
+                      [.5, .5, 0], [.5, 0, .5], [0, .5, .5]])
+    N, _ = flow.tet_p2_basis(nodes)
+    assert np.allclose(N, np.eye(10), atol=1e-14)
+    xi = np.array([[0.2, 0.3, 0.1]])
+    _, dN = flow.tet_p2_basis(xi)
+    h = 1e-6
+    for a in range(3):
+        e = np.zeros(3)
+        e[a] = h
+        fd = (flow.tet_p2_basis(xi + e)[0] - flow.tet_p2_basis(xi - e)[0]) / (2 * h)
+        assert np.allclose(dN[a], fd, atol=1e-8)
+    # the face rule integrates quadratics on a face exactly: mean of x^2 on face 0 (x + y + z = 1)
+    pts, wt = flow.tet_face_points(0)
+    assert wt.sum() == pytest.approx(1.0) and np.allclose(pts.sum(1), 1.0)
+    assert wt @ pts[:, 0] ** 2 == pytest.approx(1 / 6)
+
+
+def test_wall_shear_of_a_linear_flow_under_an_affine_map():
+    """u = B x on the image x = A xi of the reference cell: du/dxi = B A; the wall shear on the
+    image of the face xi_0 = 0 is the tangential part of mu (B + B^T) n, n = -A^-T e_0 normalised."""
+    rng = np.random.default_rng(3)
+    A = np.eye(3) + 0.3 * rng.standard_normal((3, 3))
+    B = rng.standard_normal((3, 3))
+    J = np.broadcast_to(A, (5, 3, 3))
+    G = np.broadcast_to(B @ A, (5, 3, 3))
+    wss, n, area = flow.wall_shear(J, G, 0.8, [-1.0, 0, 0])
+    nn = -np.linalg.inv(A).T[:, 0]
+    nn /= np.linalg.norm(nn)
+    t = 0.8 * (B + B.T) @ nn
+    assert np.allclose(n[0], nn) and np.allclose(wss[0], t - (t @ nn) * nn)
+    assert abs(wss[0] @ nn) < 1e-12
+    # area factor: |det A| |A^-T e_0| is the area of the face's image per unit reference area
+    assert area[0] == pytest.approx(np.linalg.norm(np.cross(A[:, 1], A[:, 2])))
+
+
+def test_hex_wall_samples_of_a_box_shear_flow():
+    """One trilinear hex [0,2]x[0,1]x[0,3], u = (0, 0, g x): on the face x = 0 the WSS is mu g
+    along -z... (tangential), its area is 3, and the points lie on the face."""
+    from tubemesh.lagrange import gauss_lobatto_nodes, hex_ijk
+    p = 2
+    xi = gauss_lobatto_nodes(p)[hex_ijk(p)]                      # GLL nodes, lexicographic
+    X = xi * np.array([2.0, 1.0, 3.0])
+    U = np.c_[np.zeros(len(X)), np.zeros(len(X)), 5.0 * X[:, 0]]
+    smp = flow.wall_samples_hex(X.T[None], U.T[None], p, p, np.array([[0, 0, 0]]), 0.5, 3)
+    assert smp["weight"].sum() == pytest.approx(3.0)
+    assert np.allclose(smp["points"][:, 0], 0.0)
+    assert np.allclose(smp["normal"], [-1, 0, 0])
+    assert np.allclose(smp["wss"], [0, 0, -2.5])                # mu (du_z/dx) n_x along z
+    C = flow.element_face_centres_hex(X.T[None], p)[0]
+    assert np.allclose(C[0], [0, 0.5, 1.5]) and np.allclose(C[5], [1, 0.5, 3])
+
+
+def test_match_points_and_cap_frames_of_the_cylinder():
+    a = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0.0]])
+    assert flow.match_points(a, np.array([[1, 1e-12, 0], [5, 5, 5.0]]), 1e-9).tolist() == [1, -1]
+    mesh = common.Mesher("cylinder").mesh(2, 1).mesh
+    caps = flow.cap_frames(mesh)
+    assert sorted(caps) == [1, 2]
+    c, n, r = caps[1]
+    assert np.allclose(c, 0, atol=1e-12) and np.allclose(n, [0, 0, -1])
+    assert r == pytest.approx(1.0, abs=1e-2)                     # quadratic quarter arcs: area 0.988 pi
+    assert np.allclose(caps[2][0], [0, 0, common.CYL_L]) and np.allclose(caps[2][1], [0, 0, 1])
+
+
+def test_boundary_triangles_are_closed_and_know_their_face():
+    mesh = common.Mesher("cylinder").mesh(3, 1).mesh
+    V, T, tf, tuv = common.boundary_triangles(mesh, 3)
+    assert len(T) == 2 * 9 * len(mesh.boundary_faces)
+    e = np.sort(np.r_[T[:, [0, 1]], T[:, [1, 2]], T[:, [2, 0]]], axis=1)
+    assert (np.unique(e, axis=0, return_counts=True)[1] == 2).all()
+    for c in range(3):
+        assert np.allclose(common.boundary_face_points(mesh, tf, tuv[:, c]), V[T[:, c]], atol=1e-12)
+
+
+def test_poiseuille_quick_line(capsys):
+    """`flow.py --quick`: Stokes + Navier-Stokes on the order-3 tube, n = 1; the mean WSS is
+    4 mu Q / (pi R^3) to < 0.5 % and the last line says so (~12 s)."""
+    pytest.importorskip("mfem.ser")
+    assert flow.main(["--quick"]) == 0
+    last = capsys.readouterr().out.strip().splitlines()[-1]
+    assert last.startswith("poiseuille p=3 n=1 wss relative error: ")
+    assert float(last.split(":")[1]) < 5e-3
+
+
+def test_gmsh_p2_tets_of_the_tube_carry_tags_and_solve_poiseuille(tmp_path):
+    """The peer on the tube: tagged P2 tets from our order-4 boundary; Stokes on them gets the
+    exact pressure drop 8 mu U L / R^2 = 24 to 1 % and the mean WSS 4 to 5 % at this coarse size."""
+    pytest.importorskip("mfem.ser")
+    pytest.importorskip("gmsh")
+    ref = common.Mesher("cylinder").mesh(4, 1).mesh
+    info = flow.gmsh_p2_tets(ref, 2, tmp_path / "t.msh")
+    # wall edge midpoints moved by the sagitta of the 45-degree chords (4 faces around, s = 2)
+    assert info["tets"] > 100 and info["max_snap"] == pytest.approx(1 - math.cos(math.pi / 8), rel=2e-2)
+    s = flow.FlowSolver(tmp_path / "t.msh", 2, 1)
+    assert sorted(s.mesh.bdr_attributes.ToList()) == [1, 2, 3] and s.is_tet
+    faces = flow.tet_wall_faces(s, info["wall_centroids"])
+    rows, _ = flow.run_flow(s, flow.cap_frames(ref)[1], lambda x: flow.wall_samples_tet(*s.evectors(x)[:2], faces, 1.0), [])
+    st = rows[0]
+    assert st["dp"] == pytest.approx(24.0, rel=1e-2)
+    assert st["wss_mean"] == pytest.approx(4.0, rel=5e-2)
+    assert st["wall_area"] == pytest.approx(2 * math.pi * 3, rel=2e-3)
+    assert st["split_1"] == 1.0
