@@ -213,16 +213,22 @@ def wall_shear(J, G, mu, ref_normal):
     return wss, n, np.abs(np.linalg.det(J)) * nn
 
 
-def wall_samples_hex(Xe, Ue, p_geo, p_vel, faces, mu, n_gauss):
+def wall_samples_hex(Xe, Ue, p_geo, p_vel, faces, mu, n_gauss, t=None):
     """Wall shear stress at Gauss points of hex faces.
 
     Xe: (ne, 3, (p_geo+1)^3) geometry E-vector, Ue: (ne, 3, (p_vel+1)^3) velocity E-vector, both
     lexicographic on Gauss-Lobatto nodes (MFEM's H1 default); faces: (nf, 3) int rows
-    (element, axis, side). Returns dict points (M, 3), wss (M, 3), normal (M, 3), weight (M,)
-    (dA of each point), face (M,) row of `faces`.
+    (element, axis, side); t: optional (q,) 1D points in [0, 1] instead of the n_gauss Gauss
+    points (weights then meaningless). Returns dict points (M, 3), wss (M, 3), normal (M, 3),
+    weight (M,) (dA of each point), face (M,) row of `faces`; each face's points are a q x q grid,
+    the first free axis fastest.
     """
     from tubemesh.lagrange import gauss_legendre_01, gauss_lobatto_nodes, hex_basis
-    t, w = gauss_legendre_01(n_gauss)
+    tg, w = gauss_legendre_01(n_gauss)
+    if t is None:
+        t = tg
+    else:
+        w = np.full(len(t), 1.0 / len(t))
     w2 = np.outer(w, w).ravel()
     out = {k: [] for k in ("points", "wss", "normal", "weight", "face")}
     for axis in range(3):                                      # 6 face types, arrays inside
@@ -387,16 +393,28 @@ class FlowSolver:
         return int(self.nu + self.np_)
 
     def _dof_coordinates(self):
-        """(nu / 3, 3) coordinates of the velocity nodes (the nodal basis' points mapped)."""
+        """(nu / 3, 3) coordinates of the velocity nodes: the geometry evaluated at each element's
+        velocity nodes (Gauss-Lobatto, lexicographic) and gathered with the element restriction's
+        transpose divided by the node multiplicity (no per-point Python callback)."""
+        from tubemesh.lagrange import gauss_lobatto_nodes, hex_basis, hex_ijk
         mfem = self.mfem
-        sfes = mfem.FiniteElementSpace(self.mesh, self.fec_u, 3, mfem.Ordering.byNODES)
-        gf = mfem.GridFunction(sfes)
-
-        @mfem.jit.vector(shape=(3,))
-        def xyz(x):
-            return np.array([x[0], x[1], x[2]])
-        gf.ProjectCoefficient(xyz)
-        return gf.GetDataArray().copy().reshape(3, -1).T
+        nodes = self.mesh.GetNodes()
+        Xe = _evector(mfem, nodes, nodes.FESpace())
+        if self.is_tet:
+            if self.order_u != self.geometry_order:
+                raise ValueError("tetrahedra: velocity order must equal the geometry order")
+            Ue = Xe
+        else:
+            k, g = self.order_u, self.geometry_order
+            N = hex_basis(g, gauss_lobatto_nodes(k)[hex_ijk(k)], nodes=gauss_lobatto_nodes(g))
+            Ue = np.einsum("qn,exn->exq", N, Xe)
+        tet = self.is_tet
+        R = self.vfes.GetElementRestriction(mfem.ElementDofOrdering_NATIVE if tet else
+                                            mfem.ElementDofOrdering_LEXICOGRAPHIC)
+        lv, cnt = mfem.Vector(self.nu), mfem.Vector(self.nu)
+        R.MultTranspose(mfem.Vector(np.ascontiguousarray(Ue).ravel()), lv)
+        R.MultTranspose(mfem.Vector(np.ones(Ue.size)), cnt)
+        return (lv.GetDataArray() / cnt.GetDataArray()).reshape(3, -1).T.copy()
 
     def _fluxes(self):
         """Linear forms: q_k . u = flux through attribute k; w_k . p / area_k = mean pressure."""
@@ -904,34 +922,42 @@ def matched_dof(rows, re, key):
     return out
 
 
-def plot_wss_png(mesh, solver, x, path, n_gauss=None):
-    """PNG of |WSS| on our wall by VTK offscreen rendering: the wall quads (BoundaryId 0) of the
-    boundary grid coloured by the mean |WSS| of each face's Gauss points. Returns the path."""
-    from tubemesh.hexmesh import WALL
+def plot_wss_png(mesh, solver, x, path, subdivisions=6):
+    """PNG of |WSS| on our wall by VTK offscreen rendering, and the coloured wall (vtkPolyData).
+
+    |WSS| is evaluated on a (s + 1)^2 grid of every wall face (s = subdivisions), each grid cell
+    split into two triangles coloured by the mean of its corners. Returns (path, polydata).
+    """
     from tubemesh.vtkio.arrays import to_vtk_array
-    from tubemesh.vtkio.hexmesh import boundary_to_vtk
     from tubemesh.vtkio.render import render_png
+    from tubemesh.vtkio.surface_io import triangles_to_polydata
     faces = hex_wall_faces(solver, mesh)
     Xe, Ue, _ = solver.evectors(x)
-    smp = wall_samples_hex(Xe, Ue, solver.geometry_order, solver.order_u, faces, solver.mu, n_gauss or mesh.order + 2)
-    mag = np.linalg.norm(smp["wss"], axis=1)
-    per_face = np.bincount(smp["face"], smp["weight"] * mag) / np.bincount(smp["face"], smp["weight"])
-    wall_mesh = type(mesh)(points=mesh.points, cells=mesh.cells, order=mesh.order,
-                           boundary_faces=np.asarray(mesh.boundary_faces)[np.asarray(mesh.boundary_ids) == WALL],
-                           boundary_ids=np.zeros(len(faces), int), boundary_names=("wall",))
-    grid = boundary_to_vtk(wall_mesh)
-    grid.GetCellData().AddArray(to_vtk_array(per_face, "WSS"))
-    render_png(path, [{"data": grid, "array": "WSS", "subdivision": 2}], size=(700, 900))
-    return path, grid
+    m = int(subdivisions)
+    smp = wall_samples_hex(Xe, Ue, solver.geometry_order, solver.order_u, faces, solver.mu, 2,
+                           t=np.linspace(0.0, 1.0, m + 1))
+    order = np.argsort(smp["face"], kind="stable")          # face by face, each a (m+1)^2 grid
+    P, mag = smp["points"][order], np.linalg.norm(smp["wss"], axis=1)[order]
+    g = np.arange((m + 1) ** 2).reshape(m + 1, m + 1)
+    q00, q10, q11, q01 = g[:-1, :-1].ravel(), g[:-1, 1:].ravel(), g[1:, 1:].ravel(), g[1:, :-1].ravel()
+    local = np.r_[np.c_[q00, q10, q11], np.c_[q00, q11, q01]]
+    tris = (local[None] + (np.arange(len(faces)) * (m + 1) ** 2)[:, None, None]).reshape(-1, 3)
+    poly = triangles_to_polydata(P, tris)
+    poly.GetCellData().AddArray(to_vtk_array(mag[tris].mean(1), "WSS"))
+    poly.GetPointData().AddArray(to_vtk_array(mag, "WSS"))
+    lo, hi = np.percentile(mag, [1, 99])
+    render_png(path, [{"data": poly, "array": "WSS", "range": (float(lo), float(hi)), "subdivision": 0}],
+               size=(700, 900))
+    return path, poly
 
 
 def write_outputs(mesh, solver, x, out_dir, stem):
-    """VTU with point data Velocity, Pressure on our Lagrange cells; PNG + wall VTU of |WSS|."""
-    from tubemesh.vtkio.hexmesh import write_vtu
+    """VTU with point data Velocity, Pressure on our Lagrange cells; PNG + wall VTP of |WSS|."""
+    from tubemesh.vtkio.skeleton_io import write_polydata
     vel, pres = point_values_hex(solver, x, mesh)
     vtu = write_solution_vtu(mesh, vel, pres, Path(out_dir) / f"{stem}.vtu")
     png, wall = plot_wss_png(mesh, solver, x, Path(out_dir) / f"{stem}_wss.png")
-    write_vtu(wall, Path(out_dir) / f"{stem}_wall_wss.vtu")
+    write_polydata(wall, str(Path(out_dir) / f"{stem}_wall_wss.vtp"))
     return vtu, png
 
 

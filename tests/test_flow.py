@@ -159,3 +159,22 @@ def test_gmsh_p2_tets_of_the_tube_carry_tags_and_solve_poiseuille(tmp_path):
     assert st["wss_mean"] == pytest.approx(4.0, rel=5e-2)
     assert st["wall_area"] == pytest.approx(2 * math.pi * 3, rel=2e-3)
     assert st["split_1"] == 1.0
+
+
+def test_solution_vtu_has_the_poiseuille_fields_on_lagrange_cells(tmp_path):
+    """Velocity and Pressure as VTU point data on our order-2 cells (VTK type 72), read back by
+    VTK: at the nodes they are the exact Poiseuille fields to the coarse mesh's accuracy."""
+    pytest.importorskip("mfem.ser")
+    from vtkmodules.util.numpy_support import vtk_to_numpy
+
+    from tubemesh.vtkio.hexmesh import read_vtu
+    r = flow.poiseuille_case(2, 1, tmp_path)
+    vel, pres = flow.point_values_hex(r["solver"], r["x"], r["mesh"])
+    g = read_vtu(flow.write_solution_vtu(r["mesh"], vel, pres, tmp_path / "s.vtu"))
+    assert g.GetCellType(0) == 72 and g.GetNumberOfPoints() == r["mesh"].n_points
+    V = vtk_to_numpy(g.GetPointData().GetArray("Velocity"))
+    P = vtk_to_numpy(g.GetPointData().GetArray("Pressure"))
+    ue, pe = flow.poiseuille(vtk_to_numpy(g.GetPoints().GetData()), 1.0, 1.0, 1.0, common.CYL_L)
+    assert np.abs(V - ue).max() < 0.025 * 2.0                  # peak velocity 2 U
+    assert np.abs(P - pe).max() < 0.05 * 24.0                  # inlet pressure 8 mu U L / R^2
+    assert np.abs(V[:, :2]).max() < 0.02 and V[:, 2].max() > 1.9
