@@ -857,14 +857,16 @@ def aorta_tet(ref_mesh, subdivisions, inlet, re_list, workdir):
     return row
 
 
-def errors_against(rows, ref):
-    """Per row and state: relative errors of dp, mean WSS and the largest relative error of the
-    outlet flow fractions, against the reference row's state of the same Re (in place)."""
-    refs = {st["re"]: st for st in ref.get("states", [])}
+def errors_against(rows, ref, re):
+    """Per row, its state at Reynolds number re: relative errors of dp and mean WSS and the
+    largest relative error of the outlet flow fractions, against ref's state at re (in place)."""
+    R = next(s for s in ref["states"] if s["re"] == re)
     for r in rows:
         for st in r.get("states", []):
-            R = refs.get(st["re"])
-            if R is None or r is ref:
+            if st["re"] != re:
+                continue
+            st["reference"] = f"p={ref['order']} n={ref['elements_per_block']} ({ref['dofs']} DOF)"
+            if r is ref:
                 continue
             st["dp_error"] = abs(st["dp"] - R["dp"]) / abs(R["dp"])
             st["wss_error"] = abs(st["wss_mean"] - R["wss_mean"]) / R["wss_mean"]
@@ -872,18 +874,27 @@ def errors_against(rows, ref):
             st["split_error"] = max(abs(st[k] - R[k]) / R[k] for k in ks)
 
 
+def assign_references(rows):
+    """For every Re: the reference is our run with the most DOF that has a state at that Re."""
+    ours = [r for r in rows if r["mesh"] == "tubemesh" and r.get("states")]
+    for re in sorted({st["re"] for r in rows for st in r.get("states", [])}):
+        with_re = [r for r in ours if any(s["re"] == re for s in r["states"])]
+        if with_re:
+            errors_against(rows, max(with_re, key=lambda r: r["dofs"]), re)
+
+
 def split_text(st):
     ks = sorted(k for k in st if k.startswith("split_"))
     return "/".join(f"{100 * st[k]:.2f}" for k in ks)
 
 
-def report_aorta(rows, ref, out=None):
-    """Tables: per Re, every run's dp, split, mean WSS and their errors against `ref`."""
+def report_aorta(rows, out=None):
+    """Tables: per Re, every run's dp, split, mean WSS and their errors against the reference."""
     out = out or sys.stdout
     res = sorted({st["re"] for r in rows for st in r.get("states", [])})
     for re in res:
-        print(f"\n### aorta1, Re = {re:g} (reference: {ref['mesh']} p={ref['order']} n={ref['elements_per_block']}, "
-              f"{ref.get('dofs')} DOF)", file=out)
+        ref = next((s["reference"] for r in rows for s in r.get("states", []) if s["re"] == re and "reference" in s), "-")
+        print(f"\n### aorta1, Re = {re:g} (reference: our run {ref}, the most DOF at this Re)", file=out)
         tab = []
         for r in rows:
             st = next((s for s in r.get("states", []) if s["re"] == re), None)
@@ -900,26 +911,38 @@ def report_aorta(rows, ref, out=None):
                      "dp err", "split err", "WSS err", "Newton it", "seconds", "status"], tab, out)
 
 
-def matched_dof(rows, re, key):
-    """At each tet run's DOF: (tet DOF, tet error, our error log-log interpolated at that DOF among
-    our runs of the order with the most runs spanning it, that order), for error `key`."""
-    from _common import loglog_at
+def matched_dof(rows, re, keys=("dp_error", "split_error", "wss_error")):
+    """Peer comparison at matched DOF: for each tet run with a state at `re`, our run with the
+    smallest dp error among those with at most 1.1x its DOF. Returns table rows [tet s, tet DOF,
+    our p/n, our DOF, then per key: tet error, our error, then the seconds ratio tet / ours]."""
+    def state(r):
+        return next((s for s in r.get("states", []) if s["re"] == re), None)
+    ours = [r for r in rows if r["mesh"] == "tubemesh" and state(r) is not None and "dp_error" in state(r)]
     out = []
-    ours = [r for r in rows if r["mesh"] == "tubemesh" and r.get("states")]
-    for t in (r for r in rows if r["mesh"] != "tubemesh" and r.get("states")):
-        st = next((s for s in t["states"] if s["re"] == re), None)
-        if st is None or key not in st:
+    for t in rows:
+        st = state(t) if t["mesh"] != "tubemesh" else None
+        if st is None or "dp_error" not in st:
             continue
-        best = (float("nan"), None)
-        for p in sorted({r["order"] for r in ours}):
-            rr = [(r["dofs"], next(s for s in r["states"] if s["re"] == re).get(key, float("nan"))) for r in ours
-                  if r["order"] == p and any(s["re"] == re for s in r["states"])]
-            if len(rr) >= 2:
-                e = loglog_at([a for a, _ in rr], [b for _, b in rr], t["dofs"])
-                if np.isfinite(e) and not (e >= best[0]):
-                    best = (e, p)
-        out.append((t["dofs"], st[key], best[0], best[1]))
+        cand = [r for r in ours if r["dofs"] <= 1.1 * t["dofs"]]
+        if not cand:
+            continue
+        best = min(cand, key=lambda r: state(r)["dp_error"])
+        row = [t["elements_per_block"], t["dofs"], f"p{best['order']} n{best['elements_per_block']}", best["dofs"]]
+        for k in keys:
+            row += [st[k], state(best)[k]]
+        out.append(row + [fmt(t["seconds"] / best["seconds"], ".2f")])
     return out
+
+
+def report_matched(rows, out=None):
+    out = out or sys.stdout
+    for re in sorted({st["re"] for r in rows for st in r.get("states", [])}):
+        m = matched_dof(rows, re)
+        if m:
+            print(f"\nmatched DOF, Re = {re:g}: Gmsh P2-P1 tets vs our most accurate run with <= 1.1x their DOF "
+                  f"(errors against our reference; seconds = mesh file -> solution, same run)", file=out)
+            print_table(["tets", "tet DOF", "ours", "our DOF", "tet dp err", "our dp err", "tet split err",
+                         "our split err", "tet WSS err", "our WSS err", "seconds tet / ours"], m, out)
 
 
 def plot_wss_png(mesh, solver, x, path, subdivisions=6):
@@ -1030,23 +1053,9 @@ def aorta_study(args, work, out_dir):
         print(f"  aorta gmsh P2 tets s={s}: {row['status']} {row.get('elements')} tets DOF {row.get('dofs')} "
               f"dp {fmt(st.get('dp'), '.5g')} WSS {fmt(st.get('wss_mean'), '.5g')} "
               f"({fmt(row.get('seconds', float('nan')), '.1f')} s)", flush=True)
-    ours = [r for r in rows if r["mesh"] == "tubemesh" and r.get("states")]
-    for re in sorted({st["re"] for r in rows for st in r.get("states", [])}):
-        with_re = [r for r in ours if any(s["re"] == re for s in r["states"])]
-        if not with_re:
-            continue
-        ref = max(with_re, key=lambda r: r["dofs"])
-        errors_against([r for r in rows if any(s["re"] == re for s in r.get("states", []))], ref)
-        for r in rows:
-            for s in r.get("states", []):
-                if s["re"] == re:
-                    s["reference"] = f"p={ref['order']} n={ref['elements_per_block']}"
-    report_aorta(rows, max(ours, key=lambda r: r["dofs"]))
-    for re in sorted({st["re"] for r in rows for st in r.get("states", [])}):
-        m = matched_dof(rows, re, "dp_error")
-        if m:
-            print(f"\nmatched DOF, Re = {re:g} (our error log-log interpolated at the tet run's DOF):")
-            print_table(["tet DOF", "tet dp err", "our dp err", "our p"], [list(x) for x in m])
+    assign_references(rows)
+    report_aorta(rows)
+    report_matched(rows)
     if keep is not None:
         vtu, png = write_outputs(*keep, out_dir, f"aorta_p{args.plot_order}_n{args.plot_elements}")
         print(f"\nsolution VTU: {vtu}\nWSS picture: {png}")
@@ -1068,7 +1077,14 @@ def main(argv=None):
     ap.add_argument("--plot-elements", type=int, default=1)
     ap.add_argument("--out", default=None, help="directory for VTU, PNG, results.json (default: a temp dir)")
     ap.add_argument("--quick", action="store_true", help="Poiseuille at p = 3, n = 1 only (Stokes and NS)")
+    ap.add_argument("--report", default=None, help="print the aorta tables of a results.json and stop")
     args = ap.parse_args(argv)
+    if args.report:
+        rows = json.load(open(args.report))["aorta"]
+        assign_references(rows)
+        report_aorta(rows)
+        report_matched(rows)
+        return 0
     if not have("mfem.ser"):
         print("mfem is not importable: pip install -e .[flow]", file=sys.stderr)
         return 2

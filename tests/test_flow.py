@@ -178,3 +178,36 @@ def test_solution_vtu_has_the_poiseuille_fields_on_lagrange_cells(tmp_path):
     assert np.abs(V - ue).max() < 0.025 * 2.0                  # peak velocity 2 U
     assert np.abs(P - pe).max() < 0.05 * 24.0                  # inlet pressure 8 mu U L / R^2
     assert np.abs(V[:, :2]).max() < 0.02 and V[:, 2].max() > 1.9
+
+
+def _row(mesh, p, n, dofs, seconds, states):
+    return {"mesh": mesh, "order": p, "elements_per_block": n, "dofs": dofs, "seconds": seconds,
+            "elements": 1, "status": "valid",
+            "states": [dict(re=re, dp=dp, wss_mean=w, split_1=s1, split_2=1 - s1, iterations=1, converged=True)
+                       for re, dp, w, s1 in states]}
+
+
+def test_references_errors_and_matched_dof_of_the_aorta_tables(capsys):
+    """The reference of each Re is our largest run at that Re (a Stokes-only big run is not the
+    Navier-Stokes reference); errors are relative; the peer is matched to our best run with at
+    most 1.1x its DOF."""
+    rows = [_row("tubemesh", 1, 1, 100, 1.0, [(0, 12.0, 1.2, 0.5), (300, 24.0, 2.4, 0.4)]),
+            _row("tubemesh", 3, 1, 400, 4.0, [(0, 10.1, 1.01, 0.6), (300, 20.0, 2.0, 0.5)]),
+            _row("tubemesh", 2, 2, 900, 9.0, [(0, 10.0, 1.0, 0.6)]),
+            _row("gmsh P2 tets", 2, "s=3", 420, 2.0, [(0, 11.0, 0.9, 0.66), (300, 22.0, 1.8, 0.55)])]
+    flow.assign_references(rows)
+    s0 = {r["order"]: r["states"][0] for r in rows if r["mesh"] == "tubemesh"}
+    assert "dp_error" not in s0[2] and s0[2]["reference"].startswith("p=2 n=2")
+    assert s0[3]["dp_error"] == pytest.approx(0.01) and s0[1]["wss_error"] == pytest.approx(0.2)
+    assert s0[1]["split_error"] == pytest.approx(1 / 4)            # the worse outlet: 0.5 vs 0.4 (0.5 vs 0.6 is 1/6)
+    ns = rows[0]["states"][1]
+    assert ns["reference"].startswith("p=3 n=1") and ns["dp_error"] == pytest.approx(0.2)
+    tet = rows[3]["states"]
+    assert tet[0]["dp_error"] == pytest.approx(0.1) and tet[1]["dp_error"] == pytest.approx(0.1)
+    m0 = flow.matched_dof(rows, 0)
+    assert m0[0][:4] == ["s=3", 420, "p3 n1", 400] and m0[0][4:6] == pytest.approx([0.1, 0.01])
+    assert m0[0][-1] == "0.50"                                    # seconds tet / ours
+    m300 = flow.matched_dof(rows, 300)                              # p3 n1 is the reference there: p1 n1
+    assert m300[0][2] == "p1 n1" and m300[0][4:6] == pytest.approx([0.1, 0.2])
+    flow.report_aorta(rows)
+    assert "### aorta1, Re = 300" in capsys.readouterr().out
