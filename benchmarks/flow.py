@@ -838,8 +838,9 @@ def aorta_hex(mesher, p, n, inlet, re_list, workdir, n_gauss=None):
     return row, (res.mesh, s, x)
 
 
-def aorta_tet(ref_mesh, subdivisions, inlet, re_list, workdir):
-    """Gmsh P2-P1 tetrahedra of the domain of ref_mesh (gmsh_p2_tets at s = subdivisions)."""
+def aorta_tet(ref_mesh, subdivisions, inlet, re_list, workdir, ns_max_dofs=None):
+    """Gmsh P2-P1 tetrahedra of the domain of ref_mesh (gmsh_p2_tets at s = subdivisions);
+    Navier-Stokes only when the DOF are at most ns_max_dofs (None: always)."""
     path = Path(workdir) / f"aorta_tet_s{subdivisions}.msh"
     row = {"mesh": "gmsh P2 tets", "order": 2, "elements_per_block": f"s={subdivisions}"}
     t0 = time.perf_counter()
@@ -852,6 +853,8 @@ def aorta_tet(ref_mesh, subdivisions, inlet, re_list, workdir):
     s = FlowSolver(path, 2, 1)
     path.unlink()
     faces = tet_wall_faces(s, info["wall_centroids"])
+    if ns_max_dofs is not None and s.dofs > ns_max_dofs:
+        re_list = []
     row["states"], _ = run_flow(s, inlet, lambda x: wall_samples_tet(*s.evectors(x)[:2], faces, s.mu), re_list)
     row.update(dofs=s.dofs, seconds_assemble=s.seconds_assemble, seconds=time.perf_counter() - t0)
     return row
@@ -1030,7 +1033,7 @@ def aorta_study(args, work, out_dir):
     inlet = cap_frames(geo.mesh)[1]                  # one inflow for every mesh of the domain
     rows, keep = [], None
     from poisson_convergence import estimate_dofs
-    for p in args.orders:
+    for p in ([] if args.peer_only else args.orders):
         for n in args.elements:
             est = 3 * estimate_dofs(mesher, p + 1, n) + estimate_dofs(mesher, p, n)
             if est > args.max_dofs:
@@ -1047,12 +1050,14 @@ def aorta_study(args, work, out_dir):
             if extra is not None and (p, n) == (args.plot_order, args.plot_elements):
                 keep = extra
     for s in args.peer_sizes:
-        row = aorta_tet(geo.mesh, s, inlet, [r for r in args.re], work)
+        row = aorta_tet(geo.mesh, s, inlet, args.re, work, args.ns_max_dofs)
         rows.append(row)
         st = row.get("states", [{}])[-1]
         print(f"  aorta gmsh P2 tets s={s}: {row['status']} {row.get('elements')} tets DOF {row.get('dofs')} "
               f"dp {fmt(st.get('dp'), '.5g')} WSS {fmt(st.get('wss_mean'), '.5g')} "
               f"({fmt(row.get('seconds', float('nan')), '.1f')} s)", flush=True)
+    if args.peer_only:
+        return rows
     assign_references(rows)
     report_aorta(rows)
     report_matched(rows)
@@ -1073,14 +1078,16 @@ def main(argv=None):
     ap.add_argument("--ns-max-dofs", type=int, default=60_000, help="aorta runs above this DOF: Stokes only")
     ap.add_argument("--peer-sizes", nargs="*", type=int, default=[2, 3, 4],
                     help="Gmsh P2 tets: s x s x 2 boundary triangles per face of our p = max(orders), n = 1 mesh")
+    ap.add_argument("--peer-only", action="store_true", help="aorta: only the Gmsh tets (merge with --report)")
     ap.add_argument("--plot-order", type=int, default=3)
     ap.add_argument("--plot-elements", type=int, default=1)
     ap.add_argument("--out", default=None, help="directory for VTU, PNG, results.json (default: a temp dir)")
     ap.add_argument("--quick", action="store_true", help="Poiseuille at p = 3, n = 1 only (Stokes and NS)")
-    ap.add_argument("--report", default=None, help="print the aorta tables of a results.json and stop")
+    ap.add_argument("--report", nargs="+", default=None,
+                    help="print the aorta tables of results.json files (rows merged) and stop")
     args = ap.parse_args(argv)
     if args.report:
-        rows = json.load(open(args.report))["aorta"]
+        rows = [r for path in args.report for r in json.load(open(path))["aorta"]]
         assign_references(rows)
         report_aorta(rows)
         report_matched(rows)
