@@ -820,11 +820,11 @@ def run_flow(solver, inlet, samples_of, re_list, u_mean=1.0):
 def aorta_hex(mesher, p, n, inlet, re_list, workdir, n_gauss=None):
     """Our order-p hex mesh at n elements per block: Taylor-Hood Q(p+1)-Qp. Returns (row, extra)
     with extra = (mesh, solver, x) of the last state (for the VTU / PNG)."""
+    t0 = time.perf_counter()                      # meshing counts, as Gmsh's does for the peer
     res = mesher.mesh(p, n)
     row = {"mesh": "tubemesh", "order": p, "elements_per_block": n, "status": res.status}
     if not res.ok:
         return row, None
-    t0 = time.perf_counter()
     s = solve_mesh(res.mesh, p + 1, p, workdir, f"aorta_p{p}_n{n}")
     faces = hex_wall_faces(s, res.mesh)
     ng = n_gauss or p + 4
@@ -873,8 +873,7 @@ def errors_against(rows, ref, re):
                 continue
             st["dp_error"] = abs(st["dp"] - R["dp"]) / abs(R["dp"])
             st["wss_error"] = abs(st["wss_mean"] - R["wss_mean"]) / R["wss_mean"]
-            ks = [k for k in R if k.startswith("split_")]
-            st["split_error"] = max(abs(st[k] - R[k]) / R[k] for k in ks)
+            st["split_error"] = max(abs(st[k] - R[k]) / R[k] for k in _split_keys(R))
 
 
 def assign_references(rows):
@@ -886,9 +885,13 @@ def assign_references(rows):
             errors_against(rows, max(with_re, key=lambda r: r["dofs"]), re)
 
 
+def _split_keys(st):
+    """The outlet flow fractions split_1, split_2, ... of a state (not split_error)."""
+    return sorted((k for k in st if k.startswith("split_") and k[6:].isdigit()), key=lambda k: int(k[6:]))
+
+
 def split_text(st):
-    ks = sorted(k for k in st if k.startswith("split_"))
-    return "/".join(f"{100 * st[k]:.2f}" for k in ks)
+    return "/".join(f"{100 * st[k]:.2f}" for k in _split_keys(st))
 
 
 def report_aorta(rows, out=None):
@@ -943,7 +946,8 @@ def report_matched(rows, out=None):
         m = matched_dof(rows, re)
         if m:
             print(f"\nmatched DOF, Re = {re:g}: Gmsh P2-P1 tets vs our most accurate run with <= 1.1x their DOF "
-                  f"(errors against our reference; seconds = mesh file -> solution, same run)", file=out)
+                  f"(errors against our reference; seconds = meshing + MSH + MFEM assembly + solves + "
+                  f"quantities)", file=out)
             print_table(["tets", "tet DOF", "ours", "our DOF", "tet dp err", "our dp err", "tet split err",
                          "our split err", "tet WSS err", "our WSS err", "seconds tet / ours"], m, out)
 
@@ -1088,6 +1092,9 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.report:
         rows = [r for path in args.report for r in json.load(open(path))["aorta"]]
+        for st in (s for r in rows for s in r.get("states", [])):     # recomputed below
+            for k in ("dp_error", "split_error", "wss_error", "reference"):
+                st.pop(k, None)
         assign_references(rows)
         report_aorta(rows)
         report_matched(rows)
