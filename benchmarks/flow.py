@@ -42,10 +42,11 @@ Studies.
   Navier-Stokes has the same solution (the convection term vanishes): --quick checks it at the
   largest --re too.
 - aorta: SynthAorta case 1 (../shared/cases/synthaorta, skipped when absent): pressure drop,
-  outlet flow split, mean WSS at orders x elements; the finest run is the reference. Peer: Gmsh
-  P2-P1 tetrahedra of the same domain (its boundary triangulated from our finest mesh's
-  boundary faces, s x s x 2 triangles per face, one discrete surface per boundary tag, wall edge
-  midpoints moved onto our curved wall), at --peer-sizes s.
+  outlet flow split, mean WSS at orders x elements; for each Re the reference is our run with
+  the most DOF at that Re. Peer: Gmsh P2-P1 tetrahedra of the same domain (its boundary
+  triangulated from the boundary faces of our p = max(orders), n = 1 mesh, s x s x 2 triangles
+  per face, one discrete surface per boundary tag, wall edge midpoints moved onto our curved
+  wall), at --peer-sizes s; compared at matched DOF (our best run with <= 1.1x the tets' DOF).
 Solution fields (velocity, pressure, and on the boundary file WSS) are written as VTU point data
 on our Lagrange cells (--out), and a PNG of WSS on the aorta wall is rendered with VTK offscreen.
 Measurements: benchmarks/README.md, section "Blood flow".
