@@ -274,6 +274,13 @@ def mesh_many(inputs, outdir, client=None, workers=None, resume=False, report=No
     return out
 
 
+#: glibc's MALLOC_TRIM_THRESHOLD_ of the LocalCluster's worker processes. Dask sets 65536 there
+#: (memory handed back to the system at once), which makes every large numpy temporary of the
+#: mesher a fresh mmap: SynthAorta 1 at n = 2, p = 3 took 11.5-13 s per task in two such workers
+#: and 6.5-7.3 s with this value (benchmarks/README, batch section)
+WORKER_MALLOC_TRIM = str(1 << 30)
+
+
 @contextlib.contextmanager
 def task_runner(client, workers, n_tasks, report):
     """A run(fn, todo, finished, lost=None) calling fn(*args) for every (name, args) of todo and
@@ -284,9 +291,11 @@ def task_runner(client, workers, n_tasks, report):
         if not dask_available():
             report(f"{NO_DASK}; running the {n_tasks} cases one after another")
         else:
+            import dask
             from dask.distributed import Client, LocalCluster
-            with LocalCluster(n_workers=min(workers, n_tasks), threads_per_worker=1, processes=True,
-                              dashboard_address=None) as cluster, Client(cluster) as local:
+            with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": WORKER_MALLOC_TRIM}), \
+                    LocalCluster(n_workers=min(workers, n_tasks), threads_per_worker=1, processes=True,
+                                 dashboard_address=None) as cluster, Client(cluster) as local:
                 yield functools.partial(run_on_dask, client=local)
             return
     if client is not None:
