@@ -8,6 +8,8 @@ softening fallback) gives straight + a (curved - straight) there instead, not pr
 """
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from ..hexref import EDGES
@@ -33,10 +35,15 @@ def per_element(A: np.ndarray, mat: np.ndarray, axis: int) -> np.ndarray:
     return np.moveaxis(out, 0, axis)
 
 
+@lru_cache(maxsize=16)
 def lobatto_maps(p: int) -> tuple:
-    """(to_lob, from_lob) (p+1, p+1): nodal values -> values at the Gauss-Lobatto points, and back."""
-    return (lagrange_basis(equispaced_nodes(p), gauss_lobatto_nodes(p)),
-            lagrange_basis(gauss_lobatto_nodes(p), equispaced_nodes(p)))
+    """(to_lob, from_lob) (p+1, p+1): nodal values -> values at the Gauss-Lobatto points, and back
+    (read-only; built once per order, not per edge or face group)."""
+    out = (lagrange_basis(equispaced_nodes(p), gauss_lobatto_nodes(p)),
+           lagrange_basis(gauss_lobatto_nodes(p), equispaced_nodes(p)))
+    for a in out:
+        a.setflags(write=False)
+    return out
 
 
 def fill(b, a_edge, a_face, first, only=None):
