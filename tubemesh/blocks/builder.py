@@ -120,9 +120,10 @@ def build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = 
     options = {**options, "validate": False}
     fixed = options.get("cohort") is not None      # a cohort's topology: no section dropped
     ad, skips, best, bs = Adaptations(), {}, None, None
+    memo = {}    # attempts whose builder skeleton and adaptations repeat an earlier one's
     for _ in range(MAX_ATTEMPTS):
         try:
-            bs = _build_block_structure(skeleton, surface, adapt=ad, **options)
+            bs = _build_block_structure(skeleton, surface, adapt=ad, memo=memo, **options)
         except SectionMissError as exc:
             if exc.point < 0 or exc.point in ad.skip or fixed:
                 raise
@@ -163,7 +164,8 @@ def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None =
                           optimise: bool = True, junction_spacing: float = 0.05,
                           slide_corners: bool = False, nested_ports: bool = False,
                           merge_clusters: bool = True, curved_placement: dict | None = None,
-                          adapt: Adaptations | None = None, cohort=None, cohort_probe: bool = False) -> BlockStructure:
+                          adapt: Adaptations | None = None, cohort=None, cohort_probe: bool = False,
+                          memo: dict | None = None) -> BlockStructure:
     """Coarse conforming hex blocks of a skeleton.
 
     skeleton: validated Skeleton (junctions of 3..6 branches, cycles allowed).
@@ -194,10 +196,44 @@ def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None =
         and turns, everything in its canonical order, so every skeleton of the plan's class gets the
         same blocks array (cohort.CohortError if this one cannot). cohort_probe (or a plan):
         info["cohort"] records the build in canonical order (cohort.record) for cohort.plan_class.
+    memo: a dict shared by the attempts of build_block_structure: an attempt whose builder
+        skeleton and adaptations (other than the small-angle thresholds that made that skeleton)
+        repeat an earlier one's returns its structure (or raises its SectionMissError) instead
+        of building it again: two thresholds often split a junction alike.
     block_point / block_segment refer to the input skeleton.
     """
     user = skeleton
     skeleton, origin = _builder_skeleton(user, min_angle, separation, adapt, merge_clusters, junction_spacing)
+    if memo is None or cohort is not None:
+        return _construct(user, skeleton, origin, surface, core_ratio, min_spacing, separation, inlet, project,
+                          validate, smooth_iterations, optimise, slide_corners, nested_ports, curved_placement,
+                          adapt, cohort, cohort_probe)
+    key = _attempt_key(skeleton, origin, adapt)
+    if key not in memo:
+        try:
+            memo[key] = _construct(user, skeleton, origin, surface, core_ratio, min_spacing, separation, inlet,
+                                   project, validate, smooth_iterations, optimise, slide_corners, nested_ports,
+                                   curved_placement, adapt, cohort, cohort_probe)
+        except SectionMissError as exc:
+            memo[key] = exc
+    if isinstance(memo[key], SectionMissError):
+        raise memo[key]
+    return memo[key]
+
+
+def _attempt_key(skeleton: Skeleton, origin: np.ndarray, adapt: Adaptations | None) -> tuple:
+    """What an attempt's structure depends on besides the options: the builder skeleton (its
+    bytes) and the adaptations keyed by its points."""
+    ad = adapt or Adaptations()
+    geometry = b"".join(np.ascontiguousarray(a).tobytes() for a in
+                        (skeleton.points, skeleton.radii, skeleton.edges, origin))
+    return (geometry, ad.skip, tuple(sorted(ad.tilt.items())), ad.plain_ports, tuple(sorted(ad.size_step.items())))
+
+
+def _construct(user, skeleton, origin, surface, core_ratio, min_spacing, separation, inlet, project, validate,
+               smooth_iterations, optimise, slide_corners, nested_ports, curved_placement, adapt, cohort,
+               cohort_probe) -> BlockStructure:
+    """The blocks of the builder skeleton (see _build_block_structure for the arguments)."""
     layout = None
     if cohort is not None:
         skeleton, origin, layout = _plan_layout(skeleton, origin, cohort, inlet, core_ratio, separation, adapt)
