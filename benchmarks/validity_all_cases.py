@@ -33,7 +33,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from _common import parse_range  # noqa: E402
 
 
-def run_case(name, sk, ns, ps, stats, floor=None, plain=False, fallback=None):
+def run_case(name, sk, ns, ps, stats, floor=None, plain=False, fallback=None, core_turn=None):
     from tubemesh.mesher import mesh_blocks
     from tubemesh.pipeline import local_surface_and_blocks
     from tubemesh.quality import INVALID, _grid_samples, element_quality
@@ -57,6 +57,8 @@ def run_case(name, sk, ns, ps, stats, floor=None, plain=False, fallback=None):
                     opt["optimise"] = False
                 if fallback is not None:
                     opt["fallback"] = fallback
+                if core_turn is not None:
+                    opt["core_turn"] = core_turn
                 mesh = mesh_blocks(bs, surf, order=p, elements=n, report=rep, **opt)
                 q = element_quality(mesh)
                 bad, sj = q.n_invalid, float(q.scaled_jacobian.min())
@@ -132,6 +134,7 @@ def main():
     ap.add_argument("--fallback", default=None, help="mesh_blocks fallback: if-needed (default), always, never")
     ap.add_argument("--no-extra", action="store_true", help="skip the demo and synthetic cases")
     ap.add_argument("--no-aorta", action="store_true")
+    ap.add_argument("--core-turn", type=float, default=None, help="mesh_blocks core_turn (default: its default)")
     ap.add_argument("--floor", type=float, default=None, help="mesh_blocks quality_floor (default: its default)")
     a = ap.parse_args()
     ns, ps = parse_range(a.n, [1, 2, 4]), parse_range(a.p, [2, 3, 4])
@@ -145,7 +148,7 @@ def main():
             k = int(Path(f).name.split("_")[1])
             if want and k not in want:
                 continue
-            run_case(Path(f).name[:9], read_skeleton(f), ns, ps, stats, a.floor, a.plain, a.fallback)
+            run_case(Path(f).name[:9], read_skeleton(f), ns, ps, stats, a.floor, a.plain, a.fallback, a.core_turn)
         totals("SynthAorta", stats, ns, ps)
     if not a.no_extra:
         stats = {}
@@ -153,9 +156,9 @@ def main():
         from blockcases import CASES as SYN
         for name in ("aorta_demo", "bifurcation_demo"):
             run_case(name, read_skeleton(ROOT / "tubemesh" / "data" / f"{name}.csv"), ns, ps, stats, a.floor, a.plain,
-                     a.fallback)
+                     a.fallback, a.core_turn)
         for name, make in SYN.items():
-            run_case(name, make(), ns, ps, stats, a.floor, a.plain, a.fallback)
+            run_case(name, make(), ns, ps, stats, a.floor, a.plain, a.fallback, a.core_turn)
         totals("demo + synthetic", stats, ns, ps)
 
 

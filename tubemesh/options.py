@@ -50,6 +50,12 @@ FALLBACK_MODES = ("if-needed", "always", "never")
 #: the first round's patches cover the whole port, SynthAorta n = 2, p = 3 cases 1/8/26/37 reach
 #: min SJ 0.51-0.52 in one round (0.30-0.42 at 0.3) at 2-3x its time (benchmarks/README.md)
 OPTIMISE_BELOW = 0.5
+#: default core_turn of mesh_blocks (degrees): interior block edges facing a wall edge bend
+#: towards it so that, in a round 5-block cross-section, the centre square's corners open from
+#: 90 to 120 degrees and the ring blocks' inner corners close from 135 to 120 (the angles where
+#: three blocks meet are then equal; the paper's straight edges keep 90 / 135, scaled Jacobian
+#: sin 135 = 0.71 for every ring element at n = 1)
+CORE_TURN = 15.0
 #: skeleton extraction methods of tubemesh.extraction, the default first: "auto" contracts the
 #: mesh and, where the self-check (tubemesh.skeleton_check) fails, takes the minimal paths over
 #: the interior Voronoi diagram instead (tubemesh.medial_paths) if they pass it or do better
@@ -211,6 +217,10 @@ class MeshOptions(_Spec):
                              "points (volume error h^(2p)) or at its equispaced nodes (the nodes on the surface); "
                              "the same for order <= 2", choices=WALL_NODES, vtk="WallNodes", cli="--wall-nodes",
                              advanced=True)
+    core_turn: float = option(CORE_TURN, "degrees by which the interior block edges facing a curved wall edge "
+                              "bend towards it at their ends (15: a cross-section's five blocks meet at 120 "
+                              "degrees; 0: straight, as in the paper)", lo=0.0, hi=30.0, vtk="CoreTurn",
+                              cli="--core-turn", advanced=True)
     optimise: bool = option(True, "the node optimisation: nodes move around elements that are not certified "
                             "valid or below optimise_below, the wall stays on the surface (off: the plain curved "
                             "mesh, even if elements are invalid)", cli="--no-optimise")

@@ -339,3 +339,22 @@ def test_wall_curvature_share_marks_the_softened_blocks():
     soft = np.unique(mesh.cell_data["BlockId"][share < 1])
     assert rep["fallback_blocks"] > 0 and soft.tolist() == np.asarray(rep["fallback_block_ids"]).tolist()
     assert 0 <= share.min() < 1
+
+
+@pytest.mark.parametrize("elements", [1, 2])
+def test_core_turn_meets_the_five_blocks_at_120_degrees(elements):
+    """A straight tube's cross-section: with the interior edges straight (the paper) the ring
+    blocks' inner corners are 135 degrees (scaled Jacobian sin 135 = 0.707 in every ring element
+    at its corner); core_turn 15 bends the centre square's edges towards the wall so all three
+    blocks meet at 120 degrees: every element's minimum is sin 120 = 0.866."""
+    from tubemesh.pipeline import mesh_skeleton
+    from tubemesh.quality import element_quality
+    from tubemesh.skeleton import straight_tube
+    sk = straight_tube(5, 5.0, 1.0)
+    straight = element_quality(mesh_skeleton(sk, order=3, elements=elements, core_turn=0.0).mesh).scaled_jacobian
+    bent = element_quality(mesh_skeleton(sk, order=3, elements=elements).mesh).scaled_jacobian
+    assert np.isclose(straight.min(), np.sin(np.radians(135)), atol=1e-3)
+    assert np.isclose(bent.min(), np.sin(np.radians(120)), atol=1e-3)
+    # the ring elements at an inner corner: 4 of 5 per section at n = 1, 8 of 20 at n = 2
+    assert (straight <= 0.7072).mean() >= (0.8 if elements == 1 else 0.4) - 1e-9
+    assert np.median(bent) >= 0.866 - 1e-3

@@ -19,8 +19,8 @@ from ._common import (
 from ._options import add_options, check_options, options_of
 
 #: the MeshOptions fields `tubemesh mesh` takes (in --help order)
-MESH_CLI = ("order", "elements", "grading", "grading_kind", "geometry_order", "wall_nodes", "optimise_below",
-            "fallback", "quality_floor", "optimise")
+MESH_CLI = ("order", "elements", "grading", "grading_kind", "geometry_order", "wall_nodes", "core_turn",
+            "optimise_below", "fallback", "quality_floor", "optimise")
 
 
 def register(subparsers):

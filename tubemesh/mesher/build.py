@@ -15,7 +15,7 @@ from .errors import MeshingError
 from .grading import check_grading, edge_parameters
 from .numbering import EdgeLookup, edge_counts, element_template, face_template, number_nodes
 from .projection import REL_TOL, Projector, geometry_edges
-from .transfinite import quad_tfi
+from .transfinite import eval_curve, quad_tfi
 
 #: cos of the largest turn of the surface normal along a wall edge for which the edge is a
 #: planar section (chord x mean normal); beyond it the projection is normal to the local tangent.
@@ -234,6 +234,38 @@ class MeshBuild:
             self.chord = P0[:, None] + tG[None, :, None] * (P1 - P0)[:, None]      # straight wall edges
         if self.wall_faces.size:
             self.Gf0 = self.wall_patches()
+
+    def interior_curves(self, core_turn: float):
+        """interior_sag (nE, 3): the sagitta of each interior block edge's parabola (zero for
+        wall edges and edges facing no wall edge).
+
+        An interior edge E facing a wall edge W across a block face (E and W opposite sides,
+        the other two sides radial: one wall vertex each) takes a share of W's relative sagitta,
+        scaled to E's length, so E bends towards the wall as W does; the share is such that E
+        facing a quarter-circle arc turns by core_turn degrees at its ends (4 h / L = tan turn
+        for a parabola of sagitta h over length L). In a round cross-section this opens the
+        centre square's corners from 90 degrees to 90 + 2 turn and closes the ring blocks' from
+        135 to 135 - turn; along a bend the axial core edges follow the wall's bend. Contributions
+        of several faces add up (a junction cube's edges facing two walls bend diagonally).
+        """
+        self.interior_sag = sag = np.zeros((self.nE, 3))
+        if core_turn <= 0 or not self.wall_edges.size:
+            return
+        quarter = (1.0 - np.cos(np.pi / 4)) / (2.0 * np.sin(np.pi / 4))      # sagitta / chord of a 90 deg arc
+        share = np.tan(np.radians(core_turn)) / 4.0 / quarter
+        c = self.faces
+        sides = np.stack([self.lookup(c[:, k], c[:, (k + 1) % 4]) for k in range(4)], axis=1)    # (nF, 4)
+        facing = sides[:, [2, 3, 0, 1]]
+        ok = self.is_wall_edge[sides] & ~self.wall_v[self.edges[facing]].any(-1)
+        pairs = np.unique(np.c_[facing[ok], sides[ok]], axis=0)                  # (E, W), each once
+        if not len(pairs):
+            return
+        e, w = pairs[:, 0], pairs[:, 1]
+        Gw = self.Ge[self.wall_slot[w]]
+        w_sag = eval_curve(Gw, np.array([0.5]))[:, 0] - 0.5 * (Gw[:, 0] + Gw[:, -1])
+        w_len = np.linalg.norm(Gw[:, -1] - Gw[:, 0], axis=1)
+        e_len = np.linalg.norm(self.points[self.edges[e, 1]] - self.points[self.edges[e, 0]], axis=1)
+        np.add.at(sag, e, share * w_sag * (e_len / np.maximum(w_len, 1e-300))[:, None])
 
     def g_edge(self, a, b, src=None):
         """(k, G+1, 3) geometry-order wall curves of edges a -> b (default Ge, or src)."""

@@ -13,7 +13,8 @@ Stages (paper Sec. 3.2-3.4), all vectorised over edges / faces / blocks:
              from the cap centre). Wall faces: start guess from the quad transfinite map (eq. 12)
              of their 4 curved edges, then projected.
 4. edges     mesh nodes on block edges: G-curves evaluated at the graded parameters and
-             projected (wall edges) or straight lines (others)
+             projected (wall edges); parabolas bending towards the wall edge they face
+             (core_turn) or straight lines (others)
 5. faces     mesh nodes inside block faces: G-patches evaluated + projected (wall faces) or the
              quad transfinite map of the face's 4 node rows (eq. 12), once per unique face
 6. volume    block interiors from the hex transfinite map of the 6 face grids (eq. 13)
@@ -43,7 +44,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..hexmesh import HexMesh
-from ..options import FALLBACK_MODES, OPTIMISE_BELOW, QUALITY_FLOOR, WALL_NODES, MeshOptions
+from ..options import CORE_TURN, FALLBACK_MODES, OPTIMISE_BELOW, QUALITY_FLOOR, WALL_NODES, MeshOptions
 from ..surface import project_in_plane
 from .build import MeshBuild
 from .errors import MeshingError, ValidityError, block_name
@@ -61,7 +62,7 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
                 progress=None, timings: dict | None = None, fallback: bool | str = FALLBACK_MODES[0],
                 quality_floor: float = QUALITY_FLOOR, report: dict | None = None,
                 wall_nodes: str = WALL_NODES[0], optimise: bool = True,
-                optimise_below: float = OPTIMISE_BELOW) -> HexMesh:
+                optimise_below: float = OPTIMISE_BELOW, core_turn: float = CORE_TURN) -> HexMesh:
     """Build the conforming order-p hex mesh of a block structure on an implicit surface.
 
     blocks: BlockStructure (wall vertices on the surface, faces tagged 0 wall / 1 inlet / 1+k).
@@ -80,6 +81,8 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
         that fails. The whole wall stays on the surface.
     optimise_below: scaled Jacobian below which an element seeds an optimisation patch
         (OPTIMISE_BELOW).
+    core_turn: degrees (0..30, CORE_TURN): interior block edges facing a curved wall edge bend
+        towards it (MeshBuild.interior_curves); 0: straight, as in the paper.
     fallback: "if-needed" (default), "always" (True) or "never" (False). The softening fallback:
         where curved elements are not certified valid or their scaled Jacobian is below
         quality_floor, the block keeps only a share (FALLBACK_SHARES) of its wall's curvature,
@@ -129,6 +132,7 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
     b.counts()
     b.numbering()
     b.wall_geometry()
+    b.interior_curves(float(core_turn))
     fill(b, b.a_edge0, np.ones(b.nF), True)
     full_curvature = b.points.copy() if mode != "never" else None
     cells, block_id, qf, qi = b.cells_and_boundary()

@@ -2,7 +2,8 @@
 
 Wall edges and faces take their nodes from the geometry-order wall curves and patches
 (MeshBuild.Ge / Gf), projected onto the surface (at the Gauss-Lobatto points with lobatto);
-every other edge is straight, every other face and every block interior is the transfinite map
+every other edge is a parabola through its end vertices with the sagitta MeshBuild.interior_sag
+(zero: straight, for edges facing no wall edge or with core_turn 0), every other face and every block interior is the transfinite map
 of its boundary nodes (eqs. 12, 13). A share a < 1 of a wall edge's or face's curvature (the
 softening fallback) gives straight + a (curved - straight) there instead, not projected.
 """
@@ -88,7 +89,8 @@ def _edge_nodes(b, a_edge, Gb, first):
         w = b.is_wall_edge[sel]
         lin = sel[~w]
         p0, p1 = points[edges[lin, 0]], points[edges[lin, 1]]
-        points[ids[~w]] = p0[:, None] + s[~w][..., None] * (p1 - p0)[:, None]
+        t = s[~w][..., None]
+        points[ids[~w]] = p0[:, None] + t * (p1 - p0)[:, None] + 4.0 * t * (1.0 - t) * b.interior_sag[lin][:, None]
         if not w.any():
             continue
         we = sel[w]
