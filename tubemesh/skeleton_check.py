@@ -1,6 +1,6 @@
 """Does a skeleton describe the surface it was extracted from? The self-check of extraction.
 
-Three questions, each answered from the geometry alone (no expected anatomy needed):
+Four questions, each answered from the geometry alone (no expected anatomy needed):
 
 * **inside**: are the skeleton's points, and the chords between them, inside the surface?
   A chord across empty space is a skeleton that cuts a bend or jumps between branches.
@@ -8,6 +8,9 @@ Three questions, each answered from the geometry alone (no expected anatomy need
   surface patch farther than one local radius from that tube is a lost branch (or a
   bulge the skeleton does not describe). Measured as a share of the surface's area.
 * **caps**: does every open end (boundary loop) of the surface end in a skeleton endpoint?
+* **loops**: does the skeleton have as many cycles as the surface has handles (its genus, from
+  the Euler characteristic)? A lost loop (a circle of Willis meshed as a tree) or a false one
+  (two branches glued by the extraction) changes the anatomy without leaving the surface.
 
 Units: any length unit; distances are relative to the local radius.
 """
@@ -45,6 +48,8 @@ class SkeletonCheck:
     uncovered_at:    (3,) float, the uncovered surface point farthest from the tube, or None.
     first_outside:   (3,) float, a skeleton point or chord sample outside, or None.
     caps, caps_attached: open ends of the surface and how many end in a skeleton endpoint.
+    surface_loops: handles (genus) of the closed surface, or None: not checked;
+    skeleton_cycles: independent cycles of the skeleton.
     """
 
     points_outside: int
@@ -54,6 +59,8 @@ class SkeletonCheck:
     first_outside: np.ndarray | None = None
     caps: int = 0
     caps_attached: int = 0
+    surface_loops: int | None = None
+    skeleton_cycles: int = 0
 
     @property
     def ok(self) -> bool:
@@ -72,11 +79,15 @@ class SkeletonCheck:
         if self.caps_attached < self.caps:
             out.append(f"{self.caps - self.caps_attached} of the surface's {self.caps} open ends have no "
                        "skeleton endpoint")
+        if self.surface_loops is not None and self.surface_loops != self.skeleton_cycles:
+            out.append(f"the surface has {self.surface_loops} loop(s) (handles) and the skeleton "
+                       f"{self.skeleton_cycles} cycle(s): a loop was lost, or a false one made where vessels touch")
         return out
 
     def summary(self) -> dict:
         return dict(points_outside=self.points_outside, chords_outside=self.chords_outside,
-                    uncovered_share=round(float(self.uncovered_share), 5), check_passed=self.ok,
+                    uncovered_share=round(float(self.uncovered_share), 5), surface_loops=self.surface_loops,
+                    skeleton_cycles=self.skeleton_cycles, check_passed=self.ok,
                     check_problems=self.problems())
 
 
@@ -117,12 +128,13 @@ def tube_excess(skeleton: Skeleton, points, tube=None) -> np.ndarray:
 
 
 def check_skeleton(skeleton: Skeleton, vertices, faces, inside, distance, caps: int = 0,
-                   caps_attached: int = 0, exempt=()) -> SkeletonCheck:
+                   caps_attached: int = 0, exempt=(), surface_loops: int | None = None) -> SkeletonCheck:
     """Check skeleton (in the unit of vertices) against the triangle surface vertices (n, 3)
     float, faces (m, 3) int; inside: callable (k, 3) -> (k,) bool for the closed surface;
     distance: callable (k, 3) -> (k,) float, distance to the surface; caps / caps_attached:
     the surface's open ends and how many the extraction attached; exempt: indices of skeleton
-    points not tested for being inside (the centres of open ends' caps, on the cap itself)."""
+    points not tested for being inside (the centres of open ends' caps, on the cap itself);
+    surface_loops: the genus of the capped surface (tested against the skeleton's cycles)."""
     v = np.asarray(vertices, float)
     f = np.asarray(faces, np.int64)
     def off_surface(points, radii):
@@ -147,4 +159,5 @@ def check_skeleton(skeleton: Skeleton, vertices, faces, inside, distance, caps: 
     far = excess > UNCOVERED_RADII
     share = float(area[far].sum() / max(area.sum(), 1e-300))
     at = centroid[np.argmax(excess)] if far.any() else None
-    return SkeletonCheck(int(out_pts.sum()), int(chord_out.sum()), share, at, first, int(caps), int(caps_attached))
+    return SkeletonCheck(int(out_pts.sum()), int(chord_out.sum()), share, at, first, int(caps), int(caps_attached),
+                         surface_loops, int(skeleton.n_cycles))

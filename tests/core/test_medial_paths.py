@@ -126,3 +126,20 @@ def test_closed_ends_reach_the_flat_caps():
         z = np.sort(sk.points[sk.endpoints, 2])
         assert z[0] < 0.1 and z[1] > 19.9, (method, z)
         assert np.allclose(sk.radii[sk.endpoints], 1.0, atol=0.08)
+
+
+def test_check_flags_a_lost_or_false_loop():
+    """A surface of genus 1 (a ring vessel) needs a skeleton with one cycle: a tree is named;
+    the loop check is skipped where the genus is not given."""
+    pts, faces = tube(length=10.0, radius=1.0, n_along=40)
+    inside = InsideTest(pts, faces)
+    distance = _distance(pts, faces)
+    z = np.linspace(0.5, 9.5, 20)
+    axis = np.c_[0 * z, 0 * z, z]
+    chain = np.c_[np.arange(19), np.arange(1, 20)]
+    tree = Skeleton(axis, np.ones(20), chain)
+    assert check_skeleton(tree, pts, faces, inside, distance, surface_loops=0).ok
+    lost = check_skeleton(tree, pts, faces, inside, distance, surface_loops=1)
+    assert (lost.surface_loops, lost.skeleton_cycles) == (1, 0) and not lost.ok
+    assert "1 loop(s)" in lost.problems()[-1] and "0 cycle(s)" in lost.problems()[-1]
+    assert check_skeleton(tree, pts, faces, inside, distance).surface_loops is None

@@ -253,7 +253,7 @@ def _finish(g: _Graph, s: _Surface, o: ExtractionOptions, name: str, tidy_ends: 
     placed = np.union1d(cap_nodes, np.array(sorted(caps), np.int64))     # on the surface: not tested
     sk = _reach_closed_ends(sk, inside, placed).validate()
     check = check_skeleton(sk, s.fine_vertices, s.fine_faces, inside, radius_fn, caps=len(s.caps),
-                           caps_attached=attached, exempt=placed)
+                           caps_attached=attached, exempt=placed, surface_loops=s.genus)
     return sk, dict(caps_attached=attached, graph_components=int(ncomp), ends_extended=int(extended),
                     ends_on_caps=len(caps), check=check)
 
