@@ -157,12 +157,12 @@ def test_bifurcations_have_none_at_order_2(name):
 def test_synthaorta_042_crossing_is_named():
     """SynthAorta case 42 at n = 2: the first blocks of the branches 25-1-2 and 26-4-5 (leaving the
     neighbouring junctions 25 and 26) crossed between nodes when this test was written (blocks 55/136,
-    skeleton points 1/5, ~0.1 mm deep: still there at s = 32). Whatever the mesher does later, a
-    crossing reported here must be between those branches and be confirmed by the finer sampling
-    at the same quad."""
+    skeleton points 1/5, ~0.1 mm deep: still there at s = 32). The plain curved mesh (no node
+    optimisation: 2 s instead of ~60) still has them; a crossing reported must be between those
+    branches and be confirmed by the finer sampling at the same quad."""
     from tubemesh.vtkio.skeleton_io import read_skeleton
     sk = read_skeleton(case_path("synthaorta", "aorta_042_skeleton.vtp"))
-    mesh, bs, _, _ = mesh_skeleton(sk, order=2, elements=2)
+    mesh, bs, _, _ = mesh_skeleton(sk, order=2, elements=2, optimise=False)
     r = self_intersections(mesh, samples=4, blocks=bs)
     fine = self_intersections(mesh, samples=8, blocks=bs)
     branch_points = {1, 2, 4, 5, 25, 26}
@@ -172,5 +172,4 @@ def test_synthaorta_042_crossing_is_named():
     # fine pair (a crossing ~0.1 mm deep can move to the neighbouring quad: (43, 302) -> (43, 303))
     fine_quads = set(fine.quad_pairs.ravel().tolist())
     assert all(a in fine_quads or b in fine_quads for a, b in r.quad_pairs.tolist())
-    if r.count:
-        assert "skeleton points" in r.message()
+    assert r.count > 0 and "skeleton points" in r.message()      # 8 crossings when written
