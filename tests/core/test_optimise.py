@@ -259,3 +259,38 @@ def test_boundary_constraints_kinds_and_cap_normals():
     assert set(kind[inner]) == {opt.FREE}
     # the tube runs along z: both caps' normals are +-z
     np.testing.assert_allclose(np.abs(con.normal[caps, 2]), 1.0, atol=1e-9)
+
+
+def test_a_failed_start_restarts_from_straight_interior_edges(y60, monkeypatch):
+    """When the node optimisation cannot certify the mesh with bent interior edges (core_turn),
+    it starts again from the paper's straight ones: the result is the core_turn 0 mesh, so the
+    bend never adds a softened case; when that fails too, the fallback softens the bent mesh,
+    as fallback="always" does."""
+    _, surf, bs = y60
+    import tubemesh.mesher.core as core
+    real = core.optimise_rounds
+    calls = []
+
+    def first_fails(*args, **kw):
+        calls.append(1)
+        if len(calls) == 1:
+            raise ValidityError("first start")
+        return real(*args, **kw)
+    monkeypatch.setattr(core, "optimise_rounds", first_fails)
+    rep = {}
+    mesh = mesh_blocks(bs, surf, order=3, elements=2, report=rep)
+    assert rep["optimise_restarts"] == 1 and "optimisation_failed" not in rep and len(calls) == 2
+    monkeypatch.setattr(core, "optimise_rounds", real)
+    straight = mesh_blocks(bs, surf, order=3, elements=2, core_turn=0.0)
+    np.testing.assert_array_equal(mesh.points, straight.points)
+    assert not np.array_equal(mesh.points, mesh_blocks(bs, surf, order=3, elements=2).points)
+
+    def always_fails(*args, **kw):
+        raise ValidityError("no start")
+    monkeypatch.setattr(core, "optimise_rounds", always_fails)
+    rep = {}
+    softened = mesh_blocks(bs, surf, order=3, elements=2, report=rep)
+    assert rep["optimisation_failed"] == "no start"
+    np.testing.assert_array_equal(softened.points, mesh_blocks(bs, surf, order=3, elements=2, fallback="always").points)
+    with pytest.raises(ValidityError):
+        mesh_blocks(bs, surf, order=3, elements=2, fallback="never")

@@ -235,9 +235,9 @@ class MeshBuild:
         if self.wall_faces.size:
             self.Gf0 = self.wall_patches()
 
-    def interior_curves(self, core_turn: float):
+    def interior_curves(self, core_turn: float, straight_blocks: np.ndarray | None = None):
         """interior_sag (nE, 3): the sagitta of each interior block edge's parabola (zero for
-        wall edges and edges facing no wall edge).
+        wall edges, edges facing no wall edge and edges of straight_blocks (nb,) bool).
 
         An interior edge E facing a wall edge W across a block face (E and W opposite sides,
         the other two sides radial: one wall vertex each) takes a share of W's relative sagitta,
@@ -258,6 +258,10 @@ class MeshBuild:
         facing = sides[:, [2, 3, 0, 1]]
         ok = self.is_wall_edge[sides] & ~self.wall_v[self.edges[facing]].any(-1)
         pairs = np.unique(np.c_[facing[ok], sides[ok]], axis=0)                  # (E, W), each once
+        if straight_blocks is not None:
+            keep = np.ones(self.nE, bool)
+            keep[self.block_edge[np.asarray(straight_blocks, bool)].ravel()] = False
+            pairs = pairs[keep[pairs[:, 0]]]
         if not len(pairs):
             return
         e, w = pairs[:, 0], pairs[:, 1]

@@ -99,7 +99,9 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
         the geometric error of it); "equispaced": the nodes themselves are projected. Same mesh
         for order <= 2. See WALL_NODES.
     report: optional dict, filled with optimise_rounds, optimised_elements (in the patches),
-        optimise_moved_nodes, optimise_max_move (length), optimise_iterations and worst_element
+        optimise_moved_nodes, optimise_max_move (length), optimise_iterations, optimise_restarts
+        (1: the first start failed and the second, with straight interior edges, certified every
+        element) and worst_element
         (element, scaled_jacobian, block, skeleton_point) when optimising, optimisation_failed
         (the reason) when "if-needed" took over; fallback_blocks (count; fallback_block_ids: their ids),
         fallback_rounds, straight_edges (wall edges left straight because a node could not be
@@ -136,7 +138,8 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
     fill(b, b.a_edge0, np.ones(b.nF), True)
     full_curvature = b.points.copy() if mode != "never" else None
     cells, block_id, qf, qi = b.cells_and_boundary()
-    info, soft = _valid_wall(b, mode, optimise, optimise_below, cells, block_id, qf, qi, full_curvature)
+    restart = _straight_restart(b, float(core_turn)) if optimise and mode != "always" else None
+    info, soft = _valid_wall(b, mode, optimise, optimise_below, cells, block_id, qf, qi, full_curvature, restart)
     info.update({"fallback_blocks": 0, "fallback_rounds": 0, "straight_edges": 0, "min_wall_share": 1.0,
                  "max_wall_offset": 0.0, "mean_wall_offset": 0.0, "moved_wall_nodes": 0, "wall_nodes": 0})
     # per block, the smallest share of wall curvature the fallback left on its edges and faces
@@ -158,11 +161,29 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
     return mesh
 
 
-def _valid_wall(b, mode, optimise, optimise_below, cells, block_id, qf, qi, full_curvature):
+def _straight_restart(b, core_turn):
+    """The restart of a failed node optimisation, or None when there is no other start (core_turn
+    0): a callable(on) that refills the mesh from its first vertices with straight interior edges
+    (on: the paper's mesh, whose softened cases the bent one's then never add to) or bent again
+    (off: for the softening fallback, which refills with b.interior_sag)."""
+    if core_turn <= 0:
+        return None
+    vertices = b.points[:b.nv].copy()
+
+    def refill(on: bool):
+        b.interior_curves(0.0 if on else core_turn)
+        b.points[:b.nv] = vertices
+        fill(b, b.a_edge0, np.ones(b.nF), False)
+    return refill
+
+
+def _valid_wall(b, mode, optimise, optimise_below, cells, block_id, qf, qi, full_curvature, restart=None):
     """The node optimisation (unless mode is "always"), and whether the softening fallback
-    follows: returns (report entries, soften?). "if-needed": when the optimisation fails, the
-    whole mesh goes the softening way from the full-curvature nodes (a mesh, not a refusal; the
-    report and the CLI say so); "never": the ValidityError propagates."""
+    follows: returns (report entries, soften?). When the optimisation fails it starts again once
+    from the mesh that `restart(True)` refills (straight interior edges): its outcome at a hard
+    port depends on the start, and this one is the mesh of core_turn 0 (report: optimise_restarts). "if-needed": when both fail, the whole mesh goes
+    the softening way from the full-curvature nodes (a mesh, not a refusal; the report and the
+    CLI say so); "never": the ValidityError propagates."""
     if mode == "always" or not optimise or not b.nb:
         return {}, mode == "always"
     # wall edges left straight (only possible when the fallback may follow) keep the wall off
@@ -172,12 +193,19 @@ def _valid_wall(b, mode, optimise, optimise_below, cells, block_id, qf, qi, full
         failed = (f"{straight.size} wall edge(s) could not be placed on the surface; the first in "
                   f"{block_name(b.bs, int(b.edge_owner[straight[0]]))}")
     else:
-        try:
-            return optimise_rounds(b.points, cells, b.p, qf, qi, b.surface, b.tol, b.lobatto, optimise_below,
-                                   b.bs, block_id, b.progress), False
-        except ValidityError as exc:
-            if mode == "never":
-                raise
-            failed = str(exc)
+        for k in range(1 if restart is None else 2):
+            if k:
+                restart(True)
+            try:
+                info = optimise_rounds(b.points, cells, b.p, qf, qi, b.surface, b.tol, b.lobatto, optimise_below,
+                                       b.bs, block_id, b.progress)
+                info["optimise_restarts"] = k
+                return info, False
+            except ValidityError as exc:
+                if mode == "never" and (k or restart is None):
+                    raise
+                failed = str(exc)
+        if restart is not None:
+            restart(False)            # the first start's interior edges, for the fallback's refills
     b.points[:] = full_curvature
     return {"optimisation_failed": failed}, True
