@@ -358,3 +358,28 @@ def test_core_turn_meets_the_five_blocks_at_120_degrees(elements):
     # the ring elements at an inner corner: 4 of 5 per section at n = 1, 8 of 20 at n = 2
     assert (straight <= 0.7072).mean() >= (0.8 if elements == 1 else 0.4) - 1e-9
     assert np.median(bent) >= 0.866 - 1e-3
+
+
+def test_interior_bends_follow_the_share_of_wall_curvature_they_face():
+    """The softening fallback straightens wall edges; the interior edges facing them must lose
+    their bend with them (a bend kept towards a straightened wall crossed it: the five-outlet SV
+    tree on its lumen meshed with min SJ -0.32). interior_sag is linear in the wall's share."""
+    from tubemesh import pipeline
+    from tubemesh.mesher.build import MeshBuild
+    from tubemesh.skeleton import straight_tube
+    sk = straight_tube(3, 3.0, 1.0)
+    surf = pipeline.convolution_surface(sk)
+    b = MeshBuild(pipeline.block_structure(sk, surf), surf, 2, 1, 0.0, "quadratic", 4, False, True, None, None)
+    b.counts()
+    b.numbering()
+    b.wall_geometry()
+    b.interior_curves(15.0)
+    full = b.interior_sag(np.ones(b.nE))
+    bent = np.linalg.norm(full, axis=1) > 0
+    assert bent.sum() == 4 * 4 and not bent[b.wall_edges].any()     # 4 sections x 4 core edges (straight tube)
+    np.testing.assert_allclose(b.interior_sag(np.full(b.nE, 0.3)), 0.3 * full)
+    assert not b.interior_sag(np.zeros(b.nE)).any()
+    # a core edge of length L bends by L tan(15 deg) / 4 towards the wall
+    e = np.flatnonzero(bent)[0]
+    L = np.linalg.norm(np.subtract(*b.points[b.edges[e]]))
+    assert np.linalg.norm(full[e]) == pytest.approx(L * np.tan(np.radians(15.0)) / 4, rel=0.02)

@@ -235,20 +235,22 @@ class MeshBuild:
         if self.wall_faces.size:
             self.Gf0 = self.wall_patches()
 
-    def interior_curves(self, core_turn: float, straight_blocks: np.ndarray | None = None):
-        """interior_sag (nE, 3): the sagitta of each interior block edge's parabola (zero for
-        wall edges, edges facing no wall edge and edges of straight_blocks (nb,) bool).
+    def interior_curves(self, core_turn: float):
+        """The bends of interior block edges towards the wall: interior_facing (k, 2) int, pairs
+        (E, W) of an interior edge and a wall edge it faces, and interior_bend (k, 3) float, E's
+        sagitta from W when W keeps all its curvature (see interior_sag).
 
-        An interior edge E facing a wall edge W across a block face (E and W opposite sides,
-        the other two sides radial: one wall vertex each) takes a share of W's relative sagitta,
-        scaled to E's length, so E bends towards the wall as W does; the share is such that E
-        facing a quarter-circle arc turns by core_turn degrees at its ends (4 h / L = tan turn
-        for a parabola of sagitta h over length L). In a round cross-section this opens the
-        centre square's corners from 90 degrees to 90 + 2 turn and closes the ring blocks' from
-        135 to 135 - turn; along a bend the axial core edges follow the wall's bend. Contributions
-        of several faces add up (a junction cube's edges facing two walls bend diagonally).
+        E faces W across a block face when they are its opposite sides and the other two are
+        radial (one wall vertex each). E takes a share of W's relative sagitta, scaled to E's
+        length, so it bends towards the wall as W does; the share is such that E facing a
+        quarter-circle arc turns by core_turn degrees at its ends (4 h / L = tan turn for a
+        parabola of sagitta h over length L). In a round cross-section this opens the centre
+        square's corners from 90 degrees to 90 + 2 turn and closes the ring blocks' from 135 to
+        135 - turn; along a bend the axial core edges follow the wall's bend. Contributions of
+        several faces add up (a junction cube's edges facing two walls bend diagonally).
         """
-        self.interior_sag = sag = np.zeros((self.nE, 3))
+        self.interior_facing = np.zeros((0, 2), np.int64)
+        self.interior_bend = np.zeros((0, 3))
         if core_turn <= 0 or not self.wall_edges.size:
             return
         quarter = (1.0 - np.cos(np.pi / 4)) / (2.0 * np.sin(np.pi / 4))      # sagitta / chord of a 90 deg arc
@@ -258,18 +260,23 @@ class MeshBuild:
         facing = sides[:, [2, 3, 0, 1]]
         ok = self.is_wall_edge[sides] & ~self.wall_v[self.edges[facing]].any(-1)
         pairs = np.unique(np.c_[facing[ok], sides[ok]], axis=0)                  # (E, W), each once
-        if straight_blocks is not None:
-            keep = np.ones(self.nE, bool)
-            keep[self.block_edge[np.asarray(straight_blocks, bool)].ravel()] = False
-            pairs = pairs[keep[pairs[:, 0]]]
-        if not len(pairs):
-            return
         e, w = pairs[:, 0], pairs[:, 1]
         Gw = self.Ge[self.wall_slot[w]]
         w_sag = eval_curve(Gw, np.array([0.5]))[:, 0] - 0.5 * (Gw[:, 0] + Gw[:, -1])
         w_len = np.linalg.norm(Gw[:, -1] - Gw[:, 0], axis=1)
         e_len = np.linalg.norm(self.points[self.edges[e, 1]] - self.points[self.edges[e, 0]], axis=1)
-        np.add.at(sag, e, share * w_sag * (e_len / np.maximum(w_len, 1e-300))[:, None])
+        self.interior_facing = pairs
+        self.interior_bend = share * w_sag * (e_len / np.maximum(w_len, 1e-300))[:, None]
+
+    def interior_sag(self, a_edge: np.ndarray) -> np.ndarray:
+        """(nE, 3) sagitta of each block edge's parabola (zero for wall edges and edges facing no
+        wall edge) when wall edge W keeps the share a_edge[W] of its curvature: a softened wall
+        edge takes the bend of the edges facing it down with it (a bend kept towards a wall
+        that the fallback straightened could cross it)."""
+        sag = np.zeros((self.nE, 3))
+        e, w = self.interior_facing.T
+        np.add.at(sag, e, self.interior_bend * a_edge[w][:, None])
+        return sag
 
     def g_edge(self, a, b, src=None):
         """(k, G+1, 3) geometry-order wall curves of edges a -> b (default Ge, or src)."""

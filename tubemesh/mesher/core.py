@@ -165,7 +165,7 @@ def _straight_restart(b, core_turn):
     """The restart of a failed node optimisation, or None when there is no other start (core_turn
     0): a callable(on) that refills the mesh from its first vertices with straight interior edges
     (on: the paper's mesh, whose softened cases the bent one's then never add to) or bent again
-    (off: for the softening fallback, which refills with b.interior_sag)."""
+    (off: for the softening fallback, whose refills bend them as the first start did)."""
     if core_turn <= 0:
         return None
     vertices = b.points[:b.nv].copy()

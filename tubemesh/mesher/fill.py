@@ -3,7 +3,8 @@
 Wall edges and faces take their nodes from the geometry-order wall curves and patches
 (MeshBuild.Ge / Gf), projected onto the surface (at the Gauss-Lobatto points with lobatto);
 every other edge is a parabola through its end vertices with the sagitta MeshBuild.interior_sag
-(zero: straight, for edges facing no wall edge or with core_turn 0), every other face and every block interior is the transfinite map
+(zero: straight, for edges facing no wall edge or with core_turn 0; a softened wall edge takes
+the bend of the edges facing it down with it), every other face and every block interior is the transfinite map
 of its boundary nodes (eqs. 12, 13). A share a < 1 of a wall edge's or face's curvature (the
 softening fallback) gives straight + a (curved - straight) there instead, not projected.
 """
@@ -80,6 +81,7 @@ def _blended_wall(b, a_edge, a_face):
 def _edge_nodes(b, a_edge, Gb, first):
     """Step 4: nodes inside block edges."""
     points, edges, S = b.points, b.edges, b.S
+    sag = b.interior_sag(a_edge)
     for N in np.unique(b.edge_N):
         if N < 3:
             continue
@@ -90,7 +92,7 @@ def _edge_nodes(b, a_edge, Gb, first):
         lin = sel[~w]
         p0, p1 = points[edges[lin, 0]], points[edges[lin, 1]]
         t = s[~w][..., None]
-        points[ids[~w]] = p0[:, None] + t * (p1 - p0)[:, None] + 4.0 * t * (1.0 - t) * b.interior_sag[lin][:, None]
+        points[ids[~w]] = p0[:, None] + t * (p1 - p0)[:, None] + 4.0 * t * (1.0 - t) * sag[lin][:, None]
         if not w.any():
             continue
         we = sel[w]
