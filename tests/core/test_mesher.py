@@ -383,3 +383,19 @@ def test_interior_bends_follow_the_share_of_wall_curvature_they_face():
     e = np.flatnonzero(bent)[0]
     L = np.linalg.norm(np.subtract(*b.points[b.edges[e]]))
     assert np.linalg.norm(full[e]) == pytest.approx(L * np.tan(np.radians(15.0)) / 4, rel=0.02)
+
+
+def test_softening_refills_the_blocks_whose_interior_bends_it_changes():
+    """SynthAorta 6, n = 2, p = 3, softening everywhere (fallback="always"): a softened wall edge
+    straightens the interior edges facing it, and those are shared with blocks the fallback did
+    not soften; refilling only the softened blocks left 12 elements certified invalid (min SJ
+    -0.59). Every block with a changed edge is refilled now: all certified valid."""
+    from tubemesh.pipeline import mesh_skeleton
+    from tubemesh.vtkio.skeleton_io import read_skeleton
+
+    from ..conftest import case_path
+    sk = read_skeleton(case_path("synthaorta", "aorta_006_skeleton.vtp"))
+    r = mesh_skeleton(sk, order=3, elements=2, fallback="always")
+    q = element_quality(r.mesh)
+    assert r.report["fallback_blocks"] > 0
+    assert q.n_certified_invalid == 0 and q.n_uncertain == 0 and q.scaled_jacobian.min() > 0.05

@@ -268,6 +268,14 @@ class MeshBuild:
         self.interior_facing = pairs
         self.interior_bend = share * w_sag * (e_len / np.maximum(w_len, 1e-300))[:, None]
 
+    def with_facing(self, changed: np.ndarray) -> np.ndarray:
+        """(nE,) bool: the edges of `changed` (nE,) bool and the interior edges facing one of
+        them (their bend follows the wall edge's share: their blocks need refilling too)."""
+        out = np.asarray(changed, bool).copy()
+        e, w = self.interior_facing.T
+        out[e[out[w]]] = True
+        return out
+
     def interior_sag(self, a_edge: np.ndarray) -> np.ndarray:
         """(nE, 3) sagitta of each block edge's parabola (zero for wall edges and edges facing no
         wall edge) when wall edge W keeps the share a_edge[W] of its curvature: a softened wall

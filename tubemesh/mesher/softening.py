@@ -54,8 +54,9 @@ def soften(b, cells, block_id, qf, quality_floor, full_curvature, info) -> np.nd
         a_edge = np.minimum(b.a_edge0, shares[elevel])
         a_face = np.ones(b.nF)
         np.minimum.at(a_face, b.block_face.ravel(), np.repeat(shares[level], 6))
-        # refill and re-check the blocks whose boundary changed
-        hit = (a_edge != prev)[b.block_edge].any(1)
+        # refill and re-check the blocks whose boundary changed (a wall edge, or an interior
+        # edge whose bend follows it)
+        hit = b.with_facing(a_edge != prev)[b.block_edge].any(1)
         hit[bad] = True
         fill(b, a_edge, a_face, False, only=hit)
         el = np.flatnonzero(hit[block_id])
