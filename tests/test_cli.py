@@ -81,10 +81,12 @@ def test_missing_radius_array(tmp_path):
 
 @pytest.mark.slow
 def test_mesh_reports_the_validity_fallback(tmp_path):
-    """--fallback softens blocks (reported); --no-optimise is the plain curved mesh."""
+    """--fallback softens blocks (reported; the demo's bent mesh needs it only for a floor of 0.2);
+    --no-optimise is the plain curved mesh."""
     from tubemesh.cli.demo import example_path
     code, out, err = run("mesh", str(example_path("aorta_demo")), "-o", str(tmp_path / "m.vtu"),
-                         "--order", "3", "--elements", "2", "--json", "-q", "--strict", "--fallback", "always")
+                         "--order", "3", "--elements", "2", "--json", "-q", "--strict", "--fallback", "always",
+                         "--quality-floor", "0.2")
     assert code == 0, err
     s = json.loads(out)
     assert s["invalid_elements"] == 0

@@ -299,7 +299,7 @@ def test_diagnostics_straight_tube():
 def test_validity_fallback_and_quality_floor_y_bifurcation():
     """Y60 (tests/core/blockcases.py): the plain curved mesh folds at the junction (n = 2,
     p = 3); the fallback makes every element valid, the floor lifts the min scaled Jacobian,
-    and the straight tube far away keeps its wall nodes on the surface."""
+    and the tubes away from the junction keep their nodes (wall nodes on the surface)."""
     from tubemesh import pipeline
 
     from .blockcases import CASES
@@ -318,8 +318,12 @@ def test_validity_fallback_and_quality_floor_y_bifurcation():
     fq = mesh_blocks(bs, surf, order=3, elements=2, quality_floor=0.2, report=hi, fallback="always")
     assert element_quality(fq).scaled_jacobian.min() >= 0.2
     assert hi["fallback_blocks"] >= rep["fallback_blocks"]
-    # blocks the fallback did not touch are identical to the plain mesh
-    alone = ~np.isin(fb.cell_data["BlockId"], rep["fallback_block_ids"])
+    # blocks away from those the fallback touched are identical to the plain mesh (a neighbour
+    # sharing an interior edge that faces a softened wall edge loses that edge's bend with it)
+    touched = np.asarray(rep["fallback_block_ids"])
+    near = np.isin(bs.blocks, bs.blocks[touched]).any(1)
+    alone = ~near[fb.cell_data["BlockId"]]
+    assert alone.sum() > 0.3 * len(alone)
     np.testing.assert_array_equal(fb.points[fb.cells[alone]], raw.points[raw.cells[alone]])
 
 
