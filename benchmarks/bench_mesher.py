@@ -54,12 +54,12 @@ def load_case(name):
     return bs, surf, {"blocks": time.perf_counter() - t}, name
 
 
-def run(bs, surf, order, n, m, repeat):
+def run(bs, surf, order, n, m, repeat, **opts):
     best, mesh = None, None
     for _ in range(repeat):
         T = {}
         t = time.perf_counter()
-        mesh = mesh_blocks(bs, surf, order=order, elements=n, grading=m, timings=T)
+        mesh = mesh_blocks(bs, surf, order=order, elements=n, grading=m, timings=T, **opts)
         T["total"] = time.perf_counter() - t
         if best is None or T["total"] < best["total"]:
             best = T
@@ -75,14 +75,16 @@ def main(argv=None):
     ap.add_argument("--sweep", type=int, nargs="*", default=[1, 2, 3, 4, 6])
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--vtu", default=None, help="also convert to VTK and write this VTU")
+    ap.add_argument("--core-turn", type=float, default=None, help="mesh_blocks core_turn (default: its default)")
     a = ap.parse_args(argv)
+    opts = {} if a.core_turn is None else {"core_turn": a.core_turn}
 
     bs, surf, pre, label = load_case(a.case)
     print(f"case: {label}: {bs.n_blocks} blocks, {bs.n_vertices} vertices; " +
           ", ".join(f"{k} {v:.3f} s" for k, v in pre.items()))
     mesh_blocks(bs, surf, order=a.order, elements=1)          # warm up caches / imports
 
-    mesh, T = run(bs, surf, a.order, a.elements, a.grading, a.repeat)
+    mesh, T = run(bs, surf, a.order, a.elements, a.grading, a.repeat, **opts)
     print(f"\norder {a.order}, {a.elements} elements per block edge, grading {a.grading}: "
           f"{mesh.n_cells} elements, {mesh.n_points} nodes")
     print(f"{'stage':<12}{'seconds':>10}{'share':>8}")
@@ -93,7 +95,7 @@ def main(argv=None):
     print(f"elements / s: {mesh.n_cells / T['total']:,.0f}   nodes / s: {mesh.n_points / T['total']:,.0f}")
 
     tracemalloc.start()
-    mesh_blocks(bs, surf, order=a.order, elements=a.elements, grading=a.grading)
+    mesh_blocks(bs, surf, order=a.order, elements=a.elements, grading=a.grading, **opts)
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
@@ -116,7 +118,7 @@ def main(argv=None):
     print(f"{'n':>3}{'elements':>10}{'nodes':>10}{'seconds':>10}{'us/elem':>10}{'vs first':>10}")
     first = None
     for n in a.sweep:
-        m, T = run(bs, surf, a.order, n, a.grading, a.repeat)
+        m, T = run(bs, surf, a.order, n, a.grading, a.repeat, **opts)
         us = 1e6 * T["total"] / m.n_cells
         first = first or us
         print(f"{n:>3}{m.n_cells:>10}{m.n_points:>10}{T['total']:>10.4f}{us:>10.2f}{us / first:>10.2f}")
