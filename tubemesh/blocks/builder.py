@@ -204,16 +204,16 @@ def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None =
     """
     user = skeleton
     skeleton, origin = _builder_skeleton(user, min_angle, separation, adapt, merge_clusters, junction_spacing)
-    if memo is None or cohort is not None:
+    def construct():
         return _construct(user, skeleton, origin, surface, core_ratio, min_spacing, separation, inlet, project,
                           validate, smooth_iterations, optimise, slide_corners, nested_ports, curved_placement,
                           adapt, cohort, cohort_probe)
+    if memo is None or cohort is not None:
+        return construct()
     key = _attempt_key(skeleton, origin, adapt)
     if key not in memo:
         try:
-            memo[key] = _construct(user, skeleton, origin, surface, core_ratio, min_spacing, separation, inlet,
-                                   project, validate, smooth_iterations, optimise, slide_corners, nested_ports,
-                                   curved_placement, adapt, cohort, cohort_probe)
+            memo[key] = construct()
         except SectionMissError as exc:
             memo[key] = exc
     if isinstance(memo[key], SectionMissError):
