@@ -387,6 +387,9 @@ def test_interior_bends_follow_the_share_of_wall_curvature_they_face():
     e = np.flatnonzero(bent)[0]
     L = np.linalg.norm(np.subtract(*b.points[b.edges[e]]))
     assert np.linalg.norm(full[e]) == pytest.approx(L * np.tan(np.radians(15.0)) / 4, rel=0.02)
+    # a bend ten times that (an edge facing a crease) is capped at a 45 degree turn: h = L / 4
+    b.interior_bend = 10.0 * b.interior_bend
+    assert np.linalg.norm(b.interior_sag(np.ones(b.nE))[e]) == pytest.approx(L / 4, rel=1e-9)
 
 
 def test_softening_refills_the_blocks_whose_interior_bends_it_changes():

@@ -17,6 +17,9 @@ from .numbering import EdgeLookup, edge_counts, element_template, face_template,
 from .projection import REL_TOL, Projector, geometry_edges
 from .transfinite import eval_curve, quad_tfi
 
+#: degrees an interior edge's parabola may turn at its ends at most (MeshBuild.interior_sag)
+MAX_INTERIOR_TURN = 45.0
+
 #: cos of the largest turn of the surface normal along a wall edge for which the edge is a
 #: planar section (chord x mean normal); beyond it the projection is normal to the local tangent.
 GENTLE_TURN = 0.35
@@ -284,6 +287,13 @@ class MeshBuild:
         sag = np.zeros((self.nE, 3))
         e, w = self.interior_facing.T
         np.add.at(sag, e, self.interior_bend * a_edge[w][:, None])
+        # a wall edge turning far more than a quarter circle (a junction's crease) must not fold
+        # the edge facing it: its ends turn by at most MAX_INTERIOR_TURN (SynthAorta: <= 30 deg)
+        length = np.linalg.norm(self.V[self.edges[:, 1]] - self.V[self.edges[:, 0]], axis=1)
+        cap = length * np.tan(np.radians(MAX_INTERIOR_TURN)) / 4.0
+        norm = np.linalg.norm(sag, axis=1)
+        over = norm > cap
+        sag[over] *= (cap[over] / norm[over])[:, None]
         return sag
 
     def g_edge(self, a, b, src=None):
