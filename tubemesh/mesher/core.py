@@ -25,7 +25,8 @@ Stages (paper Sec. 3.2-3.4), all vectorised over edges / faces / blocks:
              cap nodes in their plane; the patch grows and the samples get denser while any
              element stays not valid (PATCH_LAYERS, ROUND_SAMPLES; those elements then get a
              barrier on their Bernstein coefficients), and ValidityError names the block if one
-             still is. Once all are valid, up to QUALITY_ROUNDS rounds raise the worst scaled
+             still is (then it starts once more from straight interior edges, core_turn 0).
+             Once all are valid, up to QUALITY_ROUNDS rounds raise the worst scaled
              Jacobian, each kept only if the minimum rises. The typical case is a thin branch
              whose first blocks after a junction port span the crease where it meets the trunk: the curved wall edge dips
              below the straight one, beyond the opposite block face.
