@@ -241,7 +241,8 @@ class MeshBuild:
     def interior_curves(self, core_turn: float):
         """The bends of interior block edges towards the wall: interior_facing (k, 2) int, pairs
         (E, W) of an interior edge and a wall edge it faces, and interior_bend (k, 3) float, E's
-        sagitta from W when W keeps all its curvature (see interior_sag).
+        sagitta from W when W keeps all its curvature (see interior_sag), and interior_cap (nE,)
+        float, the largest sagitta of an edge (a turn of MAX_INTERIOR_TURN at its ends).
 
         E faces W across a block face when they are its opposite sides and the other two are
         radial (one wall vertex each). E takes a share of W's relative sagitta, scaled to E's
@@ -254,12 +255,12 @@ class MeshBuild:
         """
         self.interior_facing = np.zeros((0, 2), np.int64)
         self.interior_bend = np.zeros((0, 3))
+        self.interior_cap = np.zeros(0)
         if core_turn <= 0 or not self.wall_edges.size:
             return
         quarter = (1.0 - np.cos(np.pi / 4)) / (2.0 * np.sin(np.pi / 4))      # sagitta / chord of a 90 deg arc
         share = np.tan(np.radians(core_turn)) / 4.0 / quarter
-        c = self.faces
-        sides = np.stack([self.lookup(c[:, k], c[:, (k + 1) % 4]) for k in range(4)], axis=1)    # (nF, 4)
+        sides = np.stack([self.lookup(a, b) for a, b in face_sides(self.faces)], axis=1)    # (nF, 4)
         facing = sides[:, [2, 3, 0, 1]]
         ok = self.is_wall_edge[sides] & ~self.wall_v[self.edges[facing]].any(-1)
         pairs = np.unique(np.c_[facing[ok], sides[ok]], axis=0)                  # (E, W), each once
@@ -267,9 +268,12 @@ class MeshBuild:
         Gw = self.Ge[self.wall_slot[w]]
         w_sag = eval_curve(Gw, np.array([0.5]))[:, 0] - 0.5 * (Gw[:, 0] + Gw[:, -1])
         w_len = np.linalg.norm(Gw[:, -1] - Gw[:, 0], axis=1)
-        e_len = np.linalg.norm(self.points[self.edges[e, 1]] - self.points[self.edges[e, 0]], axis=1)
+        e_len = np.linalg.norm(self.V[self.edges[:, 1]] - self.V[self.edges[:, 0]], axis=1)   # interior: not projected
         self.interior_facing = pairs
-        self.interior_bend = share * w_sag * (e_len / np.maximum(w_len, 1e-300))[:, None]
+        self.interior_bend = share * w_sag * (e_len[e] / np.maximum(w_len, 1e-300))[:, None]
+        # a wall edge turning far more than a quarter circle (a junction's crease) must not fold
+        # the edge facing it: its ends turn by at most MAX_INTERIOR_TURN (SynthAorta: <= 30 deg)
+        self.interior_cap = e_len * np.tan(np.radians(MAX_INTERIOR_TURN)) / 4.0
 
     def with_facing(self, changed: np.ndarray) -> np.ndarray:
         """(nE,) bool: the edges of `changed` (nE,) bool and the interior edges facing one of
@@ -286,14 +290,12 @@ class MeshBuild:
         that the fallback straightened could cross it)."""
         sag = np.zeros((self.nE, 3))
         e, w = self.interior_facing.T
+        if not len(e):
+            return sag
         np.add.at(sag, e, self.interior_bend * a_edge[w][:, None])
-        # a wall edge turning far more than a quarter circle (a junction's crease) must not fold
-        # the edge facing it: its ends turn by at most MAX_INTERIOR_TURN (SynthAorta: <= 30 deg)
-        length = np.linalg.norm(self.V[self.edges[:, 1]] - self.V[self.edges[:, 0]], axis=1)
-        cap = length * np.tan(np.radians(MAX_INTERIOR_TURN)) / 4.0
         norm = np.linalg.norm(sag, axis=1)
-        over = norm > cap
-        sag[over] *= (cap[over] / norm[over])[:, None]
+        over = norm > self.interior_cap
+        sag[over] *= (self.interior_cap[over] / norm[over])[:, None]
         return sag
 
     def g_edge(self, a, b, src=None):

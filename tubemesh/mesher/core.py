@@ -164,18 +164,23 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
 
 def _straight_restart(b, core_turn):
     """The restart of a failed node optimisation, or None when there is no other start (core_turn
-    0): a callable(on) that refills the mesh from its first vertices with straight interior edges
-    (on: the paper's mesh, whose softened cases the bent one's then never add to) or bent again
-    (off: for the softening fallback, whose refills bend them as the first start did)."""
+    0): a callable(on). on: refill the mesh from its first vertices with straight interior edges
+    (the paper's mesh, whose softened cases the bent one's then never add to); off: bend them
+    again as the first start did (for the softening fallback's refills, which start from the
+    first start's nodes)."""
     if core_turn <= 0:
         return None
     vertices = b.points[:b.nv].copy()
+    bent = (b.interior_facing, b.interior_bend, b.interior_cap)
 
-    def refill(on: bool):
-        b.interior_curves(0.0 if on else core_turn)
-        b.points[:b.nv] = vertices
-        fill(b, b.a_edge0, np.ones(b.nF), False)
-    return refill
+    def restart(on: bool):
+        if on:
+            b.interior_curves(0.0)
+            b.points[:b.nv] = vertices
+            fill(b, b.a_edge0, np.ones(b.nF), False)
+        else:
+            b.interior_facing, b.interior_bend, b.interior_cap = bent
+    return restart
 
 
 def _valid_wall(b, mode, optimise, optimise_below, cells, block_id, qf, qi, full_curvature, restart=None):
