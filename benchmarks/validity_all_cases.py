@@ -33,7 +33,8 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from _common import parse_range  # noqa: E402
 
 
-def run_case(name, sk, ns, ps, stats, floor=None, plain=False, fallback=None, core_turn=None):
+def run_case(name, sk, ns, ps, stats, opts, plain=False):
+    """Mesh one skeleton at every (n, p) with the mesh_blocks options opts (dict); print a row."""
     from tubemesh.mesher import mesh_blocks
     from tubemesh.pipeline import local_surface_and_blocks
     from tubemesh.quality import INVALID, _grid_samples, element_quality
@@ -52,14 +53,7 @@ def run_case(name, sk, ns, ps, stats, floor=None, plain=False, fallback=None, co
             t = time.perf_counter()
             try:
                 rep = {}
-                opt = {} if floor is None else {"quality_floor": floor}
-                if plain:
-                    opt["optimise"] = False
-                if fallback is not None:
-                    opt["fallback"] = fallback
-                if core_turn is not None:
-                    opt["core_turn"] = core_turn
-                mesh = mesh_blocks(bs, surf, order=p, elements=n, report=rep, **opt)
+                mesh = mesh_blocks(bs, surf, order=p, elements=n, report=rep, **opts)
                 q = element_quality(mesh)
                 bad, sj = q.n_invalid, float(q.scaled_jacobian.min())
                 inv, unc, nel = q.n_certified_invalid, q.n_uncertain, q.n_elements
@@ -138,6 +132,10 @@ def main():
     ap.add_argument("--floor", type=float, default=None, help="mesh_blocks quality_floor (default: its default)")
     a = ap.parse_args()
     ns, ps = parse_range(a.n, [1, 2, 4]), parse_range(a.p, [2, 3, 4])
+    opts = {k: v for k, v in (("quality_floor", a.floor), ("fallback", a.fallback), ("core_turn", a.core_turn))
+            if v is not None}
+    if a.plain:
+        opts["optimise"] = False
     from tubemesh.vtkio.skeleton_io import read_skeleton
     header(ns, ps)
     if not a.no_aorta:
@@ -148,17 +146,17 @@ def main():
             k = int(Path(f).name.split("_")[1])
             if want and k not in want:
                 continue
-            run_case(Path(f).name[:9], read_skeleton(f), ns, ps, stats, a.floor, a.plain, a.fallback, a.core_turn)
+            run_case(Path(f).name[:9], read_skeleton(f), ns, ps, stats, opts, a.plain)
         totals("SynthAorta", stats, ns, ps)
     if not a.no_extra:
         stats = {}
         sys.path.insert(0, str(ROOT / "tests" / "core"))
         from blockcases import CASES as SYN
         for name in ("aorta_demo", "bifurcation_demo"):
-            run_case(name, read_skeleton(ROOT / "tubemesh" / "data" / f"{name}.csv"), ns, ps, stats, a.floor, a.plain,
-                     a.fallback, a.core_turn)
+            run_case(name, read_skeleton(ROOT / "tubemesh" / "data" / f"{name}.csv"), ns, ps, stats, opts,
+                     a.plain)
         for name, make in SYN.items():
-            run_case(name, make(), ns, ps, stats, a.floor, a.plain, a.fallback, a.core_turn)
+            run_case(name, make(), ns, ps, stats, opts, a.plain)
         totals("demo + synthetic", stats, ns, ps)
 
 
