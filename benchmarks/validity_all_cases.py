@@ -65,12 +65,15 @@ def run_case(name, sk, ns, ps, stats, opts, plain=False):
             dt = time.perf_counter() - t
             s = stats.setdefault((n, p), {"bad": 0, "cases_bad": 0, "sj": [], "el": 0, "t": 0.0, "fail": 0,
                                           "off": [], "fb": 0, "nb": 0, "mv": 0, "wn": 0, "inv": 0, "unc": 0,
-                                          "missed": 0, "opt_ok": 0, "opt_fail": 0, "p5": [], "med": [], "tt": []})
+                                          "missed": 0, "opt_ok": 0, "opt_fail": 0, "p5": [], "med": [], "tt": [],
+                                          "starts": {}})
             s["missed"] += missed
             # the node optimisation: certified everything with the wall on the surface, or the
             # softening fallback took over (if-needed)
             s["opt_ok"] += int(bad >= 0 and "optimise_rounds" in rep and "optimisation_failed" not in rep)
             s["opt_fail"] += int("optimisation_failed" in rep)
+            if "optimise_start" in rep:
+                s["starts"][rep["optimise_start"]] = s["starts"].get(rep["optimise_start"], 0) + 1
             if bad >= 0:
                 s["p5"].append(float(np.percentile(q.scaled_jacobian, 5)))
                 s["med"].append(float(np.median(q.scaled_jacobian)))
@@ -88,7 +91,9 @@ def run_case(name, sk, ns, ps, stats, opts, plain=False):
             s["sj"].append(sj)
             s["el"] += nel
             s["t"] += dt
-            tag = "s" if "optimisation_failed" in rep or rep.get("fallback_blocks") else " "
+            # s: softened; r: certified from a later start than the first (core.py's starts)
+            tag = "s" if "optimisation_failed" in rep or rep.get("fallback_blocks") else \
+                "r" if rep.get("optimise_restarts") else " "
             cols.append(f"{inv:4d}/{unc:<3d} {sj:6.3f}{tag}")
     print(f"{name:24s} {bs.n_blocks:4d} blk {tb:5.2f}s | " + " | ".join(cols), flush=True)
 
@@ -116,7 +121,8 @@ def totals(title, stats, ns, ps):
                 print(f"    optimisation: wall on the surface in {s['opt_ok']} meshes, softening fallback (if-needed) in "
                       f"{s['opt_fail']}; p5 of SJ: min {min(s['p5']):.3f} median {np.median(s['p5']):.3f}; median SJ: "
                       f"min {min(s['med']):.3f} median {np.median(s['med']):.3f}; seconds per mesh+quality: median "
-                      f"{np.median(s['tt']):.1f} max {max(s['tt']):.1f}")
+                      f"{np.median(s['tt']):.1f} max {max(s['tt']):.1f}; certified from the start "
+                      + ", ".join(f"{k} {v}" for k, v in sorted(s["starts"].items())))
 
 
 def main():

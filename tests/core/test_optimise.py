@@ -167,13 +167,29 @@ def _wall_and_cap_errors(mesh, surf, p):
     return float(f.max()), worst_cap
 
 
+@pytest.fixture
+def no_coarse_start(monkeypatch):
+    """mesh_blocks without its coarse start (the optimisation starts from the fill, as with one
+    element per block)."""
+    import tubemesh.mesher.core as core
+    monkeypatch.setattr(core, "coarse_block_grids", lambda *args, **kw: None)
+
+
+def _assert_on_the_surface(mesh, surf, bs, p):
+    f_err, cap_err = _wall_and_cap_errors(mesh, surf, p)
+    _, g = surf.value_and_gradient(mesh.points[:1000])
+    L = float(np.linalg.norm(np.ptp(np.asarray(bs.vertices), axis=0)))
+    assert f_err <= 10 * REL_TOL * L * np.median(np.linalg.norm(g, axis=1))
+    assert cap_err < 1e-9 * L
+
+
 @pytest.mark.parametrize("name, p", [("Y60", 3), ("side3", 2)])
 @pytest.mark.slow
-def test_optimisation_makes_junctions_valid_with_the_wall_on_the_surface(name, p):
-    """Y60 (p = 3) and a 3:1 side branch (p = 2), n = 2: the plain curved mesh folds at the
-    junction; the default mesh is certified valid everywhere, its wall interpolates the surface
-    at the projection tolerance, its caps stay planar, and elements away from the patches are
-    exactly the plain ones."""
+def test_optimisation_makes_junctions_valid_with_the_wall_on_the_surface(name, p, no_coarse_start):
+    """Y60 (p = 3) and a 3:1 side branch (p = 2), n = 2, started from the fill: the plain curved
+    mesh folds at the junction; the optimised mesh is certified valid everywhere, its wall
+    interpolates the surface at the projection tolerance, its caps stay planar, and elements
+    away from the patches are exactly the plain ones."""
     _, surf, bs = _case(name)
     raw = mesh_blocks(bs, surf, order=p, elements=2, optimise=False)
     q0 = element_quality(raw)
@@ -183,17 +199,30 @@ def test_optimisation_makes_junctions_valid_with_the_wall_on_the_surface(name, p
     q = element_quality(mesh)
     assert q.n_invalid == 0 and q.n_uncertain == 0
     assert q.scaled_jacobian.min() > 0.2 > q0.scaled_jacobian.min()
+    assert rep["optimise_start"] == "bent" and rep["optimise_restarts"] == 0
     assert rep["optimise_rounds"] >= 1 and 0 < rep["optimised_elements"] < 0.5 * mesh.n_cells
     assert rep["worst_element"]["scaled_jacobian"] == pytest.approx(q.scaled_jacobian.min(), abs=0.05)
-    f_err, cap_err = _wall_and_cap_errors(mesh, surf, p)
-    _, g = surf.value_and_gradient(mesh.points[:1000])
-    L = float(np.linalg.norm(np.ptp(np.asarray(bs.vertices), axis=0)))
-    assert f_err <= 10 * REL_TOL * L * np.median(np.linalg.norm(g, axis=1))
-    assert cap_err < 1e-9 * L
+    _assert_on_the_surface(mesh, surf, bs, p)
     moved = np.linalg.norm(mesh.points - raw.points, axis=1) > 0
     untouched = ~moved[mesh.cells].any(1)
     assert untouched.mean() > 0.5
     np.testing.assert_array_equal(mesh.points[mesh.cells[untouched]], raw.points[raw.cells[untouched]])
+
+
+@pytest.mark.parametrize("name, p", [("Y60", 3), ("side3", 2)])
+@pytest.mark.slow
+def test_the_coarse_start_gives_valid_junctions_with_the_wall_on_the_surface(name, p):
+    """The default at n = 2 starts from the optimised one-element-per-block mesh (coarse.py):
+    certified valid, the wall at the surface, caps planar, and here no fine round needed at all
+    (min SJ 0.506 for Y60, 0.572 for side3 when written; from the fill 0.503 / 0.569)."""
+    _, surf, bs = _case(name)
+    rep = {}
+    mesh = mesh_blocks(bs, surf, order=p, elements=2, report=rep).validate()
+    q = element_quality(mesh)
+    assert q.n_invalid == 0 and q.n_uncertain == 0
+    assert q.scaled_jacobian.min() > 0.45
+    assert rep["optimise_start"] == "coarse" and rep["optimise_restarts"] == 0
+    _assert_on_the_surface(mesh, surf, bs, p)
 
 
 @pytest.mark.slow
@@ -216,7 +245,7 @@ def test_a_junction_the_optimisation_cannot_fix_is_refused_naming_the_block(y60,
     assert element_quality(mesh).n_invalid == 0
 
 
-def test_a_quality_round_that_lowers_the_minimum_is_undone(y60, monkeypatch):
+def test_a_quality_round_that_lowers_the_minimum_is_undone(y60, monkeypatch, no_coarse_start):
     """Once every element is valid, further rounds only raise the worst scaled Jacobian: a round
     that lowers it (here: one that scrambles its patch) leaves the mesh of the round before."""
     _, surf, bs = y60
@@ -261,36 +290,48 @@ def test_boundary_constraints_kinds_and_cap_normals():
     np.testing.assert_allclose(np.abs(con.normal[caps, 2]), 1.0, atol=1e-9)
 
 
-def test_a_failed_start_restarts_from_straight_interior_edges(y60, monkeypatch):
-    """When the node optimisation cannot certify the mesh with bent interior edges (core_turn),
-    it starts again from the paper's straight ones: the result is the core_turn 0 mesh, so the
-    bend never adds a softened case; when that fails too, the fallback softens the bent mesh,
-    as fallback="always" does."""
+def test_a_failed_start_tries_the_next_coarse_then_bent_then_straight(y60, monkeypatch):
+    """The node optimisation's outcome at a hard port depends on its start, so mesh_blocks tries
+    them in turn: the coarse start (n > 1), the fill with bent interior edges (core_turn), the
+    paper's straight ones. A start that fails gives the next one exactly the mesh it would have
+    had first (the bent start: the mesh without the coarse start; the straight one: core_turn
+    0's), so no start adds a softened case; when all fail, the fallback softens the bent mesh as
+    fallback="always" does, and fallback="never" raises."""
     _, surf, bs = y60
     import tubemesh.mesher.core as core
-    real = core.optimise_rounds
-    calls = []
+    real, real_coarse = core.optimise_rounds, core.coarse_block_grids
 
-    def first_fails(*args, **kw):
-        calls.append(1)
-        if len(calls) == 1:
-            raise ValidityError("first start")
-        return real(*args, **kw)
-    monkeypatch.setattr(core, "optimise_rounds", first_fails)
-    rep = {}
-    mesh = mesh_blocks(bs, surf, order=3, elements=2, report=rep)
-    assert rep["optimise_restarts"] == 1 and "optimisation_failed" not in rep and len(calls) == 2
-    monkeypatch.setattr(core, "optimise_rounds", real)
-    straight = mesh_blocks(bs, surf, order=3, elements=2, core_turn=0.0)
-    np.testing.assert_array_equal(mesh.points, straight.points)
-    assert not np.array_equal(mesh.points, mesh_blocks(bs, surf, order=3, elements=2).points)
+    def mesh_failing(k, **kw):
+        calls = []
 
-    def always_fails(*args, **kw):
-        raise ValidityError("no start")
-    monkeypatch.setattr(core, "optimise_rounds", always_fails)
-    rep = {}
-    softened = mesh_blocks(bs, surf, order=3, elements=2, report=rep)
-    assert rep["optimisation_failed"] == "no start"
+        def fails_first_k(*args, **kwargs):
+            calls.append(1)
+            if len(calls) <= k:
+                raise ValidityError(f"start {len(calls)}")
+            return real(*args, **kwargs)
+        monkeypatch.setattr(core, "optimise_rounds", fails_first_k)
+        rep = {}
+        mesh = mesh_blocks(bs, surf, order=3, elements=2, report=rep, **kw)
+        monkeypatch.setattr(core, "optimise_rounds", real)
+        return mesh, rep
+
+    def without_coarse(**kw):
+        monkeypatch.setattr(core, "coarse_block_grids", lambda *a, **k: None)
+        mesh = mesh_blocks(bs, surf, order=3, elements=2, **kw)
+        monkeypatch.setattr(core, "coarse_block_grids", real_coarse)
+        return mesh
+
+    first, rep = mesh_failing(0)
+    assert rep["optimise_start"] == "coarse" and rep["optimise_restarts"] == 0
+    bent, rep = mesh_failing(1)
+    assert rep["optimise_start"] == "bent" and rep["optimise_restarts"] == 1 and "optimisation_failed" not in rep
+    np.testing.assert_array_equal(bent.points, without_coarse().points)
+    assert not np.array_equal(bent.points, first.points)
+    straight, rep = mesh_failing(2)
+    assert rep["optimise_start"] == "straight" and rep["optimise_restarts"] == 2
+    np.testing.assert_array_equal(straight.points, without_coarse(core_turn=0.0).points)
+    softened, rep = mesh_failing(3)
+    assert rep["optimisation_failed"] == "start 3"
     np.testing.assert_array_equal(softened.points, mesh_blocks(bs, surf, order=3, elements=2, fallback="always").points)
     with pytest.raises(ValidityError):
-        mesh_blocks(bs, surf, order=3, elements=2, fallback="never")
+        mesh_failing(3, fallback="never")

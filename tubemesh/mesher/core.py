@@ -25,7 +25,10 @@ Stages (paper Sec. 3.2-3.4), all vectorised over edges / faces / blocks:
              cap nodes in their plane; the patch grows and the samples get denser while any
              element stays not valid (PATCH_LAYERS, ROUND_SAMPLES; those elements then get a
              barrier on their Bernstein coefficients), and ValidityError names the block if one
-             still is (then it starts once more from straight interior edges, core_turn 0).
+             still is. The outcome at a hard port depends on the start, so starts are tried in
+             turn: with several elements per block the coarse start (coarse.py: the same blocks
+             with one element each, optimised, the fine nodes placed on them), then the fill
+             with bent interior edges, then with straight ones (core_turn 0).
              Once all are valid, up to QUALITY_ROUNDS rounds raise the worst scaled
              Jacobian, each kept only if the minimum rises. The typical case is a thin branch
              whose first blocks after a junction port span the crease where it meets the trunk: the curved wall edge dips
@@ -37,10 +40,12 @@ Stages (paper Sec. 3.2-3.4), all vectorised over edges / faces / blocks:
              max_wall_offset, moved_wall_nodes).
 
 Modules: build.py (MeshBuild: steps 1-3 and 7), fill.py (steps 4-6), projection.py (the
-projections of steps 3-5), rounds.py + optimise.py (step 8), softening.py (the fallback),
+projections of steps 3-5), rounds.py + optimise.py + coarse.py (step 8), softening.py (the fallback),
 errors.py; this module runs them (mesh_blocks).
 """
 from __future__ import annotations
+
+import time
 
 import numpy as np
 
@@ -48,8 +53,10 @@ from ..hexmesh import HexMesh
 from ..options import CORE_TURN, FALLBACK_MODES, OPTIMISE_BELOW, QUALITY_FLOOR, WALL_NODES, MeshOptions
 from ..surface import project_in_plane
 from .build import MeshBuild
+from .coarse import coarse_block_grids, start_from_coarse
 from .errors import MeshingError, ValidityError, block_name
 from .fill import fill
+from .numbering import parse_elements
 from .projection import REL_TOL, project_along_rays
 from .rounds import optimise_rounds
 from .softening import soften
@@ -78,7 +85,8 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
     optimise: (default) where curved elements are not certified valid (Bernstein bounds of det J)
         or their scaled Jacobian is below optimise_below, the nodes of a patch around them move
         (tubemesh.mesher.optimise: interior nodes freely, wall nodes on the surface, cap nodes in
-        their plane) until every element is certified valid; MeshingError naming the block if
+        their plane) until every element is certified valid, from the coarse start first when a
+        block has several elements (module docstring, step 8); MeshingError naming the block if
         that fails. The whole wall stays on the surface.
     optimise_below: scaled Jacobian below which an element seeds an optimisation patch
         (OPTIMISE_BELOW).
@@ -100,9 +108,9 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
         the geometric error of it); "equispaced": the nodes themselves are projected. Same mesh
         for order <= 2. See WALL_NODES.
     report: optional dict, filled with optimise_rounds, optimised_elements (in the patches),
-        optimise_moved_nodes, optimise_max_move (length), optimise_iterations, optimise_restarts
-        (1: the first start failed and the second, with straight interior edges, certified every
-        element) and worst_element
+        optimise_moved_nodes, optimise_max_move (length), optimise_iterations, optimise_start (the start
+        that certified every element: "coarse", "bent" or "straight"), optimise_restarts (the
+        starts that failed before it) and worst_element
         (element, scaled_jacobian, block, skeleton_point) when optimising, optimisation_failed
         (the reason) when "if-needed" took over; fallback_blocks (count; fallback_block_ids: their ids),
         fallback_rounds, straight_edges (wall edges left straight because a node could not be
@@ -129,18 +137,26 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
     G = max(p, 4) if geometry_order is None else int(geometry_order)
     if G < 1:
         raise ValueError(f"geometry order {geometry_order} must be >= 1")
-    b = MeshBuild(blocks, surface, p, elements, grading, grading_kind, G,
-                  lobatto=wall_nodes == "gauss-lobatto" and p >= 3, soft_ok=mode != "never",
-                  progress=progress, timings=timings)
-    b.counts()
-    b.numbering()
-    b.wall_geometry()
-    b.interior_curves(float(core_turn))
-    fill(b, b.a_edge0, np.ones(b.nF), True)
-    full_curvature = b.points.copy() if mode != "never" else None
+    lobatto = wall_nodes == "gauss-lobatto" and p >= 3
+    b = _filled(MeshBuild(blocks, surface, p, elements, grading, grading_kind, G, lobatto=lobatto,
+                          soft_ok=mode != "never", progress=progress, timings=timings), float(core_turn))
+    full_curvature = b.points.copy()
     cells, block_id, qf, qi = b.cells_and_boundary()
-    restart = _straight_restart(b, float(core_turn)) if optimise and mode != "always" else None
-    info, soft = _valid_wall(b, mode, optimise, optimise_below, cells, block_id, qf, qi, full_curvature, restart)
+    starts, restart = [], None
+    if optimise and mode != "always":
+        if max(parse_elements(elements)) > 1:
+            starts.append(("coarse", _coarse_start(b, cells, qf, qi, optimise_below, float(core_turn))))
+
+        def first_fill():
+            b.points[:] = full_curvature
+            return True
+        starts.append(("bent" if core_turn > 0 else "straight", first_fill))
+        if core_turn > 0:
+            restart = _straight_restart(b)
+            starts.append(("straight", restart))
+    info, soft = _valid_wall(b, mode, optimise, optimise_below, cells, block_id, qf, qi, full_curvature, starts)
+    if soft and restart is not None:
+        restart(False)            # the first fill's interior edges, for the fallback's refills
     info.update({"fallback_blocks": 0, "fallback_rounds": 0, "straight_edges": 0, "min_wall_share": 1.0,
                  "max_wall_offset": 0.0, "mean_wall_offset": 0.0, "moved_wall_nodes": 0, "wall_nodes": 0})
     # per block, the smallest share of wall curvature the fallback left on its edges and faces
@@ -162,56 +178,87 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
     return mesh
 
 
-def _straight_restart(b, core_turn):
-    """The restart of a failed node optimisation, or None when there is no other start (core_turn
-    0): a callable(on). on: refill the mesh from its first vertices with straight interior edges
-    (the paper's mesh, whose softened cases the bent one's then never add to); off: bend them
-    again as the first start did (for the softening fallback's refills, which start from the
-    first start's nodes)."""
-    if core_turn <= 0:
-        return None
+def _filled(b, core_turn):
+    """MeshBuild b through its node-placing steps (counts, numbering, wall geometry, interior
+    curves, fill)."""
+    b.counts()
+    b.numbering()
+    b.wall_geometry()
+    b.interior_curves(core_turn)
+    fill(b, b.a_edge0, np.ones(b.nF), True)
+    return b
+
+
+def _coarse_start(b, cells, qf, qi, optimise_below, core_turn):
+    """The coarse start (coarse.py) of a mesh with several elements per block: a callable that
+    optimises the same blocks with one element each, places b's nodes on them and returns
+    False when that is no start (the coarse optimisation or the wall's projection failed)."""
+    def start():
+        t = time.perf_counter()
+        try:
+            b1 = _filled(MeshBuild(b.bs, b.surface, b.p, 1, 0.0, "quadratic", b.G, lobatto=b.lobatto,
+                                   soft_ok=False, progress=None, timings=None), core_turn)
+        except MeshingError:
+            return False
+        cells1, block1, qf1, qi1 = b1.cells_and_boundary()
+        coarse = coarse_block_grids(b1, cells1, qf1, qi1, optimise_below, block1)
+        ok = coarse is not None and start_from_coarse(b, cells, qf, qi, coarse)
+        b.T["coarse"] = b.T.get("coarse", 0.0) + time.perf_counter() - t
+        return ok
+    return start
+
+
+def _straight_restart(b):
+    """The start from straight interior edges (the paper's mesh, whose softened cases the bent
+    one's then never add to): a callable(on). on: refill the mesh from its first vertices with
+    straight interior edges; off: bend them again as the first fill did (for the softening
+    fallback's refills, which start from the first fill's nodes)."""
     vertices = b.points[:b.nv].copy()
     bent = (b.interior_facing, b.interior_bend, b.interior_cap)
 
-    def restart(on: bool):
+    def restart(on: bool = True):
         if on:
             b.interior_curves(0.0)
             b.points[:b.nv] = vertices
             fill(b, b.a_edge0, np.ones(b.nF), False)
-        else:
-            b.interior_facing, b.interior_bend, b.interior_cap = bent
+            return True
+        b.interior_facing, b.interior_bend, b.interior_cap = bent
     return restart
 
 
-def _valid_wall(b, mode, optimise, optimise_below, cells, block_id, qf, qi, full_curvature, restart=None):
+def _valid_wall(b, mode, optimise, optimise_below, cells, block_id, qf, qi, full_curvature, starts):
     """The node optimisation (unless mode is "always"), and whether the softening fallback
-    follows: returns (report entries, soften?). When the optimisation fails it starts again once
-    from the mesh that `restart(True)` refills (straight interior edges): its outcome at a hard
-    port depends on the start, and this one is the mesh of core_turn 0 (report: optimise_restarts). "if-needed": when both fail, the whole mesh goes
-    the softening way from the full-curvature nodes (a mesh, not a refusal; the report and the
-    CLI say so); "never": the ValidityError propagates."""
+    follows: returns (report entries, soften?). starts: (name, prepare) in order, prepare() puts
+    b.points at that start (False: no start there): the coarse start (coarse.py) for several
+    elements per block, the fill with bent interior edges (core_turn), straight ones (the core_turn
+    0 mesh). The outcome at a hard port depends on the start, so each is tried until one
+    certifies every element (report: optimise_start, optimise_restarts = the starts that failed).
+    "if-needed": when all fail, the whole mesh goes the softening way from the full-curvature
+    nodes (a mesh, not a refusal; the report and the CLI say so); "never": the ValidityError of
+    the last start propagates."""
     if mode == "always" or not optimise or not b.nb:
         return {}, mode == "always"
     # wall edges left straight (only possible when the fallback may follow) keep the wall off
     # the surface whatever the optimisation does: the softening way from the start
     straight = np.flatnonzero(b.a_edge0 < 1)
+    failed = None
     if straight.size:
         failed = (f"{straight.size} wall edge(s) could not be placed on the surface; the first in "
                   f"{block_name(b.bs, int(b.edge_owner[straight[0]]))}")
-    else:
-        for k in range(1 if restart is None else 2):
-            if k:
-                restart(True)
-            try:
-                info = optimise_rounds(b.points, cells, b.p, qf, qi, b.surface, b.tol, b.lobatto, optimise_below,
-                                       b.bs, block_id, b.progress)
-                info["optimise_restarts"] = k
-                return info, False
-            except ValidityError as exc:
-                if mode == "never" and (k or restart is None):
-                    raise
-                failed = str(exc)
-        if restart is not None:
-            restart(False)            # the first start's interior edges, for the fallback's refills
+        starts = []
+    tried = 0
+    for name, prepare in starts:
+        if not prepare():
+            continue
+        try:
+            info = optimise_rounds(b.points, cells, b.p, qf, qi, b.surface, b.tol, b.lobatto, optimise_below,
+                                   b.bs, block_id, b.progress)
+            info.update(optimise_start=name, optimise_restarts=tried)
+            return info, False
+        except ValidityError as exc:
+            tried += 1
+            if mode == "never" and name == starts[-1][0]:
+                raise
+            failed = str(exc)
     b.points[:] = full_curvature
     return {"optimisation_failed": failed}, True

@@ -141,9 +141,7 @@ def _face_nodes(b, a_edge, a_face, Gfb, first):
             continue
         sel = np.flatnonzero(finv == g)
         c = faces[sel]
-        au = 0.5 * (b.oriented_param(c[:, 0], c[:, 1], Nu) + b.oriented_param(c[:, 3], c[:, 2], Nu))
-        av = 0.5 * (b.oriented_param(c[:, 0], c[:, 3], Nv) + b.oriented_param(c[:, 1], c[:, 2], Nv))
-        ids = face_grid_ids(b.num, b.lookup, b.edges, faces, sel)
+        au, av, ids = _face_grid(b, sel, Nu, Nv)
         w = b.wall_pos[sel] >= 0
         if (~w).any():
             X = tfi_fill(points[ids[~w]], [au[~w], av[~w]])
@@ -160,6 +158,15 @@ def _face_nodes(b, a_edge, a_face, Gfb, first):
         if soft.any():
             X[soft] = eval_patch(Gfb[b.wall_pos[fw[soft]]], au[w][soft, 1:-1], av[w][soft, 1:-1])
         points[ids[w, 1:-1, 1:-1]] = X
+
+
+def _face_grid(b, sel, Nu, Nv):
+    """Blending parameters au (k, Nu), av (k, Nv) (the mean of each pair of opposite sides' node
+    parameters) and node ids (k, Nu, Nv) of the faces sel (k,) of one grid shape."""
+    c = b.faces[sel]
+    au = 0.5 * (b.oriented_param(c[:, 0], c[:, 1], Nu) + b.oriented_param(c[:, 3], c[:, 2], Nu))
+    av = 0.5 * (b.oriented_param(c[:, 0], c[:, 3], Nv) + b.oriented_param(c[:, 1], c[:, 2], Nv))
+    return au, av, face_grid_ids(b.num, b.lookup, b.edges, b.faces, sel)
 
 
 def _wall_face_nodes(b, fw, ids, au, av, h):
@@ -188,23 +195,47 @@ def _wall_face_nodes(b, fw, ids, au, av, h):
     return X
 
 
-def _volume_nodes(b, only):
-    """Step 6: block interiors from the hex transfinite map of their 6 face grids (eq. 13)."""
+def block_alphas(b, blocks, shape):
+    """Blending parameters of the hex transfinite map of blocks (k,) with node grid shape
+    (N0, N1, N2): per axis a (k, N_a) array, the mean node parameters of the axis's 4 edges."""
+    blk = b.bs.blocks[blocks]
+    alphas = []
+    for ax, Na in enumerate(shape):
+        acc = np.zeros((len(blocks), Na))
+        for k in AXIS_EDGES[ax]:
+            acc += b.oriented_param(blk[:, EDGES[k, 0]], blk[:, EDGES[k, 1]], Na)
+        alphas.append(acc / 4.0)
+    return alphas
+
+
+def _volume_nodes(b, only, X=None):
+    """Step 6: block interiors from the hex transfinite map of their 6 face grids (eq. 13), in
+    X (default b.points)."""
+    X = b.points if X is None else X
     for grp in b.num.groups:
         if min(grp.shape) < 3:
             continue
         gsel = np.arange(len(grp.blocks)) if only is None else np.flatnonzero(only[grp.blocks])
         if gsel.size == 0:
             continue
-        bg = grp.blocks[gsel]
         gids = grp.ids[gsel]
-        blk = b.bs.blocks[bg]
-        alphas = []
-        for ax, Na in enumerate(grp.shape):
-            acc = np.zeros((len(bg), Na))
-            for k in AXIS_EDGES[ax]:
-                acc += b.oriented_param(blk[:, EDGES[k, 0]], blk[:, EDGES[k, 1]], Na)
-            alphas.append(acc / 4.0)
-        X = tfi_fill(b.points[gids], alphas)
-        b.points[gids[:, 1:-1, 1:-1, 1:-1]] = X[:, 1:-1, 1:-1, 1:-1]
+        X[gids[:, 1:-1, 1:-1, 1:-1]] = tfi_fill(X[gids], block_alphas(b, grp.blocks[gsel], grp.shape))[:, 1:-1, 1:-1, 1:-1]
+
+
+def spread_into_blocks(b, D):
+    """Spread values given on the wall nodes into the mesh by the fill's own transfinite maps (in
+    place): D (N, 3), e.g. the displacement of the wall nodes; the inner nodes of every face
+    that is not a wall face, then of every block interior, get the maps of their boundary rows
+    (non-wall edges keep theirs: zero for a displacement of the wall alone). Returns D."""
+    fshape, finv = np.unique(b.num.face_N, axis=0, return_inverse=True)
+    finv = finv.reshape(-1)
+    for g, (Nu, Nv) in enumerate(fshape):
+        sel = np.flatnonzero(finv == g)
+        sel = sel[b.wall_pos[sel] < 0]
+        if Nu < 3 or Nv < 3 or not sel.size:
+            continue
+        au, av, ids = _face_grid(b, sel, Nu, Nv)
+        D[ids[:, 1:-1, 1:-1]] = tfi_fill(D[ids], [au, av])[:, 1:-1, 1:-1]
+    _volume_nodes(b, None, D)
+    return D
 

@@ -429,17 +429,24 @@ def _frame_with_normal(n: np.ndarray) -> np.ndarray:
 def _restore(problem, Y, surface, tol):
     """Project the moving wall nodes back onto the surface (rim nodes within their cap plane).
     Returns the positions and (m,) bool: nodes that reached it."""
-    ok = np.ones(len(problem.move), bool)
-    wall = problem.kind == WALL
+    return put_on_surface(Y, problem.move, problem.kind, problem.normal, problem.h, surface, tol)
+
+
+def put_on_surface(Y, ids, kind, normal, h, surface, tol):
+    """Project the nodes ids (m,) of Y (N, 3) of kind WALL onto the surface and those of kind
+    RIM onto it within their cap plane (normal (m, 3), steps up to h (m,)); other kinds stay.
+    Y is changed in place; returns Y and (m,) bool: nodes that reached the surface."""
+    ok = np.ones(len(ids), bool)
+    wall = kind == WALL
     if wall.any():
-        idx = problem.move[wall]
+        idx = ids[wall]
         pr = surface.project_to_surface(Y[idx], tol=tol, max_iter=40, strict=False)
         Y[idx] = pr.points
         ok[wall] = pr.converged
-    rim = problem.kind == RIM
+    rim = kind == RIM
     if rim.any():
-        idx = problem.move[rim]
-        x, good, _ = project_in_plane(surface, Y[idx], problem.normal[rim], tol, max_step=problem.h[rim])
+        idx = ids[rim]
+        x, good, _ = project_in_plane(surface, Y[idx], normal[rim], tol, max_step=h[rim])
         Y[idx] = x
         ok[rim] = good
     return Y, ok
