@@ -3,7 +3,7 @@ import numpy as np
 
 from tubemesh.lagrange import equispaced_nodes
 from tubemesh.mesher.build import MeshBuild
-from tubemesh.mesher.coarse import evaluate_block_grids
+from tubemesh.mesher.coarse import coarse_elements, evaluate_block_grids
 from tubemesh.mesher.core import _filled
 from tubemesh.mesher.fill import spread_into_blocks
 
@@ -16,24 +16,33 @@ def _poly(u, v, w):
 
 
 def test_fine_nodes_lie_on_the_coarse_element_polynomial():
-    """Without grading the fine nodes are the coarse element's own polynomial at their
-    parameters (exactly, for a map of the element's degree); with graded coarse parameters a
-    fine node at a coarse node's parameter is that node."""
+    """Without grading the fine nodes are the coarse elements' own polynomial at their
+    parameters (exactly, for a map of the elements' degree, with one or two coarse elements per
+    block axis); with graded coarse parameters a fine node at a coarse node's parameter is that
+    node."""
     p = 3
+    f = np.linspace(0.0, 1.0, 13)
+    Fu, Fv, Fw = np.meshgrid(f, f, f, indexing="ij")
+    for n in (1, 2):
+        t = np.linspace(0.0, 1.0, n * p + 1)
+        U, V, W = np.meshgrid(t, t, t, indexing="ij")
+        grids = np.stack([_poly(U, V, W), 2.0 * _poly(U, V, W)])           # two blocks
+        params = [np.tile(t, (2, 1))] * 3
+        X = evaluate_block_grids(grids, params, [np.tile(f, (2, 1))] * 3, p)
+        np.testing.assert_allclose(X[0], _poly(Fu, Fv, Fw), atol=1e-12)
+        np.testing.assert_allclose(X[1], 2.0 * _poly(Fu, Fv, Fw), atol=1e-12)
     t = equispaced_nodes(p)
     U, V, W = np.meshgrid(t, t, t, indexing="ij")
-    grids = np.stack([_poly(U, V, W), 2.0 * _poly(U, V, W)])           # two blocks
-    params = np.broadcast_to(t, (2, 3, p + 1)).copy()
-    f = np.linspace(0.0, 1.0, 7)
-    alphas = [np.tile(f, (2, 1))] * 3
-    X = evaluate_block_grids(grids, params, alphas)
-    Fu, Fv, Fw = np.meshgrid(f, f, f, indexing="ij")
-    np.testing.assert_allclose(X[0], _poly(Fu, Fv, Fw), atol=1e-12)
-    np.testing.assert_allclose(X[1], 2.0 * _poly(Fu, Fv, Fw), atol=1e-12)
-    graded = np.array([0.0, 0.15, 0.45, 1.0])
-    params[:, 0] = graded
-    X = evaluate_block_grids(grids, params, [np.tile(graded, (2, 1)), np.tile(t, (2, 1)), np.tile(t, (2, 1))])
+    grids = _poly(U, V, W)[None]
+    graded = np.array([[0.0, 0.15, 0.45, 1.0]])
+    X = evaluate_block_grids(grids, [graded, t[None], t[None]], [graded, t[None], t[None]], p)
     np.testing.assert_allclose(X, grids, atol=1e-12)
+
+
+def test_coarse_levels_halve_the_elements_down_to_one():
+    assert coarse_elements(1) is None and coarse_elements((1, 1, 1)) is None
+    assert coarse_elements(2) == (1, 1, 1) and coarse_elements(3) == (1, 1, 1)
+    assert coarse_elements(4) == (2, 2, 2) and coarse_elements((1, 6, 2)) == (1, 3, 1)
 
 
 def test_a_wall_displacement_spreads_into_the_blocks_by_the_transfinite_maps():

@@ -172,7 +172,7 @@ def no_coarse_start(monkeypatch):
     """mesh_blocks without its coarse start (the optimisation starts from the fill, as with one
     element per block)."""
     import tubemesh.mesher.core as core
-    monkeypatch.setattr(core, "coarse_block_grids", lambda *args, **kw: None)
+    monkeypatch.setattr(core, "_optimised_level", lambda *args, **kw: None)
 
 
 def _assert_on_the_surface(mesh, surf, bs, p):
@@ -299,7 +299,7 @@ def test_a_failed_start_tries_the_next_coarse_then_bent_then_straight(y60, monke
     fallback="always" does, and fallback="never" raises."""
     _, surf, bs = y60
     import tubemesh.mesher.core as core
-    real, real_coarse = core.optimise_rounds, core.coarse_block_grids
+    real, real_coarse = core.optimise_rounds, core._optimised_level
 
     def mesh_failing(k, **kw):
         calls = []
@@ -316,9 +316,9 @@ def test_a_failed_start_tries_the_next_coarse_then_bent_then_straight(y60, monke
         return mesh, rep
 
     def without_coarse(**kw):
-        monkeypatch.setattr(core, "coarse_block_grids", lambda *a, **k: None)
+        monkeypatch.setattr(core, "_optimised_level", lambda *a, **k: None)
         mesh = mesh_blocks(bs, surf, order=3, elements=2, **kw)
-        monkeypatch.setattr(core, "coarse_block_grids", real_coarse)
+        monkeypatch.setattr(core, "_optimised_level", real_coarse)
         return mesh
 
     first, rep = mesh_failing(0)

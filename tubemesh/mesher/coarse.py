@@ -7,8 +7,9 @@ p = 3: 18 of 50 cases below scaled Jacobian 0.2, four not certified at all). The
 with one element each optimise well (n = 1, p = 3: 0.27-0.63 on those cases), because every
 node of a block moves at once. So the fine mesh starts from the optimised coarse one:
 
-1. the one-element-per-block mesh of the same order, optimised (the caller builds it);
-2. every fine node placed on its block's coarse element, at its own blending parameters
+1. the mesh of the same blocks and order with half the elements per block edge (coarse_elements:
+   down to one), itself started this way, optimised (the caller builds it: core.py);
+2. every fine node placed on its block's coarse elements, at its own blending parameters
    (evaluate_block_grids): the fine mesh is then the coarse geometry exactly, with the coarse
    scaled Jacobians (a sub-element's Jacobian is the parent's times a diagonal scaling);
 3. the fine wall put back on the surface at its interpolation points (the coarse wall meets it
@@ -25,6 +26,7 @@ import numpy as np
 from ..lagrange import equispaced_nodes, lagrange_basis
 from .errors import ValidityError
 from .fill import block_alphas, spread_into_blocks
+from .numbering import parse_elements
 from .optimise import (
     MOVE_BOX,
     RIM,
@@ -38,55 +40,77 @@ from .optimise import (
 from .rounds import optimise_rounds
 
 
-def coarse_block_grids(b1, cells, qf, qi, optimise_below, block_id):
-    """Optimise the one-element-per-block MeshBuild b1 (its cells, tagged boundary quads qf /
-    qi and block ids from cells_and_boundary) and return its blocks' node grids (nb, p+1, p+1,
-    p+1, 3) and node parameters (nb, 3, p+1) per block axis; None when the optimisation cannot
-    certify every element (the fine mesh then starts as it would without it)."""
+def coarse_elements(elements):
+    """Elements per block edge of the coarse level of a mesh with `elements` (int or (radial,
+    circumferential, axial)): half of each, at least one; None when every count is already 1."""
+    n = parse_elements(elements)
+    return None if max(n) == 1 else tuple(max(1, e // 2) for e in n)
+
+
+def optimised_level(b, cells, qf, qi, optimise_below, block_id):
+    """Optimise the MeshBuild b (its cells, tagged boundary quads qf / qi and block ids from
+    cells_and_boundary) and return its node grids for a finer level: a list of (blocks (k,),
+    grids (k, N0, N1, N2, 3), parameters: 3 arrays (k, N_a), each block axis's node parameters)
+    per block group; None when the optimisation cannot certify every element (the finer mesh
+    then starts as it would without it)."""
     try:
-        optimise_rounds(b1.points, cells, b1.p, qf, qi, b1.surface, b1.tol, b1.lobatto, optimise_below,
-                        b1.bs, block_id, None)
+        optimise_rounds(b.points, cells, b.p, qf, qi, b.surface, b.tol, b.lobatto, optimise_below,
+                        b.bs, block_id, None)
     except ValidityError:
         return None
-    q = b1.p + 1
-    grids = np.empty((b1.nb, q, q, q, 3))
-    params = np.empty((b1.nb, 3, q))
-    for grp in b1.num.groups:
-        grids[grp.blocks] = b1.points[grp.ids]
-        params[grp.blocks] = np.stack(block_alphas(b1, grp.blocks, grp.shape), axis=1)
-    return grids, params
+    return [(grp.blocks, b.points[grp.ids], block_alphas(b, grp.blocks, grp.shape)) for grp in b.num.groups]
 
 
-def evaluate_block_grids(grids, params, alphas):
-    """Positions of a block's fine nodes on its coarse element.
+def axis_weights(params, alphas, p):
+    """(k, Na, Nc) interpolation weights along one block axis: the values at the fine parameters
+    alphas (k, Na) of the order-p Lagrange basis of the coarse element (of Nc = n p + 1 nodes
+    with node parameters params (k, Nc), increasing) that holds each. A fine parameter is mapped
+    to the element's reference coordinate by the piecewise linear inverse of its node
+    parameters (exact without grading)."""
+    k, Nc = params.shape
+    n = (Nc - 1) // p
+    ends = params[:, ::p]                                              # (k, n + 1) element ends
+    e = np.clip((ends[:, None, 1:-1] <= alphas[:, :, None]).sum(-1), 0, n - 1)   # (k, Na)
+    local = np.take_along_axis(params[:, None, :], (e * p)[..., None] + np.arange(p + 1), 2)  # (k, Na, p+1)
+    seg = np.clip((local[..., 1:-1] <= alphas[..., None]).sum(-1), 0, p - 1)
+    c0 = np.take_along_axis(local, seg[..., None], 2)[..., 0]
+    c1 = np.take_along_axis(local, seg[..., None] + 1, 2)[..., 0]
+    xi = (seg + (alphas - c0) / np.maximum(c1 - c0, 1e-300)) / p
+    W = np.zeros((k, alphas.shape[1], Nc))
+    np.put_along_axis(W, (e * p)[..., None] + np.arange(p + 1),
+                      lagrange_basis(equispaced_nodes(p), xi.ravel()).reshape(xi.shape + (p + 1,)), 2)
+    return W
 
-    grids: (k, p+1, p+1, p+1, 3) the coarse elements' equispaced nodes in block axis order;
-    params: (k, 3, p+1) their node parameters per axis (the blending parameters of the coarse
-    fill, k/p without grading); alphas: 3 arrays (k, N_a), the fine nodes' parameters per axis.
-    A fine parameter is mapped to the coarse element's reference coordinate by the piecewise
-    linear inverse of its node parameters (exact without grading). Returns (k, N0, N1, N2, 3)."""
-    p = grids.shape[1] - 1
-    xi_nodes = equispaced_nodes(p)
-    L = []
-    for ax, al in enumerate(alphas):
-        c = params[:, ax]                                                # (k, p+1) increasing
-        seg = np.clip((c[:, None, :] <= al[:, :, None]).sum(-1) - 1, 0, p - 1)     # (k, Na)
-        c0 = np.take_along_axis(c, seg, 1)
-        c1 = np.take_along_axis(c, seg + 1, 1)
-        xi = (seg + (al - c0) / np.maximum(c1 - c0, 1e-300)) / p
-        L.append(lagrange_basis(xi_nodes, xi.ravel()).reshape(al.shape + (p + 1,)))
-    return np.einsum("gia,gjb,gkc,gabcx->gijkx", L[0], L[1], L[2], grids, optimize=True)
+
+def evaluate_block_grids(grids, params, alphas, p):
+    """Positions of blocks' fine nodes on their coarse elements.
+
+    grids: (k, Nc0, Nc1, Nc2, 3) the coarse blocks' node grids (order-p elements, equispaced
+    nodes, block axis order); params: 3 arrays (k, Nc_a), their node parameters per axis (the
+    blending parameters of the coarse fill); alphas: 3 arrays (k, N_a), the fine nodes'
+    parameters per axis. Returns (k, N0, N1, N2, 3)."""
+    W = [axis_weights(c, a, p) for c, a in zip(params, alphas)]
+    return np.einsum("gia,gjb,gkc,gabcx->gijkx", W[0], W[1], W[2], grids, optimize=True)
 
 
 def start_from_coarse(b, cells, qf, qi, coarse) -> bool:
-    """Place every node of the fine MeshBuild b on its block's optimised coarse element
-    (coarse: from coarse_block_grids), put the wall back on the surface and spread that
-    correction into the blocks (module docstring). b.points is changed in place. Returns False
-    when a wall node could not be put on the surface (b.points is then not a start)."""
-    grids, params = coarse
+    """Place every node of the fine MeshBuild b on its block's optimised coarse elements
+    (coarse: from optimised_level), put the wall back on the surface and spread that correction
+    into the blocks (module docstring). b.points is changed in place. Returns False when a wall
+    node could not be put on the surface (b.points is then not a start)."""
+    level = np.full(b.nb, -1)
+    row = np.zeros(b.nb, np.int64)
+    for j, (blocks, _, _) in enumerate(coarse):
+        level[blocks] = j
+        row[blocks] = np.arange(len(blocks))
     for grp in b.num.groups:
-        b.points[grp.ids] = evaluate_block_grids(grids[grp.blocks], params[grp.blocks],
-                                                 block_alphas(b, grp.blocks, grp.shape))
+        alphas = block_alphas(b, grp.blocks, grp.shape)
+        for j, (_, grids, params) in enumerate(coarse):
+            on = np.flatnonzero(level[grp.blocks] == j)
+            if on.size:
+                r = row[grp.blocks[on]]
+                b.points[grp.ids[on]] = evaluate_block_grids(grids[r], [c[r] for c in params],
+                                                             [a[on] for a in alphas], b.p)
     con = boundary_constraints(len(b.points), qf, qi, b.points)
     ids = np.flatnonzero(np.isin(con.kind, (WALL, RIM)))
     Y = to_interpolation_nodes(b.points, cells, b.p, b.lobatto)

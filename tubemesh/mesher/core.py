@@ -53,10 +53,9 @@ from ..hexmesh import HexMesh
 from ..options import CORE_TURN, FALLBACK_MODES, OPTIMISE_BELOW, QUALITY_FLOOR, WALL_NODES, MeshOptions
 from ..surface import project_in_plane
 from .build import MeshBuild
-from .coarse import coarse_block_grids, start_from_coarse
+from .coarse import coarse_elements, optimised_level, start_from_coarse
 from .errors import MeshingError, ValidityError, block_name
 from .fill import fill
-from .numbering import parse_elements
 from .projection import REL_TOL, project_along_rays
 from .rounds import optimise_rounds
 from .softening import soften
@@ -144,7 +143,7 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
     cells, block_id, qf, qi = b.cells_and_boundary()
     starts, restart = [], None
     if optimise and mode != "always":
-        if max(parse_elements(elements)) > 1:
+        if coarse_elements(elements) is not None:
             starts.append(("coarse", _coarse_start(b, cells, qf, qi, optimise_below, float(core_turn))))
 
         def first_fill():
@@ -191,21 +190,34 @@ def _filled(b, core_turn):
 
 def _coarse_start(b, cells, qf, qi, optimise_below, core_turn):
     """The coarse start (coarse.py) of a mesh with several elements per block: a callable that
-    optimises the same blocks with one element each, places b's nodes on them and returns
-    False when that is no start (the coarse optimisation or the wall's projection failed)."""
+    optimises the same blocks with half the elements (recursively started the same way), places
+    b's nodes on them and returns False when that is no start (an optimisation or the wall's
+    projection failed)."""
     def start():
         t = time.perf_counter()
-        try:
-            b1 = _filled(MeshBuild(b.bs, b.surface, b.p, 1, 0.0, "quadratic", b.G, lobatto=b.lobatto,
-                                   soft_ok=False, progress=None, timings=None), core_turn)
-        except MeshingError:
-            return False
-        cells1, block1, qf1, qi1 = b1.cells_and_boundary()
-        coarse = coarse_block_grids(b1, cells1, qf1, qi1, optimise_below, block1)
+        coarse = _optimised_level(b, coarse_elements(b.elements), optimise_below, core_turn)
         ok = coarse is not None and start_from_coarse(b, cells, qf, qi, coarse)
         b.T["coarse"] = b.T.get("coarse", 0.0) + time.perf_counter() - t
         return ok
     return start
+
+
+def _optimised_level(b, elements, optimise_below, core_turn):
+    """The optimised mesh of b's blocks with `elements` per block edge (no grading), started from
+    its own coarse level when it has one: coarse.optimised_level's grids, or None."""
+    try:
+        c = _filled(MeshBuild(b.bs, b.surface, b.p, elements, 0.0, "quadratic", b.G, lobatto=b.lobatto,
+                              soft_ok=False, progress=None, timings=None), core_turn)
+    except MeshingError:
+        return None
+    cells, block_id, qf, qi = c.cells_and_boundary()
+    coarser = coarse_elements(elements)
+    if coarser is not None:
+        plain = c.points.copy()
+        sub = _optimised_level(b, coarser, optimise_below, core_turn)
+        if sub is None or not start_from_coarse(c, cells, qf, qi, sub):
+            c.points[:] = plain
+    return optimised_level(c, cells, qf, qi, optimise_below, block_id)
 
 
 def _straight_restart(b):
