@@ -28,12 +28,16 @@ from .errors import ValidityError
 from .fill import block_alphas, spread_into_blocks
 from .numbering import parse_elements
 from .optimise import (
+    FIXED,
     MOVE_BOX,
     RIM,
     WALL,
+    NodeConstraints,
     boundary_constraints,
     from_interpolation_nodes,
     node_sizes,
+    optimise_nodes,
+    patch_of,
     put_on_surface,
     to_interpolation_nodes,
 )
@@ -118,7 +122,29 @@ def start_from_coarse(b, cells, qf, qi, coarse) -> bool:
     Y, ok = put_on_surface(Y, ids, con.kind[ids], con.normal[ids], h[ids], b.surface, b.tol)
     if not ok.all():
         return False
-    D = np.zeros_like(b.points)
-    D[ids] = from_interpolation_nodes(Y, cells, b.p, b.lobatto, ids) - b.points[ids]
-    b.points += spread_into_blocks(b, D)
+    total = from_interpolation_nodes(Y, cells, b.p, b.lobatto, ids) - b.points[ids]
+    relax = None
+    if CORRECTION_STEPS > 1:
+        # the elements around wall nodes that move by more than RELAX_ABOVE of their size
+        big = np.zeros(len(b.points), bool)
+        big[ids] = np.linalg.norm(total, axis=1) > RELAX_ABOVE * h[ids] / MOVE_BOX * b.p
+        seeds = np.flatnonzero(big[cells].any(1))
+        if seeds.size:
+            relax = np.flatnonzero(patch_of(cells, len(b.points), seeds, 1))
+            fixed = con.kind.copy()
+            fixed[ids] = FIXED
+            fixed = NodeConstraints(kind=fixed, normal=con.normal)
+    for step in range(CORRECTION_STEPS if relax is not None else 1):
+        D = np.zeros_like(b.points)
+        D[ids] = total / (CORRECTION_STEPS if relax is not None else 1)
+        b.points += spread_into_blocks(b, D)
+        if relax is not None and step < CORRECTION_STEPS - 1:
+            b.points[:] = optimise_nodes(b.points, cells, b.p, fixed, b.surface, relax, b.tol, lobatto=b.lobatto)[0]
+    # the wall exactly at its projection (the steps' sum may differ by rounding)
+    b.points[ids] = from_interpolation_nodes(Y, cells, b.p, b.lobatto, ids)
     return True
+
+
+#: the wall's correction in steps, the inner nodes near large moves optimised (wall fixed) between
+CORRECTION_STEPS = 1
+RELAX_ABOVE = 0.1

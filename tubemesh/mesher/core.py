@@ -57,7 +57,7 @@ from .coarse import coarse_elements, optimised_level, start_from_coarse
 from .errors import MeshingError, ValidityError, block_name
 from .fill import fill
 from .projection import REL_TOL, project_along_rays
-from .rounds import optimise_rounds
+from .rounds import element_checks, optimise_rounds
 from .softening import soften
 
 __all__ = ["mesh_blocks", "MeshingError", "ValidityError", "REL_TOL", "project_along_rays", "project_in_plane"]
@@ -194,6 +194,8 @@ def _coarse_start(b, cells, qf, qi, optimise_below, core_turn):
     b's nodes on them and returns False when that is no start (an optimisation or the wall's
     projection failed)."""
     def start():
+        if not _needs_optimising(b, cells, optimise_below):
+            return False                 # the fill itself is the mesh (the next start keeps it)
         t = time.perf_counter()
         coarse = _optimised_level(b, coarse_elements(b.elements), optimise_below, core_turn)
         ok = coarse is not None and start_from_coarse(b, cells, qf, qi, coarse)
@@ -212,12 +214,19 @@ def _optimised_level(b, elements, optimise_below, core_turn):
         return None
     cells, block_id, qf, qi = c.cells_and_boundary()
     coarser = coarse_elements(elements)
-    if coarser is not None:
+    if coarser is not None and _needs_optimising(c, cells, optimise_below):
         plain = c.points.copy()
         sub = _optimised_level(b, coarser, optimise_below, core_turn)
         if sub is None or not start_from_coarse(c, cells, qf, qi, sub):
             c.points[:] = plain
     return optimised_level(c, cells, qf, qi, optimise_below, block_id)
+
+
+def _needs_optimising(b, cells, optimise_below) -> bool:
+    """Whether MeshBuild b's mesh has an element that is not certified valid or below
+    optimise_below (what seeds the optimisation rounds)."""
+    ok, sj = element_checks(b.points, cells, b.p)
+    return not ok.all() or bool((sj < optimise_below).any())
 
 
 def _straight_restart(b):
