@@ -292,11 +292,13 @@ def test_boundary_constraints_kinds_and_cap_normals():
 
 def test_a_failed_start_tries_the_next_coarse_then_bent_then_straight(y60, monkeypatch):
     """The node optimisation's outcome at a hard port depends on its start, so mesh_blocks tries
-    them in turn: the coarse start (n > 1), the fill with bent interior edges (core_turn), the
-    paper's straight ones. A start that fails gives the next one exactly the mesh it would have
-    had first (the bent start: the mesh without the coarse start; the straight one: core_turn
-    0's), so no start adds a softened case; when all fail, the fallback softens the bent mesh as
-    fallback="always" does, and fallback="never" raises."""
+    them in turn: the coarse starts (n > 1: the wall put back in one step, then in steps), the
+    fill with bent interior edges (core_turn), the paper's straight ones. A start that fails
+    gives the next one exactly the mesh it would have had first (the bent start: the mesh
+    without the coarse starts; the straight one: core_turn 0's), so no start adds a softened
+    case; when all fail, the fallback softens the bent mesh as fallback="always" does, and
+    fallback="never" raises. A coarse start certified below RETRY_BELOW tries the other coarse
+    one and keeps the better."""
     _, surf, bs = y60
     import tubemesh.mesher.core as core
     real, real_coarse = core.optimise_rounds, core._optimised_level
@@ -323,15 +325,25 @@ def test_a_failed_start_tries_the_next_coarse_then_bent_then_straight(y60, monke
 
     first, rep = mesh_failing(0)
     assert rep["optimise_start"] == "coarse" and rep["optimise_restarts"] == 0
-    bent, rep = mesh_failing(1)
-    assert rep["optimise_start"] == "bent" and rep["optimise_restarts"] == 1 and "optimisation_failed" not in rep
+    assert rep["worst_element"]["scaled_jacobian"] >= core.RETRY_BELOW
+    stepped, rep = mesh_failing(1)
+    assert rep["optimise_start"] == "coarse-stepped" and rep["optimise_restarts"] == 1
+    assert not np.array_equal(stepped.points, first.points)
+    bent, rep = mesh_failing(2)
+    assert rep["optimise_start"] == "bent" and rep["optimise_restarts"] == 2 and "optimisation_failed" not in rep
     np.testing.assert_array_equal(bent.points, without_coarse().points)
-    assert not np.array_equal(bent.points, first.points)
-    straight, rep = mesh_failing(2)
-    assert rep["optimise_start"] == "straight" and rep["optimise_restarts"] == 2
+    straight, rep = mesh_failing(3)
+    assert rep["optimise_start"] == "straight" and rep["optimise_restarts"] == 3
     np.testing.assert_array_equal(straight.points, without_coarse(core_turn=0.0).points)
-    softened, rep = mesh_failing(3)
-    assert rep["optimisation_failed"] == "start 3"
+    softened, rep = mesh_failing(4)
+    assert rep["optimisation_failed"] == "start 4"
     np.testing.assert_array_equal(softened.points, mesh_blocks(bs, surf, order=3, elements=2, fallback="always").points)
     with pytest.raises(ValidityError):
-        mesh_failing(3, fallback="never")
+        mesh_failing(4, fallback="never")
+    # every certified mesh "poor": both coarse starts run, the better is kept, the fill's are not tried
+    monkeypatch.setattr(core, "RETRY_BELOW", 2.0)
+    best, rep = mesh_failing(0)
+    worst = {m: element_quality(m).scaled_jacobian.min() for m in (first, stepped)}
+    kept = first if worst[first] >= worst[stepped] else stepped
+    np.testing.assert_array_equal(best.points, kept.points)
+    assert rep["optimise_start"] == ("coarse" if kept is first else "coarse-stepped")

@@ -15,7 +15,8 @@ node of a block moves at once. So the fine mesh starts from the optimised coarse
 3. the fine wall put back on the surface at its interpolation points (the coarse wall meets it
    only at the coarse Gauss-Lobatto points), and that correction spread into the blocks by the
    fill's own transfinite maps, so the wall layer is not folded by a move of its outer face
-   alone.
+   alone (a second start does it in STEPPED steps, the inner nodes of the elements around
+   large moves optimised with the wall held between two).
 
 The fine optimisation then starts from this mesh (core.py tries it first).
 """
@@ -51,15 +52,16 @@ def coarse_elements(elements):
     return None if max(n) == 1 else tuple(max(1, e // 2) for e in n)
 
 
-def optimised_level(b, cells, qf, qi, optimise_below, block_id):
+def optimised_level(b, cells, qf, qi, optimise_below, block_id, progress=None):
     """Optimise the MeshBuild b (its cells, tagged boundary quads qf / qi and block ids from
     cells_and_boundary) and return its node grids for a finer level: a list of (blocks (k,),
     grids (k, N0, N1, N2, 3), parameters: 3 arrays (k, N_a), each block axis's node parameters)
     per block group; None when the optimisation cannot certify every element (the finer mesh
-    then starts as it would without it)."""
+    then starts as it would without it). progress: None or callable(stage, fraction) of its
+    rounds."""
     try:
         optimise_rounds(b.points, cells, b.p, qf, qi, b.surface, b.tol, b.lobatto, optimise_below,
-                        b.bs, block_id, None)
+                        b.bs, block_id, progress)
     except ValidityError:
         return None
     return [(grp.blocks, b.points[grp.ids], block_alphas(b, grp.blocks, grp.shape)) for grp in b.num.groups]
@@ -97,11 +99,23 @@ def evaluate_block_grids(grids, params, alphas, p):
     return np.einsum("gia,gjb,gkc,gabcx->gijkx", W[0], W[1], W[2], grids, optimize=True)
 
 
-def start_from_coarse(b, cells, qf, qi, coarse) -> bool:
+#: the second coarse start moves the wall in this many steps; between two, the inner nodes of
+#: the elements (and one layer around them) with a wall node moving by more than RELAX_ABOVE of
+#: its element's size are optimised with the wall held. Where the coarse wall misses a crease by
+#: 1.2-1.7 fine element sizes, one step folds the wall layer again; neither is better everywhere
+#: (SynthAorta, n = 2: at p = 3 two steps soften no case where one step softens one, at p = 2
+#: one step gives 49 of 50 cases >= 0.3, two steps 46), so core.py tries two steps where one
+#: leaves the mesh poor (benchmarks/README.md, issue 13)
+STEPPED = 2
+RELAX_ABOVE = 0.1
+
+
+def start_from_coarse(b, cells, qf, qi, coarse, steps: int = 1) -> bool:
     """Place every node of the fine MeshBuild b on its block's optimised coarse elements
     (coarse: from optimised_level), put the wall back on the surface and spread that correction
-    into the blocks (module docstring). b.points is changed in place. Returns False when a wall
-    node could not be put on the surface (b.points is then not a start)."""
+    into the blocks (module docstring), in `steps` steps (STEPPED). b.points is changed in
+    place. Returns False when a wall node could not be put on the surface (b.points is then not
+    a start)."""
     level = np.full(b.nb, -1)
     row = np.zeros(b.nb, np.int64)
     for j, (blocks, _, _) in enumerate(coarse):
@@ -115,6 +129,14 @@ def start_from_coarse(b, cells, qf, qi, coarse) -> bool:
                 r = row[grp.blocks[on]]
                 b.points[grp.ids[on]] = evaluate_block_grids(grids[r], [c[r] for c in params],
                                                              [a[on] for a in alphas], b.p)
+    return _wall_back_on_the_surface(b, cells, qf, qi, steps)
+
+
+def _wall_back_on_the_surface(b, cells, qf, qi, steps) -> bool:
+    """Project b's wall nodes (at their interpolation points) onto the surface and move them
+    there in `steps` steps, each spread into the blocks, the inner nodes near large
+    moves optimised with the wall held between two steps. False when a node could not be
+    projected."""
     con = boundary_constraints(len(b.points), qf, qi, b.points)
     ids = np.flatnonzero(np.isin(con.kind, (WALL, RIM)))
     Y = to_interpolation_nodes(b.points, cells, b.p, b.lobatto)
@@ -122,29 +144,22 @@ def start_from_coarse(b, cells, qf, qi, coarse) -> bool:
     Y, ok = put_on_surface(Y, ids, con.kind[ids], con.normal[ids], h[ids], b.surface, b.tol)
     if not ok.all():
         return False
-    total = from_interpolation_nodes(Y, cells, b.p, b.lobatto, ids) - b.points[ids]
-    relax = None
-    if CORRECTION_STEPS > 1:
-        # the elements around wall nodes that move by more than RELAX_ABOVE of their size
-        big = np.zeros(len(b.points), bool)
-        big[ids] = np.linalg.norm(total, axis=1) > RELAX_ABOVE * h[ids] / MOVE_BOX * b.p
-        seeds = np.flatnonzero(big[cells].any(1))
-        if seeds.size:
-            relax = np.flatnonzero(patch_of(cells, len(b.points), seeds, 1))
-            fixed = con.kind.copy()
-            fixed[ids] = FIXED
-            fixed = NodeConstraints(kind=fixed, normal=con.normal)
-    for step in range(CORRECTION_STEPS if relax is not None else 1):
+    target = from_interpolation_nodes(Y, cells, b.p, b.lobatto, ids)
+    total = target - b.points[ids]
+    big = np.zeros(len(b.points), bool)
+    big[ids] = np.linalg.norm(total, axis=1) > RELAX_ABOVE * h[ids] / MOVE_BOX * b.p
+    seeds = np.flatnonzero(big[cells].any(1))
+    steps = steps if seeds.size else 1
+    if steps > 1:
+        relax = np.flatnonzero(patch_of(cells, len(b.points), seeds, 1))
+        held = con.kind.copy()
+        held[ids] = FIXED
+        held = NodeConstraints(kind=held, normal=con.normal)
+    for step in range(steps):
         D = np.zeros_like(b.points)
-        D[ids] = total / (CORRECTION_STEPS if relax is not None else 1)
+        D[ids] = total / steps
         b.points += spread_into_blocks(b, D)
-        if relax is not None and step < CORRECTION_STEPS - 1:
-            b.points[:] = optimise_nodes(b.points, cells, b.p, fixed, b.surface, relax, b.tol, lobatto=b.lobatto)[0]
-    # the wall exactly at its projection (the steps' sum may differ by rounding)
-    b.points[ids] = from_interpolation_nodes(Y, cells, b.p, b.lobatto, ids)
+        if step < steps - 1:
+            b.points[:] = optimise_nodes(b.points, cells, b.p, held, b.surface, relax, b.tol, lobatto=b.lobatto)[0]
+    b.points[ids] = target            # exactly (the steps' sum may differ by rounding)
     return True
-
-
-#: the wall's correction in steps, the inner nodes near large moves optimised (wall fixed) between
-CORRECTION_STEPS = 1
-RELAX_ABOVE = 0.1

@@ -53,7 +53,7 @@ from ..hexmesh import HexMesh
 from ..options import CORE_TURN, FALLBACK_MODES, OPTIMISE_BELOW, QUALITY_FLOOR, WALL_NODES, MeshOptions
 from ..surface import project_in_plane
 from .build import MeshBuild
-from .coarse import coarse_elements, optimised_level, start_from_coarse
+from .coarse import STEPPED, coarse_elements, optimised_level, start_from_coarse
 from .errors import MeshingError, ValidityError, block_name
 from .fill import fill
 from .projection import REL_TOL, project_along_rays
@@ -144,7 +144,8 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
     starts, restart = [], None
     if optimise and mode != "always":
         if coarse_elements(elements) is not None:
-            starts.append(("coarse", _coarse_start(b, cells, qf, qi, optimise_below, float(core_turn))))
+            one, stepped = _coarse_starts(b, cells, qf, qi, optimise_below, float(core_turn))
+            starts += [("coarse", one), ("coarse-stepped", stepped)]
 
         def first_fill():
             b.points[:] = full_curvature
@@ -188,20 +189,23 @@ def _filled(b, core_turn):
     return b
 
 
-def _coarse_start(b, cells, qf, qi, optimise_below, core_turn):
-    """The coarse start (coarse.py) of a mesh with several elements per block: a callable that
-    optimises the same blocks with half the elements (recursively started the same way), places
-    b's nodes on them and returns False when that is no start (an optimisation or the wall's
-    projection failed)."""
-    def start():
-        if not _needs_optimising(b, cells, optimise_below):
-            return False                 # the fill itself is the mesh (the next start keeps it)
-        t = time.perf_counter()
-        coarse = _optimised_level(b, coarse_elements(b.elements), optimise_below, core_turn)
-        ok = coarse is not None and start_from_coarse(b, cells, qf, qi, coarse)
-        b.T["coarse"] = b.T.get("coarse", 0.0) + time.perf_counter() - t
-        return ok
-    return start
+def _coarse_starts(b, cells, qf, qi, optimise_below, core_turn):
+    """The coarse starts (coarse.py) of a mesh with several elements per block: two callables
+    that place b's nodes on the same blocks optimised with half the elements (recursively
+    started the same way; computed once, by the first), the wall put back on the surface in one
+    step or in coarse.STEPPED steps; each returns False when it is no start (an optimisation or
+    the wall's projection failed, or the fill needs no optimisation at all)."""
+    level = {}
+
+    def start(steps):
+        if "grids" not in level:
+            level["grids"] = None
+            if _needs_optimising(b, cells, optimise_below):
+                t = time.perf_counter()
+                level["grids"] = _optimised_level(b, coarse_elements(b.elements), optimise_below, core_turn)
+                b.T["coarse"] = b.T.get("coarse", 0.0) + time.perf_counter() - t
+        return level["grids"] is not None and start_from_coarse(b, cells, qf, qi, level["grids"], steps)
+    return (lambda: start(1)), (lambda: start(STEPPED))
 
 
 def _optimised_level(b, elements, optimise_below, core_turn):
@@ -219,7 +223,8 @@ def _optimised_level(b, elements, optimise_below, core_turn):
         sub = _optimised_level(b, coarser, optimise_below, core_turn)
         if sub is None or not start_from_coarse(c, cells, qf, qi, sub):
             c.points[:] = plain
-    return optimised_level(c, cells, qf, qi, optimise_below, block_id)
+    report = None if b.progress is None else (lambda stage, f: b.progress("coarse", f))
+    return optimised_level(c, cells, qf, qi, optimise_below, block_id, report)
 
 
 def _needs_optimising(b, cells, optimise_below) -> bool:
@@ -247,13 +252,20 @@ def _straight_restart(b):
     return restart
 
 
+#: a mesh certified from a coarse start whose min scaled Jacobian stays below this tries the
+#: next coarse start too and keeps the better (the outcome at a hard port depends on the start)
+RETRY_BELOW = 0.3
+
+
 def _valid_wall(b, mode, optimise, optimise_below, cells, block_id, qf, qi, full_curvature, starts):
     """The node optimisation (unless mode is "always"), and whether the softening fallback
     follows: returns (report entries, soften?). starts: (name, prepare) in order, prepare() puts
-    b.points at that start (False: no start there): the coarse start (coarse.py) for several
-    elements per block, the fill with bent interior edges (core_turn), straight ones (the core_turn
-    0 mesh). The outcome at a hard port depends on the start, so each is tried until one
-    certifies every element (report: optimise_start, optimise_restarts = the starts that failed).
+    b.points at that start (False: no start there): the coarse starts (coarse.py: the wall put
+    back in one step, then in steps) for several elements per block, the fill with bent interior
+    edges (core_turn), straight ones (the core_turn 0 mesh). The outcome at a hard port depends
+    on the start, so each is tried until one certifies every element; a coarse start certified
+    below RETRY_BELOW tries the other coarse one and keeps the better (report: optimise_start,
+    optimise_restarts = the starts tried before it).
     "if-needed": when all fail, the whole mesh goes the softening way from the full-curvature
     nodes (a mesh, not a refusal; the report and the CLI say so); "never": the ValidityError of
     the last start propagates."""
@@ -267,19 +279,30 @@ def _valid_wall(b, mode, optimise, optimise_below, cells, block_id, qf, qi, full
         failed = (f"{straight.size} wall edge(s) could not be placed on the surface; the first in "
                   f"{block_name(b.bs, int(b.edge_owner[straight[0]]))}")
         starts = []
-    tried = 0
+    tried, best = 0, None
     for name, prepare in starts:
+        if best is not None and not name.startswith("coarse"):
+            break                      # a certified coarse start: the fill's starts are no better
         if not prepare():
             continue
         try:
             info = optimise_rounds(b.points, cells, b.p, qf, qi, b.surface, b.tol, b.lobatto, optimise_below,
                                    b.bs, block_id, b.progress)
-            info.update(optimise_start=name, optimise_restarts=tried)
-            return info, False
         except ValidityError as exc:
             tried += 1
             if mode == "never" and name == starts[-1][0]:
                 raise
             failed = str(exc)
+            continue
+        info.update(optimise_start=name, optimise_restarts=tried)
+        tried += 1
+        worst = info.get("worst_element", {}).get("scaled_jacobian", 1.0)
+        if best is None or worst > best[0]:
+            best = (worst, b.points.copy(), info)
+        if worst >= RETRY_BELOW:
+            break
+    if best is not None:
+        b.points[:] = best[1]
+        return best[2], False
     b.points[:] = full_curvature
     return {"optimisation_failed": failed}, True

@@ -48,6 +48,7 @@ def optimise_rounds(points, cells, p, qf, qi, surface, tol, lobatto, below, bs, 
     info = {"optimise_rounds": 0, "optimised_elements": 0, "optimise_moved_nodes": 0,
             "optimise_max_move": 0.0, "optimise_iterations": 0}
     if not seeds.any():
+        info["worst_element"] = _worst(sj, bs, block_id)
         return info
     run = _Rounds(points, cells, p, boundary_constraints(len(points), qf, qi, points), surface, tol, lobatto,
                   info, progress)
@@ -82,10 +83,15 @@ def optimise_rounds(points, cells, p, qf, qi, surface, tol, lobatto, below, bs, 
             break
         run.commit(start, *done)
     run.finish()
-    w = int(np.argmin(sj))
-    info["worst_element"] = {"element": w, "scaled_jacobian": float(sj[w]), "block": int(block_id[w]),
-                             "skeleton_point": int(bs.block_point[block_id[w]]) if bs.block_point is not None else -1}
+    info["worst_element"] = _worst(sj, bs, block_id)
     return info
+
+
+def _worst(sj, bs, block_id) -> dict:
+    """The report's worst element: its index, scaled Jacobian, block and skeleton point."""
+    w = int(np.argmin(sj))
+    return {"element": w, "scaled_jacobian": float(sj[w]), "block": int(block_id[w]),
+            "skeleton_point": int(bs.block_point[block_id[w]]) if bs.block_point is not None else -1}
 
 
 class _Rounds:
