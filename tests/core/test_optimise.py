@@ -222,6 +222,7 @@ def test_the_coarse_start_gives_valid_junctions_with_the_wall_on_the_surface(nam
     assert q.n_invalid == 0 and q.n_uncertain == 0
     assert q.scaled_jacobian.min() > 0.45
     assert rep["optimise_start"] == "coarse" and rep["optimise_restarts"] == 0
+    assert rep["optimise_coarse"]["rounds"] >= 1 and rep["optimise_coarse"]["moved_nodes"] > 0
     _assert_on_the_surface(mesh, surf, bs, p)
 
 

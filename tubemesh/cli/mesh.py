@@ -163,10 +163,12 @@ def crossing_warning(crossings):
 def optimisation_summary(report: dict) -> dict:
     """The node optimisation's part of the mesher report: rounds, elements in the patches, nodes
     moved, largest move, iterations, the start that certified every element (coarse / bent /
-    straight: tubemesh.mesher.core) and how many starts failed before it (restarts), worst
+    straight: tubemesh.mesher.core), how many starts were tried before it (restarts), the coarse
+    level's own optimisation when a coarse start won (coarse), worst
     element, and why it failed if the fallback took over (JSON-friendly)."""
     keys = ("optimise_rounds", "optimised_elements", "optimise_moved_nodes", "optimise_max_move",
-            "optimise_iterations", "optimise_start", "optimise_restarts", "worst_element", "optimisation_failed")
+            "optimise_iterations", "optimise_start", "optimise_restarts", "optimise_coarse", "worst_element",
+            "optimisation_failed")
     return {k.removeprefix("optimise_"): report[k] for k in keys if k in report}
 
 

@@ -54,17 +54,19 @@ def coarse_elements(elements):
 
 def optimised_level(b, cells, qf, qi, optimise_below, block_id, progress=None):
     """Optimise the MeshBuild b (its cells, tagged boundary quads qf / qi and block ids from
-    cells_and_boundary) and return its node grids for a finer level: a list of (blocks (k,),
-    grids (k, N0, N1, N2, 3), parameters: 3 arrays (k, N_a), each block axis's node parameters)
-    per block group; None when the optimisation cannot certify every element (the finer mesh
+    cells_and_boundary) and return its node grids for a finer level and the optimisation's
+    report entries (optimise_rounds' dict): the grids a list of (blocks (k,), grids (k, N0, N1,
+    N2, 3), parameters: 3 arrays (k, N_a), each block axis's node parameters) per block group;
+    None when the optimisation cannot certify every element (the finer mesh
     then starts as it would without it). progress: None or callable(stage, fraction) of its
     rounds."""
     try:
-        optimise_rounds(b.points, cells, b.p, qf, qi, b.surface, b.tol, b.lobatto, optimise_below,
-                        b.bs, block_id, progress)
+        info = optimise_rounds(b.points, cells, b.p, qf, qi, b.surface, b.tol, b.lobatto, optimise_below,
+                               b.bs, block_id, progress)
     except ValidityError:
         return None
-    return [(grp.blocks, b.points[grp.ids], block_alphas(b, grp.blocks, grp.shape)) for grp in b.num.groups]
+    grids = [(grp.blocks, b.points[grp.ids], block_alphas(b, grp.blocks, grp.shape)) for grp in b.num.groups]
+    return grids, info
 
 
 def axis_weights(params, alphas, p):

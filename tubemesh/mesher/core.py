@@ -108,8 +108,9 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
         for order <= 2. See WALL_NODES.
     report: optional dict, filled with optimise_rounds, optimised_elements (in the patches),
         optimise_moved_nodes, optimise_max_move (length), optimise_iterations, optimise_start (the start
-        that certified every element: "coarse", "bent" or "straight"), optimise_restarts (the
-        starts that failed before it) and worst_element
+        that certified every element: "coarse", "coarse-stepped", "bent" or "straight"), optimise_restarts (the
+        starts tried before it), optimise_coarse (the coarse level's rounds, elements in its
+        patches, moved nodes and iterations, when a coarse start won) and worst_element
         (element, scaled_jacobian, block, skeleton_point) when optimising, optimisation_failed
         (the reason) when "if-needed" took over; fallback_blocks (count; fallback_block_ids: their ids),
         fallback_rounds, straight_edges (wall edges left straight because a node could not be
@@ -141,10 +142,10 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
                           soft_ok=mode != "never", progress=progress, timings=timings), float(core_turn))
     full_curvature = b.points.copy()
     cells, block_id, qf, qi = b.cells_and_boundary()
-    starts, restart = [], None
+    starts, restart, coarse_level = [], None, {}
     if optimise and mode != "always":
         if coarse_elements(elements) is not None:
-            one, stepped = _coarse_starts(b, cells, qf, qi, optimise_below, float(core_turn))
+            one, stepped, coarse_level = _coarse_starts(b, cells, qf, qi, optimise_below, float(core_turn))
             starts += [("coarse", one), ("coarse-stepped", stepped)]
 
         def first_fill():
@@ -155,6 +156,11 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
             restart = _straight_restart(b)
             starts.append(("straight", restart))
     info, soft = _valid_wall(b, mode, optimise, optimise_below, cells, block_id, qf, qi, full_curvature, starts)
+    if str(info.get("optimise_start", "")).startswith("coarse"):
+        c = coarse_level["info"]
+        info["optimise_coarse"] = {k.removeprefix("optimise_"): c[k] for k in
+                                   ("optimise_rounds", "optimised_elements", "optimise_moved_nodes",
+                                    "optimise_iterations")}
     if soft and restart is not None:
         restart(False)            # the first fill's interior edges, for the fallback's refills
     info.update({"fallback_blocks": 0, "fallback_rounds": 0, "straight_edges": 0, "min_wall_share": 1.0,
@@ -202,15 +208,17 @@ def _coarse_starts(b, cells, qf, qi, optimise_below, core_turn):
             level["grids"] = None
             if _needs_optimising(b, cells, optimise_below):
                 t = time.perf_counter()
-                level["grids"] = _optimised_level(b, coarse_elements(b.elements), optimise_below, core_turn)
+                done = _optimised_level(b, coarse_elements(b.elements), optimise_below, core_turn)
+                if done is not None:
+                    level["grids"], level["info"] = done
                 b.T["coarse"] = b.T.get("coarse", 0.0) + time.perf_counter() - t
         return level["grids"] is not None and start_from_coarse(b, cells, qf, qi, level["grids"], steps)
-    return (lambda: start(1)), (lambda: start(STEPPED))
+    return (lambda: start(1)), (lambda: start(STEPPED)), level
 
 
 def _optimised_level(b, elements, optimise_below, core_turn):
     """The optimised mesh of b's blocks with `elements` per block edge (no grading), started from
-    its own coarse level when it has one: coarse.optimised_level's grids, or None."""
+    its own coarse level when it has one: coarse.optimised_level's (grids, report), or None."""
     try:
         c = _filled(MeshBuild(b.bs, b.surface, b.p, elements, 0.0, "quadratic", b.G, lobatto=b.lobatto,
                               soft_ok=False, progress=None, timings=None), core_turn)
@@ -221,7 +229,7 @@ def _optimised_level(b, elements, optimise_below, core_turn):
     if coarser is not None and _needs_optimising(c, cells, optimise_below):
         plain = c.points.copy()
         sub = _optimised_level(b, coarser, optimise_below, core_turn)
-        if sub is None or not start_from_coarse(c, cells, qf, qi, sub):
+        if sub is None or not start_from_coarse(c, cells, qf, qi, sub[0]):
             c.points[:] = plain
     report = None if b.progress is None else (lambda stage, f: b.progress("coarse", f))
     return optimised_level(c, cells, qf, qi, optimise_below, block_id, report)
