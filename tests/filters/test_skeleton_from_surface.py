@@ -385,22 +385,45 @@ def test_short_tube_skeleton_does_not_depend_on_the_unit(length):
         assert np.abs(sk.radii / scale - ref.radii[i]).max() < 1e-4, scale
 
 
+def _short_y():
+    from tubemesh.cli.demo import example_path
+    from tubemesh.skeleton import Skeleton, read_csv
+    y = read_csv(example_path("bifurcation_demo"))
+    jn = y.points[y.junctions[0]]
+    return Skeleton(jn + 0.25 * (y.points - jn), y.radii, y.edges)
+
+
 @pytest.mark.slow
 def test_short_bifurcation_keeps_its_three_branches():
     """The bundled Y with its branches shortened to 2.4-2.8 radii (0.25 x their length), as the
-    boundary of our own mesh: 1 junction / 3 ends (0 / 2 before: 1.5-radius clusters swallowed
-    the branches whole)."""
-    from tubemesh.cli.demo import example_path
+    boundary of our own plain (not optimised) n = 2 mesh: 1 junction / 3 ends (0 / 2 before:
+    1.5-radius clusters swallowed the branches whole)."""
     from tubemesh.pipeline import mesh_skeleton
-    from tubemesh.skeleton import Skeleton, read_csv
     from tubemesh.vtkio.hexmesh import boundary_to_vtk
-    y = read_csv(example_path("bifurcation_demo"))
-    jn = y.points[y.junctions[0]]
-    short = Skeleton(jn + 0.25 * (y.points - jn), y.radii, y.edges)
-    mesh, *_ = mesh_skeleton(short, order=2, elements=2)
+    short = _short_y()
+    mesh, *_ = mesh_skeleton(short, order=2, elements=2, optimise=False)
     sk = extract_skeleton(boundary_to_vtk(mesh))
     assert (len(sk.junctions), len(sk.endpoints)) == (1, 3)
     pts, rad = dense(short, 40)
     d, i = cKDTree(pts).query(sk.points[sk.degree != 1])   # ends: see compare()
     assert np.mean(d / rad[i]) < 0.05 and np.max(d / rad[i]) < 0.15
-    assert np.linalg.norm(sk.points[sk.junctions[0]] - jn) < 0.3 * y.radii[y.junctions[0]]
+    jn = short.junctions[0]
+    assert np.linalg.norm(sk.points[sk.junctions[0]] - short.points[jn]) < 0.3 * short.radii[jn]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("elements", [1, 2])
+def test_short_bifurcation_lost_on_another_triangulation_is_reported(elements):
+    """The same short Y as the boundary of the default (node-optimised) meshes at n = 1 and 2:
+    the same surface, other triangles, and both extraction methods lose a branch there (a known
+    limit, issue 14: the topology depends on the triangulation). It is never silent: the
+    self-check fails with a warning that names the uncovered share."""
+    from tubemesh.pipeline import mesh_skeleton
+    from tubemesh.vtkio.hexmesh import boundary_to_vtk
+    mesh, *_ = mesh_skeleton(_short_y(), order=2, elements=elements)
+    info = {}
+    sk = extract_skeleton(boundary_to_vtk(mesh), info=info)
+    if (len(sk.junctions), len(sk.endpoints)) == (1, 3):
+        pytest.xfail("kept its branches: this limit is gone, make it part of the test above")
+    assert not info["check_passed"] and info["uncovered_share"] > 0.02
+    assert any("lost branch" in w for w in info["warnings"])
