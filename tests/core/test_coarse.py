@@ -4,8 +4,7 @@ import numpy as np
 from tubemesh.lagrange import equispaced_nodes
 from tubemesh.mesher.build import MeshBuild
 from tubemesh.mesher.coarse import coarse_elements, evaluate_block_grids
-from tubemesh.mesher.core import _filled
-from tubemesh.mesher.fill import spread_into_blocks
+from tubemesh.mesher.fill import place_nodes, spread_into_blocks
 
 from .blockfixtures import straight_tube
 
@@ -50,8 +49,8 @@ def test_a_wall_displacement_spreads_into_the_blocks_by_the_transfinite_maps():
     start leaves on the surface) reaches inner nodes as a blend: unchanged on the wall, zero on
     the centre blocks (which touch no wall), between the two elsewhere."""
     bs, surf = straight_tube(3)
-    b = _filled(MeshBuild(bs, surf, 2, 2, 0.0, "quadratic", 4, lobatto=False, soft_ok=False, progress=None,
-                          timings=None), 15.0)
+    b = place_nodes(MeshBuild(bs, surf, 2, 2, 0.0, "quadratic", 4, lobatto=False, soft_ok=False, progress=None,
+                              timings=None), 15.0)
     cells, block_id, qf, qi = b.cells_and_boundary()
     wall = np.unique(qf[qi == 0])
     wall = wall[wall >= b.nv]

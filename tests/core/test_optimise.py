@@ -172,7 +172,7 @@ def no_coarse_start(monkeypatch):
     """mesh_blocks without its coarse start (the optimisation starts from the fill, as with one
     element per block)."""
     import tubemesh.mesher.core as core
-    monkeypatch.setattr(core, "_optimised_level", lambda *args, **kw: None)
+    monkeypatch.setattr(core, "coarse_level", lambda *args, **kw: None)
 
 
 def _assert_on_the_surface(mesh, surf, bs, p):
@@ -302,7 +302,7 @@ def test_a_failed_start_tries_the_next_coarse_then_bent_then_straight(y60, monke
     one and keeps the better."""
     _, surf, bs = y60
     import tubemesh.mesher.core as core
-    real, real_coarse = core.optimise_rounds, core._optimised_level
+    real, real_coarse = core.optimise_rounds, core.coarse_level
 
     def mesh_failing(k, **kw):
         calls = []
@@ -319,9 +319,9 @@ def test_a_failed_start_tries_the_next_coarse_then_bent_then_straight(y60, monke
         return mesh, rep
 
     def without_coarse(**kw):
-        monkeypatch.setattr(core, "_optimised_level", lambda *a, **k: None)
+        monkeypatch.setattr(core, "coarse_level", lambda *a, **k: None)
         mesh = mesh_blocks(bs, surf, order=3, elements=2, **kw)
-        monkeypatch.setattr(core, "_optimised_level", real_coarse)
+        monkeypatch.setattr(core, "coarse_level", real_coarse)
         return mesh
 
     first, rep = mesh_failing(0)

@@ -8,7 +8,7 @@ with one element each optimise well (n = 1, p = 3: 0.27-0.63 on those cases), be
 node of a block moves at once. So the fine mesh starts from the optimised coarse one:
 
 1. the mesh of the same blocks and order with half the elements per block edge (coarse_elements:
-   down to one), itself started this way, optimised (the caller builds it: core.py);
+   down to one), itself started this way, optimised (coarse_level);
 2. every fine node placed on its block's coarse elements, at its own blending parameters
    (evaluate_block_grids): the fine mesh is then the coarse geometry exactly, with the coarse
    scaled Jacobians (a sub-element's Jacobian is the parent's times a diagonal scaling);
@@ -25,8 +25,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..lagrange import equispaced_nodes, lagrange_basis
-from .errors import ValidityError
-from .fill import block_alphas, spread_into_blocks
+from .build import MeshBuild
+from .errors import MeshingError, ValidityError
+from .fill import block_alphas, place_nodes, spread_into_blocks
 from .numbering import parse_elements
 from .optimise import (
     FIXED,
@@ -42,7 +43,7 @@ from .optimise import (
     put_on_surface,
     to_interpolation_nodes,
 )
-from .rounds import optimise_rounds
+from .rounds import element_checks, needs_optimising, optimise_rounds
 
 
 def coarse_elements(elements):
@@ -52,20 +53,36 @@ def coarse_elements(elements):
     return None if max(n) == 1 else tuple(max(1, e // 2) for e in n)
 
 
-def optimised_level(b, cells, qf, qi, optimise_below, block_id, progress=None):
-    """Optimise the MeshBuild b (its cells, tagged boundary quads qf / qi and block ids from
-    cells_and_boundary) and return its node grids for a finer level and the optimisation's
-    report entries (optimise_rounds' dict): the grids a list of (blocks (k,), grids (k, N0, N1,
-    N2, 3), parameters: 3 arrays (k, N_a), each block axis's node parameters) per block group;
-    None when the optimisation cannot certify every element (the finer mesh
-    then starts as it would without it). progress: None or callable(stage, fraction) of its
-    rounds."""
+def coarse_level(b, elements, optimise_below, core_turn):
+    """The optimised mesh of MeshBuild b's blocks (surface, order, geometry order, wall nodes as
+    b's; no grading) with `elements` per block edge, itself started from its own coarse level
+    when it has one and its fill needs optimising. Returns (grids, report) for a finer level, or
+    None when a wall node cannot be placed or the optimisation cannot certify every element (the
+    finer mesh then starts as it would without it). grids: per block group (blocks (k,), node
+    grids (k, N0, N1, N2, 3), node parameters: 3 arrays (k, N_a), one per block axis); report:
+    optimise_rounds' entries."""
     try:
-        info = optimise_rounds(b.points, cells, b.p, qf, qi, b.surface, b.tol, b.lobatto, optimise_below,
-                               b.bs, block_id, progress)
+        c = place_nodes(MeshBuild(b.bs, b.surface, b.p, elements, 0.0, "quadratic", b.G, lobatto=b.lobatto,
+                                  soft_ok=False, progress=None, timings=None), core_turn)
+    except MeshingError:
+        return None
+    cells, block_id, qf, qi = c.cells_and_boundary()
+    checks = element_checks(c.points, cells, c.p)
+    coarser = coarse_elements(elements)
+    if coarser is not None and needs_optimising(checks, optimise_below):
+        plain = c.points.copy()
+        sub = coarse_level(b, coarser, optimise_below, core_turn)
+        if sub is not None and start_from_coarse(c, cells, qf, qi, sub[0]):
+            checks = None                                   # new nodes: optimise_rounds checks them
+        else:
+            c.points[:] = plain
+    progress = None if b.progress is None else (lambda stage, f: b.progress("coarse", f))
+    try:
+        info = optimise_rounds(c.points, cells, c.p, qf, qi, c.surface, c.tol, c.lobatto, optimise_below,
+                               c.bs, block_id, progress, checks)
     except ValidityError:
         return None
-    grids = [(grp.blocks, b.points[grp.ids], block_alphas(b, grp.blocks, grp.shape)) for grp in b.num.groups]
+    grids = [(grp.blocks, c.points[grp.ids], block_alphas(c, grp.blocks, grp.shape)) for grp in c.num.groups]
     return grids, info
 
 
@@ -114,7 +131,7 @@ RELAX_ABOVE = 0.1
 
 def start_from_coarse(b, cells, qf, qi, coarse, steps: int = 1) -> bool:
     """Place every node of the fine MeshBuild b on its block's optimised coarse elements
-    (coarse: from optimised_level), put the wall back on the surface and spread that correction
+    (coarse: coarse_level's grids), put the wall back on the surface and spread that correction
     into the blocks (module docstring), in `steps` steps (STEPPED). b.points is changed in
     place. Returns False when a wall node could not be put on the surface (b.points is then not
     a start)."""

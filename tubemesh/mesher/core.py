@@ -53,11 +53,11 @@ from ..hexmesh import HexMesh
 from ..options import CORE_TURN, FALLBACK_MODES, OPTIMISE_BELOW, QUALITY_FLOOR, WALL_NODES, MeshOptions
 from ..surface import project_in_plane
 from .build import MeshBuild
-from .coarse import STEPPED, coarse_elements, optimised_level, start_from_coarse
+from .coarse import STEPPED, coarse_elements, coarse_level, start_from_coarse
 from .errors import MeshingError, ValidityError, block_name
-from .fill import fill
+from .fill import fill, place_nodes
 from .projection import REL_TOL, project_along_rays
-from .rounds import element_checks, optimise_rounds
+from .rounds import element_checks, needs_optimising, optimise_rounds
 from .softening import soften
 
 __all__ = ["mesh_blocks", "MeshingError", "ValidityError", "REL_TOL", "project_along_rays", "project_in_plane"]
@@ -138,26 +138,33 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
     if G < 1:
         raise ValueError(f"geometry order {geometry_order} must be >= 1")
     lobatto = wall_nodes == "gauss-lobatto" and p >= 3
-    b = _filled(MeshBuild(blocks, surface, p, elements, grading, grading_kind, G, lobatto=lobatto,
-                          soft_ok=mode != "never", progress=progress, timings=timings), float(core_turn))
+    b = place_nodes(MeshBuild(blocks, surface, p, elements, grading, grading_kind, G, lobatto=lobatto,
+                              soft_ok=mode != "never", progress=progress, timings=timings), float(core_turn))
     full_curvature = b.points.copy()
     cells, block_id, qf, qi = b.cells_and_boundary()
-    starts, restart, coarse_level = [], None, {}
+    starts, restart, coarse = [], None, {}
+    memo = {}
+
+    def fill_checks():
+        """element_checks of the fill (full_curvature), computed once."""
+        if "fill" not in memo:
+            memo["fill"] = element_checks(full_curvature, cells, p)
+        return memo["fill"]
     if optimise and mode != "always":
         if coarse_elements(elements) is not None:
-            one, stepped, coarse_level = _coarse_starts(b, cells, qf, qi, optimise_below, float(core_turn))
+            one, stepped, coarse = _coarse_starts(b, cells, qf, qi, optimise_below, float(core_turn), fill_checks)
             starts += [("coarse", one), ("coarse-stepped", stepped)]
 
         def first_fill():
             b.points[:] = full_curvature
-            return True
+            return memo.get("fill", True)
         starts.append(("bent" if core_turn > 0 else "straight", first_fill))
         if core_turn > 0:
             restart = _straight_restart(b)
             starts.append(("straight", restart))
     info, soft = _valid_wall(b, mode, optimise, optimise_below, cells, block_id, qf, qi, full_curvature, starts)
     if str(info.get("optimise_start", "")).startswith("coarse"):
-        c = coarse_level["info"]
+        c = coarse["info"]
         info["optimise_coarse"] = {k.removeprefix("optimise_"): c[k] for k in
                                    ("optimise_rounds", "optimised_elements", "optimise_moved_nodes",
                                     "optimise_iterations")}
@@ -184,62 +191,26 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
     return mesh
 
 
-def _filled(b, core_turn):
-    """MeshBuild b through its node-placing steps (counts, numbering, wall geometry, interior
-    curves, fill)."""
-    b.counts()
-    b.numbering()
-    b.wall_geometry()
-    b.interior_curves(core_turn)
-    fill(b, b.a_edge0, np.ones(b.nF), True)
-    return b
-
-
-def _coarse_starts(b, cells, qf, qi, optimise_below, core_turn):
+def _coarse_starts(b, cells, qf, qi, optimise_below, core_turn, fill_checks):
     """The coarse starts (coarse.py) of a mesh with several elements per block: two callables
-    that place b's nodes on the same blocks optimised with half the elements (recursively
-    started the same way; computed once, by the first), the wall put back on the surface in one
-    step or in coarse.STEPPED steps; each returns False when it is no start (an optimisation or
-    the wall's projection failed, or the fill needs no optimisation at all)."""
+    that place b's nodes on the same blocks optimised with half the elements (coarse_level:
+    computed once, by the first), the wall put back on the surface in one step or in
+    coarse.STEPPED steps; each returns False when it is no start (an optimisation or the wall's
+    projection failed, or the fill needs no optimisation at all: fill_checks() says). Also the
+    dict that then holds the coarse level's report under "info"."""
     level = {}
 
     def start(steps):
         if "grids" not in level:
             level["grids"] = None
-            if _needs_optimising(b, cells, optimise_below):
+            if needs_optimising(fill_checks(), optimise_below):
                 t = time.perf_counter()
-                done = _optimised_level(b, coarse_elements(b.elements), optimise_below, core_turn)
+                done = coarse_level(b, coarse_elements(b.elements), optimise_below, core_turn)
                 if done is not None:
                     level["grids"], level["info"] = done
                 b.T["coarse"] = b.T.get("coarse", 0.0) + time.perf_counter() - t
         return level["grids"] is not None and start_from_coarse(b, cells, qf, qi, level["grids"], steps)
     return (lambda: start(1)), (lambda: start(STEPPED)), level
-
-
-def _optimised_level(b, elements, optimise_below, core_turn):
-    """The optimised mesh of b's blocks with `elements` per block edge (no grading), started from
-    its own coarse level when it has one: coarse.optimised_level's (grids, report), or None."""
-    try:
-        c = _filled(MeshBuild(b.bs, b.surface, b.p, elements, 0.0, "quadratic", b.G, lobatto=b.lobatto,
-                              soft_ok=False, progress=None, timings=None), core_turn)
-    except MeshingError:
-        return None
-    cells, block_id, qf, qi = c.cells_and_boundary()
-    coarser = coarse_elements(elements)
-    if coarser is not None and _needs_optimising(c, cells, optimise_below):
-        plain = c.points.copy()
-        sub = _optimised_level(b, coarser, optimise_below, core_turn)
-        if sub is None or not start_from_coarse(c, cells, qf, qi, sub[0]):
-            c.points[:] = plain
-    report = None if b.progress is None else (lambda stage, f: b.progress("coarse", f))
-    return optimised_level(c, cells, qf, qi, optimise_below, block_id, report)
-
-
-def _needs_optimising(b, cells, optimise_below) -> bool:
-    """Whether MeshBuild b's mesh has an element that is not certified valid or below
-    optimise_below (what seeds the optimisation rounds)."""
-    ok, sj = element_checks(b.points, cells, b.p)
-    return not ok.all() or bool((sj < optimise_below).any())
 
 
 def _straight_restart(b):
@@ -268,7 +239,8 @@ RETRY_BELOW = 0.3
 def _valid_wall(b, mode, optimise, optimise_below, cells, block_id, qf, qi, full_curvature, starts):
     """The node optimisation (unless mode is "always"), and whether the softening fallback
     follows: returns (report entries, soften?). starts: (name, prepare) in order, prepare() puts
-    b.points at that start (False: no start there): the coarse starts (coarse.py: the wall put
+    b.points at that start and returns True, or the start's element_checks when already known
+    (False: no start there): the coarse starts (coarse.py: the wall put
     back in one step, then in steps) for several elements per block, the fill with bent interior
     edges (core_turn), straight ones (the core_turn 0 mesh). The outcome at a hard port depends
     on the start, so each is tried until one certifies every element; a coarse start certified
@@ -291,11 +263,12 @@ def _valid_wall(b, mode, optimise, optimise_below, cells, block_id, qf, qi, full
     for name, prepare in starts:
         if best is not None and not name.startswith("coarse"):
             break                      # a certified coarse start: the fill's starts are no better
-        if not prepare():
+        got = prepare()
+        if got is False:
             continue
         try:
             info = optimise_rounds(b.points, cells, b.p, qf, qi, b.surface, b.tol, b.lobatto, optimise_below,
-                                   b.bs, block_id, b.progress)
+                                   b.bs, block_id, b.progress, got if isinstance(got, tuple) else None)
         except ValidityError as exc:
             tried += 1
             if mode == "never" and name == starts[-1][0]:

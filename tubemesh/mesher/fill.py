@@ -48,6 +48,17 @@ def lobatto_maps(p: int) -> tuple:
     return out
 
 
+def place_nodes(b, core_turn):
+    """Run MeshBuild b through every node-placing step (counts, numbering, wall geometry,
+    interior curves with core_turn degrees, the first fill); returns b."""
+    b.counts()
+    b.numbering()
+    b.wall_geometry()
+    b.interior_curves(core_turn)
+    fill(b, b.a_edge0, np.ones(b.nF), True)
+    return b
+
+
 def fill(b, a_edge, a_face, first, only=None):
     """Place all non-vertex nodes of MeshBuild b (in b.points).
 

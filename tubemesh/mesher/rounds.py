@@ -37,13 +37,22 @@ def element_checks(points, cells, p):
     return ok, m["scaled_jacobian"]
 
 
-def optimise_rounds(points, cells, p, qf, qi, surface, tol, lobatto, below, bs, block_id, progress) -> dict:
+def needs_optimising(checks, below) -> bool:
+    """Whether element_checks' (ok, sj) hold an element that seeds the rounds (not certified
+    valid or below `below`)."""
+    ok, sj = checks
+    return not ok.all() or bool((sj < below).any())
+
+
+def optimise_rounds(points, cells, p, qf, qi, surface, tol, lobatto, below, bs, block_id, progress,
+                    checks=None) -> dict:
     """Optimise the nodes around elements that are not certified valid or below `below` (in
     place in points): validity rounds growing the patch (PATCH_LAYERS) while any element stays
-    not valid, then quality rounds (QUALITY_ROUNDS). Returns the report entries; raises
-    ValidityError naming the block of an element that stays not valid."""
+    not valid, then quality rounds (QUALITY_ROUNDS). checks: None or element_checks(points,
+    cells, p) when the caller has them. Returns the report entries; raises ValidityError naming
+    the block of an element that stays not valid."""
     from .optimise import boundary_constraints
-    ok, sj = element_checks(points, cells, p)
+    ok, sj = element_checks(points, cells, p) if checks is None else (checks[0].copy(), checks[1].copy())
     seeds = ~ok | (sj < below)
     info = {"optimise_rounds": 0, "optimised_elements": 0, "optimise_moved_nodes": 0,
             "optimise_max_move": 0.0, "optimise_iterations": 0}
