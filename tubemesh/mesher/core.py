@@ -26,8 +26,10 @@ Stages (paper Sec. 3.2-3.4), all vectorised over edges / faces / blocks:
              element stays not valid (PATCH_LAYERS, ROUND_SAMPLES; those elements then get a
              barrier on their Bernstein coefficients), and ValidityError names the block if one
              still is. The outcome at a hard port depends on the start, so starts are tried in
-             turn: with several elements per block the coarse start (coarse.py: the same blocks
-             with one element each, optimised, the fine nodes placed on them), then the fill
+             turn: with several elements per block the coarse starts (coarse.py: the same
+             blocks with half the elements, down to one, optimised, the fine nodes placed on
+             them, the wall put back on the surface in one step or in two; a coarse start
+             certified below RETRY_BELOW tries the other and keeps the better), then the fill
              with bent interior edges, then with straight ones (core_turn 0).
              Once all are valid, up to QUALITY_ROUNDS rounds raise the worst scaled
              Jacobian, each kept only if the minimum rises. The typical case is a thin branch
