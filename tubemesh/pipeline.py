@@ -209,7 +209,7 @@ def mesh_skeleton(skeleton: Skeleton, order: int = MeshOptions.order, elements=M
     with stage("mesh"):
         mesh = mesh_blocks(blocks, wall, order=order, elements=elements, grading=grading,
                            grading_kind=grading_kind, geometry_order=geometry_order, progress=progress,
-                           report=report, **mesh_options)
+                           report=report, guide=None if wall is surface else surface, **mesh_options)
     seconds["mesh"] = time.perf_counter() - t
     frame.report_to_world(report)
     return MeshResult(frame.mesh_to_world(mesh), frame.mesh_to_world(blocks), WorldSurface(surface, frame), seconds,

@@ -14,7 +14,7 @@ import numpy as np
 from .errors import MeshingError
 from .grading import check_grading, edge_parameters
 from .numbering import EdgeLookup, edge_counts, element_template, face_template, number_nodes
-from .projection import REL_TOL, Projector, geometry_edges
+from .projection import REL_TOL, Projector, geometry_edges, local_plane
 from .transfinite import eval_curve, quad_tfi
 
 #: degrees an interior edge's parabola may turn at its ends at most (MeshBuild.interior_sag)
@@ -53,10 +53,13 @@ def face_sides(c):
 class MeshBuild:
     """One mesh_blocks run: bs (BlockStructure), surface (ImplicitSurface), p (order), G
     (geometry order), lobatto (wall at Gauss-Lobatto points), soft_ok (a wall edge that cannot be
-    placed may stay straight: only when the softening fallback may follow)."""
+    placed may stay straight: only when the softening fallback may follow), guide (None, or the
+    surface the block structure was built on when the wall goes on another: see wall_geometry)."""
 
-    def __init__(self, bs, surface, p, elements, grading, grading_kind, G, lobatto, soft_ok, progress, timings):
+    def __init__(self, bs, surface, p, elements, grading, grading_kind, G, lobatto, soft_ok, progress, timings,
+                 guide=None):
         self.bs, self.surface, self.p, self.G, self.lobatto, self.soft_ok = bs, surface, p, G, lobatto, soft_ok
+        self.guide = guide
         self.elements = elements
         self.m, self.kind = check_grading(grading, grading_kind)
         self.progress = progress
@@ -159,18 +162,26 @@ class MeshBuild:
         self.vert_plane[~self.wall_v] = 0.0
         self.wall_edges = np.flatnonzero(self.is_wall_edge)
 
-    def projection_setup(self):
-        """The projection tolerance and projector, and the planes wall-edge nodes are projected in."""
-        V, edges, we, surface = self.V, self.edges, self.wall_edges, self.surface
+    def projector(self, surface):
+        """(tolerance, Projector) onto surface: |f - iso| <= REL_TOL * L * the median |grad f| at
+        the wall vertices (L: the blocks' bounding-box diagonal)."""
+        V = self.V
         self.L = float(np.linalg.norm(np.ptp(V, axis=0))) or 1.0
         if self.wall_v.any():
             _, gw = surface.value_and_gradient(V[self.wall_v])
             gscale = float(np.median(np.linalg.norm(gw, axis=1)))
         else:
             gscale = 1.0
-        self.tol = REL_TOL * self.L * (gscale if gscale > 0 else 1.0)
+        tol = REL_TOL * self.L * (gscale if gscale > 0 else 1.0)
+        return tol, Projector(surface, self.bs, tol)
+
+    def projection_setup(self):
+        """The projection tolerance and projector, and the planes wall-edge nodes are projected in
+        (from the normals of the surface the block vertices lie on)."""
+        V, edges, we = self.V, self.edges, self.wall_edges
+        surface = self.surface if self.guide is None else self.guide
+        self.tol, self.project = self.projector(self.surface)
         elen = np.linalg.norm(V[edges[:, 1]] - V[edges[:, 0]], axis=1)
-        self.project = Projector(surface, self.bs, self.tol)
         if we.size:
             # wall edges that are not on a cap and turn gently (end normals within ~70 degrees):
             # project within the fixed plane through the chord and the mean end normal, so all
@@ -197,23 +208,32 @@ class MeshBuild:
         """Node positions array with the (projected) block vertices; the geometry-order wall
         edges Ge (nW, G+1, 3) and wall faces Gf (nWF, G+1, G+1, 3) on the surface, their
         straight versions (chord, Gf0), and a_edge0 (nE,): 1, or 0 for a wall edge left straight
-        because a node could not be placed (only with soft_ok)."""
+        because a node could not be placed (only with soft_ok).
+
+        With a guide (the surface the blocks were built on, when the wall goes on another, e.g.
+        the patient's lumen) the vertices and edges are placed on the guide first and then moved
+        onto the wall surface point by point (onto_wall); the faces follow from them. Bisecting a wall edge on the other surface directly
+        follows that surface's own crease at a junction: on SimVascular's five-outlet tree 40
+        geometry-edge nodes landed 0.6-2.5 radii from where the lumen is nearest to the guide's
+        node (0.13 radii for the worst), and their blocks folded beyond repair (det J -1)."""
         self.boundary_tags()
         self.projection_setup()
+        place = self.project if self.guide is None else self.projector(self.guide)[1]
         V, edges, we, G = self.V, self.edges, self.wall_edges, self.G
         self.points = np.empty((self.num.n_nodes, 3))
         self.points[:self.nv] = V
         wv = np.flatnonzero(self.wall_v)
         vert_owner = first_index(self.bs.blocks, self.nv) // 8
-        self.points[wv] = self.project(V[wv], self.vert_plane[wv], vert_owner[wv], "wall vertex",
-                                       centre=self.vert_centre[wv])
+        self.points[wv] = place(V[wv], self.vert_plane[wv], vert_owner[wv], "wall vertex", centre=self.vert_centre[wv])
         # geometry-order wall edges (canonical direction), inner nodes projected
         self.tG = tG = np.linspace(0.0, 1.0, G + 1)
         levels = int(np.ceil(np.log2(4 * G)))
         soft_edge = np.zeros(len(we), bool) if self.soft_ok else None
         P0, P1 = self.points[edges[we, 0]], self.points[edges[we, 1]]
-        self.Ge = geometry_edges(P0, P1, G, self.project, self.edge_plane[we], self.edge_owner[we],
+        self.Ge = geometry_edges(P0, P1, G, place, self.edge_plane[we], self.edge_owner[we],
                                  self.edge_step[we], levels, self.edge_free_ok[we], self.edge_centre[we], soft_edge)
+        if self.guide is not None:
+            self.onto_wall(wv, vert_owner[wv], soft_edge)
         self.a_edge0 = np.ones(self.nE)                         # largest share of curvature per edge
         if self.soft_ok and soft_edge.any():
             self.a_edge0[we[soft_edge]] = 0.0
@@ -237,6 +257,37 @@ class MeshBuild:
             self.chord = P0[:, None] + tG[None, :, None] * (P1 - P0)[:, None]      # straight wall edges
         if self.wall_faces.size:
             self.Gf0 = self.wall_patches()
+
+    def onto_wall(self, wv, owner, soft_edge):
+        """Move the wall vertices wv (owner: their blocks) and the geometry-order wall edges from
+        the guide onto the wall surface: the vertices from their place on the guide (cap vertices
+        within their cap plane, the others by the surface's own closest-point projection), the
+        edges' nodes within the planes geometry_edges uses, then each edge refined on the wall
+        surface from that polyline and its G + 1 nodes put at equal arc length there, as the direct
+        placement does from the chord. soft_edge: None or (nW,) bool, edges with a node that
+        cannot be moved are marked there."""
+        we, G = self.wall_edges, self.G
+        self.points[wv] = self.project(self.points[wv], self.vert_plane[wv], owner, "wall vertex",
+                                       centre=self.vert_centre[wv])
+        P0, P1 = self.points[self.edges[we, 0]], self.points[self.edges[we, 1]]
+        self.Ge[:, 0], self.Ge[:, -1] = P0, P1
+        args = (self.edge_plane[we], self.edge_owner[we], self.edge_step[we] / G)
+        if G > 1:
+            rep = G - 1
+            # within the plane the direct placement uses (cap, gently turning section, or normal to
+            # the edge's tangent there), so a node cannot slide along the edge with the lumen's facets
+            tan = (self.Ge[:, 2:] - self.Ge[:, :-2]).reshape(-1, 3)
+            plane = local_plane(np.repeat(args[0], rep, 0), tan)
+            fl = None if soft_edge is None else np.zeros(len(we) * rep, bool)
+            self.Ge[:, 1:-1] = self.project(self.Ge[:, 1:-1].reshape(-1, 3), plane, np.repeat(args[1], rep),
+                                            "geometry edge", np.repeat(args[2], rep),
+                                            np.repeat(self.edge_free_ok[we], rep), np.repeat(self.edge_centre[we], rep, 0),
+                                            soft=fl).reshape(len(we), rep, 3)
+            if soft_edge is not None:
+                soft_edge |= fl.reshape(len(we), rep).any(1)
+        levels = max(0, int(np.ceil(np.log2(4 * G))) - int(np.floor(np.log2(G))))
+        self.Ge = geometry_edges(P0, P1, G, self.project, *args, levels, self.edge_free_ok[we], self.edge_centre[we],
+                                 soft_edge, start=self.Ge)
 
     def interior_curves(self, core_turn: float):
         """The bends of interior block edges towards the wall: interior_facing (k, 2) int, pairs

@@ -63,7 +63,7 @@ def coarse_level(b, elements, optimise_below, core_turn):
     optimise_rounds' entries."""
     try:
         c = place_nodes(MeshBuild(b.bs, b.surface, b.p, elements, 0.0, "quadratic", b.G, lobatto=b.lobatto,
-                                  soft_ok=False, progress=None, timings=None), core_turn)
+                                  soft_ok=False, progress=None, timings=None, guide=b.guide), core_turn)
     except MeshingError:
         return None
     cells, block_id, qf, qi = c.cells_and_boundary()

@@ -71,7 +71,7 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
                 progress=None, timings: dict | None = None, fallback: bool | str = FALLBACK_MODES[0],
                 quality_floor: float = QUALITY_FLOOR, report: dict | None = None,
                 wall_nodes: str = WALL_NODES[0], optimise: bool = True,
-                optimise_below: float = OPTIMISE_BELOW, core_turn: float = CORE_TURN) -> HexMesh:
+                optimise_below: float = OPTIMISE_BELOW, core_turn: float = CORE_TURN, guide=None) -> HexMesh:
     """Build the conforming order-p hex mesh of a block structure on an implicit surface.
 
     blocks: BlockStructure (wall vertices on the surface, faces tagged 0 wall / 1 inlet / 1+k).
@@ -93,6 +93,9 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
         (OPTIMISE_BELOW).
     core_turn: degrees (0..30, CORE_TURN): interior block edges facing a curved wall edge bend
         towards it (MeshBuild.interior_curves); 0: straight, as in the paper.
+    guide: None, or the ImplicitSurface the blocks were built on when `surface` is another (the
+        patient's lumen): the wall vertices and edges are placed on the guide, then moved onto
+        `surface` from there (MeshBuild.wall_geometry).
     fallback: "if-needed" (default), "always" (True) or "never" (False). The softening fallback:
         where curved elements are not certified valid or their scaled Jacobian is below
         quality_floor, the block keeps only a share (FALLBACK_SHARES) of its wall's curvature,
@@ -141,7 +144,8 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
         raise ValueError(f"geometry order {geometry_order} must be >= 1")
     lobatto = wall_nodes == "gauss-lobatto" and p >= 3
     b = place_nodes(MeshBuild(blocks, surface, p, elements, grading, grading_kind, G, lobatto=lobatto,
-                              soft_ok=mode != "never", progress=progress, timings=timings), float(core_turn))
+                              soft_ok=mode != "never", progress=progress, timings=timings, guide=guide),
+                    float(core_turn))
     full_curvature = b.points.copy()
     cells, block_id, qf, qi = b.cells_and_boundary()
     starts, restart, coarse = [], None, {}

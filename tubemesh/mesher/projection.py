@@ -155,7 +155,7 @@ def local_plane(cap_plane, tangent):
     return out
 
 
-def geometry_edges(P0, P1, G, project, plane, owner, step, levels, free_ok, centre, soft=None):
+def geometry_edges(P0, P1, G, project, plane, owner, step, levels, free_ok, centre, soft=None, start=None):
     """(nW, G+1, 3) geometry-order wall edges from end points P0, P1 (nW, 3) on the surface.
 
     The edge is refined by bisection `levels` times (each new midpoint projected from the
@@ -167,10 +167,12 @@ def geometry_edges(P0, P1, G, project, plane, owner, step, levels, free_ok, cent
     plane: (nW, 3) fixed plane normals (zero rows: use the local tangent); owner: (nW,) blocks;
     step: (nW,) step clamp; free_ok: (nW,) bool, may fall back to unconstrained projection;
     centre: (nW, 3) cap centre (NaN: none) for the ray fallback; soft: None or (nW,) bool
-    output, edges with a node that did not reach the surface (instead of raising).
+    output, edges with a node that did not reach the surface (instead of raising). start: None
+    or (nW, k+1, 3) polylines on the surface from P0 to P1 to refine instead of the chords (their
+    segments split `levels` times; step is then per segment of start).
     """
     nW = len(P0)
-    X = np.stack([P0, P1], 1)
+    X = np.stack([P0, P1], 1) if start is None else np.asarray(start, float)
     for lev in range(levels):
         k = X.shape[1] - 1
         mid = 0.5 * (X[:, :-1] + X[:, 1:]).reshape(-1, 3)
