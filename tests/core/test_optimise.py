@@ -212,16 +212,17 @@ def test_optimisation_makes_junctions_valid_with_the_wall_on_the_surface(name, p
 @pytest.mark.parametrize("name, p", [("Y60", 3), ("side3", 2)])
 @pytest.mark.slow
 def test_the_coarse_start_gives_valid_junctions_with_the_wall_on_the_surface(name, p):
-    """The default at n = 2 starts from the optimised one-element-per-block mesh (coarse.py):
-    certified valid, the wall at the surface, caps planar, and here no fine round needed at all
-    (min SJ 0.506 for Y60, 0.572 for side3 when written; from the fill 0.503 / 0.569)."""
+    """The default at n = 2 starts from the optimised one-element-per-block mesh (coarse.py; of
+    order 2 first when p > 2): certified valid, the wall at the surface, caps planar, and here no
+    fine round needed at all (min SJ 0.506 for Y60, 0.572 for side3 when written; from the fill
+    0.503 / 0.569)."""
     _, surf, bs = _case(name)
     rep = {}
     mesh = mesh_blocks(bs, surf, order=p, elements=2, report=rep).validate()
     q = element_quality(mesh)
     assert q.n_invalid == 0 and q.n_uncertain == 0
     assert q.scaled_jacobian.min() > 0.45
-    assert rep["optimise_start"] == "coarse" and rep["optimise_restarts"] == 0
+    assert rep["optimise_start"] == ("coarse-quadratic" if p > 2 else "coarse") and rep["optimise_restarts"] == 0
     assert rep["optimise_coarse"]["rounds"] >= 1 and rep["optimise_coarse"]["moved_nodes"] > 0
     _assert_on_the_surface(mesh, surf, bs, p)
 
@@ -293,13 +294,14 @@ def test_boundary_constraints_kinds_and_cap_normals():
 
 def test_a_failed_start_tries_the_next_coarse_then_bent_then_straight(y60, monkeypatch):
     """The node optimisation's outcome at a hard port depends on its start, so mesh_blocks tries
-    them in turn: the coarse starts (n > 1: the wall put back in one step, then in steps), the
+    them in turn: the coarse starts (n > 1: from order-2 coarse elements when p > 2, then from
+    order-p ones with the wall put back in one step, then in steps), the
     fill with bent interior edges (core_turn), the paper's straight ones. A start that fails
     gives the next one exactly the mesh it would have had first (the bent start: the mesh
     without the coarse starts; the straight one: core_turn 0's), so no start adds a softened
     case; when all fail, the fallback softens the bent mesh as fallback="always" does, and
-    fallback="never" raises. A coarse start certified below RETRY_BELOW tries the other coarse
-    one and keeps the better."""
+    fallback="never" raises. A coarse start certified below RETRY_BELOW tries the next coarse
+    one and keeps the best."""
     _, surf, bs = y60
     import tubemesh.mesher.core as core
     real, real_coarse = core.optimise_rounds, core.coarse_level
@@ -324,27 +326,32 @@ def test_a_failed_start_tries_the_next_coarse_then_bent_then_straight(y60, monke
         monkeypatch.setattr(core, "coarse_level", real_coarse)
         return mesh
 
-    first, rep = mesh_failing(0)
-    assert rep["optimise_start"] == "coarse" and rep["optimise_restarts"] == 0
+    quadratic, rep = mesh_failing(0)
+    assert rep["optimise_start"] == "coarse-quadratic" and rep["optimise_restarts"] == 0
     assert rep["worst_element"]["scaled_jacobian"] >= core.RETRY_BELOW
-    stepped, rep = mesh_failing(1)
-    assert rep["optimise_start"] == "coarse-stepped" and rep["optimise_restarts"] == 1
+    assert rep["optimise_coarse"]["rounds"] >= 1
+    first, rep = mesh_failing(1)
+    assert rep["optimise_start"] == "coarse" and rep["optimise_restarts"] == 1
+    assert not np.array_equal(first.points, quadratic.points)
+    stepped, rep = mesh_failing(2)
+    assert rep["optimise_start"] == "coarse-stepped" and rep["optimise_restarts"] == 2
     assert not np.array_equal(stepped.points, first.points)
-    bent, rep = mesh_failing(2)
-    assert rep["optimise_start"] == "bent" and rep["optimise_restarts"] == 2 and "optimisation_failed" not in rep
+    bent, rep = mesh_failing(3)
+    assert rep["optimise_start"] == "bent" and rep["optimise_restarts"] == 3 and "optimisation_failed" not in rep
     np.testing.assert_array_equal(bent.points, without_coarse().points)
-    straight, rep = mesh_failing(3)
-    assert rep["optimise_start"] == "straight" and rep["optimise_restarts"] == 3
+    straight, rep = mesh_failing(4)
+    assert rep["optimise_start"] == "straight" and rep["optimise_restarts"] == 4
     np.testing.assert_array_equal(straight.points, without_coarse(core_turn=0.0).points)
-    softened, rep = mesh_failing(4)
-    assert rep["optimisation_failed"] == "start 4"
+    softened, rep = mesh_failing(5)
+    assert rep["optimisation_failed"] == "start 5"
     np.testing.assert_array_equal(softened.points, mesh_blocks(bs, surf, order=3, elements=2, fallback="always").points)
     with pytest.raises(ValidityError):
-        mesh_failing(4, fallback="never")
-    # every certified mesh "poor": both coarse starts run, the better is kept, the fill's are not tried
+        mesh_failing(5, fallback="never")
+    # every certified mesh "poor": all three coarse starts run, the best is kept, the fill's are not tried
     monkeypatch.setattr(core, "RETRY_BELOW", 2.0)
     best, rep = mesh_failing(0)
-    worst = {m: element_quality(m).scaled_jacobian.min() for m in (first, stepped)}
-    kept = first if worst[first] >= worst[stepped] else stepped
-    np.testing.assert_array_equal(best.points, kept.points)
-    assert rep["optimise_start"] == ("coarse" if kept is first else "coarse-stepped")
+    names = {"coarse-quadratic": quadratic, "coarse": first, "coarse-stepped": stepped}
+    worst = {name: element_quality(m).scaled_jacobian.min() for name, m in names.items()}
+    kept = max(worst, key=worst.get)
+    np.testing.assert_array_equal(best.points, names[kept].points)
+    assert rep["optimise_start"] == kept

@@ -53,17 +53,20 @@ def coarse_elements(elements):
     return None if max(n) == 1 else tuple(max(1, e // 2) for e in n)
 
 
-def coarse_level(b, elements, optimise_below, core_turn):
-    """The optimised mesh of MeshBuild b's blocks (surface, order, geometry order, wall nodes as
-    b's; no grading) with `elements` per block edge, itself started from its own coarse level
-    when it has one and its fill needs optimising. Returns (grids, report) for a finer level, or
-    None when a wall node cannot be placed or the optimisation cannot certify every element (the
-    finer mesh then starts as it would without it). grids: per block group (blocks (k,), node
-    grids (k, N0, N1, N2, 3), node parameters: 3 arrays (k, N_a), one per block axis); report:
-    optimise_rounds' entries."""
+def coarse_level(b, elements, optimise_below, core_turn, order=None):
+    """The optimised mesh of MeshBuild b's blocks (surface, geometry order, wall nodes as b's; no
+    grading) with `elements` per block edge and elements of `order` (default b's), itself
+    started from its own coarse level when it has one and its fill needs optimising. Returns
+    (grids, report) for a finer level, or None when a wall node cannot be placed or the
+    optimisation cannot certify every element (the finer mesh then starts as it would without
+    it). grids: per block group (blocks (k,), node grids (k, N0, N1, N2, 3), node parameters: 3
+    arrays (k, N_a), one per block axis, the order of its elements); report: optimise_rounds'
+    entries."""
+    order = b.p if order is None else int(order)
     try:
-        c = place_nodes(MeshBuild(b.bs, b.surface, b.p, elements, 0.0, "quadratic", b.G, lobatto=b.lobatto,
-                                  soft_ok=False, progress=None, timings=None, guide=b.guide), core_turn)
+        c = place_nodes(MeshBuild(b.bs, b.surface, order, elements, 0.0, "quadratic", b.G,
+                                  lobatto=b.lobatto and order >= 3, soft_ok=False, progress=None, timings=None,
+                                  guide=b.guide), core_turn)
     except MeshingError:
         return None
     cells, block_id, qf, qi = c.cells_and_boundary()
@@ -71,7 +74,7 @@ def coarse_level(b, elements, optimise_below, core_turn):
     coarser = coarse_elements(elements)
     if coarser is not None and needs_optimising(checks, optimise_below):
         plain = c.points.copy()
-        sub = coarse_level(b, coarser, optimise_below, core_turn)
+        sub = coarse_level(b, coarser, optimise_below, core_turn, order)
         if sub is not None and start_from_coarse(c, cells, qf, qi, sub[0]):
             checks = None                                   # new nodes: optimise_rounds checks them
         else:
@@ -82,7 +85,7 @@ def coarse_level(b, elements, optimise_below, core_turn):
                                c.bs, block_id, progress, checks)
     except ValidityError:
         return None
-    grids = [(grp.blocks, c.points[grp.ids], block_alphas(c, grp.blocks, grp.shape)) for grp in c.num.groups]
+    grids = [(grp.blocks, c.points[grp.ids], block_alphas(c, grp.blocks, grp.shape), c.p) for grp in c.num.groups]
     return grids, info
 
 
@@ -137,17 +140,17 @@ def start_from_coarse(b, cells, qf, qi, coarse, steps: int = 1) -> bool:
     a start)."""
     level = np.full(b.nb, -1)
     row = np.zeros(b.nb, np.int64)
-    for j, (blocks, _, _) in enumerate(coarse):
+    for j, (blocks, _, _, _) in enumerate(coarse):
         level[blocks] = j
         row[blocks] = np.arange(len(blocks))
     for grp in b.num.groups:
         alphas = block_alphas(b, grp.blocks, grp.shape)
-        for j, (_, grids, params) in enumerate(coarse):
+        for j, (_, grids, params, pc) in enumerate(coarse):
             on = np.flatnonzero(level[grp.blocks] == j)
             if on.size:
                 r = row[grp.blocks[on]]
                 b.points[grp.ids[on]] = evaluate_block_grids(grids[r], [c[r] for c in params],
-                                                             [a[on] for a in alphas], b.p)
+                                                             [a[on] for a in alphas], pc)
     return _wall_back_on_the_surface(b, cells, qf, qi, steps)
 
 

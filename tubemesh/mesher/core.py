@@ -28,8 +28,9 @@ Stages (paper Sec. 3.2-3.4), all vectorised over edges / faces / blocks:
              still is. The outcome at a hard port depends on the start, so starts are tried in
              turn: with several elements per block the coarse starts (coarse.py: the same
              blocks with half the elements, down to one, optimised, the fine nodes placed on
-             them, the wall put back on the surface in one step or in two; a coarse start
-             certified below RETRY_BELOW tries the other and keeps the better), then the fill
+             them, the wall put back on the surface: from order-2 coarse elements first when
+             p > 2, then from order-p ones in one step or in two; a coarse start certified
+             below RETRY_BELOW tries the next and keeps the best), then the fill
              with bent interior edges, then with straight ones (core_turn 0).
              Once all are valid, up to QUALITY_ROUNDS rounds raise the worst scaled
              Jacobian, each kept only if the minimum rises. The typical case is a thin branch
@@ -113,7 +114,7 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
         for order <= 2. See WALL_NODES.
     report: optional dict, filled with optimise_rounds, optimised_elements (in the patches),
         optimise_moved_nodes, optimise_max_move (length), optimise_iterations, optimise_start (the start
-        that certified every element: "coarse", "coarse-stepped", "bent" or "straight"), optimise_restarts (the
+        that certified every element: "coarse-quadratic", "coarse", "coarse-stepped", "bent" or "straight"), optimise_restarts (the
         starts tried before it), optimise_coarse (the coarse level's rounds, elements in its
         patches, moved nodes and iterations, when a coarse start won) and worst_element
         (element, scaled_jacobian, block, skeleton_point) when optimising, optimisation_failed
@@ -158,8 +159,8 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
         return memo["fill"]
     if optimise and mode != "always":
         if coarse_elements(elements) is not None:
-            one, stepped, coarse = _coarse_starts(b, cells, qf, qi, optimise_below, float(core_turn), fill_checks)
-            starts += [("coarse", one), ("coarse-stepped", stepped)]
+            coarse_starts, coarse = _coarse_starts(b, cells, qf, qi, optimise_below, float(core_turn), fill_checks)
+            starts += coarse_starts
 
         def first_fill():
             b.points[:] = full_curvature
@@ -170,7 +171,7 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
             starts.append(("straight", restart))
     info, soft = _valid_wall(b, mode, optimise, optimise_below, cells, block_id, qf, qi, full_curvature, starts)
     if str(info.get("optimise_start", "")).startswith("coarse"):
-        c = coarse["info"]
+        c = coarse[info["optimise_start"]]()["info"]
         info["optimise_coarse"] = {k.removeprefix("optimise_"): c[k] for k in
                                    ("optimise_rounds", "optimised_elements", "optimise_moved_nodes",
                                     "optimise_iterations")}
@@ -198,25 +199,43 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
 
 
 def _coarse_starts(b, cells, qf, qi, optimise_below, core_turn, fill_checks):
-    """The coarse starts (coarse.py) of a mesh with several elements per block: two callables
-    that place b's nodes on the same blocks optimised with half the elements (coarse_level:
-    computed once, by the first), the wall put back on the surface in one step or in
-    coarse.STEPPED steps; each returns False when it is no start (an optimisation or the wall's
+    """The coarse starts (coarse.py) of a mesh with several elements per block: [(name,
+    callable)] in the order they are tried, each placing b's nodes on the same blocks optimised
+    with half the elements (coarse_level: computed once per element order, by the first start
+    that needs it) and putting the wall back on the surface: "coarse-quadratic" from order-2
+    coarse elements when b's order is higher (COARSE_QUADRATIC), then "coarse" and
+    "coarse-stepped" from coarse elements of b's order, the wall put back in one step and in
+    coarse.STEPPED steps. Each returns False when it is no start (an optimisation or the wall's
     projection failed, or the fill needs no optimisation at all: fill_checks() says). Also the
-    dict that then holds the coarse level's report under "info"."""
-    level = {}
+    dict of the levels: {start name: {"grids", "info"}}, for the report."""
+    levels = {}
 
-    def start(steps):
-        if "grids" not in level:
-            level["grids"] = None
+    def level(order):
+        if order not in levels:
+            levels[order] = {"grids": None}
             if needs_optimising(fill_checks(), optimise_below):
                 t = time.perf_counter()
-                done = coarse_level(b, coarse_elements(b.elements), optimise_below, core_turn)
+                done = coarse_level(b, coarse_elements(b.elements), optimise_below, core_turn, order)
                 if done is not None:
-                    level["grids"], level["info"] = done
+                    levels[order]["grids"], levels[order]["info"] = done
                 b.T["coarse"] = b.T.get("coarse", 0.0) + time.perf_counter() - t
-        return level["grids"] is not None and start_from_coarse(b, cells, qf, qi, level["grids"], steps)
-    return (lambda: start(1)), (lambda: start(STEPPED)), level
+        return levels[order]
+
+    def start(order, steps):
+        grids = level(order)["grids"]
+        return grids is not None and start_from_coarse(b, cells, qf, qi, grids, steps)
+    plan = ([("coarse-quadratic", 2, 1)] if COARSE_QUADRATIC and b.p > 2 else []) + \
+        [("coarse", b.p, 1), ("coarse-stepped", b.p, STEPPED)]
+    starts = [(name, (lambda o=order, k=steps: start(o, k))) for name, order, steps in plan]
+    return starts, {name: (lambda o=order: levels.get(o, {})) for name, order, _ in plan}
+
+
+#: with order p > 2 and several elements per block, the first coarse start is the mesh of
+#: order-2 elements with half as many per block edge (its optimisation costs ~1/3 of the
+#: order-p one's): SynthAorta 3 / 14 / 35 at n = 2, p = 3 certified at min SJ 0.516 / 0.364 /
+#: 0.417 in 3 / 15 / 26 s from it, against 0.552 / 0.237 / 0.073 in 9 / 155 / 51 s from the
+#: order-3 coarse level; where it stays below RETRY_BELOW (7, 16, 42) the order-p starts follow
+COARSE_QUADRATIC = True
 
 
 def _straight_restart(b):
@@ -250,7 +269,7 @@ def _valid_wall(b, mode, optimise, optimise_below, cells, block_id, qf, qi, full
     back in one step, then in steps) for several elements per block, the fill with bent interior
     edges (core_turn), straight ones (the core_turn 0 mesh). The outcome at a hard port depends
     on the start, so each is tried until one certifies every element; a coarse start certified
-    below RETRY_BELOW tries the other coarse one and keeps the better (report: optimise_start,
+    below RETRY_BELOW tries the next coarse one and keeps the best (report: optimise_start,
     optimise_restarts = the starts tried before it).
     "if-needed": when all fail, the whole mesh goes the softening way from the full-curvature
     nodes (a mesh, not a refusal; the report and the CLI say so); "never": the ValidityError of
