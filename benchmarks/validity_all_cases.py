@@ -136,9 +136,12 @@ def main():
     ap.add_argument("--no-aorta", action="store_true")
     ap.add_argument("--core-turn", type=float, default=None, help="mesh_blocks core_turn (default: its default)")
     ap.add_argument("--floor", type=float, default=None, help="mesh_blocks quality_floor (default: its default)")
+    ap.add_argument("--optimise-below", type=float, default=None,
+                    help="mesh_blocks optimise_below (default: its default)")
     a = ap.parse_args()
     ns, ps = parse_range(a.n, [1, 2, 4]), parse_range(a.p, [2, 3, 4])
-    opts = {k: v for k, v in (("quality_floor", a.floor), ("fallback", a.fallback), ("core_turn", a.core_turn))
+    opts = {k: v for k, v in (("quality_floor", a.floor), ("fallback", a.fallback), ("core_turn", a.core_turn),
+                              ("optimise_below", a.optimise_below))
             if v is not None}
     if a.plain:
         opts["optimise"] = False
