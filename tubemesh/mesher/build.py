@@ -14,7 +14,7 @@ import numpy as np
 from .errors import MeshingError
 from .grading import check_grading, edge_parameters
 from .numbering import EdgeLookup, edge_counts, element_template, face_template, number_nodes
-from .projection import REL_TOL, Projector, geometry_edges, local_plane
+from .projection import REL_TOL, Projector, geometry_edges
 from .transfinite import eval_curve, quad_tfi
 
 #: degrees an interior edge's parabola may turn at its ends at most (MeshBuild.interior_sag)
@@ -212,8 +212,8 @@ class MeshBuild:
 
         With a guide (the surface the blocks were built on, when the wall goes on another, e.g.
         the patient's lumen) the vertices and edges are placed on the guide first and then moved
-        onto the wall surface point by point (onto_wall); the faces follow from them. Bisecting a wall edge on the other surface directly
-        follows that surface's own crease at a junction: on SimVascular's five-outlet tree 40
+        onto the wall surface point by point (onto_wall); the faces follow from them. Bisecting a
+        wall edge on the other surface directly follows that surface's own crease at a junction: on SimVascular's five-outlet tree 40
         geometry-edge nodes landed 0.6-2.5 radii from where the lumen is nearest to the guide's
         node (0.13 radii for the worst), and their blocks folded beyond repair (det J -1)."""
         self.boundary_tags()
@@ -261,33 +261,19 @@ class MeshBuild:
     def onto_wall(self, wv, owner, soft_edge):
         """Move the wall vertices wv (owner: their blocks) and the geometry-order wall edges from
         the guide onto the wall surface: the vertices from their place on the guide (cap vertices
-        within their cap plane, the others by the surface's own closest-point projection), the
-        edges' nodes within the planes geometry_edges uses, then each edge refined on the wall
-        surface from that polyline and its G + 1 nodes put at equal arc length there, as the direct
-        placement does from the chord. soft_edge: None or (nW,) bool, edges with a node that
-        cannot be moved are marked there."""
+        within their cap plane, the others by the surface's own closest-point projection), each
+        edge from its polyline on the guide (geometry_edges' start: its nodes moved within the
+        planes the direct placement uses, so they cannot slide along the edge with the lumen's
+        facets, then refined on the wall surface and its G + 1 nodes put at equal arc length
+        there). soft_edge: None or (nW,) bool, edges with a node that cannot be moved are marked
+        there."""
         we, G = self.wall_edges, self.G
         self.points[wv] = self.project(self.points[wv], self.vert_plane[wv], owner, "wall vertex",
                                        centre=self.vert_centre[wv])
-        P0, P1 = self.points[self.edges[we, 0]], self.points[self.edges[we, 1]]
-        self.Ge[:, 0], self.Ge[:, -1] = P0, P1
-        args = (self.edge_plane[we], self.edge_owner[we], self.edge_step[we] / G)
-        if G > 1:
-            rep = G - 1
-            # within the plane the direct placement uses (cap, gently turning section, or normal to
-            # the edge's tangent there), so a node cannot slide along the edge with the lumen's facets
-            tan = (self.Ge[:, 2:] - self.Ge[:, :-2]).reshape(-1, 3)
-            plane = local_plane(np.repeat(args[0], rep, 0), tan)
-            fl = None if soft_edge is None else np.zeros(len(we) * rep, bool)
-            self.Ge[:, 1:-1] = self.project(self.Ge[:, 1:-1].reshape(-1, 3), plane, np.repeat(args[1], rep),
-                                            "geometry edge", np.repeat(args[2], rep),
-                                            np.repeat(self.edge_free_ok[we], rep), np.repeat(self.edge_centre[we], rep, 0),
-                                            soft=fl).reshape(len(we), rep, 3)
-            if soft_edge is not None:
-                soft_edge |= fl.reshape(len(we), rep).any(1)
         levels = max(0, int(np.ceil(np.log2(4 * G))) - int(np.floor(np.log2(G))))
-        self.Ge = geometry_edges(P0, P1, G, self.project, *args, levels, self.edge_free_ok[we], self.edge_centre[we],
-                                 soft_edge, start=self.Ge)
+        self.Ge = geometry_edges(self.points[self.edges[we, 0]], self.points[self.edges[we, 1]], G, self.project,
+                                 self.edge_plane[we], self.edge_owner[we], self.edge_step[we] / G, levels,
+                                 self.edge_free_ok[we], self.edge_centre[we], soft_edge, start=self.Ge)
 
     def interior_curves(self, core_turn: float):
         """The bends of interior block edges towards the wall: interior_facing (k, 2) int, pairs

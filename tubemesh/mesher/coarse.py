@@ -7,8 +7,9 @@ p = 3: 18 of 50 cases below scaled Jacobian 0.2, four not certified at all). The
 with one element each optimise well (n = 1, p = 3: 0.27-0.63 on those cases), because every
 node of a block moves at once. So the fine mesh starts from the optimised coarse one:
 
-1. the mesh of the same blocks and order with half the elements per block edge (coarse_elements:
-   down to one), itself started this way, optimised (coarse_level);
+1. the mesh of the same blocks with half the elements per block edge (coarse_elements: down to
+   one), of the same order or of order 2 (core.py tries that first for p > 2), itself started
+   this way, optimised (coarse_level);
 2. every fine node placed on its block's coarse elements, at its own blending parameters
    (evaluate_block_grids): the fine mesh is then the coarse geometry exactly, with the coarse
    scaled Jacobians (a sub-element's Jacobian is the parent's times a diagonal scaling);

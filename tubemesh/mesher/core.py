@@ -149,7 +149,7 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
                     float(core_turn))
     full_curvature = b.points.copy()
     cells, block_id, qf, qi = b.cells_and_boundary()
-    starts, restart, coarse = [], None, {}
+    starts, restart, coarse_info = [], None, None
     memo = {}
 
     def fill_checks():
@@ -159,7 +159,8 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
         return memo["fill"]
     if optimise and mode != "always":
         if coarse_elements(elements) is not None:
-            coarse_starts, coarse = _coarse_starts(b, cells, qf, qi, optimise_below, float(core_turn), fill_checks)
+            coarse_starts, coarse_info = _coarse_starts(b, cells, qf, qi, optimise_below, float(core_turn),
+                                                        fill_checks)
             starts += coarse_starts
 
         def first_fill():
@@ -171,7 +172,7 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
             starts.append(("straight", restart))
     info, soft = _valid_wall(b, mode, optimise, optimise_below, cells, block_id, qf, qi, full_curvature, starts)
     if str(info.get("optimise_start", "")).startswith("coarse"):
-        c = coarse[info["optimise_start"]]()["info"]
+        c = coarse_info(info["optimise_start"])
         info["optimise_coarse"] = {k.removeprefix("optimise_"): c[k] for k in
                                    ("optimise_rounds", "optimised_elements", "optimise_moved_nodes",
                                     "optimise_iterations")}
@@ -206,8 +207,8 @@ def _coarse_starts(b, cells, qf, qi, optimise_below, core_turn, fill_checks):
     coarse elements when b's order is higher (COARSE_QUADRATIC), then "coarse" and
     "coarse-stepped" from coarse elements of b's order, the wall put back in one step and in
     coarse.STEPPED steps. Each returns False when it is no start (an optimisation or the wall's
-    projection failed, or the fill needs no optimisation at all: fill_checks() says). Also the
-    dict of the levels: {start name: {"grids", "info"}}, for the report."""
+    projection failed, or the fill needs no optimisation at all: fill_checks() says). Also a
+    callable(start name) -> the report entries of that start's coarse level."""
     levels = {}
 
     def level(order):
@@ -227,7 +228,8 @@ def _coarse_starts(b, cells, qf, qi, optimise_below, core_turn, fill_checks):
     plan = ([("coarse-quadratic", 2, 1)] if COARSE_QUADRATIC and b.p > 2 else []) + \
         [("coarse", b.p, 1), ("coarse-stepped", b.p, STEPPED)]
     starts = [(name, (lambda o=order, k=steps: start(o, k))) for name, order, steps in plan]
-    return starts, {name: (lambda o=order: levels.get(o, {})) for name, order, _ in plan}
+    order_of = {name: order for name, order, _ in plan}
+    return starts, (lambda name: levels[order_of[name]]["info"])
 
 
 #: with order p > 2 and several elements per block, the first coarse start is the mesh of

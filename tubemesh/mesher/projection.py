@@ -155,6 +155,20 @@ def local_plane(cap_plane, tangent):
     return out
 
 
+def _project_rows(X, tangent, project, plane, owner, step, free_ok, centre, soft):
+    """(nW, k, 3): the points X (nW, k, 3) of nW wall edges projected, each within
+    local_plane(its edge's plane, tangent (nW, k, 3)), with its edge's owner, step clamp, free_ok
+    and cap centre (geometry_edges' arguments); soft as there."""
+    nW, k = X.shape[:2]
+    fl = None if soft is None else np.zeros(nW * k, bool)
+    out = project(X.reshape(-1, 3), local_plane(np.repeat(plane, k, 0), tangent.reshape(-1, 3)),
+                  np.repeat(owner, k), "geometry edge", np.repeat(step, k), np.repeat(free_ok, k),
+                  np.repeat(centre, k, 0), soft=fl).reshape(nW, k, 3)
+    if soft is not None:
+        soft |= fl.reshape(nW, k).any(1)
+    return out
+
+
 def geometry_edges(P0, P1, G, project, plane, owner, step, levels, free_ok, centre, soft=None, start=None):
     """(nW, G+1, 3) geometry-order wall edges from end points P0, P1 (nW, 3) on the surface.
 
@@ -168,22 +182,23 @@ def geometry_edges(P0, P1, G, project, plane, owner, step, levels, free_ok, cent
     step: (nW,) step clamp; free_ok: (nW,) bool, may fall back to unconstrained projection;
     centre: (nW, 3) cap centre (NaN: none) for the ray fallback; soft: None or (nW,) bool
     output, edges with a node that did not reach the surface (instead of raising). start: None
-    or (nW, k+1, 3) polylines on the surface from P0 to P1 to refine instead of the chords (their
-    segments split `levels` times; step is then per segment of start).
+    or (nW, k+1, 3) polylines from P0 to P1 near the surface (e.g. the edges on another surface)
+    to refine instead of the chords: their inner vertices are projected first (within the plane
+    normal to the polyline there), step is then per segment of start.
     """
     nW = len(P0)
-    X = np.stack([P0, P1], 1) if start is None else np.asarray(start, float)
+    if start is None:
+        X = np.stack([P0, P1], 1)
+    else:
+        X = np.array(start, float)
+        X[:, 0], X[:, -1] = P0, P1
+        if X.shape[1] > 2:
+            X[:, 1:-1] = _project_rows(X[:, 1:-1], X[:, 2:] - X[:, :-2], project, plane, owner, step, free_ok,
+                                       centre, soft)
     for lev in range(levels):
-        k = X.shape[1] - 1
-        mid = 0.5 * (X[:, :-1] + X[:, 1:]).reshape(-1, 3)
-        fl = None if soft is None else np.zeros(nW * k, bool)
-        mid = project(mid, local_plane(np.repeat(plane, k, 0), (X[:, 1:] - X[:, :-1]).reshape(-1, 3)),
-                      np.repeat(owner, k), "geometry edge",
-                      np.repeat(step / 2 ** lev, k), np.repeat(free_ok, k),
-                      np.repeat(centre, k, 0), soft=fl).reshape(nW, k, 3)
-        if soft is not None:
-            soft |= fl.reshape(nW, k).any(1)
-        Y = np.empty((nW, 2 * k + 1, 3))
+        mid = _project_rows(0.5 * (X[:, :-1] + X[:, 1:]), X[:, 1:] - X[:, :-1], project, plane, owner,
+                            step / 2 ** lev, free_ok, centre, soft)
+        Y = np.empty((nW, 2 * mid.shape[1] + 1, 3))
         Y[:, 0::2] = X
         Y[:, 1::2] = mid
         X = Y
@@ -192,13 +207,7 @@ def geometry_edges(P0, P1, G, project, plane, owner, step, levels, free_ok, cent
     Ge = (1 - w)[..., None] * X[rows, idx - 1] + w[..., None] * X[rows, idx]
     Ge[:, 0], Ge[:, -1] = P0, P1
     if G > 1:
-        rep = G - 1
-        tan = (X[rows, idx] - X[rows, idx - 1])[:, 1:-1].reshape(-1, 3)
-        fl = None if soft is None else np.zeros(nW * rep, bool)
-        Ge[:, 1:-1] = project(Ge[:, 1:-1].reshape(-1, 3), local_plane(np.repeat(plane, rep, 0), tan),
-                              np.repeat(owner, rep),
-                              "geometry edge", np.repeat(step / 2 ** levels, rep),
-                              np.repeat(free_ok, rep), np.repeat(centre, rep, 0), soft=fl).reshape(nW, rep, 3)
-        if soft is not None:
-            soft |= fl.reshape(nW, rep).any(1)
+        tan = (X[rows, idx] - X[rows, idx - 1])[:, 1:-1]
+        Ge[:, 1:-1] = _project_rows(Ge[:, 1:-1], tan, project, plane, owner, step / 2 ** levels, free_ok,
+                                    centre, soft)
     return Ge
