@@ -112,7 +112,8 @@ def build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = 
     it is adapted there and repeated (blocks.adapt: sections dropped, ports turned or made
     plain, cubes shrunk, other small-angle thresholds), up to MAX_ATTEMPTS times; so is a valid
     structure whose corner scaled Jacobian is below ADAPT_BELOW somewhere (the best one is
-    kept). info["adaptations"] lists what changed.
+    kept, also when a later attempt cannot be built at all: another small-angle threshold may
+    give a cube glued on neighbouring faces). info["adaptations"] lists what changed.
     With validate=False the first construction is returned as it is.
     """
     if not options.get("validate", True):
@@ -130,6 +131,10 @@ def build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = 
             ad = replace(ad, skip=ad.skip | {exc.point}, log=ad.log + (f"section at {exc.point} missed the wall",))
             miss, bs = exc, None
             continue
+        except BlockStructureError:
+            if best is None:
+                raise
+            break      # this attempt's topology cannot be built (new small-angle threshold): keep the best
         bad = bad_blocks(bs)
         if not len(bad):
             sj = bs.corner_scaled_jacobian()
