@@ -31,6 +31,7 @@ def soften(b, cells, block_id, qf, quality_floor, full_curvature, info) -> np.nd
     a_edge = b.a_edge0
     top = len(shares) - 1
     elevel = np.zeros(b.nE, dtype=np.int64)               # per edge
+    cored = np.zeros(nb, bool)                             # blocks whose interior edges were straightened
     dev = np.zeros(b.nE)                                   # largest distance of a wall edge from its chord
     if b.wall_edges.size:
         dev[b.wall_edges] = np.linalg.norm(b.Ge - b.chord, axis=2).max(1)
@@ -42,9 +43,17 @@ def soften(b, cells, block_id, qf, quality_floor, full_curvature, info) -> np.nd
         be = b.block_edge[bad]                              # (nbad, 12)
         d = np.where(elevel[be] < top, dev[be] * shares[elevel[be]] * (b.a_edge0[be] > 0), 0.0)
         bad_ok = (level[bad] < top) | (d > 0).any(1)
+        stuck = bad[~bad_ok & ~cored[bad]]
         bad, be, d = bad[bad_ok], be[bad_ok], d[bad_ok]
-        if bad.size == 0:
+        if bad.size == 0 and stuck.size == 0:
             break
+        # a block with its wall straight that still folds: its interior edges bent towards the
+        # curved wall of a neighbouring block (MeshBuild.interior_curves) go straight too
+        cored[stuck] = True
+        unbent = np.isin(b.interior_facing[:, 0], b.block_edge[stuck])
+        b.interior_bend = np.where(unbent[:, None], 0.0, b.interior_bend)
+        straightened = np.zeros(b.nE, bool)
+        straightened[b.interior_facing[unbent, 0]] = True
         level[bad] = np.minimum(level[bad] + 1, top)
         # soften first the wall edges that bend most (>= half the block's largest: those
         # crossing a crease)
@@ -56,8 +65,9 @@ def soften(b, cells, block_id, qf, quality_floor, full_curvature, info) -> np.nd
         np.minimum.at(a_face, b.block_face.ravel(), np.repeat(shares[level], 6))
         # refill and re-check the blocks whose boundary changed (a wall edge, or an interior
         # edge whose bend follows it)
-        hit = b.with_facing(a_edge != prev)[b.block_edge].any(1)
+        hit = (b.with_facing(a_edge != prev) | straightened)[b.block_edge].any(1)
         hit[bad] = True
+        hit[stuck] = True
         fill(b, a_edge, a_face, False, only=hit)
         el = np.flatnonzero(hit[block_id])
         ok[el], sj[el] = element_checks(b.points, cells[el], b.p)
