@@ -54,6 +54,10 @@ def files(tmp_path_factory):
     (d / "six.swc").write_text("\n".join(" ".join(l.split()[:6]) for l in (d / "tube.swc").read_text().splitlines()
                                          if not l.startswith("#")))
     write_csv(star_junction(np.r_[np.eye(3), -np.eye(3), [[1, 1, 1]]], lengths=6), d / "star7.csv")
+    i = np.arange(16) + 0.5                  # 16 directions spread over the sphere (45 deg apart)
+    z, phi = 1 - i / 8, np.pi * (3 - np.sqrt(5)) * i
+    write_csv(star_junction(np.c_[np.sqrt(1 - z * z) * np.cos(phi), np.sqrt(1 - z * z) * np.sin(phi), z],
+                            lengths=6), d / "star16.csv")
     write_csv(straight_tube(10, 10.0, 1e-6), d / "thin.csv")
     pts = np.c_[np.zeros(11), np.zeros(11), np.arange(11.0)]
     _polyline_vtp(d / "idx50.vtp", pts, [list(range(10)) + [50]])
@@ -80,7 +84,8 @@ CASES = [  # (command and arguments; {d}: the files folder, {out}: an existing o
     ("mesh {d}/nan.vtp -o {out}", "nan.vtp: skeleton point 4 has a non-finite coordinate"),
     ("mesh {d}/nan.csv -o {out}", "nan.csv: skeleton point 2 has a non-finite coordinate"),
     ("mesh {d}/negr.csv -o {out}", "point 2 has radius -1"),                 # README: radius
-    ("mesh {d}/star7.csv -o {out}", "junction of 7 branches"),               # README: > 6 branches
+    pytest.param("mesh {d}/star16.csv -o {out}", "the junction of 16 branches at skeleton point 0",  # README: > 6
+                 marks=pytest.mark.slow),                                   # ~7.5 s of adaptations
     ("mesh {d}/corrupt.vtp -o {out}", "corrupt.vtp: Error parsing XML"),
     ("mesh {d}/missing.csv -o {out}", "missing.csv: no such file"),
     ("mesh {d}/norad.vtp -o {out}", "no radius point array"),
@@ -152,6 +157,11 @@ def test_refused_with_one_line_and_nothing_touched(files, tmp_path, capfd, comma
     assert reason.format(d=d) in lines[0] and "Traceback" not in err
     after = {p: p.read_bytes() for p in list(d.iterdir()) + list(tmp_path.iterdir()) if p.is_file()}
     assert after == before                         # nothing written, nothing overwritten, no temporaries
+
+
+def test_seven_branch_junction_meshes(files, tmp_path):
+    """star7.csv (refused while junctions took at most six branches): the builder splits it."""
+    assert main(["mesh", str(files / "star7.csv"), "-o", str(tmp_path / "m.vtu"), *MESH]) == 0
 
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")

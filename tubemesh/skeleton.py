@@ -19,6 +19,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+#: branches one junction cube takes (one per face); blocks.topology.split_crowded_junctions
+#: shares the branches of a junction with more between a row of glued cubes
 MAX_JUNCTION_DEGREE = 6
 
 #: Point-array names that hold the radius, in the order they are tried.
@@ -183,6 +185,8 @@ class Skeleton:
         """Raise :class:`SkeletonError` naming the first bad point or edge; return self.
 
         coincident_tol: two points closer than coincident_tol * min(radius) are coincident.
+        Any number of branches may meet at a point (the block builder splits a junction of more
+        than MAX_JUNCTION_DEGREE into glued ones).
         """
         p, r, e = self.points, self.radii, self.edges
         if p.shape[0] == 0:
@@ -224,11 +228,6 @@ class Skeleton:
         bad = np.flatnonzero(deg == 0)
         if bad.size:
             raise SkeletonError(f"skeleton point {bad[0]} is isolated (no edge)")
-        bad = np.flatnonzero(deg > MAX_JUNCTION_DEGREE)
-        if bad.size:
-            raise SkeletonError(
-                f"skeleton point {bad[0]} is a junction of {deg[bad[0]]} branches; at most "
-                f"{MAX_JUNCTION_DEGREE} are supported (split it into two close junctions)")
         return self
 
     # ------------------------------------------------------------ conversions

@@ -21,6 +21,32 @@ def six_furcation(tilted=True):
     return star_junction(d, lengths=8, points_per_branch=8, name="six")
 
 
+def spread_directions(k):
+    """(k, 3) unit vectors spread evenly over the sphere (Fibonacci lattice; smallest angle 72,
+    66, 62, 58 degrees for k = 7..10)."""
+    i = np.arange(k) + 0.5
+    z = 1 - 2 * i / k
+    phi = np.pi * (3 - np.sqrt(5)) * i
+    return np.c_[np.sqrt(1 - z * z) * np.cos(phi), np.sqrt(1 - z * z) * np.sin(phi), z]
+
+
+def random_directions(k, seed, min_angle=35.0):
+    """(k, 3) seeded random unit vectors at least min_angle degrees apart (rejection sampling)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    while len(out) < k:
+        v = rng.standard_normal(3)
+        v /= np.linalg.norm(v)
+        if all(v @ o <= np.cos(np.radians(min_angle)) for o in out):
+            out.append(v)
+    return np.asarray(out)
+
+
+def crowded_star(directions, radii=1.0, name="crowded"):
+    """A junction of len(directions) straight branches (8 radii long, 8 points each)."""
+    return star_junction(directions, lengths=8, radii=radii, points_per_branch=8, name=name)
+
+
 def side_branch(ratio=5.0):
     return star_junction([[1, 0, 0], [-1, 0, 0], [0, 1, 0]], lengths=[20, 20, 8],
                          radii=[2.5, 2.5, 2.5, 2.5 / ratio], points_per_branch=8, name=f"side{ratio:g}")

@@ -95,12 +95,35 @@ def test_close_child_bifurcations_build_after_merging():
     assert A in bs.block_point and 10 not in bs.block_point and 24 not in bs.block_point
 
 
-def test_too_many_branches_name_the_cluster():
+def test_cluster_of_seven_branches_is_merged_then_split():
+    """Three close child bifurcations: merged, the cluster is one junction of 7 branches (the
+    trunk and six grandchildren), which the builder splits into two glued junctions (measured
+    min corner SJ 0.194; the previous attempt at a split folded here)."""
     sk = close_children(n_children=3).validate()
+    merged, origin = merge_junction_clusters(sk)
+    (j,) = merged.junctions
+    assert merged.degree[j] == 7 and origin[j] == A
     with pytest.raises(BlockStructureError, match=r"skeleton points \[8, 10, 24, 38\].*7 branches"):
-        block_structure(sk)
+        merge_junction_clusters(sk, max_degree=6)
+    bs = block_structure(sk)
+    assert bs.corner_scaled_jacobian().min() > 0.15
+    assert bs.info["split_junctions"] == {A: 7}
+    assert A in bs.block_point and not {10, 24, 38} & set(bs.block_point.tolist())
+    assert bs.boundary_names == ("wall", "inlet") + tuple(f"outlet_{k}" for k in range(1, 7))
     with pytest.raises(BlockStructureError, match="neighbouring sides"):
         block_structure(sk, merge_clusters=False)
+
+
+@pytest.mark.slow
+def test_cluster_of_seven_branches_meshes_certified_valid():
+    """Order 2, one element per block: every element certified valid with the softening fallback
+    (measured min SJ 0.050, 53 of 277 blocks softened, 7.7 s)."""
+    from tubemesh.pipeline import mesh_skeleton
+    from tubemesh.quality import element_quality
+    res = mesh_skeleton(close_children(n_children=3).validate(), order=2, elements=1)
+    q = element_quality(res.mesh)
+    assert q.n_elements == res.blocks.n_blocks and q.n_invalid == 0
+    assert q.scaled_jacobian.min() > 0.04
 
 
 @pytest.mark.slow

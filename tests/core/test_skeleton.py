@@ -74,11 +74,22 @@ def test_bad_edges_are_named():
         Skeleton(np.r_[s.points, [[5, 5, 5]]], np.r_[s.radii, 1], s.edges).validate()
 
 
-def test_seven_way_junction_rejected():
+def test_seven_way_junction_is_valid_and_split_for_the_blocks():
+    """A skeleton may have junctions of any degree; the block builder's skeleton has at most
+    MAX_JUNCTION_DEGREE per junction (the crowded one split into glued ones), and the one step
+    that cannot take more (a cube's faces) refuses it."""
+    from tubemesh.blocks.builder import _builder_skeleton
+    from tubemesh.blocks.junction import assign_faces
+    from tubemesh.skeleton import MAX_JUNCTION_DEGREE
     d = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1], [1, 1, 1]])
-    with pytest.raises(SkeletonError, match="point 0 is a junction of 7 branches; at most 6"):
-        star_junction(d).validate()
-    star_junction(d[:6]).validate()
+    sk = star_junction(d).validate()
+    assert sk.degree[0] == 7
+    for min_angle in (60.0, 0.0):       # (1, 1, 1) is 55 deg from three axes: split off, or not
+        built, origin, _ = _builder_skeleton(sk, min_angle, 1.05, None, True, 0.0)
+        assert built.degree.max() <= MAX_JUNCTION_DEGREE
+        assert sorted(origin[built.endpoints].tolist()) == sorted(sk.endpoints.tolist())
+    with pytest.raises(ValueError, match="a cube has 6 faces, not enough for 7 branches"):
+        assign_faces(np.eye(3), d / np.linalg.norm(d, axis=1, keepdims=True), np.ones(7))
 
 
 def test_components():

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ..skeleton import MAX_JUNCTION_DEGREE
 from .structure import BlockStructureError
 
 #: cube size factors tried, in turn, at a junction whose blocks stay inverted
@@ -145,11 +146,30 @@ def refusal_message(bs, bad: np.ndarray, ad: Adaptations) -> str:
     kind = int(bs.info["provenance"][worst, 0]) if "provenance" in bs.info else 1
     where = (f"at the junction at skeleton point {bs.block_point[worst]}" if kind == 0
              else f"near skeleton point {bs.block_point[worst]}")
+    crowded = _crowded_junction(bs, worst)
+    if crowded is not None:
+        where = f"at the junction of {crowded[1]} branches at skeleton point {crowded[0]}"
     tried = Counter(entry.split(" ")[0] if not entry.startswith("junction at") else "angle" for entry in ad.log)
     parts = [f"{tried['section']} cross-sections dropped" if tried["section"] else "",
              f"{tried['port'] + tried['junction']} junction ports or cubes changed" if tried["port"] + tried["junction"] else "",
              f"{tried['angle']} small-angle thresholds tried" if tried["angle"] else ""]
     parts = ", ".join(p for p in parts if p) or "nothing left to change there"
+    advice = ("the skeleton bends, kinks or changes radius sharply there, or branches leave a junction almost "
+              "together; smooth or resample the skeleton there")
+    if crowded is not None:
+        advice = (f"a junction cube takes at most {MAX_JUNCTION_DEGREE} branches and the glued cubes it was "
+                  "split into do not fit these; spread them apart, or split the junction into close junctions of "
+                  f"at most {MAX_JUNCTION_DEGREE} branches in the skeleton")
     return (f"the hex blocks fold {where} ({len(bad)} blocks inverted, worst scaled Jacobian {sj[worst]:.2g}) "
-            f"even after adapting the construction ({parts}): the skeleton bends, kinks or changes radius "
-            "sharply there, or branches leave a junction almost together; smooth or resample the skeleton there")
+            f"even after adapting the construction ({parts}): {advice}")
+
+
+def _crowded_junction(bs, block: int):
+    """(user point, branches) of the junction of more than MAX_JUNCTION_DEGREE branches that the
+    builder split (info["split_junctions"]) whose cubes or ports a block belongs to, or None."""
+    split = bs.info.get("split_junctions") or {}
+    junction = int(bs.info["provenance"][block, 1]) if "provenance" in bs.info else -1
+    if junction < 0:
+        return None
+    point = int(bs.info["builder_origin"][junction])
+    return (point, split[point]) if point in split else None

@@ -23,7 +23,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..options import BlockOptions
-from ..skeleton import Skeleton
+from ..skeleton import MAX_JUNCTION_DEGREE, Skeleton
 from ..surface import ImplicitSurface
 from .adapt import (
     ANGLE_STEPS,
@@ -37,7 +37,13 @@ from .adapt import (
 from .construction import _Builder, _chain_length
 from .smoothing import laplacian_smooth, optimise_vertices
 from .structure import FACES, BlockStructure, BlockStructureError
-from .topology import merge_junction_clusters, overlapping_branches, split_small_angles, subdivide_junction_edges
+from .topology import (
+    merge_junction_clusters,
+    overlapping_branches,
+    split_crowded_junctions,
+    split_small_angles,
+    subdivide_junction_edges,
+)
 from .wall_placement import _project_wall, _slide_corners
 
 _MIRROR_I = np.array([1, 0, 3, 2, 5, 4, 7, 6])
@@ -173,7 +179,8 @@ def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None =
                           memo: dict | None = None) -> BlockStructure:
     """Coarse conforming hex blocks of a skeleton.
 
-    skeleton: validated Skeleton (junctions of 3..6 branches, cycles allowed).
+    skeleton: validated Skeleton (cycles allowed; a junction of more than MAX_JUNCTION_DEGREE branches is
+        split into a row of glued junctions, topology.split_crowded_junctions).
     surface: implicit surface to project the wall vertices onto (e.g. ConvolutionSurface);
         None leaves the vertices where the construction puts them (rings at the skeleton radius).
     core_ratio: half-diagonal of the centre square of a cross-section / radius.
@@ -208,14 +215,15 @@ def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None =
     block_point / block_segment refer to the input skeleton.
     """
     user = skeleton
-    skeleton, origin = _builder_skeleton(user, min_angle, separation, adapt, merge_clusters, junction_spacing)
+    skeleton, origin, frames = _builder_skeleton(user, min_angle, separation, adapt, merge_clusters,
+                                                 junction_spacing)
     def construct():
-        return _construct(user, skeleton, origin, surface, core_ratio, min_spacing, separation, inlet, project,
+        return _construct(user, skeleton, origin, frames, surface, core_ratio, min_spacing, separation, inlet, project,
                           validate, smooth_iterations, optimise, slide_corners, nested_ports, curved_placement,
                           adapt, cohort, cohort_probe)
     if memo is None or cohort is not None:
         return construct()
-    key = _attempt_key(skeleton, origin, adapt)
+    key = _attempt_key(skeleton, origin, frames, adapt)
     if key not in memo:
         try:
             memo[key] = construct()
@@ -226,19 +234,25 @@ def _build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None =
     return memo[key]
 
 
-def _attempt_key(skeleton: Skeleton, origin: np.ndarray, adapt: Adaptations | None) -> tuple:
+def _attempt_key(skeleton: Skeleton, origin: np.ndarray, frames: dict, adapt: Adaptations | None) -> tuple:
     """What an attempt's structure depends on besides the options: the builder skeleton (its
-    bytes) and the adaptations keyed by its points."""
+    bytes), the cube frames of split junctions and the adaptations keyed by its points."""
     ad = adapt or Adaptations()
     geometry = b"".join(np.ascontiguousarray(a).tobytes() for a in
-                        (skeleton.points, skeleton.radii, skeleton.edges, origin))
+                        (skeleton.points, skeleton.radii, skeleton.edges, origin,
+                         *(np.r_[j, f.ravel()] for j, f in sorted(frames.items()))))
     return (geometry, ad.skip, tuple(sorted(ad.tilt.items())), ad.plain_ports, tuple(sorted(ad.size_step.items())))
 
 
-def _construct(user, skeleton, origin, surface, core_ratio, min_spacing, separation, inlet, project, validate,
+def _construct(user, skeleton, origin, frames, surface, core_ratio, min_spacing, separation, inlet, project, validate,
                smooth_iterations, optimise, slide_corners, nested_ports, curved_placement, adapt, cohort,
                cohort_probe) -> BlockStructure:
     """The blocks of the builder skeleton (see _build_block_structure for the arguments)."""
+    rows = {}                     # user point -> the junctions its crowded junction was split into
+    for j in frames:
+        rows.setdefault(int(origin[j]), []).append(j)
+    # its branches: a row of m junctions has 2 (m - 1) link ends
+    split = {p: int(skeleton.degree[js].sum()) - 2 * (len(js) - 1) for p, js in rows.items()}
     layout = None
     if cohort is not None:
         skeleton, origin, layout = _plan_layout(skeleton, origin, cohort, inlet, core_ratio, separation, adapt)
@@ -247,6 +261,7 @@ def _construct(user, skeleton, origin, surface, core_ratio, min_spacing, separat
     B.surface = surface if project else None
     B.nested = nested_ports
     B.origin = origin
+    B.frames = frames
     sk = skeleton
     oriented = _oriented_branches(B, sk, layout)
     if layout is None:
@@ -276,6 +291,7 @@ def _construct(user, skeleton, origin, surface, core_ratio, min_spacing, separat
                         info={"block_axis_kind": kinds, "junction_size": sizes,
                               "provenance": np.asarray(B.bwhere, np.int64).reshape(-1, 5), "builder_degree": sk.degree,
                               "builder_origin": origin,
+                              "split_junctions": split,
                               "kept_points": [c[k].tolist() for c, k in zip(oriented, keeps)]})
     if layout is not None or cohort_probe:
         bs.info["cohort"] = _cohort_info(B, sk, oriented, glue, origin, inlet_pt)
@@ -287,10 +303,12 @@ def _construct(user, skeleton, origin, surface, core_ratio, min_spacing, separat
 
 
 def _builder_skeleton(user: Skeleton, min_angle, separation, adapt, merge_clusters, junction_spacing) -> tuple:
-    """(skeleton, origin (n,) user point of each of its points): the user's skeleton with its
-    small-angle branch pairs split where their tubes separate, glued junction clusters merged
-    and the edges at junctions subdivided; BlockStructureError for several parts or for vessels
-    that overlap away from any junction."""
+    """(skeleton, origin (n,) user point of each of its points, frames {junction: (3, 3) cube
+    frame}): the user's skeleton with its small-angle branch pairs split where their tubes
+    separate, glued junction clusters merged, junctions of more than MAX_JUNCTION_DEGREE branches
+    split into rows of glued ones (frames: of their cubes, topology.split_crowded_junctions) and the
+    edges at junctions subdivided; BlockStructureError for several parts or for vessels that
+    overlap away from any junction."""
     user.validate()
     if user.n_components > 1:
         raise BlockStructureError(
@@ -300,9 +318,17 @@ def _builder_skeleton(user: Skeleton, min_angle, separation, adapt, merge_cluste
     per_junction = {j: ANGLE_STEPS[k] for j, k in adapt.min_angle.items()} if adapt else {}
     if (min_angle > 0 or per_junction) and len(user.junctions):
         skeleton, origin = split_small_angles(user, min_angle, separation, per_junction=per_junction)
-    if merge_clusters and len(skeleton.junctions) >= 3:
-        skeleton, o3 = merge_junction_clusters(skeleton, separation=separation, names=origin)
-        origin = origin[o3]
+    # junctions of more than six branches are split before clusters are merged (whose cube test
+    # takes at most six) and again after (a merged cluster may have more)
+    frames = {}
+    for merge in (merge_clusters, False):
+        if (skeleton.degree > MAX_JUNCTION_DEGREE).any():
+            skeleton, o3, more = split_crowded_junctions(skeleton)
+            origin, frames = origin[o3], {**frames, **more}
+        if merge and len(skeleton.junctions) >= 3:
+            merged, o3 = merge_junction_clusters(skeleton, separation=separation, names=origin)
+            frames = _unmoved_frames(frames, skeleton, merged, o3)
+            skeleton, origin = merged, origin[o3]
     clash = overlapping_branches(skeleton)
     if clash is not None:
         a, b = origin[list(clash)]
@@ -313,7 +339,17 @@ def _builder_skeleton(user: Skeleton, min_angle, separation, adapt, merge_cluste
     if junction_spacing > 0 and len(skeleton.junctions):
         skeleton, o2 = subdivide_junction_edges(skeleton, junction_spacing)
         origin = origin[o2]
-    return skeleton, origin
+    return skeleton, origin, frames
+
+
+def _unmoved_frames(frames: dict, before: Skeleton, after: Skeleton, origin: np.ndarray) -> dict:
+    """The cube frames of split junctions (keyed by ids of `before`) renumbered to `after`
+    (origin: (n,) its points' ids in before), for the pairs whose two junctions it left in
+    place; a pair with a junction merged into a cluster is oriented freely."""
+    at = {int(o): i for i, o in enumerate(origin.tolist())
+          if np.array_equal(after.points[i], before.points[o])}
+    return {at[j]: f for j, f in frames.items()
+            if all(int(i) in at for i, g in frames.items() if g is f)}
 
 
 def _oriented_branches(B: _Builder, sk: Skeleton, layout) -> list:

@@ -9,10 +9,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..skeleton import Skeleton
+from ..skeleton import MAX_JUNCTION_DEGREE, Skeleton
 from ..surface import ray_to_surface
 from .adapt import Adaptations
-from .junction import SQUARE, JunctionGeometry, face_frame, orient_cube
+from .junction import SQUARE, JunctionGeometry, assign_faces, face_frame, orient_cube
 from .structure import BlockStructureError
 from .topology import _unit, cube_sizes, discs_clear
 
@@ -53,6 +53,7 @@ class _Builder:
         self.junction_interior = []  # vertex ids inside junction cubes (may be smoothed)
         self.junction_corners = []   # outer cube corners (on the wall)
         self.layout = None           # cohort.Layout: the cohort plan's sections, faces, turns, order
+        self.frames = {}             # junction -> (3, 3) cube frame of a split crowded junction
         self.faces_at = {}           # (junction, first branch point) -> cube face (bs.info["cohort"])
         self.n_sections = {}         # branch id -> cross-sections built
 
@@ -161,15 +162,24 @@ class _Builder:
     def build_junction(self, x, size, targets):
         """Cube around junction x; targets: neighbour-side target points per branch (k, 3)."""
         sk, g = self.sk, self.geo
+        if len(targets) > MAX_JUNCTION_DEGREE:   # the builder's skeleton splits such junctions first
+            raise BlockStructureError(
+                f"junction at skeleton point {self.origin[x]} has {len(targets)} branches in the builder's skeleton; "
+                f"a junction cube takes at most {MAX_JUNCTION_DEGREE}")
         X = sk.points[x]
         dirs = _unit(targets - X)
         weights = np.array([sk.radii[t] for t in self.first_points[x]])
-        if self.layout is None:
-            R, faces = orient_cube(dirs, weights)
-        else:                     # a cohort: the class's face for each branch, the best rotation for them
+        if self.layout is not None:   # a cohort: the class's face for each branch, the best rotation for them
             from ..cohort import orient_cube_fixed
             faces = np.array([self.layout.faces[(x, f)] for f in self.first_points[x]])
             R = orient_cube_fixed(dirs, weights, faces)
+        elif x in self.frames:
+            # a cube of the row a crowded junction was split into (topology.split_crowded_junctions):
+            # all take the row's frame, so that their glued faces match
+            R = self.frames[x]
+            faces, _ = assign_faces(R, dirs, weights)
+        else:
+            R, faces = orient_cube(dirs, weights)
         self.faces_at.update({(x, f): int(k) for f, k in zip(self.first_points[x], faces)})
         corners = np.array([[sx, sy, sz] for sz in (-1, 1) for sy in (-1, 1) for sx in (-1, 1)], float)
         inner = self.add_vertices(X + g.inner * size * corners @ R.T)
@@ -192,7 +202,7 @@ class _Builder:
                     raise BlockStructureError(
                         f"junction at skeleton point {self.origin[x]} is within a cube's size of two other "
                         "junctions on neighbouring sides (a cluster of close junctions); merge them into one "
-                        "junction of up to 6 branches in the skeleton")
+                        f"junction of up to {MAX_JUNCTION_DEGREE} branches in the skeleton")
                 glued_faces.append(f)
                 self.glue_faces[(x, self.first_points[x][port_of_face[f]])] = np.r_[c, o]
                 continue

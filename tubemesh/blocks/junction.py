@@ -35,6 +35,8 @@ def assign_faces(R: np.ndarray, dirs: np.ndarray, weights: np.ndarray):
     R: (3, 3) columns = cube axes in world; dirs: (k, 3) unit; weights: (k,).
     Returns (faces (k,) int, score float) maximising sum w_i cos(angle(d_i, normal)).
     """
+    if len(dirs) > len(FACE_NORMALS):
+        raise ValueError(f"a cube has {len(FACE_NORMALS)} faces, not enough for {len(dirs)} branches")
     normals = FACE_NORMALS @ R.T                       # (6, 3) world normals
     cos = dirs @ normals.T                             # (k, 6)
     rows, cols = linear_sum_assignment(-(weights[:, None] * cos))

@@ -11,8 +11,13 @@ junction cubes go.
   cross-section makes the builder glue their cubes face to face; a cube glued on two
   neighbouring faces cannot be built, so such a junction and the junctions glued to it are
   merged into one junction (merge_junction_clusters).
+* Crowded junctions: a cube has six faces, so a junction of more branches (the user's, or a
+  merged cluster) becomes a row of junctions glued face to face along one axis, each taking the
+  branches its faces meet best (split_crowded_junctions).
 """
 from __future__ import annotations
+
+from functools import lru_cache
 
 import numpy as np
 from scipy.sparse import coo_matrix
@@ -156,6 +161,129 @@ def subdivide_junction_edges(skeleton: Skeleton, spacing: float = 0.5):
     if n == sk.n_points:
         return sk, np.arange(sk.n_points)
     return Skeleton(np.concatenate(pts), np.concatenate(rad), np.asarray(edges), name=sk.name), np.concatenate(origin)
+
+
+#: split_crowded_junctions: half the link between the two cubes a crowded junction becomes, in
+#: junction radii (a link of 2 * 0.8 r is glued face to face, cube size min(r, GLUED_FRACTION *
+#: link) = 0.96 r; of 0.5 / 0.65 / 0.8 / 1.0 / 1.25, 0.8 gave the best blocks on stars of 7-10
+#: branches, benchmarks in the commit message)
+SPLIT_OFFSET = 0.8
+#: ... the arc length along each branch, in junction radii, of the point its direction is taken to
+SPLIT_REACH = 1.5
+
+
+def _half_sphere(m):
+    """(m, 3) unit vectors spread evenly over the half-sphere z > 0 (Fibonacci lattice)."""
+    k = np.arange(m) + 0.5
+    z = 1.0 - k / m
+    phi = np.pi * (3.0 - np.sqrt(5.0)) * k
+    rho = np.sqrt(1.0 - z * z)
+    return np.c_[rho * np.cos(phi), rho * np.sin(phi), z]
+
+
+@lru_cache(maxsize=1)
+def _box_frames(normals=400, twists=6):
+    """(normals * twists, 3, 3) read-only rotations, columns (e1, e2, n): n over a half-sphere
+    (~9 degrees apart), e1 turned about n over a quarter turn in 15 degree steps (a row of cubes
+    along n is the row along -n, and the same after a quarter turn about n)."""
+    N = _half_sphere(normals)
+    u = _unit(np.cross(N, np.eye(3)[np.argmin(np.abs(N), axis=1)]))
+    v = np.cross(N, u)
+    t = np.linspace(0, np.pi / 2, twists, endpoint=False)[None, :, None]
+    e1 = np.cos(t) * u[:, None] + np.sin(t) * v[:, None]
+    e2 = np.cross(np.broadcast_to(N[:, None], e1.shape), e1)
+    frames = np.stack([e1, e2, np.broadcast_to(N[:, None], e1.shape)], axis=-1).reshape(-1, 3, 3)
+    frames.setflags(write=False)
+    return frames
+
+
+def _edge_chains(sk: Skeleton, x: int):
+    """Chains leaving junction x, one per edge at x (a loop through x twice, once each way)."""
+    out = []
+    for c in sk.branches:
+        if c[0] == x:
+            out.append(c)
+        if c[-1] == x:
+            out.append(c[::-1])
+    return out
+
+
+def cube_row_split(tips, weights, offset: float = SPLIT_OFFSET):
+    """Which cube of a row of glued cubes each branch of a crowded junction leaves from.
+
+    tips: (k, 3) a point of each branch, the junction at the origin, in junction radii;
+    weights: (k,) (the builder's: the branch radius). The row has the fewest cubes m that give
+    the k branches a face each (4 m + 2 >= k: four side faces per cube and the two end faces;
+    m = 2 up to 10 branches), centred at (2 i - m + 1) * offset * n, i = 0..m-1, so that
+    neighbours are 2 * offset apart and each is glued to its neighbours on opposite faces.
+    Returns (frame (3, 3) rotation, columns e1, e2, n; cube (k,) int, the cube i of each
+    branch): of the frames _box_frames, the one with the best one-to-one assignment of branches
+    to faces, maximising sum w cos(direction from the cube's centre, face normal) as
+    junction.orient_cube does for one cube.
+    """
+    from scipy.optimize import linear_sum_assignment
+    tips, weights = np.asarray(tips, float), np.asarray(weights, float)
+    m = max(2, int(np.ceil((len(tips) - 2) / 4)))
+    R = _box_frames()
+    e1, e2, n = R[:, :, 0], R[:, :, 1], R[:, :, 2]
+    sides = [e1, -e1, e2, -e2]
+    cube = np.r_[0, np.repeat(np.arange(m), 4), m - 1]                          # (4 m + 2,) per face
+    normals = np.stack([-n] + sides * m + [n], axis=1)                          # (q, 4 m + 2, 3)
+    centres = (2 * cube - m + 1)[None, :, None] * offset * n[:, None]
+    d = _unit(tips[None, :, None] - centres[:, None])                           # (q, k, 4 m + 2, 3)
+    gain = np.einsum("qkfi,qfi->qkf", d, normals) * weights[None, :, None]
+    best, pick = -np.inf, None
+    for q in range(len(R)):                  # one small assignment per candidate frame (2400: ~0.1 s)
+        rows, cols = linear_sum_assignment(-gain[q])
+        score = gain[q][rows, cols].sum()
+        if score > best:
+            best, pick = score, (q, cols)
+    q, cols = pick
+    return R[q], cube[cols]
+
+
+def split_crowded_junctions(skeleton: Skeleton, offset: float = SPLIT_OFFSET, reach: float = SPLIT_REACH):
+    """Split every junction of more than MAX_JUNCTION_DEGREE branches into a row of glued junctions.
+
+    A junction cube has six faces. The k branches of a crowded junction x (point X, radius r)
+    are shared between a row of m cubes along a direction n (cube_row_split: m = 2 for up to 10
+    branches; the frame and the sharing whose faces best meet the branch directions, taken from
+    X to the point at arc length reach * r along each branch). Cube i is a junction at
+    X + (2 i - m + 1) * offset * r * n of radius r (x itself is cube 0) with its branches, and
+    link edges 2 * offset * r long join neighbours (short: the builder glues their cubes face to
+    face). The convolution surface stays the user's: only where the cubes go changes.
+
+    offset, reach: in junction radii.
+    Returns (skeleton, origin, frames): origin as split_small_angles' (the new points map to the
+    junction they were split from); frames {junction point id: (3, 3) rotation}, the frame of
+    each row, for its cubes (the builder orients them alike, so that their glued faces match).
+    """
+    sk = skeleton
+    origin = np.arange(sk.n_points)
+    frames = {}
+    while (sk.degree > MAX_JUNCTION_DEGREE).any():
+        x = int(np.flatnonzero(sk.degree > MAX_JUNCTION_DEGREE)[0])
+        X, r = sk.points[x], float(sk.radii[x])
+        chains = _edge_chains(sk, x)
+        tips = []
+        for c in chains:
+            s = _arclength(sk.points[c])
+            tips.append(_interp(sk.points[c], sk.radii[c], s, min(reach * r, s[-1]))[0][0])
+        frame, cube = cube_row_split((np.asarray(tips) - X) / r, sk.radii[[c[1] for c in chains]], offset)
+        m = int(cube.max()) + 1
+        ids = np.r_[x, sk.n_points + np.arange(m - 1)]                  # cube i -> its junction point
+        edges = sk.edges.copy()
+        for c, i in zip(chains, cube):                                  # the edge from x to c[1] leaves cube i
+            at = np.flatnonzero(((edges == x) & (edges[:, ::-1] == c[1])).any(axis=1))
+            edges[at] = np.where(edges[at] == x, ids[i], edges[at])
+        centres = X + (2 * np.arange(m) - m + 1)[:, None] * offset * r * frame[:, 2]
+        points = np.r_[sk.points, centres[1:]]
+        points[x] = centres[0]
+        sk = Skeleton(points, np.r_[sk.radii, np.full(m - 1, r)], np.r_[edges, np.c_[ids[:-1], ids[1:]]],
+                      name=sk.name)
+        origin = np.r_[origin, np.full(m - 1, origin[x])]
+        frames.update({int(j): frame for j in ids})
+    return sk, origin, frames
 
 
 #: Cube size limits (cube_sizes, used by the builder): a cube takes at most this
@@ -314,8 +442,8 @@ def _glue_conflicts(sk: Skeleton, chains, short, size, depth, separation, branch
             glued.setdefault(int(c[-1]), set()).add(tuple(c[::-1].tolist()))
     out = []
     for x, mine in sorted(glued.items()):
-        if len(mine) < 2:
-            continue
+        if len(mine) < 2 or sk.degree[x] > MAX_JUNCTION_DEGREE:
+            continue        # a crowded junction (a merged cluster) is split afterwards, not oriented here
         if len(mine) > 2:
             out.append(x)
             continue
@@ -342,7 +470,7 @@ def _glue_conflicts(sk: Skeleton, chains, short, size, depth, separation, branch
 
 
 def merge_junction_clusters(skeleton: Skeleton, depth: float | None = None, separation: float = 1.05,
-                            glue_factor: float = 1.5, max_degree: int = MAX_JUNCTION_DEGREE,
+                            glue_factor: float = 1.5, max_degree: int | None = None,
                             radius: str = "mean", names=None, max_rounds: int = 4):
     """Merge close junctions that the builder cannot glue into one junction (paper Fig. 10).
 
@@ -362,7 +490,8 @@ def merge_junction_clusters(skeleton: Skeleton, depth: float | None = None, sepa
 
     depth, separation, glue_factor: the short-branch criterion of short_links.
     max_degree: a merged junction with more branches raises BlockStructureError naming the
-        cluster's skeleton points.
+        cluster's skeleton points (None: any; the builder splits a merged junction of more than
+        MAX_JUNCTION_DEGREE branches with split_crowded_junctions).
     radius: of the merged junction: "mean" (radius-weighted, sum r^2 / sum r) or "max". The
         largest member's radius gives a cube too big for the thin branches of the smaller
         members: of 16 hand-built clusters (a junction with two close child bifurcations), 14
@@ -434,7 +563,7 @@ def _merge(sk: Skeleton, chains, short, bad, names, max_degree, radius_rule):
                 outer.append(c if a in mset else c[::-1])
         if loop:
             continue
-        if len(outer) > max_degree:
+        if max_degree is not None and len(outer) > max_degree:
             raise BlockStructureError(
                 f"junctions at skeleton points {sorted(set(names[members].tolist()))} are within a cube's size of "
                 f"each other (a cluster of close junctions) and merged would be one junction of {len(outer)} "
