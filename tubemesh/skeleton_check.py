@@ -5,8 +5,12 @@ Four questions, each answered from the geometry alone (no expected anatomy neede
 * **inside**: are the skeleton's points, and the chords between them, inside the surface?
   A chord across empty space is a skeleton that cuts a bend or jumps between branches.
 * **coverage**: does the tube of the skeleton's radii reach every part of the surface? A
-  surface patch farther than one local radius from that tube is a lost branch (or a
-  bulge the skeleton does not describe). Measured as a share of the surface's area.
+  surface patch farther than one local radius from that tube is a lost branch (or a sac, such
+  as an aneurysm), or a flattened or bulging side that round cross-sections cannot follow.
+  Measured as a share of the surface's area; each connected patch is told apart by its
+  normals: a branch or a sac encloses (its outward normals point all round and cancel), a
+  flattened or bulging side is one-sided (so is the stub of a lost branch shorter than ~3
+  radii: mostly its cap), and the warning says which.
 * **caps**: does every open end (boundary loop) of the surface end in a skeleton endpoint?
 * **loops**: does the skeleton have as many cycles as the surface has handles (its genus, from
   the Euler characteristic)? A lost loop (a circle of Willis meshed as a tree) or a false one
@@ -19,6 +23,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from .skeleton import Skeleton
@@ -36,6 +42,14 @@ NEAREST = 16
 #: a point outside the surface by less than this share of its radius is on the wall (a thin
 #: branch's segment grazing its parent's wall where it leaves it), not outside
 WALL_TOLERANCE = 0.25
+#: an uncovered patch is one-sided (a flattened or bulging side, not a lost branch) when
+#: |sum of its area-weighted outward unit normals| / its area is at least this. A tube's cancel:
+#: branches cut to a third of their length measured 0.03-0.36 (iliac, five-outlet SV tree,
+#: side-branch SV surfaces); the side-branch SV case's flattened 2:1 trunk 0.74; a hemisphere
+#: (a sac's dome) is 0.5, a whole sac less
+ONE_SIDED = 0.5
+#: uncovered patches smaller than this share of the surface are not reported one by one
+PATCH_MIN_SHARE = 0.001
 
 
 @dataclass
@@ -50,6 +64,9 @@ class SkeletonCheck:
     caps, caps_attached: open ends of the surface and how many end in a skeleton endpoint.
     surface_loops: handles (genus) of the closed surface, or None: not checked;
     skeleton_cycles: independent cycles of the skeleton.
+    tube_like_share: the part of uncovered_share in enclosing patches (lost branches, sacs);
+        the rest is one-sided (flattened or bulging sides; see ONE_SIDED).
+    tube_like_at: (3,) float, the point of a tube-like patch farthest from the tube, or None.
     """
 
     points_outside: int
@@ -61,6 +78,8 @@ class SkeletonCheck:
     caps_attached: int = 0
     surface_loops: int | None = None
     skeleton_cycles: int = 0
+    tube_like_share: float = 0.0
+    tube_like_at: np.ndarray | None = None
 
     @property
     def ok(self) -> bool:
@@ -74,8 +93,15 @@ class SkeletonCheck:
             out.append(f"{self.points_outside} skeleton points and {self.chords_outside} segments lie outside "
                        f"the surface{at}")
         if self.uncovered_share >= UNCOVERED_LIMIT:
+            one_sided = self.uncovered_share - self.tube_like_share
+            kinds = [f"{100 * self.tube_like_share:.1f} % in enclosing patches (a lost branch, or a sac?)"
+                     f"{_where(self.tube_like_at)}" if self.tube_like_share >= PATCH_MIN_SHARE else "",
+                     f"{100 * one_sided:.1f} % in one-sided patches (a flattened or bulging side that round "
+                     "cross-sections cannot follow, where the skeleton may be right, or a short lost branch?)" if one_sided >= PATCH_MIN_SHARE
+                     else ""]
             out.append(f"{100 * self.uncovered_share:.1f} % of the surface is more than {UNCOVERED_RADII:g} local "
-                       f"radius from the skeleton's tube (a lost branch?){_where(self.uncovered_at)}")
+                       f"radius from the skeleton's tube{_where(self.uncovered_at)}: "
+                       + ", ".join(k for k in kinds if k))
         if self.caps_attached < self.caps:
             out.append(f"{self.caps - self.caps_attached} of the surface's {self.caps} open ends have no "
                        "skeleton endpoint")
@@ -86,7 +112,8 @@ class SkeletonCheck:
 
     def summary(self) -> dict:
         return dict(points_outside=self.points_outside, chords_outside=self.chords_outside,
-                    uncovered_share=round(float(self.uncovered_share), 5), surface_loops=self.surface_loops,
+                    uncovered_share=round(float(self.uncovered_share), 5),
+                    uncovered_tube_like_share=round(float(self.tube_like_share), 5), surface_loops=self.surface_loops,
                     skeleton_cycles=self.skeleton_cycles, check_passed=self.ok,
                     check_problems=self.problems())
 
@@ -157,7 +184,37 @@ def check_skeleton(skeleton: Skeleton, vertices, faces, inside, distance, caps: 
     area = 0.5 * np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1)
     excess = tube_excess(skeleton, centroid, tube)
     far = excess > UNCOVERED_RADII
-    share = float(area[far].sum() / max(area.sum(), 1e-300))
+    total = max(area.sum(), 1e-300)
+    share = float(area[far].sum() / total)
     at = centroid[np.argmax(excess)] if far.any() else None
+    tube_like = _tube_like(f, corners, area, far, inside)
+    tube_share = float(area[tube_like].sum() / total)
+    tube_at = centroid[tube_like][np.argmax(excess[tube_like])] if tube_like.any() else None
     return SkeletonCheck(int(out_pts.sum()), int(chord_out.sum()), share, at, first, int(caps), int(caps_attached),
-                         surface_loops, int(skeleton.n_cycles))
+                         surface_loops, int(skeleton.n_cycles), tube_share, tube_at)
+
+
+def _tube_like(faces, corners, area, far, inside) -> np.ndarray:
+    """(m,) bool: the far triangles (far: (m,) bool) in patches (connected by shared vertices)
+    whose area-weighted outward normals cancel below ONE_SIDED of their area (tubes: lost
+    branches). faces (m, 3) int, corners (m, 3, 3) float, area (m,) float; inside: the closed
+    surface's inside test, which turns each normal outward (the input's orientation is not
+    trusted: STLs are often inconsistent)."""
+    idx = np.flatnonzero(far)
+    out = np.zeros(len(faces), bool)
+    if not len(idx):
+        return out
+    ids, local = np.unique(faces[idx], return_inverse=True)
+    incidence = coo_matrix((np.ones(local.size), (np.repeat(np.arange(len(idx)), 3), local.ravel())),
+                           shape=(len(idx), len(ids))).tocsr()
+    n_patches, patch = connected_components(incidence @ incidence.T, directed=False)
+    # cross product = 2 * area * unit normal: summed per patch, the area-weighted normal
+    normal2 = np.cross(corners[idx, 1] - corners[idx, 0], corners[idx, 2] - corners[idx, 0])
+    # a point a tenth of the triangle's size off it, along the normal: inside means inward
+    probe = corners[idx].mean(axis=1) + 0.05 * normal2 / np.sqrt(np.maximum(area[idx], 1e-300))[:, None]
+    normal2[inside(probe)] *= -1
+    flux = np.stack([np.bincount(patch, normal2[:, k], n_patches) for k in range(3)], axis=1)
+    patch_area = np.bincount(patch, area[idx], n_patches)
+    aligned = np.linalg.norm(flux, axis=1) / np.maximum(2 * patch_area, 1e-300)
+    out[idx] = aligned[patch] < ONE_SIDED
+    return out

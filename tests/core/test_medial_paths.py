@@ -78,7 +78,31 @@ def test_check_flags_a_chord_across_a_bend_and_a_lost_half():
     half = check_skeleton(Skeleton(axis[:20], np.ones(20), chain[:19]), pts, faces, inside, distance)
     assert half.points_outside == 0 and half.chords_outside == 0
     assert 0.35 < half.uncovered_share < 0.55       # the far half of the wall, by area
-    assert "lost branch" in half.problems()[0]
+    assert half.tube_like_share == pytest.approx(half.uncovered_share)   # all of it a tube
+    assert "enclosing patches (a lost branch" in half.problems()[0] and "one-sided" not in half.problems()[0]
+
+
+@pytest.mark.parametrize("flip", [False, True])
+def test_check_tells_a_flattened_or_bulging_section_from_a_lost_branch(flip):
+    """The same coverage failure, two causes: a 2.4 : 1 flattened tube and a broad bulge of one
+    side (2.5 radii over ~10 radii of length; a narrower one, over 4-6 radii, is a fin whose two
+    faces cancel: "enclosing", like a branch), each with the right (round, inscribed) skeleton,
+    are one-sided patches, not enclosing ones;
+    flip: every other triangle's orientation reversed (as in a careless STL): same answer."""
+    pts, faces = jittered_tube(length=20.0, radius=1.0)
+    if flip:
+        faces = faces.copy()
+        faces[::2] = faces[::2, ::-1]
+    z = np.linspace(0.5, 19.5, 40)
+    axis = Skeleton(np.c_[np.zeros_like(z), np.zeros_like(z), z], np.ones(40), np.c_[np.arange(39), np.arange(1, 40)])
+    flat = pts * [2.4, 1.0, 1.0]
+    bulge = pts.copy()
+    bulge[:, 0] += 2.5 * np.exp(-((pts[:, 2] - 10) / 5.0) ** 2) * np.clip(pts[:, 0], 0, None)
+    for shape in (flat, bulge):
+        c = check_skeleton(axis, shape, faces, InsideTest(shape, faces), _distance(shape, faces))
+        assert c.points_outside == 0 and c.chords_outside == 0
+        assert c.uncovered_share > 0.02 and c.tube_like_share < 0.001, (c.uncovered_share, c.tube_like_share)
+        assert "one-sided" in c.problems()[0] and "enclosing" not in c.problems()[0]
 
 
 def test_surface_topology_counts_pieces_loops_and_genus():

@@ -426,4 +426,6 @@ def test_short_bifurcation_lost_on_another_triangulation_is_reported(elements):
     if (len(sk.junctions), len(sk.endpoints)) == (1, 3):
         pytest.xfail("kept its branches: this limit is gone, make it part of the test above")
     assert not info["check_passed"] and info["uncovered_share"] > 0.02
-    assert any("lost branch" in w for w in info["warnings"])
+    # the stub left of a 2.4-radius branch is mostly its flat cap: a one-sided patch, which the
+    # warning says may be a short lost branch
+    assert any("short lost branch" in w or "a lost branch" in w for w in info["warnings"])
