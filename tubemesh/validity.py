@@ -181,19 +181,25 @@ def sample_error_bound(L: np.ndarray, p: int, Jr, Js, Jt, det) -> np.ndarray:
 
     Each Jacobian entry is a sum over nodes of x_n w_n (x relative to the element's first node,
     w the basis derivative weights): its error is at most gamma * sum |x_n| |w_n| with
-    gamma = (4 (p + 1) + 4) eps (the contractions, the tables' own rounding). That bound per column
-    (A_r, A_s, A_t from the same contractions on |x|, |V|, |D|) enters det J = J_r . (J_s x J_t)
-    to first order as |A_r| |J_s| |J_t| + |J_r| |A_s| |J_t| + |J_r| |J_s| |A_t|; the determinant's
-    own arithmetic adds 8 eps |J_r| |J_s| |J_t|. Unlike a bound in |J| alone this holds for
-    stretched elements, where the entries cancel."""
+    gamma = (4 (p + 1) + 4) eps (the contractions, the tables' own rounding), and
+    sum |x_n| |w_n| <= max |x_n| sum |w_n|, where sum |w_n| is a product of three 1D sums
+    (the weights are a tensor product): per column A_r <= gamma |x|_max W_r, a bound at most a
+    few times the contraction of |x| with |w| (|x| <= the element's diameter) at none of its
+    cost. That bound enters det J = J_r . (J_s x J_t) to first order as |A_r| |J_s| |J_t| +
+    |J_r| |A_s| |J_t| + |J_r| |J_s| |A_t|; the determinant's own arithmetic adds
+    8 eps |J_r| |J_s| |J_t|. Unlike a bound in |J| alone this holds for stretched elements,
+    where the entries cancel."""
     aV, aD, _ = _abs_tables(p)
     eps = np.finfo(float).eps
     gamma = (4 * (p + 1) + 4) * eps
-    Ar, As, At = tensor_frames(np.abs(L), aV, aD)
-    n = [np.sqrt((J * J).sum(-2)) for J in (Jr, Js, Jt)]
-    a = [gamma * np.sqrt((A * A).sum(-2)) for A in (Ar, As, At)]
-    return a[0] * n[1] * n[2] + n[0] * a[1] * n[2] + n[0] * n[1] * a[2] + 8 * eps * n[0] * n[1] * n[2] \
-        + 4 * eps * np.abs(det)
+    sV, sD = aV.sum(1), aD.sum(1)                                   # (m,) per sample, one axis
+    # the axes (k, j, i) = (t, s, r) of tensor_frames: D on the column's own axis
+    w = [np.einsum("k,j,i->kji", *f)[..., None] for f in ((sV, sV, sD), (sV, sD, sV), (sD, sV, sV))]
+    ne = L.shape[-1]
+    x_max = gamma * np.sqrt((np.abs(L).reshape(-1, 3, ne).max(0) ** 2).sum(0))    # (ne,)
+    n = [np.sqrt(np.einsum("...ce,...ce->...e", J, J)) for J in (Jr, Js, Jt)]
+    return x_max * (w[0] * n[1] * n[2] + n[0] * w[1] * n[2] + n[0] * n[1] * w[2]) \
+        + 8 * eps * n[0] * n[1] * n[2] + 4 * eps * np.abs(det)
 
 
 def coefficient_error_bound(err: np.ndarray, det: np.ndarray, p: int) -> np.ndarray:

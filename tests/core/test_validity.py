@@ -165,3 +165,31 @@ def test_verdicts_agree_with_gmsh_min_det_jac(tmp_path, p):
     assert definite.mean() >= 0.95 and 0.1 < q.valid.mean() < 0.9
     # Gmsh's bound refers to [-1, 1]^3: det J there is ours / 8
     np.testing.assert_array_equal(q.valid[definite], lo[definite] > 0)
+
+
+@pytest.mark.parametrize("p", [2, 3, 4])
+def test_sample_error_bound_covers_the_rounding_of_det_j(p):
+    """The bound of det J's rounding at the certificate's samples holds against the same sums in
+    extended precision, for curved, stretched, rotated elements of mixed sizes (it is the
+    cheap form: max |x| times the weights' tensor-product sums); and it is not vacuous: within
+    1e3 of the error measured where the entries cancel most."""
+    from tubemesh.validity import det_and_scaled, grid_tables, local_lattice, sample_error_bound, tensor_frames
+    rng = np.random.default_rng(p)
+    ref = hex_ijk(p) / float(p)
+    pts, cells = [], []
+    for k in range(40):
+        R, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        x = (ref * rng.uniform(0.01, 100, 3) + rng.normal(scale=0.05, size=ref.shape)) @ R.T + rng.normal(size=3) * 1e3
+        cells.append(np.arange(len(ref)) + len(ref) * k)
+        pts.append(x)
+    points, cells = np.concatenate(pts), np.array(cells)
+    L = local_lattice(points, cells, p)
+    _, V, D = grid_tables(p, "bernstein")
+    frames = tensor_frames(L, V, D)
+    det = det_and_scaled(*frames)[0]
+    bound = sample_error_bound(L, p, *frames, det)
+    Ll, Vl, Dl = (a.astype(np.longdouble) for a in (L, V, D))
+    exact = det_and_scaled(*tensor_frames(Ll, Vl, Dl))[0]
+    err = np.abs(det - exact).astype(float)
+    assert (err <= bound).all()
+    assert (bound / np.maximum(err, 1e-300)).min() < 1e3
