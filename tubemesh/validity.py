@@ -68,8 +68,10 @@ TIGHTEN_BELOW = 0.2
 #: sums of |M| cubed 3e9 at p = 4, 1e11 at p = 5: a p = 5 brick of aspect 10 is not provable),
 #: so elements of order > 4 are reported uncertain
 MAX_CERTIFIED_ORDER = 4
-#: grid points evaluated at once (memory ~ 100 bytes per point)
-POINTS_PER_CHUNK = 1_000_000
+#: grid points evaluated at once (memory ~ 100 bytes per point): small enough for the arrays to
+#: stay in cache and be reused by the allocator (SynthAorta 1, n = 2, 1456 elements, best of 4:
+#: p = 3 0.16 -> 0.11 s, p = 4 0.41 -> 0.22 s with 1e6; a process's first call 0.41 -> 0.11 s)
+POINTS_PER_CHUNK = 100_000
 #: sub-cube coefficients held at once during refinement (8 bytes each)
 COEFFS_PER_BATCH = 20_000_000
 _TINY = 1e-300
