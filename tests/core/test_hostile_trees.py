@@ -55,6 +55,41 @@ def test_hostile_trees_get_blocks_or_a_named_refusal(tier):
             assert "skeleton point" in msg and "\n" not in msg, msg
             continue
         valid += 1
-        assert bs.corner_scaled_jacobian().min() > 0
+        assert bs.corner_scaled_jacobian().min() > 0 and bs.trilinear_valid().all()
         assert len(bs.boundary_names) == 1 + len(sk.endpoints)
     assert valid >= VALID_FLOOR[tier] * TREES_PER_TIER, f"{tier}: {valid} of {TREES_PER_TIER} valid"
+
+
+def test_a_block_that_folds_between_positive_corners_is_bad():
+    """A hostile tree's block (mild seed 34, before the frames were transported by rotation):
+    corner scaled Jacobian 0.44, volume > 0, yet its trilinear det J is negative mid-face, so
+    every curved mesh of it folds; the adaptation sees it (corners rounded to 0.01)."""
+    from tubemesh.blocks.adapt import bad_blocks
+    from tubemesh.blocks.structure import BlockStructure
+    from tubemesh.hexref import CORNERS, corner_nodes
+    ijk_order = np.array([[8.19, 4.44, 8.5], [7.93, 4.94, 8.38], [8.05, 4.46, 9.13], [7.77, 4.97, 9.1],
+                          [10.01, 4.24, 9.62], [9.49, 4.05, 9.55], [10.07, 4.15, 8.93], [9.58, 3.97, 8.93]])
+    one = np.zeros(1, int)
+    bs = BlockStructure(ijk_order[corner_nodes(1)], np.arange(8)[None], np.zeros((0, 4), int), np.zeros(0, int),
+                        ("wall",), one, one, one)
+    assert bs.corner_scaled_jacobian()[0] == pytest.approx(0.436, abs=1e-3) and bs.block_volumes()[0] > 0
+    assert not bs.trilinear_valid()[0] and bad_blocks(bs).tolist() == [0]
+    cube = BlockStructure(CORNERS.astype(float), np.arange(8)[None], np.zeros((0, 4), int), np.zeros(0, int),
+                          ("wall",), one, one, one)
+    assert cube.trilinear_valid()[0] and not len(bad_blocks(cube))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("tier,seed", [("mild", 34), ("moderate", 1)])
+def test_trees_that_gave_folded_meshes_with_exit_0(tier, seed):
+    """Two trees whose default p2 n1 meshes had certified-invalid elements and no error (3 and
+    1): mild 34 by a block twisted between two sections across a 98 deg kink (its ring frame was
+    transported by projection, which turns wrongly through large bends), moderate 1 by interior
+    edges bent into a fold the softened wall could not undo. Now certified valid (min SJ 0.57,
+    no fallback; 0.035 through the fallback with straight interior edges)."""
+    from tubemesh.pipeline import mesh_skeleton
+    from tubemesh.quality import element_quality
+    result = mesh_skeleton(hostile_tree(seed, tier), order=2, elements=1)
+    q = element_quality(result.mesh)
+    assert q.n_certified_invalid == 0 and q.n_uncertain == 0
+    assert q.scaled_jacobian.min() > (0.5 if tier == "mild" else 0.02)

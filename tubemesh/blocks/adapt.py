@@ -71,10 +71,12 @@ class SectionMissError(BlockStructureError):
 
 
 def bad_blocks(bs, tol: float = 1e-12) -> np.ndarray:
-    """Indices of blocks that validate() would refuse for their shape: a corner scaled Jacobian
-    <= 0 or a volume <= tol * (extent)^3."""
+    """Indices of blocks that validate() would refuse for their shape (a corner scaled Jacobian
+    <= 0 or a volume <= tol * (extent)^3) or that fold between their corners (not
+    bs.trilinear_valid(): no mesh of them is valid)."""
     scale = np.ptp(bs.vertices, axis=0).max()
-    return np.flatnonzero((bs.corner_scaled_jacobian() <= 0) | (bs.block_volumes() <= tol * scale ** 3))
+    return np.flatnonzero((bs.corner_scaled_jacobian() <= 0) | (bs.block_volumes() <= tol * scale ** 3)
+                          | ~bs.trilinear_valid())
 
 
 def _adapt_junction(ad: Adaptations, x: int, port: int, has_nested: bool) -> Adaptations | None:

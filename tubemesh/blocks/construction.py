@@ -372,11 +372,13 @@ class _Builder:
             sec0, n0 = None, nrm[0]
             a = np.eye(3)[np.argmin(np.abs(n0))]
             u0 = _unit(a - (a @ n0) * n0)
-        us, u = [], u0
-        for nv in nrm:  # parallel transport (minimal twist)
+        us, u, n_prev = [], u0, n0
+        for nv in nrm:  # parallel transport (minimal twist): each normal's turn applied to u
+            u = _rotation_between(_unit(n_prev), nv) @ u
             u = u - (u @ nv) * nv
             u = _unit(u) if np.linalg.norm(u) > 1e-8 else (us[-1] if us else u0)
             us.append(u)
+            n_prev = nv
         us = np.asarray(us).reshape(-1, 3)
         # twist left where the branch meets the next port or closes its loop: mod 90 deg, spread
         walk = np.r_[sk.points[[start]] if jstart else np.zeros((0, 3)), pos,

@@ -101,6 +101,18 @@ class BlockStructure:
                     vol += w[a] * w[b] * w[c] * np.linalg.det(_trilinear_jacobian(X, (g[a], g[b], g[c])))
         return vol
 
+    def trilinear_valid(self) -> np.ndarray:
+        """(nb,) bool: each trilinear block certified valid, det J > 0 everywhere in it (the
+        Bernstein certificate of tubemesh.validity at order 1). Positive corners do not imply
+        it: a twisted block folds between them (a hostile tree's blocks at corner scaled
+        Jacobian 0.37-0.44 fold to -0.02 of their largest det J mid-face, and every curved mesh
+        of them with them)."""
+        from ..hexref import corner_nodes
+        from ..validity import VALID, certify
+        cells = np.empty_like(self.blocks)
+        cells[:, corner_nodes(1)] = self.blocks
+        return certify(self.vertices, cells, 1).validity == VALID
+
     def corner_scaled_jacobian(self) -> np.ndarray:
         """(nb,) float, min over the 8 corners of det(e1, e2, e3) / (|e1||e2||e3|) of the three
         edges at the corner (the linear-hex scaled Jacobian of vtkMeshQuality)."""
