@@ -10,7 +10,9 @@ and from the files they write:
   local radius from the skeleton's tube (tubemesh.skeleton_check);
 * the mesh: elements, certified valid (Bernstein certificate: 0 invalid, 0 uncertain), min
   scaled Jacobian, blocks that needed the softening fallback;
-* wall distance, relative to the local radius (radius of the nearest skeleton point): mesh
+* wall distance, relative to the local radius (local_radii: the radius of the vessel a point
+  lies on, i.e. of the nearby skeleton point whose sphere is nearest; before 2026-12-24 the
+  nearest skeleton point's, which near a thin branch measured the trunk in its radii): mesh
   wall -> input surface (each wall quad evaluated at 5 x 5 points; exact distance to the
   input's triangles) and input surface -> mesh
   boundary (face centroids, area-weighted, exact distance to the wall and cap quads triangulated
@@ -132,6 +134,18 @@ def _distance_to_triangles(points, corners, tree, k: int = 12) -> np.ndarray:
     return np.where(inside, np.abs(h), edge).min(axis=1)
 
 
+def local_radii(sk, tree, points, k: int = 16) -> np.ndarray:
+    """(n,) the radius of the vessel each of points (n, 3) lies on: of its k nearest skeleton
+    points, the one whose sphere's surface is nearest (|distance - radius| smallest). The nearest
+    skeleton point alone is often a thin branch's where the trunk's wall passes it: on the side-
+    branch SV case that measured the trunk's wall in radii of its 2.7 mm branch (up to 4.5 of
+    them away) and doubled input -> mesh p95 (0.32 instead of 0.16)."""
+    d, i = tree.query(points, k=min(k, sk.n_points))
+    d, i = d.reshape(len(points), -1), i.reshape(len(points), -1)
+    best = np.argmin(np.abs(d - sk.radii[i]), axis=1)
+    return sk.radii[i[np.arange(len(points)), best]]
+
+
 def wall_distances(mesh_path: Path, skeleton_path: Path, surface: tuple) -> dict:
     """mesh wall -> surface and surface -> mesh boundary distances over the local radius."""
     from scipy.spatial import cKDTree
@@ -147,10 +161,10 @@ def wall_distances(mesh_path: Path, skeleton_path: Path, surface: tuple) -> dict
     centroid, area = corners.mean(1), triangle_areas(v, f)
     skeleton_tree = cKDTree(sk.points)
     wall = face_samples(mesh, mesh.boundary_faces[mesh.boundary_ids == WALL], 4)
-    d_out = distance_to_triangles(wall, corners, cKDTree(centroid)) / sk.radii[skeleton_tree.query(wall)[1]]
+    d_out = distance_to_triangles(wall, corners, cKDTree(centroid)) / local_radii(sk, skeleton_tree, wall)
     boundary = face_triangles(mesh, mesh.boundary_faces, 16)
     d_in = (distance_to_triangles(centroid, boundary, cKDTree(boundary.mean(axis=1)))
-            / sk.radii[skeleton_tree.query(centroid)[1]])
+            / local_radii(sk, skeleton_tree, centroid))
     order = np.argsort(d_in)
     cum = np.cumsum(area[order]) / area.sum()
     weighted = lambda q: float(d_in[order][np.searchsorted(cum, q)])  # noqa: E731
