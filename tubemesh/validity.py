@@ -68,8 +68,10 @@ TIGHTEN_BELOW = 0.2
 #: sums of |M| cubed 3e9 at p = 4, 1e11 at p = 5: a p = 5 brick of aspect 10 is not provable),
 #: so elements of order > 4 are reported uncertain
 MAX_CERTIFIED_ORDER = 4
-#: grid points evaluated at once (memory ~ 100 bytes per point)
-POINTS_PER_CHUNK = 1_000_000
+#: grid points evaluated at once (memory ~ 100 bytes per point): small enough for the arrays to
+#: stay in cache and be reused by the allocator (SynthAorta 1, n = 2, 1456 elements, best of 4:
+#: p = 3 0.16 -> 0.11 s, p = 4 0.41 -> 0.22 s with 1e6; a process's first call 0.41 -> 0.11 s)
+POINTS_PER_CHUNK = 100_000
 #: sub-cube coefficients held at once during refinement (8 bytes each)
 COEFFS_PER_BATCH = 20_000_000
 _TINY = 1e-300
@@ -181,19 +183,25 @@ def sample_error_bound(L: np.ndarray, p: int, Jr, Js, Jt, det) -> np.ndarray:
 
     Each Jacobian entry is a sum over nodes of x_n w_n (x relative to the element's first node,
     w the basis derivative weights): its error is at most gamma * sum |x_n| |w_n| with
-    gamma = (4 (p + 1) + 4) eps (the contractions, the tables' own rounding). That bound per column
-    (A_r, A_s, A_t from the same contractions on |x|, |V|, |D|) enters det J = J_r . (J_s x J_t)
-    to first order as |A_r| |J_s| |J_t| + |J_r| |A_s| |J_t| + |J_r| |J_s| |A_t|; the determinant's
-    own arithmetic adds 8 eps |J_r| |J_s| |J_t|. Unlike a bound in |J| alone this holds for
-    stretched elements, where the entries cancel."""
+    gamma = (4 (p + 1) + 4) eps (the contractions, the tables' own rounding), and
+    sum |x_n| |w_n| <= max |x_n| sum |w_n|, where sum |w_n| is a product of three 1D sums
+    (the weights are a tensor product): per column A_r <= gamma |x|_max W_r, a bound at most a
+    few times the contraction of |x| with |w| (|x| <= the element's diameter) at none of its
+    cost. That bound enters det J = J_r . (J_s x J_t) to first order as |A_r| |J_s| |J_t| +
+    |J_r| |A_s| |J_t| + |J_r| |J_s| |A_t|; the determinant's own arithmetic adds
+    8 eps |J_r| |J_s| |J_t|. Unlike a bound in |J| alone this holds for stretched elements,
+    where the entries cancel."""
     aV, aD, _ = _abs_tables(p)
     eps = np.finfo(float).eps
     gamma = (4 * (p + 1) + 4) * eps
-    Ar, As, At = tensor_frames(np.abs(L), aV, aD)
-    n = [np.sqrt((J * J).sum(-2)) for J in (Jr, Js, Jt)]
-    a = [gamma * np.sqrt((A * A).sum(-2)) for A in (Ar, As, At)]
-    return a[0] * n[1] * n[2] + n[0] * a[1] * n[2] + n[0] * n[1] * a[2] + 8 * eps * n[0] * n[1] * n[2] \
-        + 4 * eps * np.abs(det)
+    sV, sD = aV.sum(1), aD.sum(1)                                   # (m,) per sample, one axis
+    # the axes (k, j, i) = (t, s, r) of tensor_frames: D on the column's own axis
+    w = [np.einsum("k,j,i->kji", *f)[..., None] for f in ((sV, sV, sD), (sV, sD, sV), (sD, sV, sV))]
+    ne = L.shape[-1]
+    x_max = gamma * np.sqrt((np.abs(L).reshape(-1, 3, ne).max(0) ** 2).sum(0))    # (ne,)
+    n = [np.sqrt(np.einsum("...ce,...ce->...e", J, J)) for J in (Jr, Js, Jt)]
+    return x_max * (w[0] * n[1] * n[2] + n[0] * w[1] * n[2] + n[0] * n[1] * w[2]) \
+        + 8 * eps * n[0] * n[1] * n[2] + 4 * eps * np.abs(det)
 
 
 def coefficient_error_bound(err: np.ndarray, det: np.ndarray, p: int) -> np.ndarray:
