@@ -86,7 +86,7 @@ def test_trees_that_gave_folded_meshes_with_exit_0(tier, seed):
     1): mild 34 by a block twisted between two sections across a 98 deg kink (its ring frame was
     transported by projection, which turns wrongly through large bends), moderate 1 by interior
     edges bent into a fold the softened wall could not undo. Now certified valid (min SJ 0.57,
-    no fallback; 0.035 through the fallback with straight interior edges)."""
+    no fallback; 0.052 through the fallback, its stuck blocks' interior edges straightened)."""
     from tubemesh.pipeline import mesh_skeleton
     from tubemesh.quality import element_quality
     result = mesh_skeleton(hostile_tree(seed, tier), order=2, elements=1)

@@ -184,7 +184,7 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
     # (1: the wall follows the surface; straight wall edges count as 0), for users to see where
     share = np.ones(b.nb)
     if soft and b.nb:
-        share = _soften_either(b, cells, block_id, qf[qi == 0], quality_floor, full_curvature, info, restart)
+        share = soften(b, cells, block_id, qf[qi == 0], quality_floor, full_curvature, info)
     if report is not None:
         report.update(info)
     order_q = np.argsort(qi, kind="stable")
@@ -197,22 +197,6 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
                    boundary_names=tuple(blocks.boundary_names))
     b.done("cells")
     return mesh
-
-
-def _soften_either(b, cells, block_id, qf_wall, quality_floor, full_curvature, info, restart):
-    """The softening fallback (softening.soften) with the first fill's interior edges, and where
-    that still leaves folded elements (their interior edges bend into a fold the wall's shares
-    cannot undo: a hostile tree's block at corner scaled Jacobian 0.57 stayed at -0.34 with the
-    wall at 0.2 of its curvature) once more with straight ones (restart: _straight_restart, or
-    None). Returns soften's shares; its ValidityError when both fail."""
-    try:
-        return soften(b, cells, block_id, qf_wall, quality_floor, full_curvature, info)
-    except ValidityError:
-        if restart is None:
-            raise
-    restart(True)
-    info["fallback_straight_interior"] = True
-    return soften(b, cells, block_id, qf_wall, quality_floor, full_curvature, info)
 
 
 def _coarse_starts(b, cells, qf, qi, optimise_below, core_turn, fill_checks):
