@@ -1,6 +1,8 @@
 """Errors of the mesher, and how they name a block (its id and the skeleton point it belongs to)."""
 from __future__ import annotations
 
+import numpy as np
+
 from ..hexmesh import MeshError
 
 
@@ -15,3 +17,12 @@ class ValidityError(MeshingError):
 def block_name(bs, b) -> str:
     sp = int(bs.block_point[b]) if bs.block_point is not None else -1
     return f"block {int(b)} (skeleton point {sp})"
+
+
+def not_valid(ok, sj, bs, block_id, after: str, advice: str) -> ValidityError:
+    """The ValidityError for elements not certified valid (ok (nc,) bool, sj (nc,) scaled
+    Jacobians, block_id (nc,) their blocks): how many, after what, the worst one's block and
+    skeleton point, and what to try."""
+    e = int(np.flatnonzero(~ok)[np.argmin(sj[~ok])])
+    return ValidityError(f"{int((~ok).sum())} element(s) stay not certified valid {after}; the worst (element {e}, "
+                         f"scaled Jacobian {sj[e]:.3g}) is in {block_name(bs, block_id[e])}. {advice}")

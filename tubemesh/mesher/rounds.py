@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import ValidityError, block_name
+from .errors import not_valid
 
 #: per optimisation round (while any element is still not certified valid): node-neighbour layers
 #: of the patches and sample points per axis of the objective as p + this (a fold that hides
@@ -72,12 +72,9 @@ def optimise_rounds(points, cells, p, qf, qi, surface, tol, lobatto, below, bs, 
         dense = np.union1d(dense, np.flatnonzero(~ok))
         seeds = ~ok
     if not ok.all():
-        e = int(np.flatnonzero(~ok)[np.argmin(sj[~ok])])
-        raise ValidityError(
-            f"{int((~ok).sum())} element(s) stay not certified valid after {len(PATCH_LAYERS)} optimisation "
-            f"rounds; the worst (element {e}, scaled Jacobian {sj[e]:.3g}) is in "
-            f"{block_name(bs, block_id[e])}. Try more elements per block there, or the softening "
-            f"fallback (its wall leaves the surface there).")
+        raise not_valid(ok, sj, bs, block_id, f"after {len(PATCH_LAYERS)} optimisation rounds",
+                        "Try more elements per block there, or the softening fallback (its wall leaves the "
+                        "surface there).")
     # every element is valid: rounds that only raise the worst scaled Jacobian, each kept if the
     # mesh stays valid and its minimum rises by QUALITY_GAIN (the patch objective is a sum: it
     # may trade one element's quality for its neighbours'), else undone and the last

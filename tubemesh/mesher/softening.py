@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import ValidityError, block_name
+from .errors import not_valid
 from .fill import fill
 from .projection import MAX_ITER
 from .rounds import element_checks
@@ -76,12 +76,9 @@ def soften(b, cells, block_id, qf, quality_floor, full_curvature, info) -> np.nd
     if not ok.all():
         # every share is used up and elements still fold (a twisted block, a wall that folds
         # even straight): a refusal, never a mesh with certified-invalid elements
-        e = int(np.flatnonzero(~ok)[np.argmin(sj[~ok])])
-        raise ValidityError(
-            f"{int((~ok).sum())} element(s) stay not certified valid even with the wall softened to "
-            f"{float(a_edge.min()):.2g} of its curvature; the worst (element {e}, scaled Jacobian {sj[e]:.3g}) is in "
-            f"{block_name(b.bs, block_id[e])}: the blocks there fold; smooth or resample the skeleton there, "
-            "or try more elements per block")
+        raise not_valid(ok, sj, b.bs, block_id, f"even with the wall softened to {float(a_edge.min()):.2g} of its "
+                        "curvature", "The blocks there fold: smooth or resample the skeleton there, or try more "
+                        "elements per block.")
     info["straight_edges"] = int((b.a_edge0 < 1).sum())
     touched = (level > 0) | (a_edge < 1)[b.block_edge].any(1)     # blocks with a softened edge
     if touched.any():
