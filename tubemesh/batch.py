@@ -274,11 +274,15 @@ def mesh_many(inputs, outdir, client=None, workers=None, resume=False, report=No
     return out
 
 
-#: glibc's MALLOC_TRIM_THRESHOLD_ of the LocalCluster's worker processes. Dask sets 65536 there
-#: (memory handed back to the system at once), which makes every large numpy temporary of the
-#: mesher a fresh mmap: SynthAorta 1 at n = 2, p = 3 took 11.5-13 s per task in two such workers
-#: and 6.5-7.3 s with this value (benchmarks/README, batch section)
-WORKER_MALLOC_TRIM = str(1 << 30)
+#: glibc's MALLOC_TRIM_THRESHOLD_ and MALLOC_MMAP_THRESHOLD_ of the LocalCluster's worker
+#: processes. Dask sets the trim threshold to 65536 there (memory handed back to the system at
+#: once), which makes every large numpy temporary of the mesher a fresh mmap: SynthAorta 1 at
+#: n = 2, p = 3 took 11.5-13 s per task in two such workers and 6.5-7.3 s with a trim threshold
+#: of 1 GiB. Any explicit threshold also freezes glibc's mmap threshold at 128 KiB (it otherwise
+#: grows to the sizes freed), so arrays above it were still mapped and unmapped each time: 1.8-2.3 s
+#: per task against 1.35-1.46 s in plain processes, and 1.35-1.46 s with the mmap threshold at
+#: glibc's largest, 32 MiB (benchmarks/README, batch section)
+WORKER_MALLOC = {"MALLOC_TRIM_THRESHOLD_": str(1 << 30), "MALLOC_MMAP_THRESHOLD_": str(1 << 25)}
 
 
 @contextlib.contextmanager
@@ -293,7 +297,7 @@ def task_runner(client, workers, n_tasks, report):
         else:
             import dask
             from dask.distributed import Client, LocalCluster
-            with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": WORKER_MALLOC_TRIM}), \
+            with dask.config.set({f"distributed.nanny.pre-spawn-environ.{k}": v for k, v in WORKER_MALLOC.items()}), \
                     LocalCluster(n_workers=min(workers, n_tasks), threads_per_worker=1, processes=True,
                                  dashboard_address=None) as cluster, Client(cluster) as local:
                 yield functools.partial(run_on_dask, client=local)
