@@ -108,3 +108,22 @@ def test_hostile_trees_benchmark_classifies_one_tree(capsys):
     assert ht.run_tree(sk, 2, 1) == ("valid", "")
     assert ht.refusal_kind("block 12 near skeleton point 3 (scaled Jacobian -0.05)") == \
         "block # near skeleton point # (scaled Jacobian #)"
+
+
+def test_real_cases_measures_in_the_radius_of_the_vessel_a_point_lies_on():
+    """A trunk of radius 5 along x with a branch of radius 1 up z from the origin: the trunk's wall
+    point (3, 0, 5) is nearest the branch's axis (3 away) but lies on the trunk (5 from its axis):
+    its local radius is 5, not the nearest skeleton point's 1."""
+    from scipy.spatial import cKDTree
+
+    from tubemesh.skeleton import Skeleton
+    rc = _load("real_cases")
+    x = np.arange(-10.0, 11.0)
+    trunk = np.c_[x, 0 * x, 0 * x]
+    z = np.arange(1.0, 9.0)
+    branch = np.c_[0 * z, 0 * z, z]
+    pts = np.r_[trunk, branch]
+    edges = np.r_[np.c_[np.arange(20), np.arange(1, 21)], [[10, 21]], np.c_[np.arange(21, 28), np.arange(22, 29)]]
+    sk = Skeleton(pts, np.r_[np.full(21, 5.0), np.full(8, 1.0)], edges)
+    probe = np.array([[3.0, 0.0, 5.0], [0.0, 1.0, 7.0]])          # trunk wall; branch wall
+    assert rc.local_radii(sk, cKDTree(sk.points), probe).tolist() == [5.0, 1.0]
