@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .extraction.surface_mesh import outward
 from .surface import ImplicitSurface
 
 __all__ = ["LumenSurface", "end_cap_faces", "BANDWIDTH", "NEIGHBOURS"]
@@ -96,8 +97,7 @@ class LumenSurface(ImplicitSurface):
         _, near = self.tree.query(self.centroids, k=min(8, len(size)))
         local = size[near].mean(axis=1)
         # outward: a step of a tenth of the local size along the normal must leave the surface
-        probe = self.centroids + 0.1 * local[:, None] * self.normals
-        self.normals[inside(probe)] *= -1.0
+        self.normals = outward(self.centroids, self.normals, 0.1 * local, inside)
         # curvature from the turn of the normal towards the neighbours (orientation now agrees)
         turn = np.linalg.norm(self.normals[near[:, 1:]] - self.normals[:, None], axis=2)
         gap = np.linalg.norm(self.centroids[near[:, 1:]] - self.centroids[:, None], axis=2)

@@ -181,25 +181,26 @@ def check_skeleton(skeleton: Skeleton, vertices, faces, inside, distance, caps: 
              else samples[~at_end][np.argmax(chord_out_s)] if chord_out_s.any() else None)
     corners = v[f]
     centroid = corners.mean(axis=1)
-    area = 0.5 * np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1)
+    normal2 = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])    # 2 area n
+    area = 0.5 * np.linalg.norm(normal2, axis=1)
     excess = tube_excess(skeleton, centroid, tube)
     far = excess > UNCOVERED_RADII
     total = max(area.sum(), 1e-300)
     share = float(area[far].sum() / total)
     at = centroid[np.argmax(excess)] if far.any() else None
-    tube_like = _tube_like(f, corners, area, far, inside)
+    tube_like = _tube_like(f, centroid, normal2, area, far, inside)
     tube_share = float(area[tube_like].sum() / total)
     tube_at = centroid[tube_like][np.argmax(excess[tube_like])] if tube_like.any() else None
     return SkeletonCheck(int(out_pts.sum()), int(chord_out.sum()), share, at, first, int(caps), int(caps_attached),
                          surface_loops, int(skeleton.n_cycles), tube_share, tube_at)
 
 
-def _tube_like(faces, corners, area, far, inside) -> np.ndarray:
+def _tube_like(faces, centroid, normal2, area, far, inside) -> np.ndarray:
     """(m,) bool: the far triangles (far: (m,) bool) in patches (connected by shared vertices)
     whose area-weighted outward normals cancel below ONE_SIDED of their area (tubes: lost
-    branches). faces (m, 3) int, corners (m, 3, 3) float, area (m,) float; inside: the closed
-    surface's inside test, which turns each normal outward (the input's orientation is not
-    trusted: STLs are often inconsistent)."""
+    branches). faces (m, 3) int, centroid (m, 3), normal2 (m, 3) = 2 area n, area (m,) float;
+    inside: the closed surface's inside test, which turns each normal outward."""
+    from .extraction.surface_mesh import outward  # (the extraction package imports this module)
     idx = np.flatnonzero(far)
     out = np.zeros(len(faces), bool)
     if not len(idx):
@@ -208,11 +209,9 @@ def _tube_like(faces, corners, area, far, inside) -> np.ndarray:
     incidence = coo_matrix((np.ones(local.size), (np.repeat(np.arange(len(idx)), 3), local.ravel())),
                            shape=(len(idx), len(ids))).tocsr()
     n_patches, patch = connected_components(incidence @ incidence.T, directed=False)
-    # cross product = 2 * area * unit normal: summed per patch, the area-weighted normal
-    normal2 = np.cross(corners[idx, 1] - corners[idx, 0], corners[idx, 2] - corners[idx, 0])
-    # a point a tenth of the triangle's size off it, along the normal: inside means inward
-    probe = corners[idx].mean(axis=1) + 0.05 * normal2 / np.sqrt(np.maximum(area[idx], 1e-300))[:, None]
-    normal2[inside(probe)] *= -1
+    # a tenth of the triangle's size off it, along the normal: summed per patch, 2 x the
+    # area-weighted outward normal
+    normal2 = outward(centroid[idx], normal2[idx], 0.1 * np.sqrt(area[idx]), inside)
     flux = np.stack([np.bincount(patch, normal2[:, k], n_patches) for k in range(3)], axis=1)
     patch_area = np.bincount(patch, area[idx], n_patches)
     aligned = np.linalg.norm(flux, axis=1) / np.maximum(2 * patch_area, 1e-300)

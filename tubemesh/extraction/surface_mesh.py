@@ -214,6 +214,18 @@ class InsideTest:
         return votes >= 2
 
 
+def outward(centres, normals, step, inside) -> np.ndarray:
+    """normals (m, 3) with each flipped where a point step (m,) or scalar along it from its
+    centre (m, 3) is inside the closed surface (inside: callable (k, 3) -> (k,) bool): outward,
+    whatever the input's orientation (STLs are often inconsistent). step: well below the local
+    thickness, well above rounding (a tenth of the triangle size)."""
+    n = np.array(normals, float)
+    probe = np.asarray(centres, float) + np.reshape(step, (-1, 1)) * n / np.maximum(
+        np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    n[inside(probe)] *= -1.0
+    return n
+
+
 def inside_closed_surface(points, vertices, faces) -> np.ndarray:
     """(k,) bool: is each point inside the closed triangle surface (see :class:`InsideTest`)?"""
     return InsideTest(vertices, faces)(points)
