@@ -162,7 +162,11 @@ def refusal_message(bs, bad: np.ndarray, ad: Adaptations) -> str:
         advice = (f"a junction cube takes at most {MAX_JUNCTION_DEGREE} branches and the glued cubes it was "
                   "split into do not fit these; spread them apart, or split the junction into close junctions of "
                   f"at most {MAX_JUNCTION_DEGREE} branches in the skeleton")
-    return (f"the hex blocks fold {where} ({len(bad)} blocks inverted, worst scaled Jacobian {sj[worst]:.2g}) "
+    # bad blocks are inverted at a corner, or fold inside between positive corners (trilinear_valid)
+    state = (f"{len(bad)} blocks inverted or folded inside, worst corner scaled Jacobian {sj[worst]:.2g}"
+             if sj[worst] <= 0 else
+             f"{len(bad)} blocks folded inside between corners of scaled Jacobian >= {sj[worst]:.2g}")
+    return (f"the hex blocks fold {where} ({state}) "
             f"even after adapting the construction ({parts}): {advice}")
 
 
