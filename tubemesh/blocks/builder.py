@@ -348,8 +348,10 @@ def _unmoved_frames(frames: dict, before: Skeleton, after: Skeleton, origin: np.
     place; a pair with a junction merged into a cluster is oriented freely."""
     at = {int(o): i for i, o in enumerate(origin.tolist())
           if np.array_equal(after.points[i], before.points[o])}
-    return {at[j]: f for j, f in frames.items()
-            if all(int(i) in at for i, g in frames.items() if g is f)}
+    rows = {}                                   # the junctions of one row share one frame array
+    for j, f in frames.items():
+        rows.setdefault(id(f), []).append(j)
+    return {at[j]: frames[j] for row in rows.values() if all(j in at for j in row) for j in row}
 
 
 def _oriented_branches(B: _Builder, sk: Skeleton, layout) -> list:
