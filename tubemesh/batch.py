@@ -24,6 +24,7 @@ import time
 from collections import Counter
 from pathlib import Path
 
+from .allocator import keep_freed_memory
 from .options import BatchOptions
 from .safety import InputError, atomic_outputs, check_writable_dir, one_line
 
@@ -151,6 +152,7 @@ def mesh_case(skeleton, output, argv=(), cohort=None, note=None, inlet=None) -> 
     case cannot take it, it is meshed on its own instead ("joined" False, "cohort_note" why).
     inlet: the class's inlet (user point id) for the cohort attempt (with_inlet). note: a case of a
     --consistent batch meshed on its own from the start: why."""
+    keep_freed_memory()
     start = time.perf_counter()
     if cohort is not None:
         row = _mesh_row(skeleton, output, with_inlet(argv, inlet), cohort)
@@ -274,17 +276,6 @@ def mesh_many(inputs, outdir, client=None, workers=None, resume=False, report=No
     return out
 
 
-#: glibc's MALLOC_TRIM_THRESHOLD_ and MALLOC_MMAP_THRESHOLD_ of the LocalCluster's worker
-#: processes. Dask sets the trim threshold to 65536 there (memory handed back to the system at
-#: once), which makes every large numpy temporary of the mesher a fresh mmap: SynthAorta 1 at
-#: n = 2, p = 3 took 11.5-13 s per task in two such workers and 6.5-7.3 s with a trim threshold
-#: of 1 GiB. Any explicit threshold also freezes glibc's mmap threshold at 128 KiB (it otherwise
-#: grows to the sizes freed), so arrays above it were still mapped and unmapped each time: 1.8-2.3 s
-#: per task against 1.35-1.46 s in plain processes, and 1.35-1.46 s with the mmap threshold at
-#: glibc's largest, 32 MiB (benchmarks/README, batch section)
-WORKER_MALLOC = {"MALLOC_TRIM_THRESHOLD_": str(1 << 30), "MALLOC_MMAP_THRESHOLD_": str(1 << 25)}
-
-
 @contextlib.contextmanager
 def task_runner(client, workers, n_tasks, report):
     """A run(fn, todo, finished, lost=None) calling fn(*args) for every (name, args) of todo and
@@ -295,11 +286,9 @@ def task_runner(client, workers, n_tasks, report):
         if not dask_available():
             report(f"{NO_DASK}; running the {n_tasks} cases one after another")
         else:
-            import dask
             from dask.distributed import Client, LocalCluster
-            with dask.config.set({f"distributed.nanny.pre-spawn-environ.{k}": v for k, v in WORKER_MALLOC.items()}), \
-                    LocalCluster(n_workers=min(workers, n_tasks), threads_per_worker=1, processes=True,
-                                 dashboard_address=None) as cluster, Client(cluster) as local:
+            with LocalCluster(n_workers=min(workers, n_tasks), threads_per_worker=1, processes=True,
+                              dashboard_address=None) as cluster, Client(cluster) as local:
                 yield functools.partial(run_on_dask, client=local)
             return
     if client is not None:
@@ -343,6 +332,7 @@ def probe_case(skeleton, argv) -> dict:
     from . import pipeline
     from .cli._common import block_options
     from .cohort import default_inlet, topology_key
+    keep_freed_memory()
     try:
         args = case_args(skeleton, argv)
         sk = _case_skeleton(args)
@@ -366,6 +356,7 @@ def check_case(skeleton, argv, plan) -> dict:
     it cannot take the plan, "branch": the canonical branch at fault or -1}."""
     from . import pipeline
     from .cli._common import block_options
+    keep_freed_memory()
     try:
         args = case_args(skeleton, argv)
         args.cohort = plan

@@ -23,6 +23,7 @@ EPILOG = """examples:
 """
 
 
+from ..allocator import keep_freed_memory
 from ..safety import InputError, one_line  # noqa: F401  (InputError: re-exported for the subcommands)
 from ..surface import ProjectionError
 
@@ -94,6 +95,7 @@ def main(argv=None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    keep_freed_memory()
     if getattr(args, "verbose", False):
         from ..vtkio import errors
         errors.VERBOSE = True
