@@ -5,6 +5,7 @@ certified validity and minimum scaled Jacobian per case (issue 17 item 3).
 
     OMP_NUM_THREADS=1 python benchmarks/batch.py                     # all 50, n = 2, p = 3, 1 and 2 workers
     OMP_NUM_THREADS=1 python benchmarks/batch.py --cases 1-6 --workers 1,2
+    OMP_NUM_THREADS=1 python benchmarks/batch.py --rounds 2          # 1, 2, 1, 2 workers: drift averages out
 
 The worker count is the whole machine's story only on an idle machine: other jobs on the same
 cores slow the 2-worker run more than the 1-worker one. Results: benchmarks/README.md.
@@ -83,6 +84,8 @@ def main(argv=None):
     ap.add_argument("--workers", default="1,2", help="worker counts to time, e.g. 1,2")
     ap.add_argument("--order", type=int, default=3)
     ap.add_argument("--elements", type=int, default=2)
+    ap.add_argument("--rounds", type=int, default=1,
+                    help="repeat the worker counts in turn (1, 2, 1, 2, ...): the ratio of the sums")
     ap.add_argument("--out", help="output folder (default: a temporary one, removed)")
     args = ap.parse_args(argv)
     files = [SYNTHAORTA / f"aorta_{k:03d}_skeleton.vtp" for k in parse_range(args.cases)]
@@ -94,21 +97,23 @@ def main(argv=None):
           f"OMP_NUM_THREADS={os.environ['OMP_NUM_THREADS']}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}")
     with tempfile.TemporaryDirectory() as tmp:
         base = Path(args.out or tmp)
-        results, cells = {}, set()
-        for w in parse_range(args.workers):
-            rows, seconds, cpu = run(files, base / f"workers{w}", w, args.order, args.elements)
-            if w == parse_range(args.workers)[0]:
-                print_cases(rows)
-            results[w] = summarise(rows, seconds, cpu, w)
-            cells |= written_cells(rows)
-            cells_sha = {r["cells_sha1"] for r in rows if r.get("joined")}
-            results[w]["sha"] = cells_sha
-        shas = set().union(*(r["sha"] for r in results.values()))
+        workers = parse_range(args.workers)
+        seconds, cells, shas = {w: [] for w in workers}, set(), set()
+        for rnd in range(args.rounds):
+            for w in workers:
+                rows, wall, cpu = run(files, base / f"round{rnd + 1}_workers{w}", w, args.order, args.elements)
+                if rnd == 0 and w == workers[0]:
+                    print_cases(rows)
+                summary = summarise(rows, wall, cpu, w)
+                seconds[w].append(summary["seconds"])
+                cells |= written_cells(rows)
+                shas |= {r["cells_sha1"] for r in rows if r.get("joined")}
         print(f"written .vtu connectivity: {len(cells)} distinct array(s) over all runs; cells SHA-1: {sorted(shas)}")
-        ws = sorted(results)
-        for a, b in zip(ws, ws[1:]):
-            print(f"{a} -> {b} workers: {results[a]['seconds'] / results[b]['seconds']:.2f}x faster "
-                  f"(load average now {os.getloadavg()[0]:.1f}: other jobs on these cores pollute the ratio)")
+        for a, b in zip(workers, workers[1:]):
+            per_round = ", ".join(f"{x / y:.2f}x" for x, y in zip(seconds[a], seconds[b]))
+            print(f"{a} -> {b} workers: {sum(seconds[a]) / sum(seconds[b]):.2f}x faster over {args.rounds} "
+                  f"round(s) (each: {per_round}; load average now {os.getloadavg()[0]:.1f}: other jobs on "
+                  "these cores, and this machine's speed drifting between runs, pollute the ratio)")
     return 0
 
 
