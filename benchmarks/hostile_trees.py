@@ -51,8 +51,9 @@ def refusal_kind(message: str) -> str:
 
 
 def run_tree(skeleton, order, elements) -> tuple:
-    """(outcome, detail): outcome 'valid', 'refused', 'invalid' (exit 0, not certified valid or
-    wrong topology) or 'crash'; detail the message."""
+    """(outcome, detail): outcome 'valid', 'softened' (certified valid, but the softening fallback
+    took blocks' wall off the surface), 'refused', 'invalid' (exit 0, not certified valid or wrong
+    topology) or 'crash'; detail the message."""
     from tubemesh.blocks import BlockStructureError
     from tubemesh.hexmesh import MeshError
     from tubemesh.pipeline import mesh_skeleton
@@ -71,7 +72,11 @@ def run_tree(skeleton, order, elements) -> tuple:
     if q.n_certified_invalid or q.n_uncertain:
         return "invalid", f"{q.n_certified_invalid} invalid, {q.n_uncertain} uncertain elements"
     wrong = topology_error(result.mesh, skeleton)
-    return ("invalid", wrong) if wrong else ("valid", "")
+    if wrong:
+        return "invalid", wrong
+    softened = result.report.get("fallback_blocks", 0)
+    return ("softened", f"{softened} blocks softened (wall off the surface by up to "
+            f"{result.report.get('max_wall_offset', 0):.3g})") if softened else ("valid", "")
 
 
 def generator():
@@ -106,7 +111,7 @@ def table(results: dict, label: str = "") -> list:
     for tier, r in results.items():
         n, c = r["trees"], r["counts"]
         lines.append(f"{label}{tier:15s} valid {c.get('valid', 0):3d}/{n} ({c.get('valid', 0) / n:6.1%})  "
-                     f"refused {c.get('refused', 0):3d}  unnamed {c.get('unnamed', 0):2d}  "
+                     f"softened {c.get('softened', 0):3d}  refused {c.get('refused', 0):3d}  unnamed {c.get('unnamed', 0):2d}  "
                      f"invalid-exit0 {c.get('invalid', 0):2d}  crash {c.get('crash', 0):2d}  {r['seconds']:7.1f} s")
     return lines
 
