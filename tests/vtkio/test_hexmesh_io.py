@@ -141,6 +141,19 @@ def test_p3_curved_cell_round_trip_identical_points(tmp_path):
     assert np.allclose(gauss_volume(again), gauss_volume(mesh), rtol=0, atol=1e-12)
 
 
+def test_cell_types_are_an_explicit_array():
+    # VTK 9.7 keeps SetCells(type, cells) implicit, and its XML writer then asks each cell for
+    # its type (5x slower writes); set_cells stores the array, the same file bytes
+    mesh = lattice_mesh(3, (2, 1, 1))
+    ijk = hex_ijk(3)
+    mesh.boundary_faces = mesh.cells[:, ijk[:, 2] == 3]              # the top faces
+    mesh.boundary_ids, mesh.boundary_names = np.array([0, 0]), ("wall",)
+    for grid, kind in ((hexmesh_to_vtk(mesh), VTK_LAGRANGE_HEXAHEDRON), (boundary_to_vtk(mesh), VTK_LAGRANGE_QUADRILATERAL)):
+        types = grid.GetCellTypes()           # an implicit one is a vtkConstantArray
+        assert types.GetClassName() == "vtkTypeUInt8Array" and types.GetNumberOfTuples() == grid.GetNumberOfCells()
+        assert set(from_vtk_array(types).tolist()) == {kind}
+
+
 def test_linear_mesh_as_hexahedron_or_lagrange():
     mesh = lattice_mesh(1, (2, 2, 1))
     g = hexmesh_to_vtk(mesh)

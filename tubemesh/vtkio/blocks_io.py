@@ -6,7 +6,7 @@ from vtkmodules.vtkCommonCore import vtkStringArray
 from vtkmodules.vtkCommonDataModel import VTK_HEXAHEDRON, VTK_QUAD, vtkUnstructuredGrid
 
 from ..blocks.structure import BlockStructure
-from .arrays import to_cell_array, to_vtk_array, to_vtk_points
+from .arrays import set_cells, to_vtk_array, to_vtk_points
 
 
 def _names_array(names) -> vtkStringArray:
@@ -23,7 +23,7 @@ def blocks_to_vtk(bs: BlockStructure) -> vtkUnstructuredGrid:
     g = vtkUnstructuredGrid()
     g.SetPoints(to_vtk_points(bs.vertices))
     nb = bs.n_blocks
-    g.SetCells(VTK_HEXAHEDRON, to_cell_array(bs.blocks.ravel(), np.arange(0, 8 * nb + 1, 8)))
+    set_cells(g, VTK_HEXAHEDRON, bs.blocks.ravel(), np.arange(0, 8 * nb + 1, 8))
     cd = g.GetCellData()
     cd.AddArray(to_vtk_array(np.arange(nb, dtype=np.int32), "BlockId"))
     cd.AddArray(to_vtk_array(bs.block_point.astype(np.int32), "SkeletonPointId"))
@@ -40,7 +40,7 @@ def block_boundary_to_vtk(bs: BlockStructure) -> vtkUnstructuredGrid:
     g = vtkUnstructuredGrid()
     g.SetPoints(to_vtk_points(bs.vertices))
     nf = len(bs.boundary_faces)
-    g.SetCells(VTK_QUAD, to_cell_array(bs.boundary_faces.ravel(), np.arange(0, 4 * nf + 1, 4)))
+    set_cells(g, VTK_QUAD, bs.boundary_faces.ravel(), np.arange(0, 4 * nf + 1, 4))
     g.GetCellData().AddArray(to_vtk_array(bs.boundary_ids.astype(np.int32), "BoundaryId"))
     g.GetCellData().SetActiveScalars("BoundaryId")
     g.GetFieldData().AddArray(_names_array(bs.boundary_names))

@@ -41,7 +41,7 @@ from vtkmodules.vtkIOXML import vtkXMLUnstructuredGridReader, vtkXMLUnstructured
 from .. import formats
 from ..hexmesh import HexMesh, MeshError
 from ..lagrange import hex_ijk, quad_ij
-from .arrays import from_vtk_array, points_of, to_cell_array, to_vtk_array, to_vtk_points
+from .arrays import from_vtk_array, points_of, set_cells, to_vtk_array, to_vtk_points
 from .errors import run_vtk
 
 HIGHER_ORDER_DEGREES = "HigherOrderDegrees"
@@ -127,7 +127,7 @@ def hexmesh_to_vtk(mesh: HexMesh, linear_as_hexahedron: bool = True) -> vtkUnstr
     grid = vtkUnstructuredGrid()
     grid.SetPoints(to_vtk_points(mesh.points))
     ctype = VTK_HEXAHEDRON if (p == 1 and linear_as_hexahedron) else VTK_LAGRANGE_HEXAHEDRON
-    grid.SetCells(ctype, to_cell_array(vtk_cells.ravel(), _offsets(nc, npc)))
+    set_cells(grid, ctype, vtk_cells.ravel(), _offsets(nc, npc))
     _add_cell_arrays(grid, {k: v for k, v in mesh.cell_data.items() if k != HIGHER_ORDER_DEGREES})
     if ctype == VTK_LAGRANGE_HEXAHEDRON:
         deg = to_vtk_array(np.full((nc, 3), p, dtype=np.int32), HIGHER_ORDER_DEGREES)
@@ -155,7 +155,7 @@ def boundary_to_vtk(mesh: HexMesh, linear_as_quad: bool = True) -> vtkUnstructur
     grid.SetPoints(to_vtk_points(np.asarray(mesh.points)[used]))
     grid.GetPointData().AddArray(to_vtk_array(used.astype(np.int64), MESH_NODE_ID))  # int64: ids may be large
     ctype = VTK_QUAD if (p == 1 and linear_as_quad) else VTK_LAGRANGE_QUADRILATERAL
-    grid.SetCells(ctype, to_cell_array(local.ravel(), _offsets(nf, npf)))
+    set_cells(grid, ctype, local.ravel(), _offsets(nf, npf))
     ids = np.zeros(nf, np.int32) if mesh.boundary_ids is None else np.asarray(mesh.boundary_ids, np.int32)
     grid.GetCellData().AddArray(to_vtk_array(ids, BOUNDARY_ID))
     names = vtkStringArray()
