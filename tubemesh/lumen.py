@@ -8,7 +8,9 @@ distances to the tangent planes of the nearby triangles,
     f(x) = sum_i w_i(x) n_i . (c_i - x) / sum_i w_i(x),   w_i(x) = a_i exp(-|x - c_i|^2 / h_i^2),
 
 with c_i, n_i, a_i the centroid, outward unit normal and area of triangle i and h_i a
-bandwidth of a few triangle sizes. f > 0 inside, iso 0; the gradient is analytic. Near the
+bandwidth of a few triangle sizes; each plane is then moved along its normal by s_i (n_i . (c_i - x)
+- s_i), s_i the field's value on triangle i, which removes the field's offset from a coarse curved
+triangulation (BIAS_PASSES). f > 0 inside, iso 0; the gradient is analytic. Near the
 surface f is the signed distance to it to within the triangles' chord error, and f is smooth
 where the triangles are not, so Newton projections (Algorithm 1) and the node optimisation
 work on it unchanged. The blocks are still built on the convolution surface (its tubular
@@ -34,6 +36,14 @@ BANDWIDTH = 2.5
 #: be averaged over most of its circumference and shrink (left coronary STL: median 6 % of the
 #: radius inside)
 CURVATURE_SHARE = 0.5
+#: passes of the bias correction. The IMLS field of a coarse curved triangulation lies outside it
+#: (on a convex surface a triangle is inside the other triangles' planes): the left coronary STL's
+#: fit was 3.2 % of the radius outside the input's vertices (median; 0.1 % on the finer iliac).
+#: Each pass moves every triangle's plane along its normal by the field's value on the triangle
+#: (_bias), so the surface passes between the vertices and the facet centres: mesh wall -> input
+#: median 4.2 -> 0.6 % of the radius there, p95 6.1 -> 1.6 % (benchmarks/README.md, real cases).
+#: The correction is applied through the same weights, so the field stays as smooth.
+BIAS_PASSES = 1
 #: triangles each evaluation sums over (the k nearest centroids, tapered to zero weight at the
 #: (k+1)-th, so the taper, not the bandwidth, bounds the support): 24 meshed the five-outlet SV
 #: tree twice as fast as 48, with the wall as close to the input (benchmarks/README.md)
@@ -103,6 +113,17 @@ class LumenSurface(ImplicitSurface):
         gap = np.linalg.norm(self.centroids[near[:, 1:]] - self.centroids[:, None], axis=2)
         curvature = np.median(turn / np.maximum(gap, 1e-300), axis=1)
         self.h2 = np.minimum(BANDWIDTH * local, CURVATURE_SHARE / np.maximum(curvature, 1e-300)) ** 2
+        self.shift = np.zeros(len(self.areas))       # s_i: triangle i's plane moved inward by s_i
+        for _ in range(BIAS_PASSES):
+            self.shift += self._bias(corners[keep])
+
+    def _bias(self, corners) -> np.ndarray:
+        """(m,) the field on each triangle: the mean of its value at the centroid and the mean of
+        its values at the corners (corners (m, 3, 3) float); 0 where the surface passes between
+        the triangle's vertices and its centre."""
+        at_centroid, _ = self.value_and_gradient(self.centroids)
+        at_corners, _ = self.value_and_gradient(corners.reshape(-1, 3))
+        return 0.5 * (at_centroid + at_corners.reshape(-1, 3).mean(axis=1))
 
     def value_and_gradient(self, points):
         x = np.asarray(points, float).reshape(-1, 3)
@@ -126,7 +147,7 @@ class LumenSurface(ImplicitSurface):
         q = dist ** 2 / self.h2[idx]
         w = self.areas[idx] * np.exp(-(q - q.min(axis=1, keepdims=True))) * taper ** 2  # common factor cancels
         n = self.normals[idx]
-        plane = np.einsum("nkd,nkd->nk", n, d)                                  # n_i . (c_i - x)
+        plane = np.einsum("nkd,nkd->nk", n, d) - self.shift[idx]               # n_i . (c_i - x) - s_i
         total = np.maximum(w.sum(axis=1), 1e-300)
         f = (w * plane).sum(axis=1) / total
         # grad w_i / w_i = 2 (c_i - x) / h_i^2 + 2 grad t_i / t_i, with t_i = 1 - |x - c_i|^2 / R^2,

@@ -48,6 +48,21 @@ def test_lumen_gradient_is_the_derivative_of_its_value(tube_lumen):
     assert np.abs(g - fd).max() < 2e-3
 
 
+def test_a_coarse_tube_is_fitted_between_its_vertices_and_its_facets():
+    # 10 triangles around a unit circle: vertices at radius 1, facet centres at cos(18 deg) =
+    # 0.951. Plain IMLS puts the surface outside the vertices (every triangle lies inside its
+    # neighbours' planes); the bias correction brings it between the two (BIAS_PASSES)
+    pts, faces = elliptic_tube(a=1.0, b=1.0, length=12.0, n_around=10, n_along=24)
+    lumen = LumenSurface(pts, faces, InsideTest(pts, faces), wall=~end_cap_faces(pts, faces, straight_tube(12, 12.0, 1.0)))
+    theta = np.linspace(0, 2 * np.pi, 40, endpoint=False)
+    rho = np.ones_like(theta)
+    for _ in range(8):                      # Newton along the ray: f is the signed distance there
+        f = lumen.value(np.c_[rho * np.cos(theta), rho * np.sin(theta), np.full_like(theta, 6.0)])
+        rho += f
+    assert np.abs(f).max() < 1e-6
+    assert rho.min() > 0.951 and rho.max() < 1.0, (rho.min(), rho.max())
+
+
 def test_end_caps_of_a_closed_tube_are_found():
     pts, faces = jittered_tube(length=10.0, radius=1.0)
     sk = straight_tube(10, length=10.0, radius=1.0)
