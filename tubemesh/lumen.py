@@ -142,18 +142,24 @@ class LumenSurface(ImplicitSurface):
         outer = self.centroids[idx[:, -1]] - x                                  # (n, 3) c_(k+1) - x
         reach2 = np.maximum(dist[:, -1] ** 2, 1e-300)[:, None]
         dist, idx = dist[:, :-1], idx[:, :-1]
-        taper = np.maximum(1.0 - dist ** 2 / reach2, 1e-12)
-        d = self.centroids[idx] - x[:, None]                                   # (n, k, 3) c_i - x
-        q = dist ** 2 / self.h2[idx]
-        w = self.areas[idx] * np.exp(-(q - q.min(axis=1, keepdims=True))) * taper ** 2  # common factor cancels
-        n = self.normals[idx]
+        dist2 = dist ** 2
+        taper = np.maximum(1.0 - dist2 / reach2, 1e-12)
+        d = np.take(self.centroids, idx, axis=0)
+        d -= x[:, None]                                                         # (n, k, 3) c_i - x
+        h2 = self.h2[idx]
+        q = dist2 / h2
+        q -= q.min(axis=1, keepdims=True)                                      # a common factor: cancels
+        w = self.areas[idx] * np.exp(-q) * taper ** 2
+        n = np.take(self.normals, idx, axis=0)
         plane = np.einsum("nkd,nkd->nk", n, d) - self.shift[idx]               # n_i . (c_i - x) - s_i
         total = np.maximum(w.sum(axis=1), 1e-300)
         f = (w * plane).sum(axis=1) / total
         # grad w_i / w_i = 2 (c_i - x) / h_i^2 + 2 grad t_i / t_i, with t_i = 1 - |x - c_i|^2 / R^2,
         # R = |x - c_(k+1)|: grad t_i = 2 (c_i - x) / R^2 - 2 |x - c_i|^2 (c_(k+1) - x) / R^4;
-        # grad plane_i = -n_i
-        grad_t = 2.0 * d / reach2[..., None] - (2.0 * dist ** 2 / reach2 ** 2)[..., None] * outer[:, None]
-        dw = w[..., None] * (2.0 * d / self.h2[idx][..., None] + 2.0 * grad_t / taper[..., None])
-        grad = (np.einsum("nk,nkd->nd", plane - f[:, None], dw) - np.einsum("nk,nkd->nd", w, n)) / total[:, None]
+        # grad plane_i = -n_i. Collected per neighbour: sum_i a_i (c_i - x) + (sum_i b_i) (c_(k+1)
+        # - x) - sum_i w_i n_i, so no (n, k, 3) temporary beyond d and n
+        pw = (plane - f[:, None]) * w
+        a = pw * (2.0 / h2 + 4.0 / (reach2 * taper))
+        b = -(pw * (4.0 * dist2 / (reach2 ** 2 * taper))).sum(axis=1)
+        grad = (np.einsum("nk,nkd->nd", a, d) + b[:, None] * outer - np.einsum("nk,nkd->nd", w, n)) / total[:, None]
         return f, grad
