@@ -211,7 +211,7 @@ def fmt_row(r) -> list:
     ok_topo = "found" in r and all(e is None or e == f for e, f in zip(r["expected"], r["found"]))
     cells = [r["name"], topo(r["expected"]), topo(r.get("found")) + ("" if ok_topo else " ✗"), r.get("method", "-")]
     if "error" in r:
-        return cells + [r["error"][:90]] + [""] * 8
+        return cells + [r["error"][:90]] + [""] * 7
     cells += [f"{100 * r['uncovered']:.1f} %" if r.get("uncovered") is not None else "-", str(r.get("outside", "-")),
               f"{r['elements']}", ("yes" if r["certified"] else "NO") + (f", {r['fallback']} softened" if r["fallback"] else ""),
               f"{r['min_sj']:.3f}"]
