@@ -127,3 +127,13 @@ def test_real_cases_measures_in_the_radius_of_the_vessel_a_point_lies_on():
     sk = Skeleton(pts, np.r_[np.full(21, 5.0), np.full(8, 1.0)], edges)
     probe = np.array([[3.0, 0.0, 5.0], [0.0, 1.0, 7.0]])          # trunk wall; branch wall
     assert rc.local_radii(sk, cKDTree(sk.points), probe).tolist() == [5.0, 1.0]
+
+
+def test_real_cases_error_row_has_the_table_width():
+    """A case whose mesh fails prints its error in the table (the row had one cell too many and
+    the table crashed, hiding every case's figures)."""
+    rc = _load("real_cases")
+    good = {"name": "a", "expected": (3, 1, 0), "found": (3, 1, 0), "method": "m", "uncovered": 0.0, "outside": 0,
+            "elements": 10, "certified": True, "fallback": 0, "min_sj": 0.5, "t_skeleton": 1.0, "t_mesh": 2.0}
+    bad = {"name": "b", "expected": (3, 1, 0), "found": (3, 1, 0), "method": "m", "error": "mesh: error: x"}
+    assert len(rc.fmt_row(bad)) == len(rc.fmt_row(good)) == 12
