@@ -73,8 +73,10 @@ def optimise_rounds(points, cells, p, qf, qi, surface, tol, lobatto, below, bs, 
         seeds = ~ok
     if not ok.all():
         raise not_valid(ok, sj, bs, block_id, f"after {len(PATCH_LAYERS)} optimisation rounds",
-                        "Try more elements per block there, or the softening fallback (its wall leaves the "
-                        "surface there).")
+                        "The softening fallback meshes it with its wall off the surface there; more "
+                        "elements per block help only where the wall bends within an element (a block "
+                        "whose wall edge spans much of its vessel's circumference, as at an oblique "
+                        "junction port, stays folded).")
     # every element is valid: rounds that only raise the worst scaled Jacobian, each kept if the
     # mesh stays valid and its minimum rises by QUALITY_GAIN (the patch objective is a sum: it
     # may trade one element's quality for its neighbours'), else undone and the last
