@@ -167,6 +167,10 @@ def test_inside_closed_surface_tube():
     assert ins[clear_in].all() and not ins[clear_out].any()
     # orientation does not matter
     assert (inside_closed_surface(p, v, f[:, ::-1]) == ins).all()
+    # nor the raster: it only sorts the triangles (its size follows the triangle count)
+    from tubemesh.extraction import InsideTest
+    for grid in (3, 48, 400):
+        assert (InsideTest(v, f, grid=grid)(p) == ins).all(), grid
 
 
 def test_scaled_cotangents_keep_the_obtuse_sliver_weight():

@@ -142,6 +142,9 @@ def _expand_ranges(starts, counts):
     return np.repeat(starts, counts) + offsets, owner
 
 
+#: InsideTest's largest raster (cells per side): its bins hold ~20 (triangle, cell) pairs per
+#: triangle at sqrt(m) cells, so a million triangles stop at 512
+GRID_MAX = 512
 #: offset of InsideTest's ray origins, in units of the surface's box (irrational ratios)
 RAY_JITTER = 1e-9 * np.array([np.sqrt(2.0), np.pi / 2.0, np.e / 3.0])
 
@@ -151,11 +154,17 @@ class InsideTest:
     +x, +y and +z (majority vote). The triangles are binned once on a grid x grid raster of
     the plane orthogonal to each ray, so each query point only meets its cell's triangles.
 
-    vertices (n, 3), faces (m, 3); call with points (k, 3) -> (k,) bool.
+    vertices (n, 3), faces (m, 3); call with points (k, 3) -> (k,) bool. grid: cells per side of
+    the raster (default sqrt(m) within [48, GRID_MAX]): a query point meets the triangles of its
+    cell's column, so a fixed raster made the test quadratic on fine surfaces (the side-branch SV
+    model's 97 100 triangles: 23.5 s to orient its own normals at 48, 1.1 s at 311; the same
+    answers, the raster only sorts).
     """
 
-    def __init__(self, vertices, faces, grid: int = 48):
+    def __init__(self, vertices, faces, grid: int | None = None):
         self.tri = np.asarray(vertices, float)[np.asarray(faces, np.int64)]  # (m, 3, 3)
+        if grid is None:
+            grid = int(np.clip(np.sqrt(len(self.tri)), 48, GRID_MAX))
         self.lo, self.hi = self.tri.min(1), self.tri.max(1)
         self.box_lo, self.box_hi = self.lo.min(0), self.hi.max(0)
         self.size = np.maximum(self.box_hi - self.box_lo, 1e-300)
