@@ -114,16 +114,17 @@ class LumenSurface(ImplicitSurface):
         curvature = np.median(turn / np.maximum(gap, 1e-300), axis=1)
         self.h2 = np.minimum(BANDWIDTH * local, CURVATURE_SHARE / np.maximum(curvature, 1e-300)) ** 2
         self.shift = np.zeros(len(self.areas))       # s_i: triangle i's plane moved inward by s_i
+        used, corner_of = np.unique(f[keep], return_inverse=True)
         for _ in range(BIAS_PASSES):
-            self.shift += self._bias(corners[keep])
+            self.shift += self._bias(v[used], corner_of.reshape(-1, 3))
 
-    def _bias(self, corners) -> np.ndarray:
+    def _bias(self, vertices, faces) -> np.ndarray:
         """(m,) the field on each triangle: the mean of its value at the centroid and the mean of
-        its values at the corners (corners (m, 3, 3) float); 0 where the surface passes between
-        the triangle's vertices and its centre."""
+        its values at the corners (vertices (n, 3) float, each evaluated once; faces (m, 3) int
+        into them); 0 where the surface passes between the triangle's vertices and its centre."""
         at_centroid, _ = self.value_and_gradient(self.centroids)
-        at_corners, _ = self.value_and_gradient(corners.reshape(-1, 3))
-        return 0.5 * (at_centroid + at_corners.reshape(-1, 3).mean(axis=1))
+        at_vertex, _ = self.value_and_gradient(vertices)
+        return 0.5 * (at_centroid + at_vertex[faces].mean(axis=1))
 
     def value_and_gradient(self, points):
         x = np.asarray(points, float).reshape(-1, 3)
