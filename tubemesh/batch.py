@@ -152,7 +152,6 @@ def mesh_case(skeleton, output, argv=(), cohort=None, note=None, inlet=None) -> 
     case cannot take it, it is meshed on its own instead ("joined" False, "cohort_note" why).
     inlet: the class's inlet (user point id) for the cohort attempt (with_inlet). note: a case of a
     --consistent batch meshed on its own from the start: why."""
-    keep_freed_memory()
     start = time.perf_counter()
     if cohort is not None:
         row = _mesh_row(skeleton, output, with_inlet(argv, inlet), cohort)
@@ -297,9 +296,16 @@ def task_runner(client, workers, n_tasks, report):
     yield run_serially
 
 
+def as_task(fn, *args):
+    """fn(*args) as one batch task: in the process that runs it (a Dask worker, however started,
+    or this one) freed memory is kept for the next temporaries first (tubemesh.allocator)."""
+    keep_freed_memory()
+    return fn(*args)
+
+
 def run_serially(fn, todo, finished, lost=None):
     for name, args in todo:
-        finished(name, fn(*args))
+        finished(name, as_task(fn, *args))
 
 
 def _lost_row(name, skeleton, exc) -> dict:
@@ -312,7 +318,7 @@ def run_on_dask(fn, todo, finished, lost=None, client=None):
     stopped batch."""
     from dask.distributed import as_completed
     stage = getattr(fn, "__name__", "task")
-    futures = {client.submit(fn, *args, pure=False, key=f"tubemesh-{stage}-{name}-{os.getpid()}-{time.time_ns()}"): name
+    futures = {client.submit(as_task, fn, *args, pure=False, key=f"tubemesh-{stage}-{name}-{os.getpid()}-{time.time_ns()}"): name
                for name, args in todo}
     first = {name: args[0] for name, args in todo}
     for future in as_completed(futures):
@@ -332,7 +338,6 @@ def probe_case(skeleton, argv) -> dict:
     from . import pipeline
     from .cli._common import block_options
     from .cohort import default_inlet, topology_key
-    keep_freed_memory()
     try:
         args = case_args(skeleton, argv)
         sk = _case_skeleton(args)
@@ -356,7 +361,6 @@ def check_case(skeleton, argv, plan) -> dict:
     it cannot take the plan, "branch": the canonical branch at fault or -1}."""
     from . import pipeline
     from .cli._common import block_options
-    keep_freed_memory()
     try:
         args = case_args(skeleton, argv)
         args.cohort = plan
