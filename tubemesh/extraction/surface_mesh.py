@@ -156,9 +156,8 @@ class InsideTest:
 
     vertices (n, 3), faces (m, 3); call with points (k, 3) -> (k,) bool. grid: cells per side of
     the raster (default sqrt(m) within [48, GRID_MAX]): a query point meets the triangles of its
-    cell's column, so a fixed raster made the test quadratic on fine surfaces (the side-branch SV
-    model's 97 100 triangles: 23.5 s to orient its own normals at 48, 1.1 s at 311; the same
-    answers, the raster only sorts).
+    cell's column, so a fixed raster made the test quadratic in m on fine surfaces. The answers
+    do not depend on it (the raster only sorts).
     """
 
     def __init__(self, vertices, faces, grid: int | None = None):

@@ -49,8 +49,8 @@ def set_cells(grid, cell_type: int, connectivity, offsets):
     """grid.SetCells with one VTK cell type for all cells, as an explicit uint8 types array.
 
     VTK 9.7's SetCells(type, cells) keeps the types implicit (one value for every cell), and its
-    XML writer then asks for each cell's type one call at a time: a SynthAorta mesh at n = 2,
-    p = 3 (1456 cells) took 0.14 s to write instead of 0.03 s with the array, the same bytes."""
+    XML writer then asks for each cell's type one call at a time (~5x slower writes, the same
+    bytes; benchmarks/README.md)."""
     cells = to_cell_array(connectivity, offsets)
     types = numpy_support.numpy_to_vtk(np.full(cells.GetNumberOfCells(), cell_type, np.uint8), deep=True,
                                        array_type=numpy_support.get_vtk_array_type(np.uint8))
