@@ -323,6 +323,74 @@ def solver_name():
     return "pypardiso" if have("pypardiso") else "scipy SuperLU"
 
 
+class Factorised:
+    """A sparse symmetric positive definite matrix factorised once, then solved for many
+    right-hand sides: PARDISO's Cholesky of the upper triangle when pypardiso is importable,
+    else SuperLU. M: (n, n) scipy sparse; solve(b): b (n,) or (n, k) -> same shape."""
+
+    def __init__(self, M):
+        import scipy.sparse as sp
+        try:
+            import pypardiso
+        except ImportError:
+            import scipy.sparse.linalg as sla
+            self._lu = sla.splu(M.tocsc())
+            self._ps = None
+            return
+        self._upper = sp.triu(M, format="csr")
+        self._upper.sort_indices()
+        self._ps = pypardiso.PyPardisoSolver(mtype=2)        # real SPD: Cholesky, half the fill
+        self._ps.factorize(self._upper)
+
+    def solve(self, b):
+        b = np.asarray(b, float)
+        if self._ps is None:
+            return self._lu.solve(b)
+        return self._ps.solve(self._upper, b)
+
+
+def schur_cg_stokes(L, B, Mp, r_u, r_p, mu, rtol=1e-11, maxiter=500):
+    """Solve the Stokes saddle point [[A, B^T], [B, 0]] [u; p] = [r_u; r_p] with A = I_3 (x) L
+    (the vector Laplacian of byNODES vector spaces: three copies of one scalar block) by
+    conjugate gradients on the pressure Schur complement S = B A^-1 B^T, A^-1 exact (one
+    Cholesky factor of L, three right-hand sides per product), preconditioned by mu Mp^-1
+    (S and Mp / mu are spectrally equivalent for an inf-sup stable pair like Taylor-Hood, so the
+    iteration count does not grow with the mesh or the order).
+
+    L: (m, m) SPD scalar block on the free velocity nodes; B: (np, 3 m); Mp: (np, np) pressure
+    mass matrix; r_u: (3 m,); r_p: (np,). Returns (u (3 m,), p (np,), info dict with iterations,
+    the relative residual of the whole system and the factorisation/solve seconds).
+    Why not one direct solve of the saddle point: its LU needs ~14 GB at 337 k DOF (order 4
+    velocity) here; the scalar Cholesky is a fraction of that and is the only factor stored.
+    """
+    import scipy.sparse.linalg as sla
+    m = L.shape[0]
+    t0 = time.perf_counter()
+    Lf, Mf = Factorised(L), Factorised(Mp)
+    t_factor = time.perf_counter() - t0
+
+    def a_inv(v):
+        return Lf.solve(v.reshape(3, m).T).T.ravel()
+
+    calls = [0]
+
+    def schur(q):
+        calls[0] += 1
+        return B @ a_inv(B.T @ q)
+
+    n_p = B.shape[0]
+    S = sla.LinearOperator((n_p, n_p), matvec=schur, dtype=float)
+    P = sla.LinearOperator((n_p, n_p), matvec=lambda q: mu * Mf.solve(q), dtype=float)
+    w = a_inv(r_u)
+    p, status = sla.cg(S, B @ w - r_p, rtol=rtol, maxiter=maxiter, M=P)
+    u = a_inv(r_u - B.T @ p)
+    res_u = np.concatenate([(L @ u.reshape(3, m).T).T.ravel() + B.T @ p - r_u, B @ u - r_p])
+    info = {"iterations": calls[0], "converged": status == 0, "seconds_factor": t_factor,
+            "residual": float(np.linalg.norm(res_u) / (np.linalg.norm(np.r_[r_u, r_p]) or 1.0)),
+            "seconds": time.perf_counter() - t0}
+    return u, p, info
+
+
 def _marker(mfem, n_attr, attrs):
     m = [0] * n_attr
     for a in attrs:
@@ -349,6 +417,12 @@ class FlowSolver:
     """
 
     verbose = False   # Newton residuals on stderr
+    # Stokes: "schur" (schur_cg_stokes) or "direct" (one LU of the saddle point). Schur is the
+    # default: PARDISO's LU of the indefinite saddle point leaves relative residuals up to 1e-5
+    # (perturbed pivots; the tube at p = 3, n = 2: 8.3e-6 against 3.1e-13) and needs 13.8 GB
+    # at 337 k DOF. Navier-Stokes' Newton steps are direct solves either way (they iterate to
+    # their own residual).
+    stokes_solver = "schur"
 
     def __init__(self, path, order_u, order_p, mu=1.0):
         import mfem.ser as mfem
@@ -375,9 +449,9 @@ class FlowSolver:
         b.AddDomainIntegrator(mfem.VectorDivergenceIntegrator(self._m1))
         b.Assemble()
         b.Finalize()
-        import scipy.sparse as sp
-        A, B = _scipy(a.SpMat()), _scipy(b.SpMat())
-        self.K = sp.bmat([[A, B.T], [B, None]], format="csr")   # [[mu lap, -grad], [-div, 0]]
+        self.A, self.B = _scipy(a.SpMat()), _scipy(b.SpMat())
+        del a, b
+        self._K = None
         ess = mfem.intArray()
         self.vfes.GetEssentialTrueDofs(_marker(mfem, self.n_attr, [WALL_ATTR, INLET_ATTR]), ess)
         self.ess = np.asarray(ess.ToList(), np.int64)
@@ -392,6 +466,48 @@ class FlowSolver:
     @property
     def dofs(self) -> int:
         return int(self.nu + self.np_)
+
+    @property
+    def K(self):
+        """The saddle-point matrix [[mu lap, -grad], [-div, 0]] (csr), built on first use (the
+        Schur-complement Stokes solve never needs it)."""
+        if self._K is None:
+            import scipy.sparse as sp
+            self._K = sp.bmat([[self.A, self.B.T], [self.B, None]], format="csr")
+        return self._K
+
+    def pressure_mass(self):
+        """(np, np) csr pressure mass matrix (MFEM MassIntegrator on the pressure space)."""
+        mfem = self.mfem
+        m = mfem.BilinearForm(self.pfes)
+        m.AddDomainIntegrator(mfem.MassIntegrator())
+        m.Assemble()
+        m.Finalize()
+        return _scipy(m.SpMat())
+
+    def stokes_schur(self, x):
+        """Fill the free entries of x (nu + np,), whose essential velocity entries are set, with
+        the Stokes solution by schur_cg_stokes. Returns its info dict, with the relative residual
+        of the whole system re-measured with the assembled A and B (not the scalar block)."""
+        m = self.nu // 3
+        ess_s = self.ess[self.ess < m]
+        if not np.array_equal(self.ess, np.concatenate([ess_s, ess_s + m, ess_s + 2 * m])) \
+                or self.A[:m, m:].nnz:
+            raise ValueError("Schur solve needs byNODES velocity with one essential set per component")
+        fs = np.setdiff1d(np.arange(m), ess_s)
+        fu = np.concatenate([fs, fs + m, fs + 2 * m])
+        xe = np.zeros(self.nu)
+        xe[self.ess] = x[:self.nu][self.ess]
+        r_u, r_p = -(self.A @ xe)[fu], -(self.B @ xe)
+        Bf = self.B[:, fu].tocsr()
+        u, p, info = schur_cg_stokes(self.A[:m, :m][fs][:, fs].tocsr(), Bf, self.pressure_mass(),
+                                     r_u, r_p, self.mu)
+        x[fu], x[self.nu:] = u, p
+        full = np.zeros(self.nu)
+        full[fu] = u
+        res = np.concatenate([(self.A @ full)[fu] + Bf.T @ p - r_u, Bf @ u - r_p])
+        info["residual"] = float(np.linalg.norm(res) / (np.linalg.norm(np.r_[r_u, r_p]) or 1.0))
+        return info
 
     def _dof_coordinates(self):
         """(nu / 3, 3) coordinates of the velocity nodes: the geometry evaluated at each element's
@@ -481,10 +597,21 @@ class FlowSolver:
         x = np.zeros(self.nu + self.np_)
         x[:self.nu][self.ess] = g[self.ess]
         f, e = self.free, self.ess
+        if self.stokes_solver == "schur":
+            info = self.stokes_schur(x)
+            st = {"iterations": info["iterations"], "solver": "schur-cg", "residual": info["residual"],
+                  "converged": info["converged"] and info["residual"] < 1e-8,
+                  "seconds_factor": info["seconds_factor"]}
+            if self.verbose:
+                warn(f"    Stokes by Schur CG: {info['iterations']} iterations, residual "
+                     f"{info['residual']:.1e} (factors {info['seconds_factor']:.1f} s)")
+        else:
+            x[f] = direct_solve(self.K[f][:, f], -self.K[f][:, e] @ x[e])
+            st = {"iterations": 1, "solver": "direct", "residual": 0.0, "converged": True}
+        out = [{"rho": 0.0, "x": x.copy(), "seconds": time.perf_counter() - t0, **st}]
+        if not rho_steps:
+            return out
         K = self.K
-        x[f] = direct_solve(K[f][:, f], -K[f][:, e] @ x[e])
-        out = [{"rho": 0.0, "x": x.copy(), "iterations": 1, "residual": 0.0, "converged": True,
-                "seconds": time.perf_counter() - t0}]
         scale = float(np.linalg.norm((K[:, e] @ x[e])[f])) or 1.0   # the Stokes load
         zero_p = sp.csr_matrix((self.np_, self.np_))
         for rho in rho_steps:
@@ -1087,6 +1214,8 @@ def main(argv=None):
     ap.add_argument("--plot-order", type=int, default=3)
     ap.add_argument("--plot-elements", type=int, default=1)
     ap.add_argument("--out", default=None, help="directory for VTU, PNG, results.json (default: a temp dir)")
+    ap.add_argument("--stokes-solver", choices=["schur", "direct"], default=FlowSolver.stokes_solver,
+                    help="Stokes: CG on the pressure Schur complement (exact velocity block) or one direct LU")
     ap.add_argument("--quick", action="store_true", help="Poiseuille at p = 3, n = 1 only (Stokes and NS)")
     ap.add_argument("--report", nargs="+", default=None,
                     help="print the aorta tables of results.json files (rows merged) and stop")
@@ -1105,7 +1234,8 @@ def main(argv=None):
         return 2
     out_dir = Path(args.out or tempfile.mkdtemp(prefix="flow_"))
     out_dir.mkdir(parents=True, exist_ok=True)
-    print(f"linear solver: {solver_name()}", flush=True)
+    FlowSolver.stokes_solver = args.stokes_solver
+    print(f"linear solver: {solver_name()}, Stokes by {args.stokes_solver}", flush=True)
     t0 = time.perf_counter()
     results = {}
     with tempfile.TemporaryDirectory() as work:

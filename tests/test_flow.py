@@ -131,6 +131,46 @@ def test_boundary_triangles_are_closed_and_know_their_face():
         assert np.allclose(common.boundary_face_points(mesh, tf, tuv[:, c]), V[T[:, c]], atol=1e-12)
 
 
+def test_schur_cg_solves_a_vector_laplacian_saddle_point_exactly():
+    """schur_cg_stokes on a random saddle point with the vector-Laplacian structure A = I_3 (x) L
+    (L SPD, B of full row rank): the same u, p as a dense solve to 1e-9, in fewer iterations
+    than pressure unknowns (the preconditioner is a mass-like SPD matrix, not S itself)."""
+    import scipy.sparse as sp
+    rng = np.random.default_rng(3)
+    m, n_p = 40, 25
+    G = rng.normal(size=(m, m))
+    L = sp.csr_matrix(G @ G.T + m * np.eye(m))
+    B = sp.csr_matrix(rng.normal(size=(n_p, 3 * m)))
+    Mp = sp.csr_matrix(np.diag(rng.uniform(0.5, 2.0, n_p)))
+    r_u, r_p = rng.normal(size=3 * m), rng.normal(size=n_p)
+    u, p, info = flow.schur_cg_stokes(L, B, Mp, r_u, r_p, mu=0.7)
+    A = np.kron(np.eye(3), L.toarray())
+    K = np.block([[A, B.toarray().T], [B.toarray(), np.zeros((n_p, n_p))]])
+    x = np.linalg.solve(K, np.r_[r_u, r_p])
+    assert np.allclose(np.r_[u, p], x, rtol=1e-9, atol=1e-9 * np.abs(x).max())
+    assert info["converged"] and info["residual"] < 1e-9 and 1 < info["iterations"] <= 2 * n_p
+
+
+def test_schur_and_direct_stokes_agree_on_the_tube():
+    """The two Stokes solvers of FlowSolver on the order-2 tube: the same solution to 1e-9 and
+    the Schur one's whole-system residual below 1e-10 (measured with the assembled blocks)."""
+    pytest.importorskip("mfem.ser")
+    import tempfile
+    res = common.Mesher("cylinder").mesh(2, 1)
+    with tempfile.TemporaryDirectory() as w:
+        s = flow.solve_mesh(res.mesh, 3, 2, w, "t")
+    c, n, R = flow.cap_frames(res.mesh)[1]
+    g = s.dirichlet(lambda X: flow.parabolic_inflow(X, c, n, R, 1.0))
+    states = {}
+    for mode in ("direct", "schur"):
+        s.stokes_solver = mode
+        states[mode] = s.solve(g)[0]
+    x, y = states["direct"]["x"], states["schur"]["x"]
+    assert np.linalg.norm(x - y) < 1e-9 * np.linalg.norm(x)
+    assert states["schur"]["solver"] == "schur-cg" and states["schur"]["residual"] < 1e-10
+    assert states["schur"]["converged"] and states["schur"]["iterations"] > 5
+
+
 def test_poiseuille_quick_line(capsys):
     """`flow.py --quick`: Stokes + Navier-Stokes on the order-3 tube, n = 1; the mean WSS is
     4 mu Q / (pi R^3) to < 0.5 % and the last line says so (~12 s)."""
