@@ -939,7 +939,7 @@ def run_flow(solver, inlet, samples_of, re_list, u_mean=1.0):
     rows = []
     for re, st in zip([0.0] + list(re_list), states):
         row = {"re": float(re), "converged": st["converged"], "iterations": st["iterations"],
-               "seconds": st["seconds"]}
+               "seconds": st["seconds"], "residual": st["residual"], "solver": st.get("solver", "newton")}
         row.update(flow_quantities(solver, st["x"], samples_of(st["x"])))
         rows.append(row)
     return rows, states[-1]["x"]
