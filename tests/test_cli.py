@@ -175,3 +175,30 @@ def test_mesh_fallback_never_refuses_naming_the_block(tmp_path, monkeypatch, cap
     assert out.exists() and s["invalid_elements"] == 0 and s["fallback"]["fallback_blocks"] > 0
     assert "not certified valid" in s["optimisation"]["optimisation_failed"]
     assert "could not certify every element" in cap.err
+
+
+def test_mesh_reports_how_far_the_wall_strays_and_warns_when_far(tmp_path, monkeypatch, capsys):
+    """--json has wall_deviation: an order-2 tube's faces stray < 1 % of the radius between their
+    interpolation points (no warning); faces 0.3 radii off (as a scrambled face is) get one
+    stderr line naming the block and skeleton point."""
+    from tubemesh.skeleton import straight_tube, write_csv
+    write_csv(straight_tube(4, 4.0), tmp_path / "tube.csv")
+    args = ["mesh", str(tmp_path / "tube.csv"), "-o", str(tmp_path / "tube.vtu"), "-q", "--json", "--order", "2"]
+    assert main(args) == 0
+    out, err = capsys.readouterr()
+    dev = json.loads(out)["wall_deviation"]
+    assert 0 < dev["max_relative"] < 0.01 and dev["faces_over_tenth_radius"] == 0
+    assert "leaves the surface" not in err
+    import tubemesh.wall_fidelity as wf
+    real = wf.wall_deviation
+
+    def far(*a, **kw):                      # every face 0.3 radii off, as a scrambled face would be
+        d = real(*a, **kw)
+        d.distance[:] = 0.3 * d.radius
+        return d
+    monkeypatch.setattr(wf, "wall_deviation", far)
+    assert main(args) == 0
+    out, err = capsys.readouterr()
+    assert json.loads(out)["wall_deviation"]["faces_over_tenth_radius"] > 0
+    line = [ln for ln in err.splitlines() if "leaves the surface" in ln]
+    assert len(line) == 1 and "(30% of the radius 1)" in line[0] and "skeleton point" in line[0]

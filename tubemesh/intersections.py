@@ -312,7 +312,7 @@ def _candidate_triangles(V, qp, slack):
     return np.concatenate(out) if out else np.zeros((0, 2), np.int64)
 
 
-def _owners(cells, n_points, quads):
+def face_owners(cells, n_points, quads):
     """(len(quads),) int: the element containing all nodes of each quad (-1 if none)."""
     nc, npc = cells.shape
     if not len(quads):
@@ -364,7 +364,7 @@ def self_intersections(mesh, samples: int = DEFAULT_SAMPLES, blocks=None, brute_
         pts = np.stack([np.bincount(inv, corners[:, x]) for x in range(3)], 1) / np.bincount(inv)[:, None]
     else:
         pts = np.zeros((0, 3))
-    elements = _owners(np.asarray(mesh.cells), len(points), faces[quad_pairs.ravel()]).reshape(-1, 2)
+    elements = face_owners(np.asarray(mesh.cells), len(points), faces[quad_pairs.ravel()]).reshape(-1, 2)
     bid = (mesh.cell_data or {}).get("BlockId")
     if bid is not None and len(elements):
         bid = np.asarray(bid).reshape(len(mesh.cells), -1)[:, 0]

@@ -73,6 +73,7 @@ def mesh_summary(args, progress) -> tuple:
     from ..intersections import self_intersections
     from ..mesher.core import ValidityError
     from ..quality import element_quality, validity_counts
+    from ..wall_fidelity import mesh_wall_deviation
     out = check_mesh_args(args)[0]
     sk, lumen = skeleton_and_lumen(args, progress)
     mesh_options = options_of(args, MeshOptions, MESH_CLI)
@@ -91,6 +92,8 @@ def mesh_summary(args, progress) -> tuple:
         q = element_quality(mesh)
     with progress.stage("intersections"):
         crossings = self_intersections(mesh, blocks=bs)
+        strays = mesh_wall_deviation(mesh, result.wall, bs.block_point, sk.radii, mesh_options.get("wall_nodes",
+                                     MeshOptions.wall_nodes))
     failed = args.strict and bool(q.n_invalid or crossings.count)
     if not failed:               # --strict never writes a mesh it fails (an earlier file is kept)
         with progress.stage("write"):
@@ -99,7 +102,7 @@ def mesh_summary(args, progress) -> tuple:
                "order": mesh.order, "wall": "lumen" if "lumen" in mesh_options else "convolution",
                "min_scaled_jacobian": float(q.scaled_jacobian.min()),
                "invalid_elements": int(q.n_invalid), **validity_counts(q),
-               "wall_self_intersections": crossings.count, **mesh.summary(),
+               "wall_self_intersections": crossings.count, "wall_deviation": strays.summary(), **mesh.summary(),
                "optimisation": optimisation_summary(fallback), "fallback": fallback_summary(fallback),
                "seconds": progress.seconds}
     if getattr(args, "cohort", None) is not None:    # a cohort's cases share their cells: say which
@@ -108,6 +111,7 @@ def mesh_summary(args, progress) -> tuple:
         import numpy as np
         summary["cells_sha1"] = hashlib.sha1(np.ascontiguousarray(mesh.cells, np.int64).tobytes()).hexdigest()
     report_warnings(fallback, q, crossings, progress)
+    deviation_warning(strays, bs, mesh.order)
     if failed:
         progress.warning(f"--strict: {out} not written")
     return summary, 1 if failed else 0
@@ -153,6 +157,27 @@ def report_warnings(fallback, q, crossings, progress):
         progress.warning(validity_warning(q))
     if crossings.count:
         crossing_warning(crossings)
+
+
+#: curved wall faces farther than this share of their vessel radius from the surface between
+#: their interpolation points are reported on stderr (a tube's order-2 faces stray < 1 %; linear
+#: faces are chords, 35 % of the radius over a quarter circle, and are not reported)
+DEVIATION_WARNING = 0.1
+
+
+def deviation_warning(strays, blocks, order):
+    """One stderr line when curved wall faces stray from the surface between their interpolation
+    points by more than DEVIATION_WARNING of the radius (printed even with --quiet)."""
+    rel = strays.relative
+    over = int((rel > DEVIATION_WARNING).sum())
+    if not over or order < 2:
+        return
+    w = strays.worst()
+    b = int(strays.block[w])
+    where = f" in block {b} (skeleton point {int(blocks.block_point[b])})" if b >= 0 else ""
+    Progress.warning(f"the wall leaves the surface between its interpolation points on {over} face"
+                     f"{'s' if over > 1 else ''} (> {DEVIATION_WARNING:.0%} of the radius): up to "
+                     f"{strays.distance[w]:.3g} ({rel[w]:.0%} of the radius {strays.radius[w]:.3g}){where}")
 
 
 def crossing_warning(crossings):
