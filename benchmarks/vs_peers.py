@@ -131,10 +131,11 @@ def capped_surface(skeleton, caps, spacing, stl_path):
 
     from tubemesh.convolution import rho_star
     from tubemesh.filters.convolution_source import ConvolutionSurfaceSource
+    from tubemesh.pipeline import END_EXTENSION
     from tubemesh.vtkio.arrays import points_of, to_vtk_array
     from tubemesh.vtkio.skeleton_io import skeleton_to_polydata, write_polydata
     t = time.perf_counter()
-    ext = skeleton.extended_ends(3.0 / rho_star(ISO))
+    ext = skeleton.extended_ends(END_EXTENSION / rho_star(ISO))
     src = ConvolutionSurfaceSource()
     src.SetInputDataObject(0, skeleton_to_polydata(ext))
     src.SetIsoValue(ISO)
@@ -151,7 +152,7 @@ def capped_surface(skeleton, caps, spacing, stl_path):
     for c, nrm, rad in caps:
         e = ends[np.argmin(np.linalg.norm(skeleton.points[ends] - c, axis=1))]
         own = np.flatnonzero((E == e).any(1))
-        tail_len = (3.0 / rho_star(ISO) + 2.0) * float(skeleton.radii[e])   # extension + kernel support
+        tail_len = (END_EXTENSION / rho_star(ISO) + 2.0) * float(skeleton.radii[e])   # extension + kernel support
         d_half = segment_distance(x, c, c + tail_len * nrm)
         others = np.delete(d_edges, own, axis=1).min(axis=1) if len(E) > len(own) else np.full(len(x), np.inf)
         mine = np.minimum(d_half, d_edges[:, own].min(axis=1)) < others

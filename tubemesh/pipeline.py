@@ -21,15 +21,20 @@ def convolution_surface(skeleton: Skeleton, iso: float = DEFAULT_ISO,
                         quadrature_order: int = SurfaceOptions.quadrature_order, **kw):
     """Convolution surface of a skeleton whose ends are extended, so caps cut an open tube.
 
-    The extension is 3 kernel supports (lambda = r / rho*), beyond which the field of the end
-    segment no longer reaches the cap plane.
+    Each end gets a straight extension of END_EXTENSION kernel supports (lambda = r / rho*) at
+    its radius. Any extension of at least one support gives the field of an endless tube on the
+    whole inner side of the cap plane (the kernel reaches lambda); the half support beyond is
+    margin for points just past the plane. Longer extensions only add a phantom tube beyond the
+    cap: with 3 supports the descending aorta's reached the ascending aorta on 9 of the 50
+    SynthAorta skeletons and put a fin of f > iso beside it, onto which wall nodes were
+    projected (wall faces up to 11 mm off the surface between their nodes).
     """
     from .convolution import ConvolutionSurface, rho_star
     return ConvolutionSurface(skeleton.extended_ends(END_EXTENSION / rho_star(iso)), iso=iso,
                               quadrature_order=quadrature_order, **kw)
 
 
-END_EXTENSION = 3.0  # kernel supports beyond each endpoint (see convolution_surface)
+END_EXTENSION = 1.5  # kernel supports beyond each endpoint (see convolution_surface)
 
 
 def beyond_caps(skeleton: Skeleton, points, iso: float = DEFAULT_ISO):
@@ -117,7 +122,9 @@ class MeshResult:
 
     mesh: HexMesh; blocks: BlockStructure; surface: frame.WorldSurface (its .local is the
     ConvolutionSurface in the skeleton's local frame); seconds: {stage: s} ("surface", "blocks",
-    "mesh"); report: mesh_blocks' report (node optimisation, fallback; lengths in world units).
+    "mesh"); report: mesh_blocks' report (node optimisation, fallback; lengths in world units);
+    wall: frame.WorldSurface the wall nodes were put on (the convolution surface, or the
+    patient's lumen), None when not known.
     Unpacks as (mesh, blocks, surface, seconds), as mesh_skeleton's former tuple did.
     """
 
@@ -126,6 +133,7 @@ class MeshResult:
     surface: object
     seconds: dict
     report: dict = field(default_factory=dict)
+    wall: object = None
 
     def __iter__(self):
         return iter((self.mesh, self.blocks, self.surface, self.seconds))
@@ -212,5 +220,6 @@ def mesh_skeleton(skeleton: Skeleton, order: int = MeshOptions.order, elements=M
                            report=report, guide=None if wall is surface else surface, **mesh_options)
     seconds["mesh"] = time.perf_counter() - t
     frame.report_to_world(report)
-    return MeshResult(frame.mesh_to_world(mesh), frame.mesh_to_world(blocks), WorldSurface(surface, frame), seconds,
-                      report)
+    world = WorldSurface(surface, frame)
+    return MeshResult(frame.mesh_to_world(mesh), frame.mesh_to_world(blocks), world, seconds, report,
+                      world if wall is surface else WorldSurface(wall, frame))

@@ -326,3 +326,31 @@ def test_split_edges_keep_edge_parameters_and_field():
     f2, g2 = ConvolutionSurface(by_hand, iso=0.1, branch_radius="linear").value_and_gradient(x)
     np.testing.assert_allclose(f, f2, rtol=0, atol=1e-14)
     np.testing.assert_allclose(g, g2, rtol=0, atol=1e-13)
+
+
+def test_end_extensions_give_an_endless_tube_inside_the_cap_and_reach_no_farther_than_needed():
+    """pipeline.convolution_surface extends each end by END_EXTENSION kernel supports: on the
+    inner side of the cap plane the field is the same as with a much longer extension (the kernel
+    reaches one support), and a tube passing 3.5 radii beyond an end (inside the reach of the
+    former 3-support extension, SynthAorta's descending aorta beside the ascending one) keeps
+    its round section instead of growing a fin towards the phantom."""
+    from tubemesh import pipeline
+    from tubemesh.convolution import ConvolutionSurface, rho_star
+    from tubemesh.skeleton import Skeleton
+    z = np.linspace(0.0, 10.0, 6)
+    end = Skeleton(np.c_[np.zeros(6), np.zeros(6), z], np.ones(6), np.c_[np.arange(5), np.arange(1, 6)])
+    short = pipeline.convolution_surface(end)
+    long_ = ConvolutionSurface(end.extended_ends(6.0 / rho_star(short.iso)), iso=short.iso)
+    rng = np.random.default_rng(0)
+    x = np.c_[rng.uniform(-1.5, 1.5, (400, 2)), rng.uniform(7.0, 10.0, 400)]     # inside the cap plane z = 10
+    assert np.allclose(short.value(x), long_.value(x), rtol=0, atol=1e-12)
+    lam = 1.0 / rho_star(short.iso)
+    beyond = np.c_[np.zeros(50), np.zeros(50), np.linspace(10 + (pipeline.END_EXTENSION + 1) * lam + 1e-6, 20, 50)]
+    assert (short.value(beyond) == 0).all()
+    # a second tube along x at z = 14.5, radius 1: its lower wall stays at radius 1
+    xs = np.linspace(-10.0, 10.0, 9)
+    both = Skeleton(np.r_[end.points, np.c_[xs, np.zeros(9), np.full(9, 14.5)]], np.ones(15),
+                    np.r_[end.edges, 6 + np.c_[np.arange(8), np.arange(1, 9)]])
+    surf = pipeline.convolution_surface(both)
+    pr = surf.project_to_surface(np.array([[0.0, 0.0, 13.6], [0.0, 0.0, 15.4]]))
+    assert np.allclose(pr.points[:, 2], [13.5, 15.5], atol=2e-3)
