@@ -11,6 +11,8 @@ For each case the block structure is built once (default options, iso 0.1) and m
 min scaled Jacobian (tubemesh.quality: Gauss points, nodes, the certificate's refined samples),
 marked "s" where blocks were softened (the fallback took over from the node optimisation);
 then per (n, p) how many meshes the optimisation certified with the wall on the surface;
+how far the wall strays from the surface between its interpolation points (tubemesh.wall_fidelity,
+relative to the radius of each face's skeleton point);
 then totals per (n, p) with the share of blocks the validity fallback touched and its largest
 wall offset (distance of a wall node from the surface) relative to the case's largest radius;
 then the demos (bundled csv) and the synthetic cases of tests/core/blockcases.py. With --plain
@@ -38,6 +40,7 @@ def run_case(name, sk, ns, ps, stats, opts, plain=False):
     from tubemesh.mesher import mesh_blocks
     from tubemesh.pipeline import local_surface_and_blocks
     from tubemesh.quality import INVALID, _grid_samples, element_quality
+    from tubemesh.wall_fidelity import mesh_wall_deviation
     t0 = time.perf_counter()
     try:
         # in the skeleton's local frame, as tubemesh mesh and the filters work
@@ -55,19 +58,24 @@ def run_case(name, sk, ns, ps, stats, opts, plain=False):
                 rep = {}
                 mesh = mesh_blocks(bs, surf, order=p, elements=n, report=rep, **opts)
                 q = element_quality(mesh)
+                strays = mesh_wall_deviation(mesh, surf, bs.block_point, sk.radii / frame.scale,
+                                             opts.get("wall_nodes", "gauss-lobatto")).relative
                 bad, sj = q.n_invalid, float(q.scaled_jacobian.min())
                 inv, unc, nel = q.n_certified_invalid, q.n_uncertain, q.n_elements
                 missed = int(((_grid_samples(mesh.points, mesh.cells, p)[0] > 0) & (q.validity == INVALID)).sum()) \
                     if plain else 0
             except Exception as exc:  # noqa: BLE001
-                bad, inv, unc, sj, nel, rep, missed = -1, -1, -1, float("nan"), 0, {}, 0
+                bad, inv, unc, sj, nel, rep, missed, strays = -1, -1, -1, float("nan"), 0, {}, 0, np.zeros(0)
                 print(f"  {name} n={n} p={p} FAILED: {str(exc)[:120]}")
             dt = time.perf_counter() - t
             s = stats.setdefault((n, p), {"bad": 0, "cases_bad": 0, "sj": [], "el": 0, "t": 0.0, "fail": 0,
                                           "off": [], "fb": 0, "nb": 0, "mv": 0, "wn": 0, "inv": 0, "unc": 0,
                                           "missed": 0, "opt_ok": 0, "opt_fail": 0, "p5": [], "med": [], "tt": [],
-                                          "starts": {}})
+                                          "starts": {}, "stray": [], "stray_case": [], "stray_faces": 0})
             s["missed"] += missed
+            s["stray"].append(float(np.nanmax(strays)) if len(strays) else 0.0)
+            s["stray_case"].append(name)
+            s["stray_faces"] += int((strays > 0.1).sum())
             # the node optimisation: certified everything with the wall on the surface, or the
             # softening fallback took over (if-needed)
             s["opt_ok"] += int(bad >= 0 and "optimise_rounds" in rep and "optimisation_failed" not in rep)
@@ -117,6 +125,10 @@ def totals(title, stats, ns, ps):
                   f"  fallback blocks {100.0 * s['fb'] / max(s['nb'], 1):4.1f} %  wall offset / max r:"
                   f" max {np.max(s['off']):.3f} median {np.median(s['off']):.3f}"
                   f"  wall nodes moved {100.0 * s['mv'] / max(s['wn'], 1):4.1f} %")
+            st = np.array(s["stray"])
+            print(f"    wall between its interpolation points (tubemesh.wall_fidelity, / local radius): max "
+                  f"{st.max():.3f} ({s['stray_case'][int(np.argmax(st))]}), median of case maxima {np.median(st):.4f}, "
+                  f"faces > 0.1: {s['stray_faces']} in {(st > 0.1).sum()} cases")
             if s["p5"]:
                 print(f"    optimisation: wall on the surface in {s['opt_ok']} meshes, softening fallback (if-needed) in "
                       f"{s['opt_fail']}; p5 of SJ: min {min(s['p5']):.3f} median {np.median(s['p5']):.3f}; median SJ: "
