@@ -354,8 +354,8 @@ def schur_cg_stokes(L, B, Mp, r_u, r_p, mu, rtol=1e-11, maxiter=500):
     (the vector Laplacian of byNODES vector spaces: three copies of one scalar block) by
     conjugate gradients on the pressure Schur complement S = B A^-1 B^T, A^-1 exact (one
     Cholesky factor of L, three right-hand sides per product), preconditioned by mu Mp^-1
-    (S and Mp / mu are spectrally equivalent for an inf-sup stable pair like Taylor-Hood, so the
-    iteration count does not grow with the mesh or the order).
+    (S and Mp / mu are spectrally equivalent for an inf-sup stable pair like Taylor-Hood, with
+    constants independent of the mesh size: the iteration count stays bounded under refinement).
 
     L: (m, m) SPD scalar block on the free velocity nodes; B: (np, 3 m); Mp: (np, np) pressure
     mass matrix; r_u: (3 m,); r_p: (np,). Returns (u (3 m,), p (np,), info dict with iterations,
