@@ -324,29 +324,38 @@ def solver_name():
 
 
 class Factorised:
-    """A sparse symmetric positive definite matrix factorised once, then solved for many
-    right-hand sides: PARDISO's Cholesky of the upper triangle when pypardiso is importable,
-    else SuperLU. M: (n, n) scipy sparse; solve(b): b (n,) or (n, k) -> same shape."""
+    """A sparse symmetric matrix factorised once, then solved for many right-hand sides:
+    PARDISO's Cholesky of the upper triangle when pypardiso is importable and the matrix is
+    positive definite, else PARDISO's LU of the whole matrix (a curved P2 tet with a fold makes
+    the Laplacian indefinite), else SuperLU. M: (n, n) scipy sparse; solve(b): b (n,) or (n, k)
+    -> same shape."""
 
     def __init__(self, M):
         import scipy.sparse as sp
+        self._ps = None
         try:
             import pypardiso
         except ImportError:
             import scipy.sparse.linalg as sla
             self._lu = sla.splu(M.tocsc())
-            self._ps = None
             return
-        self._upper = sp.triu(M, format="csr")
-        self._upper.sort_indices()
+        self._A = sp.triu(M, format="csr")
+        self._A.sort_indices()
         self._ps = pypardiso.PyPardisoSolver(mtype=2)        # real SPD: Cholesky, half the fill
-        self._ps.factorize(self._upper)
+        try:
+            self._ps.factorize(self._A)
+        except pypardiso.pardiso_wrapper.PyPardisoError:
+            self._ps.free_memory(everything=True)
+            self._A = M.tocsr()
+            self._A.sort_indices()
+            self._ps = pypardiso.PyPardisoSolver(mtype=11)
+            self._ps.factorize(self._A)
 
     def solve(self, b):
         b = np.asarray(b, float)
         if self._ps is None:
             return self._lu.solve(b)
-        return self._ps.solve(self._upper, b)
+        return self._ps.solve(self._A, b)
 
 
 def schur_cg_stokes(L, B, Mp, r_u, r_p, mu, rtol=1e-11, maxiter=500):

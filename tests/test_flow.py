@@ -151,6 +151,15 @@ def test_schur_cg_solves_a_vector_laplacian_saddle_point_exactly():
     assert info["converged"] and info["residual"] < 1e-9 and 1 < info["iterations"] <= 2 * n_p
 
 
+def test_factorised_solves_definite_and_indefinite_symmetric_matrices():
+    """Factorised: Cholesky where it can, LU where the matrix is indefinite (a curved P2 tet with
+    a fold gave PARDISO error -4 in the Cholesky), the same answers as a dense solve."""
+    import scipy.sparse as sp
+    for M in (np.array([[4.0, 1, 0], [1, 3, 1], [0, 1, 2]]), np.array([[1.0, 2, 0], [2, 1, 0], [0, 0, 3]])):
+        b = np.array([[1.0, 2], [3, 4], [5, 6]])
+        assert np.allclose(flow.Factorised(sp.csr_matrix(M)).solve(b), np.linalg.solve(M, b))
+
+
 def test_schur_and_direct_stokes_agree_on_the_tube():
     """The two Stokes solvers of FlowSolver on the order-2 tube: the same solution to 1e-9 and
     the Schur one's whole-system residual below 1e-10 (measured with the assembled blocks)."""
