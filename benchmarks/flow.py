@@ -987,12 +987,17 @@ def aorta_tet(ref_mesh, subdivisions, inlet, re_list, workdir, ns_max_dofs=None)
         row["status"] = f"FAILED ({type(e).__name__}: {str(e)[:100]})"
         return row
     row.update(status="valid", elements=info["tets"], seconds_mesh=info["seconds"])
-    s = FlowSolver(path, 2, 1)
-    path.unlink()
-    faces = tet_wall_faces(s, info["wall_centroids"])
-    if ns_max_dofs is not None and s.dofs > ns_max_dofs:
-        re_list = []
-    row["states"], _ = run_flow(s, inlet, lambda x: wall_samples_tet(*s.evectors(x)[:2], faces, s.mu), re_list)
+    try:
+        s = FlowSolver(path, 2, 1)
+        faces = tet_wall_faces(s, info["wall_centroids"])
+        if ns_max_dofs is not None and s.dofs > ns_max_dofs:
+            re_list = []
+        row["states"], _ = run_flow(s, inlet, lambda x: wall_samples_tet(*s.evectors(x)[:2], faces, s.mu), re_list)
+    except Exception as e:  # noqa: BLE001 - one failed peer run is a row, the study goes on
+        row["status"] = f"FAILED ({type(e).__name__}: {str(e)[:100]})"
+        return row
+    finally:
+        path.unlink()
     row.update(dofs=s.dofs, seconds_assemble=s.seconds_assemble, seconds=time.perf_counter() - t0)
     return row
 
