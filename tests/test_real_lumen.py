@@ -29,3 +29,21 @@ def test_lumen_wall_meshes_certified_without_softening(case, tmp_path, capsys):
     assert summary["certified_invalid"] == 0 and summary["uncertain"] == 0
     assert summary.get("fallback", {}).get("fallback_blocks", 0) == 0, summary.get("fallback")
     assert summary["min_scaled_jacobian"] > 0.1
+
+
+@pytest.mark.slow
+def test_centerline_with_a_lumen_reports_the_wall_deviation_on_the_moved_skeleton(tmp_path, capsys):
+    """VMTK's iliac centerline stops short of the surface's caps; with --lumen its ends are moved
+    into the cap planes (320 -> 323 skeleton points) and the blocks index that skeleton: the wall
+    deviation's radii come from it (an IndexError before), and the wall on the lumen strays less
+    than half a radius between its interpolation points."""
+    sk = tmp_path / "c.vtp"
+    assert main(["skeleton", str(case_path("iliac_bifurcation_vmtk", "aorta-centerline.vtp")), "-o", str(sk),
+                 "-q"]) == 0
+    capsys.readouterr()
+    rc = main(["mesh", str(sk), "-o", str(tmp_path / "m.vtu"), "--lumen",
+               str(case_path("iliac_bifurcation_vmtk", "aorta-surface.vtp")), "--json", "-q"])
+    out = capsys.readouterr().out
+    summary = json.loads(out[out.index("{"):])
+    assert rc == 0 and summary["wall"] == "lumen", summary
+    assert 0 < summary["wall_deviation"]["max_relative"] < 0.5

@@ -124,7 +124,8 @@ class MeshResult:
     ConvolutionSurface in the skeleton's local frame); seconds: {stage: s} ("surface", "blocks",
     "mesh"); report: mesh_blocks' report (node optimisation, fallback; lengths in world units);
     wall: frame.WorldSurface the wall nodes were put on (the convolution surface, or the
-    patient's lumen), None when not known.
+    patient's lumen), None when not known; skeleton: the Skeleton the blocks were built on (with
+    a lumen, its ends moved into the lumen's cap planes: blocks.block_point indexes it).
     Unpacks as (mesh, blocks, surface, seconds), as mesh_skeleton's former tuple did.
     """
 
@@ -134,6 +135,7 @@ class MeshResult:
     seconds: dict
     report: dict = field(default_factory=dict)
     wall: object = None
+    skeleton: object = None
 
     def __iter__(self):
         return iter((self.mesh, self.blocks, self.surface, self.seconds))
@@ -222,4 +224,4 @@ def mesh_skeleton(skeleton: Skeleton, order: int = MeshOptions.order, elements=M
     frame.report_to_world(report)
     world = WorldSurface(surface, frame)
     return MeshResult(frame.mesh_to_world(mesh), frame.mesh_to_world(blocks), world, seconds, report,
-                      world if wall is surface else WorldSurface(wall, frame))
+                      world if wall is surface else WorldSurface(wall, frame), skeleton)

@@ -92,8 +92,8 @@ def mesh_summary(args, progress) -> tuple:
         q = element_quality(mesh)
     with progress.stage("intersections"):
         crossings = self_intersections(mesh, blocks=bs)
-        strays = mesh_wall_deviation(mesh, result.wall, bs.block_point, sk.radii, mesh_options.get("wall_nodes",
-                                     MeshOptions.wall_nodes))
+        strays = mesh_wall_deviation(mesh, result.wall, bs.block_point, result.skeleton.radii,
+                                     mesh_options.get("wall_nodes", MeshOptions.wall_nodes))
     failed = args.strict and bool(q.n_invalid or crossings.count)
     if not failed:               # --strict never writes a mesh it fails (an earlier file is kept)
         with progress.stage("write"):
