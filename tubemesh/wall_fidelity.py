@@ -6,8 +6,9 @@ e.g. where those points bunch up on the surface or straddle a fold of it. Certif
 elements say nothing about this, so it is measured on its own: at the midpoints of the face's
 grid of interpolation points (the cells of that grid, where a polynomial that meets the surface
 at the grid strays most), by the first-order distance |f - C| / |grad f| of the implicit
-surface (one evaluation per point; exact to first order for small deviations, and large
-wherever the face is far off).
+surface (one evaluation per point; exact to first order for small deviations; the few samples
+it puts farther than a quarter of their face's size are projected onto the surface instead, as
+the estimate grows without bound where |grad f| vanishes).
 """
 from __future__ import annotations
 
@@ -16,6 +17,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .lagrange import equispaced_nodes, gauss_lobatto_nodes, lagrange_basis
+
+#: samples whose first-order distance exceeds this share of their face's size (the sum of its
+#: diagonals) are projected onto the surface instead
+FAR_OFF = 0.25
 
 
 @dataclass
@@ -95,10 +100,19 @@ def wall_deviation(points, boundary_faces, boundary_ids, order, surface, radius_
     dist = np.empty(len(wall))
     for s in range(0, len(wall), chunk):
         X = pts[bf[wall[s:s + chunk]]].reshape(-1, p + 1, p + 1, 3)       # [face, j, i]
-        Y = np.einsum("aj,bi,fjix->fabx", V, V, X).reshape(-1, 3)
-        f, g = surface.value_and_gradient(Y)
-        d = np.abs(f - surface.iso) / np.maximum(np.linalg.norm(g, axis=1), 1e-300)
-        dist[s:s + chunk] = d.reshape(len(X), -1).max(1)
+        Y = np.einsum("aj,bi,fjix->fabx", V, V, X).reshape(len(X), -1, 3)
+        f, g = surface.value_and_gradient(Y.reshape(-1, 3))
+        d = (np.abs(f - surface.iso) / np.maximum(np.linalg.norm(g, axis=1), 1e-300)).reshape(len(X), -1)
+        # far off (beyond FAR_OFF face sizes) the first-order estimate is unreliable (|grad f| -> 0
+        # outside the kernels' support): those few samples are projected onto the surface
+        size = np.linalg.norm(X[:, -1, -1] - X[:, 0, 0], axis=1) + np.linalg.norm(X[:, 0, -1] - X[:, -1, 0], axis=1)
+        far = np.argwhere(d > FAR_OFF * size[:, None])
+        if len(far):
+            y = Y[far[:, 0], far[:, 1]]
+            pr = surface.project_to_surface(y, tol=1e-9 * float(size.max()), max_iter=60, strict=False)
+            d[far[:, 0], far[:, 1]] = np.where(pr.converged, np.linalg.norm(pr.points - y, axis=1),
+                                               d[far[:, 0], far[:, 1]])
+        dist[s:s + chunk] = d.max(1)
     rad = np.full(len(wall), np.nan) if radius_of_face is None else np.asarray(radius_of_face, float)[wall]
     blk = np.full(len(wall), -1, np.int64) if block_of_face is None else np.asarray(block_of_face, np.int64)[wall]
     return WallDeviation(faces=wall, distance=dist, radius=rad, block=blk).validate()

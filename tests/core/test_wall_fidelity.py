@@ -49,3 +49,19 @@ def test_relative_deviation_uses_each_blocks_radius(tube_p3):
     dev = mesh_wall_deviation(mesh, surf, block_point=np.zeros(nb, int), point_radii=np.array([0.5]))
     assert np.allclose(dev.relative, dev.distance / 0.5)
     assert dev.summary()["faces_over_tenth_radius"] == 0 and (dev.block >= 0).all()
+
+
+def test_a_face_far_off_is_measured_by_projection(tube_p3):
+    """Inner nodes pushed to 4 radii: f = R^2 - r^2 makes the first-order estimate (r^2 - 1) / 2r
+    short of the true r - 1; such samples (beyond a quarter of the face's size) are projected."""
+    mesh, surf = tube_p3
+    dev = mesh_wall_deviation(mesh, surf)
+    bf = mesh.boundary_faces[dev.faces]
+    pts = mesh.points.copy()
+    mid = bf[0].reshape(4, 4)[1:3, 1:3].ravel()
+    pts[mid] *= np.array([4.0, 4.0, 1.0])
+    d = wall_deviation(pts, mesh.boundary_faces, mesh.boundary_ids, 3, surf).distance
+    V = lagrange_basis(equispaced_nodes(3), sample_parameters(3, True))
+    Y = np.einsum("aj,bi,jix->abx", V, V, pts[bf[0]].reshape(4, 4, 3)).reshape(-1, 3)
+    exact = (np.linalg.norm(Y[:, :2], axis=1) - 1.0).max()
+    assert exact > 1.0 and d[0] == pytest.approx(exact, rel=1e-6)
