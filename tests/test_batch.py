@@ -60,6 +60,8 @@ def test_bad_input_finishes_the_others_and_exits_1(tmp_path, capsys):
     for name, segments in TUBES.items():
         assert rows[name]["status"] == "ok" and int(rows[name]["elements"]) == 5 * segments
         assert (out / f"{name}.vtu").stat().st_size > 1000 and (out / f"{name}_boundary.vtu").is_file()
+        # linear quads over a quarter of the tube: their middles are chords, 0.29 radii inside
+        assert 0.2 < float(rows[name]["wall_deviation_max_relative"]) < 0.4
     assert f"case bad failed: {inputs / 'bad.json'}: {BAD_REASON}" in captured.err
 
 
