@@ -65,10 +65,11 @@ def test_synthaorta_cases_and_a_perturbed_copy_share_their_cells(tmp_path):
     rows = mesh_many([*paths, tmp_path / "aorta_001_perturbed.json"], tmp_path / "out", workers=1, consistent=True,
                      order=1, elements=1)
     assert [r["status"] for r in rows] == ["ok"] * 4
-    # their own blocks: 182, 157, 182 (aorta 7's largest end is the other one); with --consistent
-    # one class, inlet point 20 for all, the median sections of these four: 182 blocks each
-    assert {(r["topology_class"], r["joined"], r["blocks"], r["elements"]) for r in rows} == {(1, True, 182, 182)}
+    # with --consistent one class, inlet point 20 for all, the median sections of these four:
+    # 212 blocks each (182 before the arch branches' second edges were split,
+    # topology.SECOND_EDGE_DEPTH)
+    assert {(r["topology_class"], r["joined"], r["blocks"], r["elements"]) for r in rows} == {(1, True, 212, 212)}
     assert len({r["cells_sha1"] for r in rows}) == 1
     cells = {vtu_cells(tmp_path / "out" / f"{r['case']}.vtu") for r in rows}
     assert len(cells) == 1
-    assert all(r["certified_valid"] == 182 and r["min_scaled_jacobian"] > 0.35 for r in rows)
+    assert all(r["certified_valid"] == 212 and r["min_scaled_jacobian"] > 0.35 for r in rows)

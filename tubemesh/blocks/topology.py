@@ -127,8 +127,18 @@ def split_small_angles(skeleton: Skeleton, min_angle: float = 60.0, separation: 
     return sk, origin
 
 
-def subdivide_junction_edges(skeleton: Skeleton, spacing: float = 0.5):
-    """Split every edge at a junction into pieces of at most spacing * (branch radius).
+#: subdivide_junction_edges: a branch of two edges from a junction to an endpoint gets its second
+#: edge split too when the first ends within this many of its radii of the junction
+#: (SynthAorta's arch branches: the point 2.8 radii out is not yet clear of the arch, the next one
+#: is the cap, so one block ran from the junction's flare to the cap: walls 0.4-1 radii off
+#: between their nodes, min SJ 0.06-0.36 on cases 6, 7, 44 at n = 2, p = 2)
+SECOND_EDGE_DEPTH = 4.0
+
+
+def subdivide_junction_edges(skeleton: Skeleton, spacing: float = 0.5, depth: float = SECOND_EDGE_DEPTH):
+    """Split every edge at a junction into pieces of at most spacing * (branch radius); on a
+    branch of two edges from a junction to an endpoint, the second edge too where the first
+    ends within depth radii of the junction.
 
     Sparse skeletons (SynthAorta: one point 1.3 junction radii out) otherwise leave no room to
     place the first cross-section of a branch where it just clears the junction; the inserted
@@ -140,12 +150,28 @@ def subdivide_junction_edges(skeleton: Skeleton, spacing: float = 0.5):
     pts, rad, origin = [sk.points], [sk.radii], [np.arange(sk.n_points)]
     edges = []
     n = sk.n_points
+    nbrs = [[] for _ in range(sk.n_points)]
+    for a, b in sk.edges.tolist():
+        nbrs[a].append(b)
+        nbrs[b].append(a)
+    second = {}                      # {second edge (sorted ends): its end nearer the junction}
+    for a, b in sk.edges.tolist():
+        for j, q in ((a, b), (b, a)):
+            if deg[j] >= 3 and deg[q] == 2 and \
+                    np.linalg.norm(sk.points[q] - sk.points[j]) < depth * sk.radii[q]:
+                nxt = nbrs[q][0] if nbrs[q][1] == j else nbrs[q][1]
+                if deg[nxt] == 1:
+                    second[(min(q, nxt), max(q, nxt))] = q
     for a, b in sk.edges.tolist():
         ja, jb = deg[a] >= 3, deg[b] >= 3
-        if ja == jb:
+        near = second.get((min(a, b), max(a, b)))
+        if near is not None:
+            j, q = (a, b) if near == a else (b, a)
+        elif ja == jb:
             edges.append((a, b))
             continue
-        j, q = (a, b) if ja else (b, a)
+        else:
+            j, q = (a, b) if ja else (b, a)
         L = float(np.linalg.norm(sk.points[q] - sk.points[j]))
         k = int(np.ceil(L / (spacing * sk.radii[q]))) - 1
         if k <= 0:
