@@ -25,9 +25,8 @@ def convolution_surface(skeleton: Skeleton, iso: float = DEFAULT_ISO,
     its radius. Any extension of at least one support gives the field of an endless tube on the
     whole inner side of the cap plane (the kernel reaches lambda); the half support beyond is
     margin for points just past the plane. Longer extensions only add a phantom tube beyond the
-    cap: with 3 supports the descending aorta's reached the ascending aorta on 9 of the 50
-    SynthAorta skeletons and put a fin of f > iso beside it, onto which wall nodes were
-    projected (wall faces up to 11 mm off the surface between their nodes).
+    cap, whose field raises the surface of any vessel passing there (benchmarks/README.md,
+    issue 13: the descending aorta's beside the ascending one).
     """
     from .convolution import ConvolutionSurface, rho_star
     return ConvolutionSurface(skeleton.extended_ends(END_EXTENSION / rho_star(iso)), iso=iso,

@@ -128,10 +128,9 @@ def split_small_angles(skeleton: Skeleton, min_angle: float = 60.0, separation: 
 
 
 #: subdivide_junction_edges: a branch of two edges from a junction to an endpoint gets its second
-#: edge split too when the first ends within this many of its radii of the junction
-#: (SynthAorta's arch branches: the point 2.8 radii out is not yet clear of the arch, the next one
-#: is the cap, so one block ran from the junction's flare to the cap: walls 0.4-1 radii off
-#: between their nodes, min SJ 0.06-0.36 on cases 6, 7, 44 at n = 2, p = 2)
+#: edge split too when the first ends within this many of its radii of the junction: where that
+#: first point is not yet clear of the junction, the cap would be the branch's only cross-section
+#: and one block would run from the junction's flare to the cap (benchmarks/README.md, issue 13)
 SECOND_EDGE_DEPTH = 4.0
 
 
@@ -150,18 +149,12 @@ def subdivide_junction_edges(skeleton: Skeleton, spacing: float = 0.5, depth: fl
     pts, rad, origin = [sk.points], [sk.radii], [np.arange(sk.n_points)]
     edges = []
     n = sk.n_points
-    nbrs = [[] for _ in range(sk.n_points)]
-    for a, b in sk.edges.tolist():
-        nbrs[a].append(b)
-        nbrs[b].append(a)
     second = {}                      # {second edge (sorted ends): its end nearer the junction}
-    for a, b in sk.edges.tolist():
-        for j, q in ((a, b), (b, a)):
-            if deg[j] >= 3 and deg[q] == 2 and \
-                    np.linalg.norm(sk.points[q] - sk.points[j]) < depth * sk.radii[q]:
-                nxt = nbrs[q][0] if nbrs[q][1] == j else nbrs[q][1]
-                if deg[nxt] == 1:
-                    second[(min(q, nxt), max(q, nxt))] = q
+    for q in np.flatnonzero(deg == 2):
+        a, b = sk.neighbours[q]
+        for j, nxt in ((a, b), (b, a)):
+            if deg[j] >= 3 and deg[nxt] == 1 and np.linalg.norm(sk.points[q] - sk.points[j]) < depth * sk.radii[q]:
+                second[(min(q, nxt), max(q, nxt))] = q
     for a, b in sk.edges.tolist():
         ja, jb = deg[a] >= 3, deg[b] >= 3
         near = second.get((min(a, b), max(a, b)))

@@ -92,6 +92,7 @@ def mesh_summary(args, progress) -> tuple:
         q = element_quality(mesh)
     with progress.stage("intersections"):
         crossings = self_intersections(mesh, blocks=bs)
+    with progress.stage("wall deviation"):
         strays = mesh_wall_deviation(mesh, result.wall, bs.block_point, result.skeleton.radii,
                                      mesh_options.get("wall_nodes", MeshOptions.wall_nodes))
     failed = args.strict and bool(q.n_invalid or crossings.count)
