@@ -104,6 +104,51 @@ def test_coefficient_barrier_bounds_like_the_certificate_and_its_gradient_is_exa
     assert np.isclose((g * dX).sum(), fd, rtol=1e-5)
 
 
+def test_sj_barrier_is_zero_above_its_target_infinite_at_its_floor_and_its_gradient_is_exact():
+    """log((sj - floor) / (target - floor))^2 on the samples below the target: 0 above it, inf
+    at or below the floor, and d/dA against central differences."""
+    rng = np.random.default_rng(11)
+    m = 60
+    Q, _ = np.linalg.qr(rng.normal(size=(m, 3, 3)))
+    Q *= np.sign(np.linalg.det(Q))[:, None, None]
+    A = np.moveaxis(Q, 0, -1) + 0.45 * rng.normal(size=(3, 3, m))    # sheared rotations
+    sj = opt.scaled_jacobians(A)
+    np.testing.assert_allclose(
+        sj, np.linalg.det(np.moveaxis(A, -1, 0)) / np.linalg.norm(A, axis=0).prod(0), rtol=1e-12)
+    assert opt.sj_barrier_energy(A, 0.0, sj.min() - 1e-9)[0] == 0.0   # every sample above the target
+    assert opt.sj_barrier_energy(A, np.sort(sj)[3], 2.0)[0] == np.inf  # samples at or below the floor
+    good = sj > 0.05
+    A = A[..., good]
+    floor, target = 0.02, 0.8
+    f, dA = opt.sj_barrier_energy(A, floor, target)
+    low = opt.scaled_jacobians(A) < target
+    assert 0 < low.sum() < A.shape[-1]
+    g = np.log((opt.scaled_jacobians(A)[low] - floor) / (target - floor))
+    assert f == pytest.approx(float((g * g).sum()), rel=1e-12)
+    assert np.all(dA[..., ~low] == 0)
+    dX = rng.normal(size=A.shape)
+    h = 1e-7
+    fd = (opt.sj_barrier_energy(A + h * dX, floor, target)[0] - opt.sj_barrier_energy(A - h * dX, floor, target)[0]) / (2 * h)
+    assert np.einsum("xam,xam->", dA, dX) == pytest.approx(fd, rel=1e-5)
+
+
+def test_the_barrier_rounds_lift_the_worst_element_of_a_one_element_per_block_aorta():
+    """SynthAorta 3 at n = 1, p = 2 (default options): the shape objective's quality rounds left
+    one element of the arch at scaled Jacobian 0.219 (their sum traded that element for its
+    neighbours); with the rounds that hold the samples' scaled Jacobian up by a barrier 0.511
+    (one BLAS thread or two), the mesh certified valid and its median not lowered (0.843)."""
+    from tests.conftest import case_path
+    from tubemesh.pipeline import local_surface_and_blocks
+    from tubemesh.vtkio.skeleton_io import read_skeleton
+    _, surf, bs = local_surface_and_blocks(read_skeleton(case_path("synthaorta", "aorta_003_skeleton.vtp")))
+    rep = {}
+    q = element_quality(mesh_blocks(bs, surf, order=2, elements=1, report=rep))
+    assert q.n_invalid == 0 and q.n_uncertain == 0
+    assert q.scaled_jacobian.min() > 0.45
+    assert np.median(q.scaled_jacobian) > 0.84
+    assert rep["worst_element"]["scaled_jacobian"] == pytest.approx(q.scaled_jacobian.min(), abs=1e-9)
+
+
 def test_minimise_in_box_finds_the_constrained_minimum_of_a_quadratic():
     rng = np.random.default_rng(0)
     n = 40

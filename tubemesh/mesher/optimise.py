@@ -74,6 +74,16 @@ BARRIER_DELTA = 1e-6
 #: the shape metric alone is scale-invariant, so the wall nodes' sliding could shrink an
 #: element's wall face to a sliver at no cost (SynthAorta 2, n = 2, p = 3: an edge 4.6 -> 0.3)
 SIZE_WEIGHT = 0.1
+#: weight of the scaled-Jacobian barrier (sj_barrier_energy) beside the shape term (whose sum
+#: is normalised to a mean per sample, the barrier's is not: it dominates near its floor); its
+#: floor as a share of the patch's worst sampled scaled Jacobian at the start of a solve (0.95
+#: gave a lower minimum on SynthAorta at n = 1, p = 2 and n = 2, p = 3: benchmarks/README.md);
+#: its samples, p + BARRIER_SAMPLES_BEYOND_ORDER Gauss-Lobatto points per axis and the
+#: equispaced nodes (on the shape term's p + 1 the barrier folded elements between them), or the
+#: certificate's (3p)^3 grid (sj_dense)
+SJ_BARRIER_WEIGHT = 1.0
+SJ_FLOOR_SHARE = 0.8
+BARRIER_SAMPLES_BEYOND_ORDER = 2
 #: Bernstein coefficients of det J (relative to the straight element's mean det J) below
 #: COEFF_TARGET are penalised with BARRIER_WEIGHT in the elements an earlier round left not
 #: certified valid: the certificate's own bound, so the fold cannot hide between samples (with
@@ -226,6 +236,41 @@ def shape_energy(A: np.ndarray, inv_lengths: np.ndarray, delta: float, inv_tau_t
     return mu, dT, tau, size, dS
 
 
+def scaled_jacobians(A: np.ndarray) -> np.ndarray:
+    """(m,) scaled Jacobian det A / (|a0| |a1| |a2|) of Jacobians A (3, 3, m), A[x, a]."""
+    _, det = cofactors(A)
+    return det / np.sqrt((A * A).sum(0)).prod(0)
+
+
+def sj_barrier_energy(A: np.ndarray, floor: float, target: float) -> tuple:
+    """Log barrier on the scaled Jacobian of the samples below a target, and its derivative.
+
+    A: (3, 3, m) dx/dxi; floor < target: scaled Jacobians. Every sample with sj < target costs
+    log((sj - floor) / (target - floor))^2 (Gmsh's barrier on the Jacobian ratio, here on the
+    quality measure itself): infinite at the floor, so the worst sample cannot fall below it, and
+    steepest for the worst samples, so a patch's sum cannot buy its neighbours' shape with its
+    worst element. Returns (f, df/dA (3, 3, m)); f = inf where a sample is at or below the floor.
+    """
+    (k0, k1, k2), det = cofactors(A)
+    n2 = (A * A).sum(0)                                              # (3, m) column lengths^2
+    sj = det / np.sqrt(n2).prod(0)
+    low = sj < target
+    dA = np.zeros_like(A)
+    if not low.any():
+        return 0.0, dA
+    if (sj[low] <= floor).any():
+        return np.inf, dA
+    g = np.zeros_like(sj)
+    g[low] = np.log((sj[low] - floor) / (target - floor))
+    dsj = np.zeros_like(sj)
+    dsj[low] = 2.0 * g[low] / (sj[low] - floor) * sj[low]
+    inv_det = np.where(low, 1.0 / np.where(low, det, 1.0), 0.0)
+    for a, k in enumerate((k0, k1, k2)):
+        for x in range(3):
+            dA[x, a] = dsj * (k[x] * inv_det - A[x, a] / n2[a])
+    return float((g * g).sum()), dA
+
+
 def patch_of(cells: np.ndarray, n_points: int, seeds: np.ndarray, layers: int) -> np.ndarray:
     """(nc,) bool: the seed elements and `layers` rings of elements sharing a node with them."""
     nc, nn = cells.shape
@@ -335,6 +380,30 @@ class _CoefficientBarrier(_Samples):
         return f, self.to_nodes(dA), float(b.min())
 
 
+class _ScaledJacobianBarrier(_Samples):
+    """The barrier on the scaled Jacobian (sj_barrier_energy) at a set of elements' samples (D, C
+    from _tables: BARRIER_SAMPLES_BEYOND_ORDER, or the certificate's grid). target fixed, floor
+    set per solve from the worst sample."""
+
+    def __init__(self, cells, D, C, corner, Y, slot, target):
+        super().__init__(cells, D, C, corner, Y, slot, SJ_BARRIER_WEIGHT)
+        self.target = float(target)
+        self.set_floor(Y)
+
+    def set_floor(self, Y):
+        """Floor at SJ_FLOOR_SHARE x the worst sample's scaled Jacobian at Y (which is > 0)."""
+        self.floor = SJ_FLOOR_SHARE * float(scaled_jacobians(self.jacobians(Y)).min())
+
+    def energy(self, Y, delta):
+        """Weighted barrier, its gradient (m, 3), the worst sample's scaled Jacobian."""
+        A = self.jacobians(Y)
+        f, dA = sj_barrier_energy(A, self.floor, self.target)
+        worst = float(scaled_jacobians(A).min())
+        if not np.isfinite(f):
+            return np.inf, np.zeros((self.scatter.shape[0], 3)), worst
+        return self.weight * f, self.to_nodes(self.weight * dA), worst
+
+
 class _Problem:
     """The unknowns of one optimisation: moving nodes, their frames and move boxes, on the
     patch's own node numbering (so no evaluation touches the rest of the mesh)."""
@@ -356,6 +425,7 @@ class _Problem:
         self.Y = Y[ids].copy()
         slot = np.full(len(ids), -1, np.int64)
         slot[self.move] = np.arange(len(self.move))
+        self.slot = slot
         D, C = tables
         weight = 1.0 / (ne * D.shape[1])
         self.sets = [_Samples(self.cells, D, C, corner, self.Y, slot, weight)]
@@ -488,7 +558,8 @@ def node_sizes(points, cells, p) -> np.ndarray:
 
 
 def optimise_nodes(points, cells, order, constraints: NodeConstraints, surface, elements, tol,
-                   lobatto=True, samples=None, max_iter=MAX_ITER, solves=SOLVES, dense=None):
+                   lobatto=True, samples=None, max_iter=MAX_ITER, solves=SOLVES, dense=None, sj_target=None,
+                   sj_dense=False):
     """Move the free nodes of the given patch elements to untangle them and improve their shape.
 
     points: (N, 3) equispaced node positions; cells: (nc, (p+1)^3) tubemesh order; order: p;
@@ -498,7 +569,11 @@ def optimise_nodes(points, cells, order, constraints: NodeConstraints, surface, 
     samples: Gauss-Lobatto sample points per axis (default p + SAMPLES_BEYOND_ORDER; the
     equispaced nodes are sampled too); dense: None or (k,) elements whose Bernstein
     coefficients of det J are held up besides (_CoefficientBarrier; those an earlier round left
-    not certified valid: a fold that hides between the samples of one round is seen by the next).
+    not certified valid: a fold that hides between the samples of one round is seen by the next);
+    sj_target: None or the target of a barrier on the scaled Jacobian at samples of the patch
+    (_ScaledJacobianBarrier; its floor SJ_FLOOR_SHARE x the worst at the start of each solve),
+    for patches that are already valid; sj_dense: its samples on the certificate's (3p)^3 grid
+    instead of p + BARRIER_SAMPLES_BEYOND_ORDER points per axis.
     Returns (points (N, 3), OptimisationReport). Nodes outside the patch are untouched.
     """
     p = int(order)
@@ -517,12 +592,22 @@ def optimise_nodes(points, cells, order, constraints: NodeConstraints, surface, 
     if len(pr.move) == 0:
         return np.array(points, float), rep
     Y0 = pr.Y.copy()
+    barrier = None
+    if sj_target is not None:
+        tables = (Dd, Cd) if sj_dense else _tables(p, lob, p + BARRIER_SAMPLES_BEYOND_ORDER)
+        barrier = _ScaledJacobianBarrier(pr.cells, *tables, corner_index(p), pr.Y, pr.slot, sj_target)
+        if barrier.floor > 0:                                       # a barrier needs a valid start
+            pr.sets.append(barrier)
+        else:
+            barrier = None
     for solve in range(solves):
         E, free = pr.frames(surface)
         _, _, worst = pr.energy(pr.Y, BARRIER_DELTA, E)
         if solve == 0:
             rep.worst_before = worst
         delta = BARRIER_DELTA if worst > 0 else float(np.sqrt(1e-8 + 0.04 * worst * worst))
+        if barrier is not None:
+            barrier.set_floor(pr.Y)
         m = len(pr.move)
 
         def fun(v, E=E, delta=delta, m=m):

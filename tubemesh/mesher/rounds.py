@@ -17,22 +17,31 @@ ROUND_SAMPLES = (1, 2, 2, 2)
 #: scaled Jacobian (below OPTIMISE_BELOW): one layer around those elements and p + 1 samples per
 #: axis (SynthAorta 11, n = 2, p = 3: min SJ 0.083 -> 0.420 in 4 s; with 2 layers and p + 2
 #: samples 0.206 in 23 s, the patch objective trading its worst element for the many others);
-#: a round must raise the minimum by QUALITY_GAIN to be kept and to go on
+#: a round must raise the minimum by QUALITY_GAIN, measured as tubemesh.quality measures it, to
+#: be kept and to go on; each round tries QUALITY_OBJECTIVES in turn until one is kept: the shape
+#: objective alone, then with the barrier on the samples' scaled Jacobian
+#: (optimise.sj_barrier_energy, target BARRIER_TARGET_ABOVE above OPTIMISE_BELOW: at the target
+#: itself the worst stopped just below it), that keeps the sum from trading the worst element
+#: away, then that barrier on the certificate's grid (between sparser samples the worst element
+#: can still drop); benchmarks/README.md, "Quality rounds"
 QUALITY_LAYERS = 1
-QUALITY_ROUNDS = 3
+QUALITY_ROUNDS = 4
 QUALITY_GAIN = 0.005
+BARRIER_TARGET_ABOVE = 0.2
+QUALITY_OBJECTIVES = ("shape", "barrier", "barrier on the certificate's grid")
 
 
-def element_checks(points, cells, p):
+def element_checks(points, cells, p, exact=False):
     """(certified valid (nc,) bool, min scaled Jacobian (nc,)) per element, as tubemesh.quality
     defines them: validity by the Bernstein certificate of det J (uncertain counts as not valid).
     Sub-cubes are split only to settle the sign (rtol = inf): the floor test needs no tight
-    minimum, and the final quality check refines anyway. Beyond the certified orders
+    minimum, and the final quality check refines anyway; with exact the scaled Jacobian is the
+    one tubemesh.quality reports (the certificate's default refinement). Beyond the certified orders
     (tubemesh.validity.MAX_CERTIFIED_ORDER) every element is uncertain, so the fallback goes by
     the sign of det J at the samples there (Gauss points, nodes, the (3p)^3 grid): not a proof."""
     from ..quality import VALID, jacobian_metrics
     from ..validity import MAX_CERTIFIED_ORDER
-    m = jacobian_metrics(points, cells, p, rtol=np.inf)
+    m = jacobian_metrics(points, cells, p) if exact else jacobian_metrics(points, cells, p, rtol=np.inf)
     ok = m["validity"] == VALID if p <= MAX_CERTIFIED_ORDER else m["min_det_j"] > 0
     return ok, m["scaled_jacobian"]
 
@@ -66,7 +75,7 @@ def optimise_rounds(points, cells, p, qf, qi, surface, tol, lobatto, below, bs, 
         if ok.all():
             break
         start = points.copy()
-        run.commit(start, *run(seeds, layers, ROUND_SAMPLES[rnd], dense, ok, sj))
+        run.commit(start, *run(run.patch(seeds, layers), ROUND_SAMPLES[rnd], dense, ok, sj))
         # elements still not valid get the coefficient barrier from now on (a fold between the
         # samples of one round cannot hide there again)
         dense = np.union1d(dense, np.flatnonzero(~ok))
@@ -77,22 +86,37 @@ def optimise_rounds(points, cells, p, qf, qi, surface, tol, lobatto, below, bs, 
                         "elements per block help only where the wall bends within an element (a block "
                         "whose wall edge spans much of its vessel's circumference, as at an oblique "
                         "junction port, stays folded).")
-    # every element is valid: rounds that only raise the worst scaled Jacobian, each kept if the
-    # mesh stays valid and its minimum rises by QUALITY_GAIN (the patch objective is a sum: it
-    # may trade one element's quality for its neighbours'), else undone and the last
-    for _ in range(QUALITY_ROUNDS):
-        if not (sj < below).any():
-            break
-        start, before = points.copy(), (ok.copy(), sj.copy())
-        done = run(sj < below, QUALITY_LAYERS, 1, dense, ok, sj)
-        if not ok.all() or sj.min() < before[1].min() + QUALITY_GAIN:
-            points[:] = start
-            ok[:], sj[:] = before
-            break
-        run.commit(start, *done)
+    _quality_rounds(run, ok, sj, below, dense)
     run.finish()
     info["worst_element"] = _worst(sj, bs, block_id)
     return info
+
+
+def _quality_rounds(run, ok, sj, below, dense):
+    """Once every element is valid: rounds that only raise the worst scaled Jacobian (in place in
+    run.points, ok, sj), each kept if the mesh stays valid and its minimum rises by QUALITY_GAIN
+    (the patch objective is a sum: it may trade one element's quality for its neighbours'), else
+    undone. The minimum is the patch's before and after, exactly as tubemesh.quality measures it
+    (the patch holds every element below `below`, so the mesh's minimum if it is below): the
+    coarse one let a round pass that raised it at the samples and folded an element between them."""
+    points, cells, p = run.points, run.cells, run.p
+    for _ in range(QUALITY_ROUNDS):
+        if not (sj < below).any():
+            break
+        patch = run.patch(sj < below, QUALITY_LAYERS)
+        ok[patch], sj[patch] = element_checks(points, cells[patch], p, exact=True)
+        start, before = points.copy(), (ok.copy(), sj.copy())
+        for objective in QUALITY_OBJECTIVES:
+            done = run(patch, 1, dense, ok, sj, exact=True,
+                       sj_target=None if objective == "shape" else below + BARRIER_TARGET_ABOVE,
+                       sj_dense=objective.endswith("grid"))
+            if ok.all() and sj.min() >= before[1].min() + QUALITY_GAIN:
+                run.commit(start, *done)
+                break
+            points[:] = start
+            ok[:], sj[:] = before
+        else:
+            break
 
 
 def _worst(sj, bs, block_id) -> dict:
@@ -112,16 +136,22 @@ class _Rounds:
         self.touched = np.zeros(len(cells), bool)
         self.moved = np.zeros(len(points), bool)
 
-    def __call__(self, seeds, layers, extra_samples, dense, ok, sj):
-        """Optimise the patch of `layers` node layers around the seed elements with p +
-        extra_samples samples per axis (and the coefficient barrier in `dense`); ok, sj updated
-        in place. Returns (patch, OptimisationReport) for commit()."""
-        from .optimise import optimise_nodes, patch_of
-        patch = np.flatnonzero(patch_of(self.cells, len(self.points), np.flatnonzero(seeds), layers))
+    def patch(self, seeds, layers):
+        """(k,) int: the seed elements ((nc,) bool) and `layers` node layers around them."""
+        from .optimise import patch_of
+        return np.flatnonzero(patch_of(self.cells, len(self.points), np.flatnonzero(seeds), layers))
+
+    def __call__(self, patch, extra_samples, dense, ok, sj, exact=False, sj_target=None, sj_dense=False):
+        """Optimise the patch elements with p + extra_samples samples per axis (and the
+        coefficient barrier in `dense`, the scaled-Jacobian barrier with sj_target); ok, sj
+        updated in place, with exact sj as tubemesh.quality measures it (element_checks).
+        Returns (patch, OptimisationReport) for commit()."""
+        from .optimise import optimise_nodes
         new, rep = optimise_nodes(self.points, self.cells, self.p, self.con, self.surface, patch, self.tol,
-                                  lobatto=self.lobatto, samples=self.p + extra_samples, dense=dense)
+                                  lobatto=self.lobatto, samples=self.p + extra_samples, dense=dense,
+                                  sj_target=sj_target, sj_dense=sj_dense)
         self.points[:] = new
-        ok[patch], sj[patch] = element_checks(self.points, self.cells[patch], self.p)
+        ok[patch], sj[patch] = element_checks(self.points, self.cells[patch], self.p, exact=exact)
         if self.progress is not None:
             self.progress("optimise", min(1.0, (self.info["optimise_rounds"] + 1) / len(PATCH_LAYERS)))
         return patch, rep
