@@ -149,6 +149,22 @@ def test_the_barrier_rounds_lift_the_worst_element_of_a_one_element_per_block_ao
     assert rep["worst_element"]["scaled_jacobian"] == pytest.approx(q.scaled_jacobian.min(), abs=1e-9)
 
 
+@pytest.mark.slow
+def test_one_element_per_block_of_order_three_starts_from_the_optimised_quadratic_mesh():
+    """SynthAorta 9 at n = 1, p = 3 (default options): from the fill the optimisation certified
+    min SJ 0.255; started from the optimised order-2 mesh of the same blocks ("quadratic") 0.518,
+    certified valid."""
+    from tests.conftest import case_path
+    from tubemesh.pipeline import local_surface_and_blocks
+    from tubemesh.vtkio.skeleton_io import read_skeleton
+    _, surf, bs = local_surface_and_blocks(read_skeleton(case_path("synthaorta", "aorta_009_skeleton.vtp")))
+    rep = {}
+    q = element_quality(mesh_blocks(bs, surf, order=3, elements=1, report=rep))
+    assert q.n_invalid == 0 and q.n_uncertain == 0
+    assert rep["optimise_start"] == "quadratic" and rep["optimise_restarts"] == 0
+    assert q.scaled_jacobian.min() > 0.45
+
+
 def test_minimise_in_box_finds_the_constrained_minimum_of_a_quadratic():
     rng = np.random.default_rng(0)
     n = 40

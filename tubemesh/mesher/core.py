@@ -30,10 +30,11 @@ Stages (paper Sec. 3.2-3.4), all vectorised over edges / faces / blocks:
              blocks with half the elements, down to one, optimised, the fine nodes placed on
              them, the wall put back on the surface: from order-2 coarse elements first when
              p > 2, then from order-p ones in one step or in two; a coarse start certified
-             below RETRY_BELOW tries the next and keeps the best), then the fill
+             below RETRY_BELOW tries the next and keeps the best; with one element per block
+             and p > 2 the order-2 mesh of the same blocks), then the fill
              with bent interior edges, then with straight ones (core_turn 0).
              Once all are valid, up to QUALITY_ROUNDS rounds raise the worst scaled
-             Jacobian, each kept only if the minimum rises. The typical case is a thin branch
+             Jacobian, each kept only if the minimum rises (rounds.py). The typical case is a thin branch
              whose first blocks after a junction port span the crease where it meets the trunk: the curved wall edge dips
              below the straight one, beyond the opposite block face.
              Optional instead (fallback="always"; "if-needed", the default, when the optimisation fails): the failing block's most strongly bending wall
@@ -114,7 +115,8 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
         for order <= 2. See WALL_NODES.
     report: optional dict, filled with optimise_rounds, optimised_elements (in the patches),
         optimise_moved_nodes, optimise_max_move (length), optimise_iterations, optimise_start (the start
-        that certified every element: "coarse-quadratic", "coarse", "coarse-stepped", "bent" or "straight"), optimise_restarts (the
+        that certified every element: "coarse-quadratic", "coarse", "coarse-stepped", "quadratic" (n = 1, p > 2: from
+        the optimised order-2 mesh), "bent" or "straight"), optimise_restarts (the
         starts tried before it), optimise_coarse (the coarse level's rounds, elements in its
         patches, moved nodes and iterations, when a coarse start won) and worst_element
         (element, scaled_jacobian, block, skeleton_point) when optimising, optimisation_failed
@@ -158,7 +160,7 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
             memo["fill"] = element_checks(full_curvature, cells, p)
         return memo["fill"]
     if optimise and mode != "always":
-        if coarse_elements(elements) is not None:
+        if coarse_elements(elements) is not None or (COARSE_QUADRATIC and p > 2):
             coarse_starts, coarse_info = _coarse_starts(b, cells, qf, qi, optimise_below, float(core_turn),
                                                         fill_checks)
             starts += coarse_starts
@@ -206,7 +208,9 @@ def _coarse_starts(b, cells, qf, qi, optimise_below, core_turn, fill_checks):
     that needs it) and putting the wall back on the surface: "coarse-quadratic" from order-2
     coarse elements when b's order is higher (COARSE_QUADRATIC), then "coarse" and
     "coarse-stepped" from coarse elements of b's order, the wall put back in one step and in
-    coarse.STEPPED steps. Each returns False when it is no start (an optimisation or the wall's
+    coarse.STEPPED steps; with one element per block (p > 2) only "quadratic", from the order-2
+    mesh of the same blocks (SynthAorta 9 / 16 at n = 1, p = 3: min SJ 0.255 / 0.301 from the
+    fill, 0.518 / 0.521 from it). Each returns False when it is no start (an optimisation or the wall's
     projection failed, or the fill needs no optimisation at all: fill_checks() says). Also a
     callable(start name) -> the report entries of that start's coarse level."""
     levels = {}
@@ -216,7 +220,7 @@ def _coarse_starts(b, cells, qf, qi, optimise_below, core_turn, fill_checks):
             levels[order] = {"grids": None}
             if needs_optimising(fill_checks(), optimise_below):
                 t = time.perf_counter()
-                done = coarse_level(b, coarse_elements(b.elements), optimise_below, core_turn, order)
+                done = coarse_level(b, coarse_elements(b.elements) or b.elements, optimise_below, core_turn, order)
                 if done is not None:
                     levels[order]["grids"], levels[order]["info"] = done
                 b.T["coarse"] = b.T.get("coarse", 0.0) + time.perf_counter() - t
@@ -225,8 +229,11 @@ def _coarse_starts(b, cells, qf, qi, optimise_below, core_turn, fill_checks):
     def start(order, steps):
         grids = level(order)["grids"]
         return grids is not None and start_from_coarse(b, cells, qf, qi, grids, steps)
-    plan = ([("coarse-quadratic", 2, 1)] if COARSE_QUADRATIC and b.p > 2 else []) + \
-        [("coarse", b.p, 1), ("coarse-stepped", b.p, STEPPED)]
+    if coarse_elements(b.elements) is None:         # one element per block: the order-2 mesh only
+        plan = [("quadratic", 2, 1)]
+    else:
+        plan = ([("coarse-quadratic", 2, 1)] if COARSE_QUADRATIC and b.p > 2 else []) + \
+            [("coarse", b.p, 1), ("coarse-stepped", b.p, STEPPED)]
     starts = [(name, (lambda o=order, k=steps: start(o, k))) for name, order, steps in plan]
     order_of = {name: order for name, order, _ in plan}
     return starts, (lambda name: levels[order_of[name]]["info"])
@@ -258,6 +265,8 @@ def _straight_restart(b):
     return restart
 
 
+#: the starts from the mesher's own fill (the others start from an optimised coarser mesh)
+FILL_STARTS = ("bent", "straight")
 #: a mesh certified from a coarse start whose min scaled Jacobian stays below this tries the
 #: next coarse start too and keeps the better (the outcome at a hard port depends on the start)
 RETRY_BELOW = 0.3
@@ -288,7 +297,7 @@ def _valid_wall(b, mode, optimise, optimise_below, cells, block_id, qf, qi, full
         starts = []
     tried, best = 0, None
     for name, prepare in starts:
-        if best is not None and not name.startswith("coarse"):
+        if best is not None and name in FILL_STARTS and best[2]["optimise_start"] != "quadratic":
             break                      # a certified coarse start: the fill's starts are no better
         got = prepare()
         if got is False:
