@@ -2,7 +2,7 @@
 
     pip install -e .[fem]            # MFEM's python package `mfem` (reads our VTU as curved geometry)
     python benchmarks/poisson_convergence.py [--domains cylinder torus y90 aorta1]
-        [--orders 1 2 3 4 5] [--elements 1 2 3 4] [--max-dofs 120000] [--out DIR] [--quick]
+        [--orders 1 2 3 4] [--elements 1 2 3 4] [--max-dofs 120000] [--out DIR] [--quick]
 
 For every domain, order p (H1 elements of order p on an order-p mesh, isoparametric) and
 elements per block n: mesh with tubemesh, check validity with tubemesh.quality (invalid meshes
@@ -22,7 +22,7 @@ Domains
 - y90: Y bifurcation (tests/core/blockcases.py y_bifurcation(90)).
 - aorta1: SynthAorta case 1 (skipped when the case data are absent).
 For the last three u = 0 on all of ∂Ω and the error is |E_h - E_ref| / E_ref with E_ref the
-energy of an overkill mesh (--ref-order, --ref-elements per domain; default order max(orders)+1
+energy of an overkill mesh (--ref-order, --ref-elements per domain; default order max(orders)+1 up to 4
 at the largest n that fits in --ref-max-dofs).
 
 The "fallback" column is the mesher's validity fallback (blocks whose wall curvature was reduced
@@ -195,14 +195,17 @@ def reference_energy(mesher, args, workdir) -> dict:
     """Overkill energy for a domain without exact solution.
 
     --ref-order/--ref-elements when given; else the largest n (up to max(elements) + 1) at order
-    max(orders) + 1, or max(orders), whose mesh fits in --ref-max-dofs.
+    max(orders) + 1, or max(orders), whose mesh fits in --ref-max-dofs (orders beyond
+    MAX_CERTIFIED_ORDER left out: such a mesh is never certified, so never solved).
     """
+    from tubemesh.validity import MAX_CERTIFIED_ORDER
     top = max(args.orders)
     if args.ref_order and args.ref_elements:
         p, n = args.ref_order, args.ref_elements
     else:
         cands = [(n, q) for n in range(max(args.elements) + 1, 0, -1)
-                 for q in ([args.ref_order] if args.ref_order else [top + 1, top])
+                 for q in ([args.ref_order] if args.ref_order else
+                           [q for q in (top + 1, top) if q <= MAX_CERTIFIED_ORDER] or [top])
                  if estimate_dofs(mesher, q, n) <= args.ref_max_dofs]
         n, p = cands[0] if cands else (1, args.ref_order or top + 1)
     row = run_case(mesher, p, n, workdir, exact=False)
@@ -373,7 +376,8 @@ def plot(results, path):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--domains", nargs="+", default=list(DOMAINS), choices=DOMAINS)
-    ap.add_argument("--orders", nargs="+", type=int, default=[1, 2, 3, 4, 5])
+    ap.add_argument("--orders", nargs="+", type=int, default=[1, 2, 3, 4],
+                    help="orders p (beyond tubemesh.validity.MAX_CERTIFIED_ORDER no mesh is certified, so none is solved)")
     ap.add_argument("--elements", nargs="+", type=int, default=[1, 2, 3, 4])
     ap.add_argument("--max-dofs", type=int, default=60_000, help="skip study meshes with more DOF")
     ap.add_argument("--ref-order", type=int, default=0, help="overkill order (default max(orders) + 1)")
