@@ -23,7 +23,7 @@ ROUND_SAMPLES = (1, 2, 2, 2)
 #: (optimise.sj_barrier_energy, target BARRIER_TARGET_ABOVE above OPTIMISE_BELOW: at the target
 #: itself the worst stopped just below it), that keeps the sum from trading the worst element
 #: away, then that barrier on the certificate's grid (between sparser samples the worst element
-#: can still drop); benchmarks/README.md, "Quality rounds"
+#: can still drop); benchmarks/README.md, issue 13, "quality rounds that lift the worst element"
 QUALITY_LAYERS = 1
 QUALITY_ROUNDS = 4
 QUALITY_GAIN = 0.005
