@@ -25,7 +25,10 @@ ROUND_SAMPLES = (1, 2, 2, 2)
 #: away, then that barrier on the certificate's grid (between sparser samples the worst element
 #: can still drop); benchmarks/README.md, issue 13, "quality rounds that lift the worst element"
 QUALITY_LAYERS = 1
-QUALITY_ROUNDS = 4
+#: QUALITY_ROUNDS: rounds stop at the first that no objective can keep, so more rounds only
+#: continue meshes still improving (the first ones are the same): SynthAorta 45 at n = 4, p = 4
+#: 0.187 after 4, 0.467 after 9; 32 at n = 1, p = 2 0.449 -> 0.514
+QUALITY_ROUNDS = 10
 QUALITY_GAIN = 0.005
 BARRIER_TARGET_ABOVE = 0.2
 QUALITY_OBJECTIVES = ("shape", "barrier", "barrier on the certificate's grid")
