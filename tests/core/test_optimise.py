@@ -120,7 +120,8 @@ def test_sj_barrier_is_zero_above_its_target_infinite_at_its_floor_and_its_gradi
     good = sj > 0.05
     A = A[..., good]
     floor, target = 0.02, 0.8
-    f, dA = opt.sj_barrier_energy(A, floor, target)
+    f, dA, worst = opt.sj_barrier_energy(A, floor, target)
+    assert worst == opt.scaled_jacobians(A).min()
     low = opt.scaled_jacobians(A) < target
     assert 0 < low.sum() < A.shape[-1]
     g = np.log((opt.scaled_jacobians(A)[low] - floor) / (target - floor))

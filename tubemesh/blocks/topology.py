@@ -149,12 +149,14 @@ def subdivide_junction_edges(skeleton: Skeleton, spacing: float = 0.5, depth: fl
     pts, rad, origin = [sk.points], [sk.radii], [np.arange(sk.n_points)]
     edges = []
     n = sk.n_points
-    second = {}                      # {second edge (sorted ends): its end nearer the junction}
-    for q in np.flatnonzero(deg == 2):
-        a, b = sk.neighbours[q]
-        for j, nxt in ((a, b), (b, a)):
-            if deg[j] >= 3 and deg[nxt] == 1 and np.linalg.norm(sk.points[q] - sk.points[j]) < depth * sk.radii[q]:
-                second[(min(q, nxt), max(q, nxt))] = q
+    # second edges: (q, endpoint) where q (degree 2) lies within depth radii of a junction
+    u, v = np.concatenate([sk.edges, sk.edges[:, ::-1]]).T          # every edge both ways
+    near = np.zeros(sk.n_points, bool)
+    near[v[(deg[u] >= 3) & (deg[v] == 2)
+           & (np.linalg.norm(sk.points[v] - sk.points[u], axis=1) < depth * sk.radii[v])]] = True
+    on = near[u] & (deg[v] == 1)
+    # {second edge (sorted ends): its end nearer the junction}
+    second = dict(zip(map(tuple, np.sort(np.c_[u[on], v[on]], axis=1).tolist()), u[on].tolist()))
     for a, b in sk.edges.tolist():
         ja, jb = deg[a] >= 3, deg[b] >= 3
         near = second.get((min(a, b), max(a, b)))

@@ -160,10 +160,8 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
             memo["fill"] = element_checks(full_curvature, cells, p)
         return memo["fill"]
     if optimise and mode != "always":
-        if coarse_elements(elements) is not None or (COARSE_QUADRATIC and p > 2):
-            coarse_starts, coarse_info = _coarse_starts(b, cells, qf, qi, optimise_below, float(core_turn),
-                                                        fill_checks)
-            starts += coarse_starts
+        coarse_starts, coarse_info = _coarse_starts(b, cells, qf, qi, optimise_below, float(core_turn), fill_checks)
+        starts += coarse_starts
 
         def first_fill():
             b.points[:] = full_curvature
@@ -214,13 +212,14 @@ def _coarse_starts(b, cells, qf, qi, optimise_below, core_turn, fill_checks):
     projection failed, or the fill needs no optimisation at all: fill_checks() says). Also a
     callable(start name) -> the report entries of that start's coarse level."""
     levels = {}
+    coarser = coarse_elements(b.elements)
 
     def level(order):
         if order not in levels:
             levels[order] = {"grids": None}
             if needs_optimising(fill_checks(), optimise_below):
                 t = time.perf_counter()
-                done = coarse_level(b, coarse_elements(b.elements) or b.elements, optimise_below, core_turn, order)
+                done = coarse_level(b, coarser or b.elements, optimise_below, core_turn, order)
                 if done is not None:
                     levels[order]["grids"], levels[order]["info"] = done
                 b.T["coarse"] = b.T.get("coarse", 0.0) + time.perf_counter() - t
@@ -229,8 +228,8 @@ def _coarse_starts(b, cells, qf, qi, optimise_below, core_turn, fill_checks):
     def start(order, steps):
         grids = level(order)["grids"]
         return grids is not None and start_from_coarse(b, cells, qf, qi, grids, steps)
-    if coarse_elements(b.elements) is None:         # one element per block: the order-2 mesh only
-        plan = [("quadratic", 2, 1)]
+    if coarser is None:                 # one element per block: the order-2 mesh only, if any
+        plan = [("quadratic", 2, 1)] if COARSE_QUADRATIC and b.p > 2 else []
     else:
         plan = ([("coarse-quadratic", 2, 1)] if COARSE_QUADRATIC and b.p > 2 else []) + \
             [("coarse", b.p, 1), ("coarse-stepped", b.p, STEPPED)]
@@ -265,8 +264,6 @@ def _straight_restart(b):
     return restart
 
 
-#: the starts from the mesher's own fill (the others start from an optimised coarser mesh)
-FILL_STARTS = ("bent", "straight")
 #: a mesh certified from a coarse start whose min scaled Jacobian stays below this tries the
 #: next coarse start too and keeps the better (the outcome at a hard port depends on the start)
 RETRY_BELOW = 0.3
@@ -297,8 +294,8 @@ def _valid_wall(b, mode, optimise, optimise_below, cells, block_id, qf, qi, full
         starts = []
     tried, best = 0, None
     for name, prepare in starts:
-        if best is not None and name in FILL_STARTS and best[2]["optimise_start"] != "quadratic":
-            break                      # a certified coarse start: the fill's starts are no better
+        if best is not None and not name.startswith("coarse") and best[2]["optimise_start"].startswith("coarse"):
+            break                      # a certified coarser level's start: the fill's starts are no better
         got = prepare()
         if got is False:
             continue

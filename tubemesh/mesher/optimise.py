@@ -249,17 +249,19 @@ def sj_barrier_energy(A: np.ndarray, floor: float, target: float) -> tuple:
     log((sj - floor) / (target - floor))^2 (Gmsh's barrier on the Jacobian ratio, here on the
     quality measure itself): infinite at the floor, so the worst sample cannot fall below it, and
     steepest for the worst samples, so a patch's sum cannot buy its neighbours' shape with its
-    worst element. Returns (f, df/dA (3, 3, m)); f = inf where a sample is at or below the floor.
+    worst element. Returns (f, df/dA (3, 3, m), the worst sample's scaled Jacobian); f = inf where a
+    sample is at or below the floor.
     """
     (k0, k1, k2), det = cofactors(A)
     n2 = (A * A).sum(0)                                              # (3, m) column lengths^2
     sj = det / np.sqrt(n2).prod(0)
+    worst = float(sj.min())
     low = sj < target
     dA = np.zeros_like(A)
     if not low.any():
-        return 0.0, dA
-    if (sj[low] <= floor).any():
-        return np.inf, dA
+        return 0.0, dA, worst
+    if worst <= floor:
+        return np.inf, dA, worst
     g = np.zeros_like(sj)
     g[low] = np.log((sj[low] - floor) / (target - floor))
     dsj = np.zeros_like(sj)
@@ -268,7 +270,7 @@ def sj_barrier_energy(A: np.ndarray, floor: float, target: float) -> tuple:
     for a, k in enumerate((k0, k1, k2)):
         for x in range(3):
             dA[x, a] = dsj * (k[x] * inv_det - A[x, a] / n2[a])
-    return float((g * g).sum()), dA
+    return float((g * g).sum()), dA, worst
 
 
 def patch_of(cells: np.ndarray, n_points: int, seeds: np.ndarray, layers: int) -> np.ndarray:
@@ -396,9 +398,7 @@ class _ScaledJacobianBarrier(_Samples):
 
     def energy(self, Y, delta):
         """Weighted barrier, its gradient (m, 3), the worst sample's scaled Jacobian."""
-        A = self.jacobians(Y)
-        f, dA = sj_barrier_energy(A, self.floor, self.target)
-        worst = float(scaled_jacobians(A).min())
+        f, dA, worst = sj_barrier_energy(self.jacobians(Y), self.floor, self.target)
         if not np.isfinite(f):
             return np.inf, np.zeros((self.scatter.shape[0], 3)), worst
         return self.weight * f, self.to_nodes(self.weight * dA), worst

@@ -103,11 +103,14 @@ def _quality_rounds(run, ok, sj, below, dense):
     (the patch holds every element below `below`, so the mesh's minimum if it is below): the
     coarse one let a round pass that raised it at the samples and folded an element between them."""
     points, cells, p = run.points, run.cells, run.p
+    exact = np.zeros(len(cells), bool)          # sj[e] measured exactly at the current points
     for _ in range(QUALITY_ROUNDS):
         if not (sj < below).any():
             break
         patch = run.patch(sj < below, QUALITY_LAYERS)
-        ok[patch], sj[patch] = element_checks(points, cells[patch], p, exact=True)
+        new = patch[~exact[patch]]
+        ok[new], sj[new] = element_checks(points, cells[new], p, exact=True)
+        exact[patch] = True                     # and stays so: run() re-measures the patch exactly
         start, before = points.copy(), (ok.copy(), sj.copy())
         for objective in QUALITY_OBJECTIVES:
             done = run(patch, 1, dense, ok, sj, exact=True,
