@@ -39,7 +39,7 @@ def run_case(name, sk, ns, ps, stats, opts, plain=False):
     """Mesh one skeleton at every (n, p) with the mesh_blocks options opts (dict); print a row."""
     from tubemesh.mesher import mesh_blocks
     from tubemesh.pipeline import local_surface_and_blocks
-    from tubemesh.quality import INVALID, _grid_samples, element_quality
+    from tubemesh.quality import INVALID, element_quality, sampled_extremes
     from tubemesh.wall_fidelity import mesh_wall_deviation
     t0 = time.perf_counter()
     try:
@@ -62,7 +62,7 @@ def run_case(name, sk, ns, ps, stats, opts, plain=False):
                                              opts.get("wall_nodes", "gauss-lobatto")).relative
                 bad, sj = q.n_invalid, float(q.scaled_jacobian.min())
                 inv, unc, nel = q.n_certified_invalid, q.n_uncertain, q.n_elements
-                missed = int(((_grid_samples(mesh.points, mesh.cells, p)[0] > 0) & (q.validity == INVALID)).sum()) \
+                missed = int(((sampled_extremes(mesh.points, mesh.cells, p)[0] > 0) & (q.validity == INVALID)).sum()) \
                     if plain else 0
             except Exception as exc:  # noqa: BLE001
                 bad, inv, unc, sj, nel, rep, missed, strays = -1, -1, -1, float("nan"), 0, {}, 0, np.zeros(0)

@@ -490,13 +490,25 @@ class ConvolutionSurface(ImplicitSurface):
         the authors' SynthAorta wall nodes (iso 0.1).
         """
         x = np.array(points, dtype=float).reshape(-1, 3)
+        x0 = x.copy()
         n = len(x)
         iters = np.zeros(n, dtype=np.int64)
         residual = np.full(n, np.inf)
-        r_loc = self.closest_segment(x)[3]
-        if max_step is None:
-            max_step = 0.5 * r_loc
-        max_step = np.broadcast_to(np.asarray(max_step, float), (n,))
+        # the local radius at the start point (a closest-segment search, as dear as a field
+        # evaluation) is needed only where a step could be clamped or refused: it is at least
+        # r_floor, so a step shorter than half of that (as every Newton step of a point near
+        # the surface) needs none, and the result is the same as with every radius searched
+        r_loc = np.full(n, np.nan)
+        r_floor = float(self.seg_radii.min()) * (1.0 - 1e-12) if len(self.seg_radii) else 0.0
+        if max_step is not None:
+            max_step = np.broadcast_to(np.asarray(max_step, float), (n,))
+
+        def local_radius(idx):
+            """r_loc of the points idx at their start, searched once per point."""
+            new = idx[np.isnan(r_loc[idx])]
+            if new.size:
+                r_loc[new] = self.closest_segment(x0[new])[3]
+            return r_loc[idx]
         active = np.arange(n)
         for it in range(max_iter + 1):
             if active.size == 0:
@@ -512,11 +524,22 @@ class ConvolutionSurface(ImplicitSurface):
             g2 = np.einsum("ij,ij->i", g, g)
             # a Newton step longer than 1000 radii means no usable gradient (outside every
             # support, or on an axis where it vanishes by symmetry)
-            ok = F * F < g2 * (1e3 * r_loc[active]) ** 2
+            ok = F * F < g2 * (1e3 * r_floor) ** 2
+            if not ok.all():
+                bad = ~ok
+                ok[bad] = F[bad] * F[bad] < g2[bad] * (1e3 * local_radius(active[bad])) ** 2
             step = np.zeros_like(g)
             step[ok] = (F[ok] / g2[ok])[:, None] * g[ok]
             length = np.linalg.norm(step, axis=1)
-            step *= np.minimum(1.0, max_step[active] / np.maximum(length, 1e-300))[:, None]
+            if max_step is None:
+                # the default clamp, half the local radius, binds only beyond 0.5 r_floor
+                clamp = np.ones(len(active))
+                far = np.flatnonzero(length > 0.5 * r_floor)
+                if far.size:
+                    clamp[far] = np.minimum(1.0, 0.5 * local_radius(active[far]) / np.maximum(length[far], 1e-300))
+                step *= clamp[:, None]
+            else:
+                step *= np.minimum(1.0, max_step[active] / np.maximum(length, 1e-300))[:, None]
             xa = xa - step
             if not ok.all():  # no gradient (outside every support, or on an axis): restart
                 out = np.flatnonzero(~ok)  # from the skeleton radius around the closest segment

@@ -179,12 +179,12 @@ def _skewness_block(X, p):
     return np.maximum((th_max - 90.0) / 90.0, (90.0 - th_min) / 90.0)
 
 
-def _grid_samples(points, cells, p):
+def sampled_extremes(points, cells, p):
     """det J and the scaled Jacobian at the Gauss points, the nodes and (p = 1) the centre.
 
     Returns (min det J, max det J, min scaled Jacobian), each (nc,): det over Gauss points and
     nodes; the scaled Jacobian over those for p > 1 and over the corners and the centre for
-    p = 1 (VTK's definition)."""
+    p = 1 (VTK's definition). Samples only: jacobian_metrics' minima are at most these."""
     nc = len(cells)
     dmin, dmax, sjmin = np.empty(nc), np.empty(nc), np.empty(nc)
     kinds = ("gauss", "nodes") + (("centre",) if p == 1 else ())
@@ -212,7 +212,7 @@ def jacobian_metrics(points, cells, order, **certify_options) -> dict:
     if cells.ndim != 2 or cells.shape[1] != (p + 1) ** 3:
         raise ValueError(f"cells have shape {cells.shape}, expected (nc, {(p + 1) ** 3}) for order {p}")
     b = _cert.certify(points, cells, p, **certify_options)
-    gmin, gmax, sj = _grid_samples(points, cells, p)
+    gmin, gmax, sj = sampled_extremes(points, cells, p)
     if p > 1:
         sj = np.minimum(sj, b.sj_grid)
     dmin, dmax = np.minimum(gmin, b.det_min), np.maximum(gmax, b.det_max)

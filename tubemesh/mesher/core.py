@@ -55,6 +55,7 @@ import numpy as np
 
 from ..hexmesh import HexMesh
 from ..options import CORE_TURN, FALLBACK_MODES, OPTIMISE_BELOW, QUALITY_FLOOR, WALL_NODES, MeshOptions
+from ..quality import sampled_extremes
 from ..surface import project_in_plane
 from .build import MeshBuild
 from .coarse import STEPPED, coarse_elements, coarse_level, start_from_coarse
@@ -159,8 +160,17 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
         if "fill" not in memo:
             memo["fill"] = element_checks(full_curvature, cells, p)
         return memo["fill"]
+
+    def fill_needs_optimising():
+        """needs_optimising of the fill: from its samples alone when one is below optimise_below
+        (the certified minimum is at most theirs; a fifth of the certificate's time, which a
+        coarse start then never needs), else from fill_checks()."""
+        if "fill" not in memo and (sampled_extremes(full_curvature, cells, p)[2] < optimise_below).any():
+            return True
+        return needs_optimising(fill_checks(), optimise_below)
     if optimise and mode != "always":
-        coarse_starts, coarse_info = _coarse_starts(b, cells, qf, qi, optimise_below, float(core_turn), fill_checks)
+        coarse_starts, coarse_info = _coarse_starts(b, cells, qf, qi, optimise_below, float(core_turn),
+                                                    fill_needs_optimising)
         starts += coarse_starts
 
         def first_fill():
@@ -199,7 +209,7 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
     return mesh
 
 
-def _coarse_starts(b, cells, qf, qi, optimise_below, core_turn, fill_checks):
+def _coarse_starts(b, cells, qf, qi, optimise_below, core_turn, fill_needs_optimising):
     """The coarse starts (coarse.py) of a mesh with several elements per block: [(name,
     callable)] in the order they are tried, each placing b's nodes on the same blocks optimised
     with half the elements (coarse_level: computed once per element order, by the first start
@@ -209,7 +219,7 @@ def _coarse_starts(b, cells, qf, qi, optimise_below, core_turn, fill_checks):
     coarse.STEPPED steps; with one element per block (p > 2) only "quadratic", from the order-2
     mesh of the same blocks (SynthAorta 9 / 16 at n = 1, p = 3: min SJ 0.255 / 0.301 from the
     fill, 0.518 / 0.521 from it). Each returns False when it is no start (an optimisation or the wall's
-    projection failed, or the fill needs no optimisation at all: fill_checks() says). Also a
+    projection failed, or the fill needs no optimisation at all: fill_needs_optimising() says). Also a
     callable(start name) -> the report entries of that start's coarse level."""
     levels = {}
     coarser = coarse_elements(b.elements)
@@ -217,7 +227,7 @@ def _coarse_starts(b, cells, qf, qi, optimise_below, core_turn, fill_checks):
     def level(order):
         if order not in levels:
             levels[order] = {"grids": None}
-            if needs_optimising(fill_checks(), optimise_below):
+            if fill_needs_optimising():
                 t = time.perf_counter()
                 done = coarse_level(b, coarser or b.elements, optimise_below, core_turn, order)
                 if done is not None:
