@@ -150,10 +150,10 @@ def test_mesh_curved_placement_flag(tmp_path):
 
 
 @pytest.mark.slow
-def test_mesh_fallback_never_refuses_naming_the_block(tmp_path, monkeypatch, capsys):
-    """When the node optimisation cannot certify every element: --fallback never exits 1, names
-    the block and skeleton point and writes nothing; the default (if-needed) writes the softened
-    mesh, warns, and says why in --json."""
+def test_mesh_refuses_naming_the_block_unless_fallback_if_needed(tmp_path, monkeypatch, capsys):
+    """When the node optimisation cannot certify every element: by default (--fallback never)
+    exit 1, naming the block and skeleton point and how to get a softened mesh, nothing
+    written; --fallback if-needed writes the softened mesh, warns, and says why in --json."""
     import tubemesh.mesher.optimise as mod
     from tests.core.blockcases import CASES
     from tubemesh.cli import main
@@ -165,11 +165,12 @@ def test_mesh_fallback_never_refuses_naming_the_block(tmp_path, monkeypatch, cap
     write_csv(CASES["Y60"](), tmp_path / "y.csv")
     out = tmp_path / "m.vtu"
     args = ["mesh", str(tmp_path / "y.csv"), "-o", str(out), "--order", "3", "--elements", "2", "--json", "-q"]
-    assert main(args + ["--fallback", "never"]) == 1
+    assert main(args) == 1
     cap = capsys.readouterr()
     assert not out.exists()
     assert re.search(r"block \d+ \(skeleton point \d+\)", cap.err) and json.loads(cap.out)["output"] is None
-    assert main(args) == 0
+    assert "--fallback if-needed" in cap.err
+    assert main(args + ["--fallback", "if-needed"]) == 0
     cap = capsys.readouterr()
     s = json.loads(cap.out)
     assert out.exists() and s["invalid_elements"] == 0 and s["fallback"]["fallback_blocks"] > 0

@@ -43,8 +43,10 @@ QUALITY_FLOOR = 0.05
 #: order: torus volume error h^5 instead of h^4 at p = 3) or "equispaced" (the nodes themselves
 #: on the surface, the paper's choice). Identical for p <= 2, where both point sets coincide.
 WALL_NODES = ("gauss-lobatto", "equispaced")
-#: values of mesh_blocks' fallback, the default first (True = "always", False = "never")
-FALLBACK_MODES = ("if-needed", "always", "never")
+#: values of mesh_blocks' fallback, the default first (True = "always", False = "never"): by
+#: default a mesh has its whole wall on the surface or is refused naming the block (issue 13);
+#: "if-needed" softens the blocks the node optimisation cannot certify instead
+FALLBACK_MODES = ("never", "if-needed", "always")
 #: default optimise_below of mesh_blocks: elements with a smaller scaled Jacobian seed an
 #: optimisation patch (so do all elements not certified valid). 0.5, not 0.3: with more seeds
 #: the first round's patches cover the whole port, SynthAorta n = 2, p = 3 cases 1/8/26/37 reach
@@ -228,9 +230,9 @@ class MeshOptions(_Spec):
                                    "an element's neighbourhood (elements not certified valid always are)",
                                    lo=0.0, hi=1.0, cli="--optimise-below")
     fallback: str = option(FALLBACK_MODES[0], "the softening fallback, where blocks keep only part of their wall "
-                           "curvature to stay valid (their wall nodes leave the surface; reported): if-needed "
-                           "(only when the node optimisation cannot certify every element, with a warning), "
-                           "always (instead of optimising), never (exit 1 naming the block instead)",
+                           "curvature to stay valid (their wall nodes leave the surface; reported): never (the whole "
+                           "wall on the surface, or exit 1 naming the block the node optimisation cannot certify), "
+                           "if-needed (soften only there, with a warning), always (instead of optimising)",
                            choices=FALLBACK_MODES, cli="--fallback")
     quality_floor: float = option(QUALITY_FLOOR, "for the fallback: the minimum scaled Jacobian it aims for",
                                   lo=0.0, hi=1.0, cli="--quality-floor")

@@ -90,7 +90,7 @@ def test_random_crowded_junction_meshes_with_the_softening_fallback():
     element, and the softening fallback straightens the wall of 25 blocks (measured min SJ 0.057,
     10 s); one of them, in a cube, folded with its wall straight until the interior edges bent
     towards a neighbour's wall went straight too."""
-    res = mesh_skeleton(crowded_star(random_directions(7, 0)), order=2, elements=1)
+    res = mesh_skeleton(crowded_star(random_directions(7, 0)), order=2, elements=1, fallback="if-needed")
     q = element_quality(res.mesh)
     assert q.n_invalid == 0
     assert q.scaled_jacobian.min() > 0.05                       # the fallback's quality floor

@@ -117,10 +117,11 @@ def test_cluster_of_seven_branches_is_merged_then_split():
 @pytest.mark.slow
 def test_cluster_of_seven_branches_meshes_certified_valid():
     """Order 2, one element per block: every element certified valid with the softening fallback
-    (measured min SJ 0.050, 53 of 277 blocks softened, 7.7 s)."""
+    (fallback="if-needed"; measured min SJ 0.050, 53 of 277 blocks softened, 7.7 s; by default
+    refused, naming the block)."""
     from tubemesh.pipeline import mesh_skeleton
     from tubemesh.quality import element_quality
-    res = mesh_skeleton(close_children(n_children=3).validate(), order=2, elements=1)
+    res = mesh_skeleton(close_children(n_children=3).validate(), order=2, elements=1, fallback="if-needed")
     q = element_quality(res.mesh)
     assert q.n_elements == res.blocks.n_blocks and q.n_invalid == 0
     assert q.scaled_jacobian.min() > 0.04
@@ -150,15 +151,15 @@ def test_pair_is_glued_not_merged():
 
 @pytest.mark.slow
 def test_merged_cluster_meshes_end_to_end():
-    """Order 2, one element per block: valid with the mesher's default validity fallback
-    (measured min SJ 0.060; 43 blocks softened, as the glued three-junction trunk needs 26).
+    """Order 2, one element per block: valid with the softening fallback (fallback="if-needed";
+    measured min SJ 0.060; 43 blocks softened, as the glued three-junction trunk needs 26).
     Without the fallback 13 of 202 curved elements fold (the glued trunk: 6 of 212)."""
     from tubemesh.mesher import mesh_blocks
     from tubemesh.quality import element_quality
     sk = close_children().validate()
     surf = convolution_surface(sk)
     bs = block_structure(sk, surf)
-    mesh = mesh_blocks(bs, surf, order=2, elements=1)
+    mesh = mesh_blocks(bs, surf, order=2, elements=1, fallback="if-needed")
     q = element_quality(mesh)
     assert q.n_elements == bs.n_blocks == 202
     assert q.n_invalid == 0

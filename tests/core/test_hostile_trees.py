@@ -86,10 +86,16 @@ def test_trees_that_gave_folded_meshes_with_exit_0(tier, seed):
     1): mild 34 by a block twisted between two sections across a 98 deg kink (its ring frame was
     transported by projection, which turns wrongly through large bends), moderate 1 by interior
     edges bent into a fold the softened wall could not undo. Now certified valid (min SJ 0.57,
-    no fallback; 0.052 through the fallback, its stuck blocks' interior edges straightened)."""
+    no fallback; moderate 1 by default refused naming the block, 0.052 through the fallback
+    "if-needed", its stuck blocks' interior edges straightened)."""
+    from tubemesh.mesher import ValidityError
     from tubemesh.pipeline import mesh_skeleton
     from tubemesh.quality import element_quality
-    result = mesh_skeleton(hostile_tree(seed, tier), order=2, elements=1)
+    if tier == "moderate":
+        with pytest.raises(ValidityError, match=r"block \d+ \(skeleton point \d+\)"):
+            mesh_skeleton(hostile_tree(seed, tier), order=2, elements=1)
+    result = mesh_skeleton(hostile_tree(seed, tier), order=2, elements=1,
+                           fallback="if-needed" if tier == "moderate" else "never")
     q = element_quality(result.mesh)
     assert q.n_certified_invalid == 0 and q.n_uncertain == 0
     assert q.scaled_jacobian.min() > (0.5 if tier == "mild" else 0.02)

@@ -291,9 +291,10 @@ def test_the_coarse_start_gives_valid_junctions_with_the_wall_on_the_surface(nam
 
 @pytest.mark.slow
 def test_a_junction_the_optimisation_cannot_fix_is_refused_naming_the_block(y60, monkeypatch):
-    """If the optimisation leaves an element not certified valid, mesh_blocks(fallback="never")
-    raises ValidityError naming the block and its skeleton point; the default falls back to
-    softening, and says so (never a silently invalid or silently softened mesh)."""
+    """If the optimisation leaves an element not certified valid, mesh_blocks (by default,
+    fallback="never") raises ValidityError naming the block and its skeleton point;
+    fallback="if-needed" falls back to softening, and says so (never a silently invalid or
+    silently softened mesh)."""
     _, surf, bs = y60
     import tubemesh.mesher.optimise as mod
 
@@ -301,10 +302,10 @@ def test_a_junction_the_optimisation_cannot_fix_is_refused_naming_the_block(y60,
         return np.array(points, float), mod.OptimisationReport(patch_elements=len(elements))
     monkeypatch.setattr(mod, "optimise_nodes", no_move)
     with pytest.raises(ValidityError, match=r"block \d+ \(skeleton point \d+\)"):
-        mesh_blocks(bs, surf, order=3, elements=2, fallback="never")
-    # if-needed (default): the softening fallback's mesh instead, valid, and the report says why
+        mesh_blocks(bs, surf, order=3, elements=2)
+    # if-needed: the softening fallback's mesh instead, valid, and the report says why
     rep = {}
-    mesh = mesh_blocks(bs, surf, order=3, elements=2, report=rep)
+    mesh = mesh_blocks(bs, surf, order=3, elements=2, report=rep, fallback="if-needed")
     assert "not certified valid" in rep["optimisation_failed"] and rep["fallback_blocks"] > 0
     assert element_quality(mesh).n_invalid == 0
 
@@ -361,8 +362,8 @@ def test_a_failed_start_tries_the_next_coarse_then_bent_then_straight(y60, monke
     fill with bent interior edges (core_turn), the paper's straight ones. A start that fails
     gives the next one exactly the mesh it would have had first (the bent start: the mesh
     without the coarse starts; the straight one: core_turn 0's), so no start adds a softened
-    case; when all fail, the fallback softens the bent mesh as fallback="always" does, and
-    fallback="never" raises. A coarse start certified below RETRY_BELOW tries the next coarse
+    case; when all fail, fallback="if-needed" softens the bent mesh as fallback="always" does, and
+    the default ("never") raises. A coarse start certified below RETRY_BELOW tries the next coarse
     one and keeps the best."""
     _, surf, bs = y60
     import tubemesh.mesher.core as core
@@ -404,11 +405,11 @@ def test_a_failed_start_tries_the_next_coarse_then_bent_then_straight(y60, monke
     straight, rep = mesh_failing(4)
     assert rep["optimise_start"] == "straight" and rep["optimise_restarts"] == 4
     np.testing.assert_array_equal(straight.points, without_coarse(core_turn=0.0).points)
-    softened, rep = mesh_failing(5)
+    softened, rep = mesh_failing(5, fallback="if-needed")
     assert rep["optimisation_failed"] == "start 5"
     np.testing.assert_array_equal(softened.points, mesh_blocks(bs, surf, order=3, elements=2, fallback="always").points)
     with pytest.raises(ValidityError):
-        mesh_failing(5, fallback="never")
+        mesh_failing(5)                                 # the default, fallback="never"
     # every certified mesh "poor": all three coarse starts run, the best is kept, the fill's are not tried
     monkeypatch.setattr(core, "RETRY_BELOW", 2.0)
     best, rep = mesh_failing(0)

@@ -151,7 +151,7 @@ def report_warnings(fallback, q, crossings, progress):
         Progress.warning(f"the node optimisation could not certify every element "
                          f"({fallback['optimisation_failed'].splitlines()[0]}); this mesh uses the softening "
                          f"fallback instead ({fallback.get('fallback_blocks', 0)} blocks, wall nodes off the surface by up "
-                         f"to {fallback.get('max_wall_offset', 0):.3g}); --fallback never refuses instead")
+                         f"to {fallback.get('max_wall_offset', 0):.3g}); without --fallback if-needed it is refused")
     elif fallback.get("fallback_blocks"):
         progress.message(fallback_message(fallback))
     if q.n_invalid:
@@ -208,7 +208,7 @@ def fallback_message(report: dict) -> str:
     return (f"note: {report['fallback_blocks']} blocks keep only part of their wall curvature to stay valid; "
             f"{report.get('moved_wall_nodes', 0)} of {report.get('wall_nodes', 0)} wall nodes are off the surface "
             f"by up to {report.get('max_wall_offset', 0):.3g} (use --quality-floor 0 for the least, "
-            "or --fallback if-needed: the node optimisation keeps the wall on the surface)")
+            "or the default --fallback never: the node optimisation keeps the wall on the surface)")
 
 
 def mesh_writers(mesh, out) -> list:

@@ -2,7 +2,7 @@
 
 Entry point: :func:`mesh_blocks` (BlockStructure + ImplicitSurface -> HexMesh).
 """
-from .core import MeshingError, mesh_blocks, project_in_plane
+from .core import MeshingError, ValidityError, mesh_blocks, project_in_plane
 from .grading import edge_parameters, first_layer, scaling
 
-__all__ = ["mesh_blocks", "MeshingError", "project_in_plane", "edge_parameters", "first_layer", "scaling"]
+__all__ = ["mesh_blocks", "MeshingError", "ValidityError", "project_in_plane", "edge_parameters", "first_layer", "scaling"]

@@ -37,8 +37,10 @@ Stages (paper Sec. 3.2-3.4), all vectorised over edges / faces / blocks:
              Jacobian, each kept only if the minimum rises (rounds.py). The typical case is a thin branch
              whose first blocks after a junction port span the crease where it meets the trunk: the curved wall edge dips
              below the straight one, beyond the opposite block face.
-             Optional instead (fallback="always"; "if-needed", the default, when the optimisation fails): the failing block's most strongly bending wall
-             edges (and its wall faces) keep only a share of their curvature, straight + share
+             Optional instead (fallback="always", or "if-needed" when the optimisation
+             fails; by default, "never", that is a ValidityError naming the block): the failing
+             block's most strongly bending wall edges (and its wall faces) keep only a share of
+             their curvature, straight + share
              (curved - straight), lowered in steps of 0.1 and refilled by the same transfinite
              maps until every element is valid; those wall nodes leave the surface (report:
              max_wall_offset, moved_wall_nodes).
@@ -99,13 +101,14 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
     guide: None, or the ImplicitSurface the blocks were built on when `surface` is another (the
         patient's lumen): the wall vertices and edges are placed on the guide, then moved onto
         `surface` from there (MeshBuild.wall_geometry).
-    fallback: "if-needed" (default), "always" (True) or "never" (False). The softening fallback:
+    fallback: "never" (default, False), "if-needed" or "always" (True). The softening fallback:
         where curved elements are not certified valid or their scaled Jacobian is below
         quality_floor, the block keeps only a share (FALLBACK_SHARES) of its wall's curvature,
         the largest that works, so its wall nodes leave the surface there. "always": instead of
         optimising; "if-needed": only when the optimisation cannot certify every element (the
         whole mesh is then built the softening way; report["optimisation_failed"] says why);
-        "never": ValidityError instead. optimise=False (with "if-needed" or "never"): the plain
+        "never": ValidityError naming the block instead, so a mesh has its whole wall on the
+        surface. optimise=False (with "if-needed" or "never"): the plain
         curved mesh (may be invalid at junctions).
     quality_floor: scaled Jacobian below which a block's curvature is reduced (default
         QUALITY_FLOOR = 0.05; 0: validity only;

@@ -85,7 +85,8 @@ def optimise_rounds(points, cells, p, qf, qi, surface, tol, lobatto, below, bs, 
         seeds = ~ok
     if not ok.all():
         raise not_valid(ok, sj, bs, block_id, f"after {len(PATCH_LAYERS)} optimisation rounds",
-                        "The softening fallback meshes it with its wall off the surface there; more "
+                        "The softening fallback (--fallback if-needed; mesh_blocks' fallback) meshes it "
+                        "with its wall off the surface there; more "
                         "elements per block help only where the wall bends within an element (a block "
                         "whose wall edge spans much of its vessel's circumference, as at an oblique "
                         "junction port, stays folded).")
