@@ -203,3 +203,19 @@ def test_mesh_reports_how_far_the_wall_strays_and_warns_when_far(tmp_path, monke
     assert json.loads(out)["wall_deviation"]["faces_over_tenth_radius"] > 0
     line = [ln for ln in err.splitlines() if "leaves the surface" in ln]
     assert len(line) == 1 and "(30% of the radius 1)" in line[0] and "skeleton point" in line[0]
+
+
+@pytest.mark.parametrize("user_env, expected", [({}, "1 1 1"), ({"OMP_NUM_THREADS": "3"}, "- 3 -")])
+def test_the_command_line_pins_blas_to_one_thread_before_numpy_loads(user_env, expected):
+    """`import tubemesh` loads no numpy, so tubemesh.cli sets one BLAS thread before numpy loads
+    its BLAS (reproducible meshes: the optimiser's path depends on threaded rounding); a thread
+    count the user set is left alone."""
+    import os
+    env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS",
+                                                            "MKL_NUM_THREADS")}
+    code = ("import os, sys, tubemesh; assert 'numpy' not in sys.modules, 'numpy loaded'; "
+            "import tubemesh.cli; assert 'numpy' in sys.modules; print(*(os.environ.get(v, '-') for v in "
+            "('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS')))")
+    out = subprocess.run([sys.executable, "-c", code], env={**env, **user_env}, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == expected.split()

@@ -5,12 +5,22 @@ with --json, and exits with code 2 and a one-line reason on bad input.
 """
 from __future__ import annotations
 
-import argparse
-import importlib
-import importlib.util
-import json
-import sys
-import time
+import os
+
+#: BLAS threads of the command line: one, set before numpy loads its BLAS, unless the user set
+#: any of these. The node optimiser's path depends on the rounding of threaded matrix products
+#: (SynthAorta 13 at n = 2, p = 2: min SJ 0.419 with one thread, 0.521 with two), so one thread
+#: gives every machine the meshes benchmarks/README.md reports, and is faster on these small products
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+if not any(v in os.environ for v in BLAS_THREAD_VARIABLES):
+    os.environ.update(dict.fromkeys(BLAS_THREAD_VARIABLES, "1"))
+
+import argparse  # noqa: E402  (after the BLAS threads are pinned)
+import importlib  # noqa: E402
+import importlib.util  # noqa: E402
+import json  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
 
 COMMANDS = ("demo", "skeleton", "surface", "blocks", "mesh", "batch", "quality")
 
