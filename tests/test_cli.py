@@ -151,10 +151,13 @@ def test_mesh_curved_placement_flag(tmp_path):
 
 @pytest.mark.slow
 def test_mesh_refuses_naming_the_block_unless_fallback_if_needed(tmp_path, monkeypatch, capsys):
-    """When the node optimisation cannot certify every element: by default (--fallback never)
+    """When the node optimisation cannot certify every element (here: it moves nothing), the
+    blocks are rebuilt adapted where it failed (Y60: then certified with the whole wall on the
+    surface, `block_retries` in --json); without rebuilds left, by default (--fallback never)
     exit 1, naming the block and skeleton point and how to get a softened mesh, nothing
     written; --fallback if-needed writes the softened mesh, warns, and says why in --json."""
     import tubemesh.mesher.optimise as mod
+    import tubemesh.pipeline as pipeline
     from tests.core.blockcases import CASES
     from tubemesh.cli import main
     from tubemesh.skeleton import write_csv
@@ -165,6 +168,12 @@ def test_mesh_refuses_naming_the_block_unless_fallback_if_needed(tmp_path, monke
     write_csv(CASES["Y60"](), tmp_path / "y.csv")
     out = tmp_path / "m.vtu"
     args = ["mesh", str(tmp_path / "y.csv"), "-o", str(out), "--order", "3", "--elements", "2", "--json", "-q"]
+    assert main(args) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["optimisation"]["block_retries"] >= 1 and s["optimisation"]["block_adaptations"]
+    assert s["invalid_elements"] == 0 and s["fallback"]["fallback_blocks"] == 0
+    out.unlink()
+    monkeypatch.setattr(pipeline, "BLOCK_RETRIES", 0)
     assert main(args) == 1
     cap = capsys.readouterr()
     assert not out.exists()

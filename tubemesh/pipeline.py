@@ -15,6 +15,10 @@ from .skeleton import Skeleton
 DEFAULT_ISO = SurfaceOptions.iso
 #: mesh_skeleton's refusal of a skeleton that gives no blocks
 EMPTY_BLOCKS = "the block structure is empty"
+#: rebuilds of the blocks, adapted where the node optimisation could not certify the curved mesh
+#: (mesh_skeleton): moderate random trees 1 / 2 / 3 (tests/core/hostile_trees.py) mesh with the
+#: wall on the surface after 1-3 (benchmarks/README.md, hostile trees)
+BLOCK_RETRIES = 4
 
 
 def convolution_surface(skeleton: Skeleton, iso: float = DEFAULT_ISO,
@@ -193,12 +197,19 @@ def mesh_skeleton(skeleton: Skeleton, order: int = MeshOptions.order, elements=M
     convolution surface, which still shapes the blocks, and the skeleton's ends are put in its
     cap planes first (tubemesh.extraction.caps.ends_in_cap_planes; point ids keep their
     meaning). An empty block structure raises BlockStructureError.
+    Where the node optimisation cannot certify the curved elements of some blocks with the wall
+    on the surface (ValidityError, the default fallback "never"), the blocks are built again
+    adapted there (blocks.adapt.after_mesh_refusal: that block's section dropped, its port
+    turned or made plain, its cube shrunk) and meshed again, up to BLOCK_RETRIES times;
+    report["block_retries"] counts them, report["block_adaptations"] lists the final blocks'
+    adaptations; the last ValidityError propagates.
     """
     from contextlib import nullcontext
 
     from .blocks import BlockStructureError
+    from .blocks.adapt import after_mesh_refusal
     from .frame import WorldSurface
-    from .mesher import mesh_blocks
+    from .mesher import ValidityError, mesh_blocks
     seconds, report = {}, ({} if report is None else report)
     stage = stage or (lambda name: nullcontext())
     skeleton.validate()
@@ -207,19 +218,38 @@ def mesh_skeleton(skeleton: Skeleton, order: int = MeshOptions.order, elements=M
         # stops short of them; an extracted skeleton is there already and stays as it is)
         from .extraction.caps import ends_in_cap_planes
         skeleton = ends_in_cap_planes(skeleton, *lumen)[0].validate()
-    frame, surface, blocks = local_surface_and_blocks(skeleton, iso, seconds, stage=stage, **(block_options or {}))
-    if blocks.n_blocks == 0:
-        raise BlockStructureError(EMPTY_BLOCKS)
-    wall = surface
-    if lumen is not None:
-        with stage("lumen"):
-            wall = lumen_surface(frame, frame.skeleton(skeleton), *lumen)
-    t = time.perf_counter()
-    with stage("mesh"):
-        mesh = mesh_blocks(blocks, wall, order=order, elements=elements, grading=grading,
-                           grading_kind=grading_kind, geometry_order=geometry_order, progress=progress,
-                           report=report, guide=None if wall is surface else surface, **mesh_options)
-    seconds["mesh"] = time.perf_counter() - t
+    block_options = dict(block_options or {})
+    lumen_wall, retries = None, 0
+    while True:
+        built = {}
+        frame, surface, blocks = local_surface_and_blocks(skeleton, iso, built, stage=stage, **block_options)
+        for k, v in built.items():
+            seconds[k] = seconds.get(k, 0.0) + v
+        if blocks.n_blocks == 0:
+            raise BlockStructureError(EMPTY_BLOCKS)
+        if lumen is not None and lumen_wall is None:
+            with stage("lumen"):
+                lumen_wall = lumen_surface(frame, frame.skeleton(skeleton), *lumen)
+        wall = surface if lumen is None else lumen_wall
+        t = time.perf_counter()
+        try:
+            with stage("mesh"):
+                mesh = mesh_blocks(blocks, wall, order=order, elements=elements, grading=grading,
+                                   grading_kind=grading_kind, geometry_order=geometry_order, progress=progress,
+                                   report=report, guide=None if lumen is None else surface, **mesh_options)
+            break
+        except ValidityError as exc:
+            adapt = None if retries == BLOCK_RETRIES else after_mesh_refusal(
+                blocks, exc.blocks, block_options.get("nested_ports", False), block_options.get("cohort") is not None)
+            if adapt is None:
+                if retries:
+                    exc.args = (f"{exc.args[0]} (the blocks were rebuilt {retries} times, adapted where "
+                                "the mesh failed: " + "; ".join(blocks.info.get("adaptations", [])) + ")",)
+                raise
+            block_options["adaptations"], retries = adapt, retries + 1
+        finally:
+            seconds["mesh"] = seconds.get("mesh", 0.0) + time.perf_counter() - t
+    report.update(block_retries=retries, block_adaptations=list(blocks.info.get("adaptations", [])))
     frame.report_to_world(report)
     world = WorldSurface(surface, frame)
     return MeshResult(frame.mesh_to_world(mesh), frame.mesh_to_world(blocks), world, seconds, report,

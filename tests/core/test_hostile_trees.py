@@ -81,17 +81,20 @@ def test_a_block_that_folds_between_positive_corners_is_bad():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("tier,seed", [("mild", 34), ("moderate", 1)])
-def test_trees_that_gave_folded_meshes_with_exit_0(tier, seed):
+def test_trees_that_gave_folded_meshes_with_exit_0(tier, seed, monkeypatch):
     """Two trees whose default p2 n1 meshes had certified-invalid elements and no error (3 and
     1): mild 34 by a block twisted between two sections across a 98 deg kink (its ring frame was
     transported by projection, which turns wrongly through large bends), moderate 1 by interior
     edges bent into a fold the softened wall could not undo. Now certified valid (min SJ 0.57,
-    no fallback; moderate 1 by default refused naming the block, 0.052 through the fallback
-    "if-needed", its stuck blocks' interior edges straightened)."""
+    no fallback; moderate 1 by default refused naming the block, also after the 4 rebuilds of
+    the blocks (measured; here without them, for time), 0.052 through the fallback "if-needed",
+    its stuck blocks' interior edges straightened)."""
+    import tubemesh.pipeline as pipeline
     from tubemesh.mesher import ValidityError
     from tubemesh.pipeline import mesh_skeleton
     from tubemesh.quality import element_quality
     if tier == "moderate":
+        monkeypatch.setattr(pipeline, "BLOCK_RETRIES", 0)
         with pytest.raises(ValidityError, match=r"block \d+ \(skeleton point \d+\)"):
             mesh_skeleton(hostile_tree(seed, tier), order=2, elements=1)
     result = mesh_skeleton(hostile_tree(seed, tier), order=2, elements=1,
@@ -99,3 +102,40 @@ def test_trees_that_gave_folded_meshes_with_exit_0(tier, seed):
     q = element_quality(result.mesh)
     assert q.n_certified_invalid == 0 and q.n_uncertain == 0
     assert q.scaled_jacobian.min() > (0.5 if tier == "mild" else 0.02)
+
+
+def test_a_mesh_refusal_adapts_the_blocks_where_it_failed():
+    """blocks.adapt.after_mesh_refusal: the blocks the mesher could not certify get the remedies
+    of a folding block (here the first branch blocks after a port: that section dropped), from
+    the adaptations the structure was built with; the rebuild starts from them."""
+    from tests.core.blockcases import CASES
+    from tubemesh.blocks.adapt import after_mesh_refusal
+    from tubemesh.pipeline import convolution_surface
+    sk = CASES["Y60"]()
+    surf = convolution_surface(sk)
+    bs = block_structure(sk, surf)
+    assert bs.info["adaptations"] == [] and bs.info["adaptation_state"].log == ()
+    prov = bs.info["provenance"]
+    after_port = np.flatnonzero((prov[:, 0] == 1) & (prov[:, 1] >= 0))
+    ad = after_mesh_refusal(bs, after_port[:1])
+    assert ad is not None and len(ad.log) == 1 and ad.log[0].startswith("section at") and len(ad.skip) == 1
+    again = block_structure(sk, surf, adaptations=ad)
+    assert again.info["adaptations"][:1] == list(ad.log)
+    assert next(iter(ad.skip)) not in again.info["provenance"][:, 3:].ravel()   # no section there
+    bs.info.pop("adaptation_state")
+    assert after_mesh_refusal(bs, after_port[:1]) is None
+
+
+@pytest.mark.slow
+def test_a_tree_the_optimiser_could_not_certify_meshes_after_adapted_blocks():
+    """Moderate tree 2: the first blocks' curved elements at junction 17 stay folded after the
+    node optimisation (refused with the default fallback "never"); mesh_skeleton rebuilds the
+    blocks adapted there and meshes it with the whole wall on the surface (measured: one
+    rebuild, min SJ 0.512, 24 s)."""
+    from tubemesh.pipeline import mesh_skeleton
+    from tubemesh.quality import element_quality
+    result = mesh_skeleton(hostile_tree(2, "moderate"), order=2, elements=1)
+    q = element_quality(result.mesh)
+    assert q.n_certified_invalid == 0 and q.n_uncertain == 0 and q.scaled_jacobian.min() > 0.4
+    assert result.report["block_retries"] >= 1 and result.report["fallback_blocks"] == 0
+    assert any("dropped" in a or "cube" in a for a in result.report["block_adaptations"])

@@ -139,6 +139,20 @@ def next_adaptations(ad: Adaptations, provenance: np.ndarray, bad: np.ndarray, d
     return new if changed else None
 
 
+def after_mesh_refusal(bs, blocks, has_nested: bool = False, fixed: bool = False) -> Adaptations | None:
+    """The adaptations of a rebuild after the mesher could not certify the curved elements of
+    `blocks` ((k,) ids into bs) with the wall on the surface: the same remedies as for a block
+    that folds (next_adaptations: that block's section dropped, its port turned or made plain,
+    its cube shrunk, another small-angle threshold), from the adaptations bs was built with.
+    None when there is nothing left to change, or bs does not say how it was built (several
+    skeleton parts merged). fixed: a cohort's topology (next_adaptations)."""
+    info = bs.info
+    if "adaptation_state" not in info or "provenance" not in info:
+        return None
+    return next_adaptations(info["adaptation_state"], info["provenance"], np.asarray(blocks, np.int64),
+                            info["builder_degree"], {}, has_nested, info["builder_origin"], fixed)
+
+
 def refusal_message(bs, bad: np.ndarray, ad: Adaptations) -> str:
     """One line for a structure whose blocks still fold after the adaptations: where (the user's
     skeleton point of the worst block, and whether it is a junction), how badly, what was tried,

@@ -119,14 +119,17 @@ def build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = 
     plain, cubes shrunk, other small-angle thresholds), up to MAX_ATTEMPTS times; so is a valid
     structure whose corner scaled Jacobian is below ADAPT_BELOW somewhere (the best one is
     kept, also when a later attempt cannot be built at all: another small-angle threshold may
-    give a cube glued on neighbouring faces). info["adaptations"] lists what changed.
+    give a cube glued on neighbouring faces). info["adaptations"] lists what changed,
+    info["adaptation_state"] is the Adaptations of the structure returned. options may hold
+    adaptations: the Adaptations to start from (blocks.adapt.after_mesh_refusal).
     With validate=False the first construction is returned as it is.
     """
+    start = options.pop("adaptations", None) or Adaptations()
     if not options.get("validate", True):
         return _build_block_structure(skeleton, surface, **options)
     options = {**options, "validate": False}
     fixed = options.get("cohort") is not None      # a cohort's topology: no section dropped
-    ad, skips, best, bs = Adaptations(), {}, None, None
+    ad, skips, best, bs = start, {}, None, None
     memo = {}    # attempts whose builder skeleton and adaptations repeat an earlier one's
     for _ in range(MAX_ATTEMPTS):
         try:
@@ -160,6 +163,7 @@ def build_block_structure(skeleton: Skeleton, surface: ImplicitSurface | None = 
     elif bs is None:
         raise miss
     bs.info["adaptations"] = list(ad.log)
+    bs.info["adaptation_state"] = ad          # where blocks.adapt.after_mesh_refusal goes on from
     if len(bad):
         raise BlockStructureError(refusal_message(bs, bad, ad))
     return bs.validate()

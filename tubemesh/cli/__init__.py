@@ -9,8 +9,9 @@ import os
 
 #: BLAS threads of the command line: one, set before numpy loads its BLAS, unless the user set
 #: any of these. The node optimiser's path depends on the rounding of threaded matrix products
-#: (SynthAorta 13 at n = 2, p = 2: min SJ 0.419 with one thread, 0.521 with two), so one thread
-#: gives every machine the meshes benchmarks/README.md reports, and is faster on these small products
+#: (SynthAorta 13 at n = 2, p = 2: other node positions with one thread than with two; min SJ
+#: 0.419 against 0.521 in the tenth session's code), so one thread gives every machine the
+#: meshes benchmarks/README.md reports (all measured so), and is faster on these small products
 BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 if not any(v in os.environ for v in BLAS_THREAD_VARIABLES):
     os.environ.update(dict.fromkeys(BLAS_THREAD_VARIABLES, "1"))

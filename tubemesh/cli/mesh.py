@@ -191,17 +191,18 @@ def optimisation_summary(report: dict) -> dict:
     moved, largest move, iterations, the start that certified every element (coarse / bent /
     straight: tubemesh.mesher.core), how many starts were tried before it (restarts), the coarse
     level's own optimisation when a coarse start won (coarse), worst
-    element, and why it failed if the fallback took over (JSON-friendly)."""
+    element, why it failed if the fallback took over, and how often the blocks were rebuilt
+    adapted where it failed (block_retries, block_adaptations: pipeline.mesh_skeleton) (JSON-friendly)."""
     keys = ("optimise_rounds", "optimised_elements", "optimise_moved_nodes", "optimise_max_move",
             "optimise_iterations", "optimise_start", "optimise_restarts", "optimise_coarse", "worst_element",
-            "optimisation_failed")
+            "optimisation_failed", "block_retries", "block_adaptations")
     return {k.removeprefix("optimise_"): report[k] for k in keys if k in report}
 
 
 def fallback_summary(report: dict) -> dict:
     """The validity fallback's part of the mesher report without per-block arrays (JSON-friendly)."""
     return {k: v for k, v in report.items()
-            if not hasattr(v, "__len__") and not k.startswith("optimise") and k != "worst_element"}
+            if not hasattr(v, "__len__") and not k.startswith(("optimise", "block_")) and k != "worst_element"}
 
 
 def fallback_message(report: dict) -> str:

@@ -24,5 +24,7 @@ def not_valid(ok, sj, bs, block_id, after: str, advice: str) -> ValidityError:
     Jacobians, block_id (nc,) their blocks): how many, after what, the worst one's block and
     skeleton point, and what to try."""
     e = int(np.flatnonzero(~ok)[np.argmin(sj[~ok])])
-    return ValidityError(f"{int((~ok).sum())} element(s) stay not certified valid {after}; the worst (element {e}, "
-                         f"scaled Jacobian {sj[e]:.3g}) is in {block_name(bs, block_id[e])}. {advice}")
+    err = ValidityError(f"{int((~ok).sum())} element(s) stay not certified valid {after}; the worst (element {e}, "
+                        f"scaled Jacobian {sj[e]:.3g}) is in {block_name(bs, block_id[e])}. {advice}")
+    err.blocks = np.unique(np.asarray(block_id)[~ok])      # (k,) int: the blocks of those elements
+    return err
