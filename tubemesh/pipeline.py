@@ -16,8 +16,8 @@ DEFAULT_ISO = SurfaceOptions.iso
 #: mesh_skeleton's refusal of a skeleton that gives no blocks
 EMPTY_BLOCKS = "the block structure is empty"
 #: rebuilds of the blocks, adapted where the node optimisation could not certify the curved mesh
-#: (mesh_skeleton): moderate random trees 1 / 2 / 3 (tests/core/hostile_trees.py) mesh with the
-#: wall on the surface after 1-3 (benchmarks/README.md, hostile trees)
+#: (mesh_skeleton): 12 of the 54 random trees it refused mesh with the wall on the surface after
+#: 1-4 of them (tests/core/hostile_trees.py; benchmarks/README.md, hostile trees)
 BLOCK_RETRIES = 4
 
 
@@ -239,8 +239,9 @@ def mesh_skeleton(skeleton: Skeleton, order: int = MeshOptions.order, elements=M
                                    report=report, guide=None if lumen is None else surface, **mesh_options)
             break
         except ValidityError as exc:
-            adapt = None if retries == BLOCK_RETRIES else after_mesh_refusal(
-                blocks, exc.blocks, block_options.get("nested_ports", False), block_options.get("cohort") is not None)
+            failed = getattr(exc, "blocks", None)        # the blocks of the elements not certified
+            adapt = None if retries == BLOCK_RETRIES or failed is None else after_mesh_refusal(
+                blocks, failed, block_options.get("nested_ports", False), block_options.get("cohort") is not None)
             if adapt is None:
                 if retries:
                     exc.args = (f"{exc.args[0]} (the blocks were rebuilt {retries} times, adapted where "
