@@ -16,9 +16,10 @@ DEFAULT_ISO = SurfaceOptions.iso
 #: mesh_skeleton's refusal of a skeleton that gives no blocks
 EMPTY_BLOCKS = "the block structure is empty"
 #: rebuilds of the blocks, adapted where the node optimisation could not certify the curved mesh
-#: (mesh_skeleton): 12 of the 54 random trees it refused mesh with the wall on the surface after
-#: 1-4 of them (tests/core/hostile_trees.py; benchmarks/README.md, hostile trees)
-BLOCK_RETRIES = 4
+#: (mesh_skeleton): with 4, 12 of the 54 random trees it refused mesh with the wall on the surface
+#: (tests/core/hostile_trees.py; benchmarks/README.md, hostile trees); with 10, 6 of the 8 moderate
+#: trees still refused then mesh too, after 5-9 (a refusal costs up to 11 builds and meshes)
+BLOCK_RETRIES = 10
 
 
 def convolution_surface(skeleton: Skeleton, iso: float = DEFAULT_ISO,
