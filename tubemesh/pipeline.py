@@ -203,14 +203,15 @@ def mesh_skeleton(skeleton: Skeleton, order: int = MeshOptions.order, elements=M
     adapted there (blocks.adapt.after_mesh_refusal: that block's section dropped, its port
     turned or made plain, its cube shrunk) and meshed again, up to BLOCK_RETRIES times;
     report["block_retries"] counts them, report["block_adaptations"] lists the final blocks'
-    adaptations; the last ValidityError propagates.
+    adaptations; the last ValidityError propagates (also when a rebuild cannot be built or meshed
+    for another reason).
     """
     from contextlib import nullcontext
 
     from .blocks import BlockStructureError
     from .blocks.adapt import after_mesh_refusal
     from .frame import WorldSurface
-    from .mesher import ValidityError, mesh_blocks
+    from .mesher import MeshingError, ValidityError, mesh_blocks
     seconds, report = {}, ({} if report is None else report)
     stage = stage or (lambda name: nullcontext())
     skeleton.validate()
@@ -220,10 +221,15 @@ def mesh_skeleton(skeleton: Skeleton, order: int = MeshOptions.order, elements=M
         from .extraction.caps import ends_in_cap_planes
         skeleton = ends_in_cap_planes(skeleton, *lumen)[0].validate()
     block_options = dict(block_options or {})
-    lumen_wall, retries = None, 0
+    lumen_wall, retries, refusal = None, 0, None
     while True:
         built = {}
-        frame, surface, blocks = local_surface_and_blocks(skeleton, iso, built, stage=stage, **block_options)
+        try:
+            frame, surface, blocks = local_surface_and_blocks(skeleton, iso, built, stage=stage, **block_options)
+        except BlockStructureError:
+            if refusal is None:
+                raise
+            raise refusal from None     # a rebuild that cannot be built: the mesher's refusal stands
         for k, v in built.items():
             seconds[k] = seconds.get(k, 0.0) + v
         if blocks.n_blocks == 0:
@@ -243,12 +249,16 @@ def mesh_skeleton(skeleton: Skeleton, order: int = MeshOptions.order, elements=M
             failed = getattr(exc, "blocks", None)        # the blocks of the elements not certified
             adapt = None if retries == BLOCK_RETRIES or failed is None else after_mesh_refusal(
                 blocks, failed, block_options.get("nested_ports", False), block_options.get("cohort") is not None)
+            if retries:
+                exc.args = (f"{exc.args[0]} (the blocks were rebuilt {retries} times, adapted where "
+                            "the mesh failed: " + "; ".join(blocks.info.get("adaptations", [])) + ")",)
             if adapt is None:
-                if retries:
-                    exc.args = (f"{exc.args[0]} (the blocks were rebuilt {retries} times, adapted where "
-                                "the mesh failed: " + "; ".join(blocks.info.get("adaptations", [])) + ")",)
                 raise
-            block_options["adaptations"], retries = adapt, retries + 1
+            block_options["adaptations"], retries, refusal = adapt, retries + 1, exc
+        except MeshingError:
+            if refusal is None:
+                raise
+            raise refusal from None     # a rebuild whose wall cannot be placed: the same
         finally:
             seconds["mesh"] = seconds.get("mesh", 0.0) + time.perf_counter() - t
     report.update(block_retries=retries, block_adaptations=list(blocks.info.get("adaptations", [])))

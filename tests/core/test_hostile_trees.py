@@ -139,3 +139,29 @@ def test_a_tree_the_optimiser_could_not_certify_meshes_after_adapted_blocks():
     assert q.n_certified_invalid == 0 and q.n_uncertain == 0 and q.scaled_jacobian.min() > 0.4
     assert result.report["block_retries"] >= 1 and result.report["fallback_blocks"] == 0
     assert any("dropped" in a or "cube" in a for a in result.report["block_adaptations"])
+
+
+def test_a_rebuild_that_cannot_be_built_leaves_the_mesher_refusal(monkeypatch):
+    """When the blocks rebuilt after a mesh refusal cannot be built, mesh_skeleton raises the
+    mesher's ValidityError (the block and skeleton point of the elements it could not certify),
+    not the rebuild's error. Y60 with an optimiser that moves nothing: its fill is refused."""
+    import tubemesh.mesher.optimise as mod
+    import tubemesh.pipeline as pipeline
+    from tests.core.blockcases import CASES
+    from tubemesh.mesher import ValidityError
+
+    def no_move(points, cells, order, constraints, surface, elements, tol, **kw):
+        return np.array(points, float), mod.OptimisationReport(patch_elements=len(elements))
+    real = pipeline.local_surface_and_blocks
+    rebuilds = []
+
+    def rebuild_fails(*args, **kw):
+        if kw.get("adaptations") is not None:
+            rebuilds.append(kw["adaptations"])
+            raise BlockStructureError("rebuild at skeleton point 0 fails")
+        return real(*args, **kw)
+    monkeypatch.setattr(mod, "optimise_nodes", no_move)
+    monkeypatch.setattr(pipeline, "local_surface_and_blocks", rebuild_fails)
+    with pytest.raises(ValidityError, match=r"not certified valid .* block \d+ \(skeleton point \d+\)"):
+        pipeline.mesh_skeleton(CASES["Y60"](), order=3, elements=2)
+    assert len(rebuilds) == 1 and rebuilds[0].log          # the rebuild was tried, adapted
