@@ -532,14 +532,14 @@ class ConvolutionSurface(ImplicitSurface):
             step[ok] = (F[ok] / g2[ok])[:, None] * g[ok]
             length = np.linalg.norm(step, axis=1)
             if max_step is None:
-                # the default clamp, half the local radius, binds only beyond 0.5 r_floor
-                clamp = np.ones(len(active))
-                far = np.flatnonzero(length > 0.5 * r_floor)
-                if far.size:
-                    clamp[far] = np.minimum(1.0, 0.5 * local_radius(active[far]) / np.maximum(length[far], 1e-300))
-                step *= clamp[:, None]
+                # the default clamp, half the local radius, can bind only beyond 0.5 r_floor
+                limit = np.full(len(active), np.inf)
+                far = length > 0.5 * r_floor
+                if far.any():
+                    limit[far] = 0.5 * local_radius(active[far])
             else:
-                step *= np.minimum(1.0, max_step[active] / np.maximum(length, 1e-300))[:, None]
+                limit = max_step[active]
+            step *= np.minimum(1.0, limit / np.maximum(length, 1e-300))[:, None]
             xa = xa - step
             if not ok.all():  # no gradient (outside every support, or on an axis): restart
                 out = np.flatnonzero(~ok)  # from the skeleton radius around the closest segment

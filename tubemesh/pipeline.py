@@ -246,9 +246,8 @@ def mesh_skeleton(skeleton: Skeleton, order: int = MeshOptions.order, elements=M
                                    report=report, guide=None if lumen is None else surface, **mesh_options)
             break
         except ValidityError as exc:
-            failed = getattr(exc, "blocks", None)        # the blocks of the elements not certified
-            adapt = None if retries == BLOCK_RETRIES or failed is None else after_mesh_refusal(
-                blocks, failed, block_options.get("nested_ports", False), block_options.get("cohort") is not None)
+            adapt = None if retries == BLOCK_RETRIES or not exc.blocks.size else after_mesh_refusal(
+                blocks, exc.blocks, block_options.get("nested_ports", False), block_options.get("cohort") is not None)
             if retries:
                 exc.args = (f"{exc.args[0]} (the blocks were rebuilt {retries} times, adapted where "
                             "the mesh failed: " + "; ".join(blocks.info.get("adaptations", [])) + ")",)

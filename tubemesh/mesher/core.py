@@ -165,12 +165,13 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
         return memo["fill"]
 
     def fill_needs_optimising():
-        """needs_optimising of the fill: from its samples alone when one is below optimise_below
-        (the certified minimum is at most theirs; a fifth of the certificate's time, which a
-        coarse start then never needs), else from fill_checks()."""
-        if "fill" not in memo and (sampled_extremes(full_curvature, cells, p)[2] < optimise_below).any():
-            return True
-        return needs_optimising(fill_checks(), optimise_below)
+        """needs_optimising of the fill, computed once: from its samples alone when one is below
+        optimise_below (the certified minimum is at most theirs; a fifth of the certificate's
+        time, which a coarse start then never needs), else from fill_checks()."""
+        if "needs" not in memo:
+            memo["needs"] = bool((sampled_extremes(full_curvature, cells, p)[2] < optimise_below).any()) \
+                or needs_optimising(fill_checks(), optimise_below)
+        return memo["needs"]
     if optimise and mode != "always":
         coarse_starts, coarse_info = _coarse_starts(b, cells, qf, qi, optimise_below, float(core_turn),
                                                     fill_needs_optimising)

@@ -11,7 +11,12 @@ class MeshingError(MeshError):
 
 
 class ValidityError(MeshingError):
-    """The node optimisation could not make every element certified valid (names the block)."""
+    """The node optimisation could not make every element certified valid (names the block).
+    blocks: (k,) int, the blocks of the elements not certified valid (empty if not known)."""
+
+    def __init__(self, message, blocks=()):
+        super().__init__(message)
+        self.blocks = np.asarray(blocks, np.int64)
 
 
 def block_name(bs, b) -> str:
@@ -24,7 +29,6 @@ def not_valid(ok, sj, bs, block_id, after: str, advice: str) -> ValidityError:
     Jacobians, block_id (nc,) their blocks): how many, after what, the worst one's block and
     skeleton point, and what to try."""
     e = int(np.flatnonzero(~ok)[np.argmin(sj[~ok])])
-    err = ValidityError(f"{int((~ok).sum())} element(s) stay not certified valid {after}; the worst (element {e}, "
-                        f"scaled Jacobian {sj[e]:.3g}) is in {block_name(bs, block_id[e])}. {advice}")
-    err.blocks = np.unique(np.asarray(block_id)[~ok])      # (k,) int: the blocks of those elements
-    return err
+    return ValidityError(f"{int((~ok).sum())} element(s) stay not certified valid {after}; the worst (element {e}, "
+                         f"scaled Jacobian {sj[e]:.3g}) is in {block_name(bs, block_id[e])}. {advice}",
+                         np.unique(np.asarray(block_id)[~ok]))
