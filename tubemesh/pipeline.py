@@ -17,8 +17,8 @@ DEFAULT_ISO = SurfaceOptions.iso
 EMPTY_BLOCKS = "the block structure is empty"
 #: rebuilds of the blocks, adapted where the node optimisation could not certify the curved mesh
 #: (mesh_skeleton): with 4, 12 of the 54 random trees it refused mesh with the wall on the surface
-#: (tests/core/hostile_trees.py; benchmarks/README.md, hostile trees); with 10, 6 of the 8 moderate
-#: trees still refused then mesh too, after 5-9 (a refusal costs up to 11 builds and meshes)
+#: (tests/core/hostile_trees.py; benchmarks/README.md, hostile trees); with 10, 15 more, after 5-9:
+#: 131 of 160 (a refusal costs up to 11 builds and meshes)
 BLOCK_RETRIES = 10
 
 
