@@ -29,6 +29,16 @@ def laplacian_smooth(bs: BlockStructure, movable: np.ndarray, iterations: int) -
         V[idx] = (Am @ V) / deg[:, None]
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product over the last axis (..., 3): np.cross's own arithmetic (the same bits)
+    without its axis handling, which costs more than the products on these small arrays."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
+
+
 def corner_quality(V: np.ndarray, blocks: np.ndarray, gradient: bool = False):
     """Scaled Jacobian at every block corner, (nb, 8), and optionally d sj / d corner positions.
 
@@ -39,7 +49,7 @@ def corner_quality(V: np.ndarray, blocks: np.ndarray, gradient: bool = False):
     P = X[:, _C]                                        # (nb, 8, 4, 3)
     e = P[:, :, 1:] - P[:, :, :1]                       # (nb, 8, 3, 3)
     e1, e2, e3 = e[:, :, 0], e[:, :, 1], e[:, :, 2]
-    c23, c31, c12 = np.cross(e2, e3), np.cross(e3, e1), np.cross(e1, e2)
+    c23, c31, c12 = _cross(e2, e3), _cross(e3, e1), _cross(e1, e2)
     det = np.einsum("...i,...i->...", e1, c23)
     L = np.linalg.norm(e, axis=-1)                      # (nb, 8, 3)
     Lp = np.maximum(L.prod(-1), 1e-300)
@@ -94,6 +104,7 @@ def optimise_vertices(bs: BlockStructure, movable: np.ndarray, target: float = 0
     L0 = np.linalg.norm(V0[pairs[:, 1]] - V0[pairs[:, 0]], axis=1)
     pairs, L0 = pairs[L0 > 0], L0[L0 > 0]
     before = corner_quality(V0, blocks).min()
+    owner = np.concatenate([flat_c.reshape(-1), pairs.reshape(-1)])     # gradient rows' vertices
 
     def fun(z):
         V = V0.copy()
@@ -103,9 +114,9 @@ def optimise_vertices(bs: BlockStructure, movable: np.ndarray, target: float = 0
         fp, gp = pair_shrink_penalty(V, L0, pairs, beta)
         f = w.sum() / beta + fp
         dv = -(w[..., None, None] * g)                  # d f / d corner positions
-        grad = np.zeros((bs.n_vertices, 3))
-        np.add.at(grad, flat_c.reshape(-1), dv.reshape(-1, 3))
-        np.add.at(grad, pairs.reshape(-1), gp.reshape(-1, 3))
+        # summed per vertex in the order np.add.at would (corners, then pairs): the same bits, faster
+        vals = np.concatenate([dv.reshape(-1, 3), gp.reshape(-1, 3)])
+        grad = np.stack([np.bincount(owner, vals[:, c], minlength=bs.n_vertices) for c in range(3)], axis=1)
         return f, grad[idx].ravel() * scale
 
     res = minimize(fun, V0[idx].ravel() / scale, jac=True, method="L-BFGS-B", options={"maxiter": max_iter})

@@ -328,14 +328,21 @@ class _Samples:
         """Sum of weight mu^2, its gradient (m, 3) on the moving nodes, the worst tau."""
         A = self.jacobians(Y)
         m = A.shape[-1]
-        mu, dA, tau, size, dS = np.empty(m), np.empty_like(A), np.empty(m), np.empty(m), np.empty_like(A)
+        w = self.weight
+        mu, tau, size = np.empty(m), np.empty(m), np.empty(m)
+        dA = None if m <= SAMPLE_CHUNK else np.empty_like(A)
         for s in range(0, m, SAMPLE_CHUNK):
             c = slice(s, s + SAMPLE_CHUNK)
-            mu[c], dA[..., c], tau[c], size[c], dS[..., c] = shape_energy(
-                A[..., c], self.inv_lengths[:, c], delta, self.inv_tau_target[c])
-        f = self.weight * float((mu * mu).sum() + SIZE_WEIGHT * size.sum())
-        dA *= 2.0 * self.weight * mu
-        dA += (self.weight * SIZE_WEIGHT) * dS
+            mu[c], dT, tau[c], size[c], dS = shape_energy(A[..., c], self.inv_lengths[:, c], delta,
+                                                          self.inv_tau_target[c])
+            # d f / dA = 2 w mu dmu/dA + w SIZE_WEIGHT ds/dA, chunk by chunk while it is in cache
+            dT *= 2.0 * w * mu[c]
+            dT += (w * SIZE_WEIGHT) * dS
+            if dA is None:
+                dA = dT
+            else:
+                dA[..., c] = dT
+        f = w * float((mu * mu).sum() + SIZE_WEIGHT * size.sum())
         return f, self.to_nodes(dA), float(tau.min())
 
     def to_nodes(self, dA):
