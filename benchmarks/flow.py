@@ -640,6 +640,8 @@ class FlowSolver:
                 x[f] -= direct_solve(Jt[f][:, f], R[f])
             out.append({"rho": float(rho), "x": x.copy(), "iterations": it, "residual": res, "converged": ok,
                         "seconds": time.perf_counter() - t0})
+            if not ok:       # a diverged step is no start for the next Re: the continuation stops
+                break
         return out
 
     def quantities(self, x):
@@ -954,15 +956,17 @@ def run_flow(solver, inlet, samples_of, re_list, u_mean=1.0):
     return rows, states[-1]["x"]
 
 
-def aorta_hex(mesher, p, n, inlet, re_list, workdir, n_gauss=None):
-    """Our order-p hex mesh at n elements per block: Taylor-Hood Q(p+1)-Qp. Returns (row, extra)
-    with extra = (mesh, solver, x) of the last state (for the VTU / PNG)."""
+def aorta_hex(mesher, p, n, inlet, re_list, workdir, n_gauss=None, velocity_order=None):
+    """Our order-p hex mesh at n elements per block: Taylor-Hood Qk-Q(k-1), k = velocity_order
+    (default p + 1; k = p is the isoparametric pair). Returns (row, extra) with extra = (mesh,
+    solver, x) of the last state (for the VTU / PNG)."""
+    k = p + 1 if velocity_order is None else int(velocity_order)
     t0 = time.perf_counter()                      # meshing counts, as Gmsh's does for the peer
     res = mesher.mesh(p, n)
-    row = {"mesh": "tubemesh", "order": p, "elements_per_block": n, "status": res.status}
+    row = {"mesh": "tubemesh", "order": p, "velocity_order": k, "elements_per_block": n, "status": res.status}
     if not res.ok:
         return row, None
-    s = solve_mesh(res.mesh, p + 1, p, workdir, f"aorta_p{p}_n{n}")
+    s = solve_mesh(res.mesh, k, k - 1, workdir, f"aorta_p{p}_n{n}_q{k}")
     faces = hex_wall_faces(s, res.mesh)
     ng = n_gauss or p + 4
 
@@ -1002,15 +1006,22 @@ def aorta_tet(ref_mesh, subdivisions, inlet, re_list, workdir, ns_max_dofs=None)
     return row
 
 
+def velocity_label(r):
+    """'Qk' of a run of ours (k the velocity order; rows from before the option: p + 1), '' for the tets."""
+    if r["mesh"] != "tubemesh":
+        return ""
+    return f"Q{r.get('velocity_order', int(r['order']) + 1)}"
+
+
 def errors_against(rows, ref, re):
     """Per row, its state at Reynolds number re: relative errors of dp and mean WSS and the
     largest relative error of the outlet flow fractions, against ref's state at re (in place)."""
     R = next(s for s in ref["states"] if s["re"] == re)
     for r in rows:
         for st in r.get("states", []):
-            if st["re"] != re:
+            if st["re"] != re or not st["converged"]:      # a diverged state has no error to compare
                 continue
-            st["reference"] = f"p={ref['order']} n={ref['elements_per_block']} ({ref['dofs']} DOF)"
+            st["reference"] = f"p={ref['order']} n={ref['elements_per_block']} {velocity_label(ref)} ({ref['dofs']} DOF)"
             if r is ref:
                 continue
             st["dp_error"] = abs(st["dp"] - R["dp"]) / abs(R["dp"])
@@ -1019,12 +1030,13 @@ def errors_against(rows, ref, re):
 
 
 def assign_references(rows):
-    """For every Re: the reference is our run with the most DOF that has a state at that Re."""
+    """For every Re: the reference is our run with the most DOF that has a converged state at that Re."""
     ours = [r for r in rows if r["mesh"] == "tubemesh" and r.get("states")]
     for re in sorted({st["re"] for r in rows for st in r.get("states", [])}):
-        with_re = [r for r in ours if any(s["re"] == re for s in r["states"])]
+        with_re = [r for r in ours if any(s["re"] == re and s["converged"] for s in r["states"])]
         if with_re:
-            errors_against(rows, max(with_re, key=lambda r: r["dofs"]), re)
+            # equal DOF (the same velocity order on two geometries): the higher-order geometry
+            errors_against(rows, max(with_re, key=lambda r: (r["dofs"], r["order"])), re)
 
 
 def _split_keys(st):
@@ -1047,15 +1059,15 @@ def report_aorta(rows, out=None):
         for r in rows:
             st = next((s for s in r.get("states", []) if s["re"] == re), None)
             if st is None:
-                tab.append([r["mesh"], r["order"], r["elements_per_block"], r.get("elements", "-"), r.get("dofs", "-"),
+                tab.append([r["mesh"], r["order"], velocity_label(r), r["elements_per_block"], r.get("elements", "-"), r.get("dofs", "-"),
                             "-", "-", "-", "-", "-", "-", "-", "-", r.get("status", "")[:40]])
                 continue
-            tab.append([r["mesh"], r["order"], r["elements_per_block"], r["elements"], r["dofs"],
+            tab.append([r["mesh"], r["order"], velocity_label(r), r["elements_per_block"], r["elements"], r["dofs"],
                         fmt(st["dp"], ".5g"), split_text(st), fmt(st["wss_mean"], ".5g"),
-                        st.get("dp_error", "ref"), st.get("split_error", "ref"), st.get("wss_error", "ref"),
+                        *(st.get(k, "ref" if st["converged"] else "-") for k in ("dp_error", "split_error", "wss_error")),
                         f"{st['iterations']}{'' if st['converged'] else ' (NOT converged)'}",
                         fmt(r["seconds"], ".1f"), r["status"]])
-        print_table(["mesh", "p", "n", "elements", "DOF", "dp", "split % (outlets 1..4)", "mean WSS",
+        print_table(["mesh", "p", "velocity", "n", "elements", "DOF", "dp", "split % (outlets 1..4)", "mean WSS",
                      "dp err", "split err", "WSS err", "Newton it", "seconds", "status"], tab, out)
 
 
@@ -1075,7 +1087,7 @@ def matched_dof(rows, re, keys=("dp_error", "split_error", "wss_error")):
         if not cand:
             continue
         best = min(cand, key=lambda r: state(r)["dp_error"])
-        row = [t["elements_per_block"], t["dofs"], f"p{best['order']} n{best['elements_per_block']}", best["dofs"]]
+        row = [t["elements_per_block"], t["dofs"], f"p{best['order']} n{best['elements_per_block']} {velocity_label(best)}", best["dofs"]]
         for k in keys:
             row += [st[k], state(best)[k]]
         out.append(row + [fmt(t["seconds"] / best["seconds"], ".2f")])
@@ -1179,22 +1191,23 @@ def aorta_study(args, work, out_dir):
     inlet = cap_frames(geo.mesh)[1]                  # one inflow for every mesh of the domain
     rows, keep = [], None
     from poisson_convergence import estimate_dofs
-    for p in ([] if args.peer_only else args.orders):
-        for n in args.elements:
-            est = 3 * estimate_dofs(mesher, p + 1, n) + estimate_dofs(mesher, p, n)
-            if est > args.max_dofs:
-                rows.append({"mesh": "tubemesh", "order": p, "elements_per_block": n, "dofs": est,
-                             "status": f"skipped (~{est} DOF > --max-dofs)"})
-                continue
-            re = args.re if est <= args.ns_max_dofs else []
-            row, extra = aorta_hex(mesher, p, n, inlet, re, work)
-            rows.append(row)
-            st = row.get("states", [{}])[-1]
-            print(f"  aorta p={p} n={n}: {row['status']} DOF {row.get('dofs')} dp {fmt(st.get('dp'), '.5g')} "
-                  f"split {split_text(st) if st else '-'} WSS {fmt(st.get('wss_mean'), '.5g')} "
-                  f"({fmt(row.get('seconds', float('nan')), '.1f')} s)", flush=True)
-            if extra is not None and (p, n) == (args.plot_order, args.plot_elements):
-                keep = extra
+    runs = [(p, n, p + d) for p in ([] if args.peer_only else args.orders) for n in args.elements
+            for d in args.velocity_offsets if p + d >= 2]       # Taylor-Hood needs pressure order >= 1
+    for p, n, k in runs:
+        est = 3 * estimate_dofs(mesher, k, n) + estimate_dofs(mesher, k - 1, n)
+        if est > args.max_dofs:
+            rows.append({"mesh": "tubemesh", "order": p, "velocity_order": k, "elements_per_block": n,
+                         "dofs": est, "status": f"skipped (~{est} DOF > --max-dofs)"})
+            continue
+        re = args.re if est <= args.ns_max_dofs else []
+        row, extra = aorta_hex(mesher, p, n, inlet, re, work, velocity_order=k)
+        rows.append(row)
+        st = row.get("states", [{}])[-1]
+        print(f"  aorta p={p} n={n} Q{k}: {row['status']} DOF {row.get('dofs')} dp {fmt(st.get('dp'), '.5g')} "
+              f"split {split_text(st) if st else '-'} WSS {fmt(st.get('wss_mean'), '.5g')} "
+              f"({fmt(row.get('seconds', float('nan')), '.1f')} s)", flush=True)
+        if extra is not None and (p, n, k) == (args.plot_order, args.plot_elements, args.plot_order + 1):
+            keep = extra
     for s in args.peer_sizes:
         row = aorta_tet(geo.mesh, s, inlet, args.re, work, args.ns_max_dofs)
         rows.append(row)
@@ -1218,6 +1231,9 @@ def main(argv=None):
     ap.add_argument("--study", nargs="+", default=["poiseuille", "aorta"], choices=["poiseuille", "aorta"])
     ap.add_argument("--orders", nargs="+", type=int, default=None, help="geometry orders p (velocity p + 1)")
     ap.add_argument("--elements", nargs="+", type=int, default=None, help="elements per block n")
+    ap.add_argument("--velocity-offsets", nargs="+", type=int, default=[1], choices=[0, 1],
+                    help="aorta: velocity order p + offset (1: Q(p+1)-Qp on the order-p mesh; 0: the "
+                         "isoparametric Qp-Q(p-1), fewer DOF for the same wall)")
     ap.add_argument("--re", nargs="*", type=float, default=[100.0, 200.0, 300.0],
                     help="Navier-Stokes continuation steps in Re = rho U D / mu (after Stokes)")
     ap.add_argument("--max-dofs", type=int, default=150_000, help="skip aorta runs with more DOF")

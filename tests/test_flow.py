@@ -254,9 +254,31 @@ def test_references_errors_and_matched_dof_of_the_aorta_tables(capsys):
     tet = rows[3]["states"]
     assert tet[0]["dp_error"] == pytest.approx(0.1) and tet[1]["dp_error"] == pytest.approx(0.1)
     m0 = flow.matched_dof(rows, 0)
-    assert m0[0][:4] == ["s=3", 420, "p3 n1", 400] and m0[0][4:6] == pytest.approx([0.1, 0.01])
+    assert m0[0][:4] == ["s=3", 420, "p3 n1 Q4", 400] and m0[0][4:6] == pytest.approx([0.1, 0.01])
     assert m0[0][-1] == "0.50"                                    # seconds tet / ours
     m300 = flow.matched_dof(rows, 300)                              # p3 n1 is the reference there: p1 n1
-    assert m300[0][2] == "p1 n1" and m300[0][4:6] == pytest.approx([0.1, 0.2])
+    assert m300[0][2] == "p1 n1 Q2" and m300[0][4:6] == pytest.approx([0.1, 0.2])
     flow.report_aorta(rows)
     assert "### aorta1, Re = 300" in capsys.readouterr().out
+
+
+def test_a_diverged_state_is_compared_with_nothing_and_equal_dof_prefer_the_finer_geometry(capsys):
+    """Isoparametric pairs (velocity order k = p) give two of our runs the same DOF: the reference
+    is the higher-order geometry; a Newton step that did not converge has no error and is never
+    the reference, and the report says so instead of printing a number."""
+    rows = [_row("tubemesh", 3, 1, 400, 4.0, [(0, 10.2, 1.02, 0.6)]),
+            _row("tubemesh", 4, 1, 400, 5.0, [(0, 10.0, 1.0, 0.6), (300, 99.0, 9.9, 0.1)]),
+            _row("tubemesh", 2, 1, 100, 1.0, [(0, 11.0, 1.1, 0.6), (300, 20.0, 2.0, 0.5)])]
+    for r in rows[:2]:
+        r["velocity_order"] = 4
+    rows[1]["states"][1]["converged"] = False
+    flow.assign_references(rows)
+    assert rows[0]["states"][0]["reference"].startswith("p=4 n=1 Q4") and "dp_error" not in rows[1]["states"][0]
+    assert rows[0]["states"][0]["dp_error"] == pytest.approx(0.02)
+    assert "dp_error" not in rows[1]["states"][1]                     # diverged: no error
+    assert rows[2]["states"][1]["reference"].startswith("p=2 n=1 Q3")  # the converged run is the reference
+    assert flow.velocity_label(rows[2]) == "Q3" and flow.velocity_label({"mesh": "gmsh P2 tets"}) == ""
+    flow.report_aorta(rows)
+    cells = next([c.strip() for c in l.split("|")[1:-1]] for l in capsys.readouterr().out.splitlines()
+                 if l.count("|") > 10 and "99" in l)
+    assert cells[9:12] == ["-", "-", "-"] and "NOT converged" in cells[12]   # dp, split, WSS errors; Newton
