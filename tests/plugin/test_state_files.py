@@ -76,3 +76,37 @@ def test_states_load_in_the_paraview_gui(tmp_path):
         # measured 0.06-0.10 (.pvsm: its saved cameras frame the arch smaller in the GUI) and
         # 0.19-0.21 (.py) of each view's pixels; titles alone are ~0.3 %
         assert min(res["fill"]) > 0.03, res
+
+
+def _poiseuille_vtu(path):
+    """An order-3 tube (R = 1, L = 3, along z) with the exact Poiseuille Velocity and Pressure
+    at its Lagrange nodes, written as benchmarks/flow.py writes its solutions."""
+    import sys
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import flow
+    from _common import CYL_L, CYL_R, Mesher
+    mesh = Mesher("cylinder").mesh(3, 1).mesh
+    u, p = flow.poiseuille(mesh.points, CYL_R, 1.0, 1.0, CYL_L)
+    return flow.write_solution_vtu(mesh, u, p, path)
+
+
+@pytest.mark.slow  # ~6 s: two pvbatch runs
+def test_flow_state_shows_velocity_and_pressure_of_a_solution_and_names_a_missing_one(tmp_path):
+    require("pvbatch", xvfb=True)
+    vtu = _poiseuille_vtu(tmp_path / "poiseuille.vtu")
+    env = pv_env()
+    env["TUBEMESH_FLOW_VTU"] = str(vtu)
+    png = tmp_path / "flow.png"
+    proc = run_xvfb(["pvbatch", str(STATES / "render.py"), "--size", "1200x450", str(STATES / "flow_demo.py"),
+                     str(png)], capture_output=True, text=True, timeout=120, cwd=tmp_path, env=env)
+    lines = [json.loads(l[7:]) for l in proc.stdout.splitlines() if l.startswith("RESULT ")]
+    assert proc.returncode == 0 and len(lines) == 1, f"rc {proc.returncode}\n{proc.stdout[-2000:]}\n{proc.stderr[-3000:]}"
+    res = lines[0]
+    # two views, the clipped tube coloured by |u| and its wall by p: measured 0.33 / 0.34 of the pixels
+    assert res["views"] == 2 and min(res["fill"]) > 0.15, res
+    assert png.stat().st_size > 20_000 and res["seconds"] < LIMIT
+    env["TUBEMESH_FLOW_VTU"] = str(tmp_path / "absent.vtu")
+    proc = run_xvfb(["pvbatch", str(STATES / "render.py"), str(STATES / "flow_demo.py"), str(png)],
+                    capture_output=True, text=True, timeout=120, cwd=tmp_path, env=env)
+    assert proc.returncode != 0 and "absent.vtu not found" in proc.stdout + proc.stderr
+    assert "benchmarks/flow.py --study aorta" in proc.stdout + proc.stderr

@@ -1,0 +1,104 @@
+# ParaView Python state: blood flow solved on a tubemesh mesh, shown on its curved cells.
+#
+#   make the solution: pip install -e .[flow]; python benchmarks/flow.py --study aorta --out flow_out
+#                      (writes flow_out/aorta_p3_n1.vtu: VTK_LAGRANGE_HEXAHEDRON cells with point
+#                      data Velocity and Pressure at every Lagrange node)
+#   GUI:      File > Load State > state_files/flow_demo.py, with TUBEMESH_FLOW_VTU=flow_out/aorta_p3_n1.vtu
+#             in ParaView's environment (or FLOW_VTU below edited)
+#   pvpython: TUBEMESH_FLOW_VTU=flow_out/aorta_p3_n1.vtu pvpython state_files/flow_demo.py
+#   picture:  TUBEMESH_FLOW_VTU=... xvfb-run -a pvbatch state_files/render.py state_files/flow_demo.py flow.png
+#
+# Layout "tubemesh" with two linked views: |Velocity| on the mesh crinkle-clipped along the
+# arch plane (whole curved elements, nonlinear subdivision 2) | Pressure on the wall.
+# Needs no plugin: the VTU is read by ParaView's own XML reader.
+import os
+
+from paraview.simple import (AddCameraLink, AssignViewToLayout, Clip, ColorBy, CreateLayout, CreateView,
+                             GetColorTransferFunction, GetScalarBar, SetActiveSource, SetActiveView, Show,
+                             Text, XMLUnstructuredGridReader)
+
+# ------------------------------------------------------------------------- parameters
+FLOW_VTU = os.environ.get("TUBEMESH_FLOW_VTU", os.path.join("flow_out", "aorta_p3_n1.vtu"))
+CLIP_ORIGIN = [35.0, 5.0, 48.0]      # plane through the arch (mm), as in aorta_demo.py
+CLIP_NORMAL = [-0.141, 0.99, 0.0]
+VIEW_DIRECTION = [0.0, 1.0, 0.0]     # camera looks along +y (anterior view), z up
+VIEW_UP = [0.0, 0.0, 1.0]
+
+if not os.path.isfile(FLOW_VTU):
+    raise RuntimeError(f"flow_demo: {FLOW_VTU} not found. Make it with `python benchmarks/flow.py --study aorta "
+                       "--out flow_out` (pip install -e .[flow]) and point TUBEMESH_FLOW_VTU at "
+                       "flow_out/aorta_p3_n1.vtu")
+
+# --------------------------------------------------------------------------- pipeline
+flow = XMLUnstructuredGridReader(registrationName=os.path.basename(FLOW_VTU), FileName=[os.path.abspath(FLOW_VTU)])
+flow.UpdatePipeline()
+bounds = flow.GetDataInformation().GetBounds()
+centre = [0.5 * (bounds[2 * i] + bounds[2 * i + 1]) for i in range(3)]
+# the arch plane when it cuts the data, else the plane through the data's centre
+origin = CLIP_ORIGIN if all(bounds[2 * i] < CLIP_ORIGIN[i] < bounds[2 * i + 1] for i in range(3)) else centre
+clip = Clip(registrationName="FlowClip", Input=flow)
+clip.ClipType = "Plane"
+clip.ClipType.Origin = origin
+clip.ClipType.Normal = CLIP_NORMAL
+clip.Crinkleclip = 1       # whole elements, so the field inside them shows on the cut
+clip.Invert = 0
+
+# ------------------------------------------------------------------------------ views
+layout = CreateLayout("tubemesh")
+
+
+def _view(title):
+    view = CreateView("RenderView")
+    view.UseColorPaletteForBackground = 0
+    view.Background = [1.0, 1.0, 1.0]
+    view.OrientationAxesVisibility = 0
+    label = Text(registrationName="Title " + title, Text=title)
+    d = Show(label, view)
+    d.WindowLocation = "Upper Center"
+    d.FontSize = 14
+    d.Color = [0.1, 0.1, 0.1]
+    return view
+
+
+def _colour(display, view, array, component, title, preset):
+    ColorBy(display, ("POINTS", array, component) if component else ("POINTS", array))
+    lut = GetColorTransferFunction(array)
+    lut.ApplyPreset(preset, True)
+    display.RescaleTransferFunctionToDataRange(True, False)
+    display.SetScalarBarVisibility(view, True)
+    bar = GetScalarBar(lut, view)
+    bar.Title = title
+    bar.ComponentTitle = ""
+    bar.TitleColor = bar.LabelColor = [0.1, 0.1, 0.1]
+    bar.WindowLocation = "Lower Right Corner"
+    bar.ScalarBarLength = 0.3
+    bar.TitleFontSize = bar.LabelFontSize = 12
+
+
+velocity_view = _view("Velocity magnitude (clipped)")
+AssignViewToLayout(velocity_view, layout, 0)
+layout.SplitHorizontal(0, 0.5)
+pressure_view = _view("Pressure on the wall")
+AssignViewToLayout(pressure_view, layout, 2)
+
+d = Show(clip, velocity_view)
+d.Representation = "Surface"
+d.NonlinearSubdivisionLevel = 2
+_colour(d, velocity_view, "Velocity", "Magnitude", "|u|", "Turbo")
+d = Show(flow, pressure_view)
+d.Representation = "Surface"
+d.NonlinearSubdivisionLevel = 2
+_colour(d, pressure_view, "Pressure", None, "p", "Cool to Warm")
+
+# one camera for both views, from the data bounds: look along VIEW_DIRECTION at the bounding sphere
+radius = 0.5 * sum((bounds[2 * i + 1] - bounds[2 * i]) ** 2 for i in range(3)) ** 0.5
+distance = radius / 0.2588  # sin(15 deg): the bounding sphere fills the 30-degree view angle
+for view in (velocity_view, pressure_view):
+    view.CameraFocalPoint = centre
+    view.CameraPosition = [c - distance * v for c, v in zip(centre, VIEW_DIRECTION)]
+    view.CameraViewUp = VIEW_UP
+    view.CameraViewAngle = 30.0
+    view.CameraParallelScale = radius
+AddCameraLink(velocity_view, pressure_view, "tubemesh_flow_camera")
+SetActiveView(velocity_view)
+SetActiveSource(flow)
