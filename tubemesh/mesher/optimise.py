@@ -218,11 +218,15 @@ def shape_energy(A: np.ndarray, inv_lengths: np.ndarray, delta: float, inv_tau_t
     mu = I1 * s23 * (1.0 / 3.0) - 1.0
     c_t = (2.0 / 3.0) * s23
     c_k = (1.0 / 9.0) * I1 * s23 / sigma * (1.0 + tau / root)
+    # dT[x, a] = (c_t T[x, a] - c_k k_a[x]) / L_a, each product written in place (out=: the
+    # same operations, one copy fewer each)
     dT = np.empty_like(T)
+    ks = (k0, k1, k2)
     for x in range(3):
-        dT[x, 0] = (c_t * T[x, 0] - c_k * k0[x]) * inv_lengths[0]
-        dT[x, 1] = (c_t * T[x, 1] - c_k * k1[x]) * inv_lengths[1]
-        dT[x, 2] = (c_t * T[x, 2] - c_k * k2[x]) * inv_lengths[2]
+        for a in range(3):
+            t = c_t * T[x, a]
+            t -= c_k * ks[a][x]
+            np.multiply(t, inv_lengths[a], out=dT[x, a])
     if inv_tau_target is None:
         return mu, dT, tau
     rho = sigma * inv_tau_target
@@ -230,9 +234,8 @@ def shape_energy(A: np.ndarray, inv_lengths: np.ndarray, delta: float, inv_tau_t
     ds_dtau = 0.5 * (1.0 - 1.0 / (rho * rho)) * inv_tau_target * 0.5 * (1.0 + tau / root)
     dS = np.empty_like(T)
     for x in range(3):
-        dS[x, 0] = ds_dtau * k0[x] * inv_lengths[0]
-        dS[x, 1] = ds_dtau * k1[x] * inv_lengths[1]
-        dS[x, 2] = ds_dtau * k2[x] * inv_lengths[2]
+        for a in range(3):
+            np.multiply(ds_dtau * ks[a][x], inv_lengths[a], out=dS[x, a])
     return mu, dT, tau, size, dS
 
 
