@@ -8,8 +8,8 @@
 #   pvpython: TUBEMESH_FLOW_VTU=flow_out/aorta_p3_n1.vtu pvpython state_files/flow_demo.py
 #   picture:  TUBEMESH_FLOW_VTU=... xvfb-run -a pvbatch state_files/render.py state_files/flow_demo.py flow.png
 #
-# Layout "tubemesh" with two linked views: |Velocity| on the mesh crinkle-clipped along the
-# arch plane (whole curved elements, nonlinear subdivision 2) | Pressure on the wall.
+# Layout "tubemesh" with two linked views: |Velocity| on the mesh crinkle-clipped through its
+# middle (whole curved elements, nonlinear subdivision 2) | Pressure on the wall.
 # Needs no plugin: the VTU is read by ParaView's own XML reader.
 import os
 
@@ -19,10 +19,11 @@ from paraview.simple import (AddCameraLink, AssignViewToLayout, Clip, ColorBy, C
 
 # ------------------------------------------------------------------------- parameters
 FLOW_VTU = os.environ.get("TUBEMESH_FLOW_VTU", os.path.join("flow_out", "aorta_p3_n1.vtu"))
-CLIP_ORIGIN = [35.0, 5.0, 48.0]      # plane through the arch (mm), as in aorta_demo.py
-CLIP_NORMAL = [-0.141, 0.99, 0.0]
-VIEW_DIRECTION = [0.0, 1.0, 0.0]     # camera looks along +y (anterior view), z up
-VIEW_UP = [0.0, 0.0, 1.0]
+# the cut: through the centre of the data's bounding box, normal to its thinnest side (an arch
+# or a bifurcation lies roughly in a plane, so the plane through its middle cuts every vessel
+# lengthwise); the camera looks along the normal at the cut face
+CLIP_NORMAL = None                   # or [nx, ny, nz]
+VIEW_UP = None                       # or [ux, uy, uz]; default: the longest side of the box
 
 if not os.path.isfile(FLOW_VTU):
     raise RuntimeError(f"flow_demo: {FLOW_VTU} not found. Make it with `python benchmarks/flow.py --study aorta "
@@ -34,12 +35,14 @@ flow = XMLUnstructuredGridReader(registrationName=os.path.basename(FLOW_VTU), Fi
 flow.UpdatePipeline()
 bounds = flow.GetDataInformation().GetBounds()
 centre = [0.5 * (bounds[2 * i] + bounds[2 * i + 1]) for i in range(3)]
-# the arch plane when it cuts the data, else the plane through the data's centre
-origin = CLIP_ORIGIN if all(bounds[2 * i] < CLIP_ORIGIN[i] < bounds[2 * i + 1] for i in range(3)) else centre
+extent = [bounds[2 * i + 1] - bounds[2 * i] for i in range(3)]
+axes = sorted(range(3), key=lambda i: extent[i])
+normal = CLIP_NORMAL or [1.0 if i == axes[0] else 0.0 for i in range(3)]
+up = VIEW_UP or [1.0 if i == axes[2] else 0.0 for i in range(3)]
 clip = Clip(registrationName="FlowClip", Input=flow)
 clip.ClipType = "Plane"
-clip.ClipType.Origin = origin
-clip.ClipType.Normal = CLIP_NORMAL
+clip.ClipType.Origin = centre
+clip.ClipType.Normal = normal
 clip.Crinkleclip = 1       # whole elements, so the field inside them shows on the cut
 clip.Invert = 0
 
@@ -90,13 +93,13 @@ d.Representation = "Surface"
 d.NonlinearSubdivisionLevel = 2
 _colour(d, pressure_view, "Pressure", None, "p", "Cool to Warm")
 
-# one camera for both views, from the data bounds: look along VIEW_DIRECTION at the bounding sphere
-radius = 0.5 * sum((bounds[2 * i + 1] - bounds[2 * i]) ** 2 for i in range(3)) ** 0.5
+# one camera for both views, from the data bounds: look along the cut's normal at the bounding sphere
+radius = 0.5 * sum(e * e for e in extent) ** 0.5
 distance = radius / 0.2588  # sin(15 deg): the bounding sphere fills the 30-degree view angle
 for view in (velocity_view, pressure_view):
     view.CameraFocalPoint = centre
-    view.CameraPosition = [c - distance * v for c, v in zip(centre, VIEW_DIRECTION)]
-    view.CameraViewUp = VIEW_UP
+    view.CameraPosition = [c - distance * v for c, v in zip(centre, normal)]
+    view.CameraViewUp = up
     view.CameraViewAngle = 30.0
     view.CameraParallelScale = radius
 AddCameraLink(velocity_view, pressure_view, "tubemesh_flow_camera")
