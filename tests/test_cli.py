@@ -168,9 +168,17 @@ def test_mesh_refuses_naming_the_block_unless_fallback_if_needed(tmp_path, monke
     write_csv(CASES["Y60"](), tmp_path / "y.csv")
     out = tmp_path / "m.vtu"
     args = ["mesh", str(tmp_path / "y.csv"), "-o", str(out), "--order", "3", "--elements", "2", "--json", "-q"]
-    assert main(args) == 0
-    s = json.loads(capsys.readouterr().out)
+    assert main(args[:-1]) == 0                     # not quiet: the refusal and the rebuild are told
+    cap = capsys.readouterr()
+    s = json.loads(cap.out)
     assert s["optimisation"]["block_retries"] >= 1 and s["optimisation"]["block_adaptations"]
+    assert "[tubemesh] mesh failed after" in cap.err and "[tubemesh] mesh done in" in cap.err
+    assert re.search(r"mesh refused \(.*block \d+ \(skeleton point \d+\)\): building the blocks again, "
+                     r"adapted there \(rebuild 1 of at most \d+\)", cap.err)
+    # --json seconds are the stages' totals: the refused mesh and the one after the rebuild
+    tried = [float(m) for m in re.findall(r"mesh (?:failed after|done in) ([0-9.]+) s", cap.err)]
+    assert len(tried) == s["optimisation"]["block_retries"] + 1
+    assert s["seconds"]["mesh"] == pytest.approx(sum(tried), abs=0.02 * len(tried))
     assert s["invalid_elements"] == 0 and s["fallback"]["fallback_blocks"] == 0
     out.unlink()
     monkeypatch.setattr(pipeline, "BLOCK_RETRIES", 0)

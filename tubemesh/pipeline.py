@@ -183,7 +183,8 @@ def fitted_lumen(skeleton: Skeleton, vertices, faces) -> tuple:
 def mesh_skeleton(skeleton: Skeleton, order: int = MeshOptions.order, elements=MeshOptions.elements,
                   grading: float = MeshOptions.grading, grading_kind: str = MeshOptions.grading_kind,
                   geometry_order=None, iso: float = DEFAULT_ISO, block_options: dict | None = None, progress=None,
-                  stage=None, report: dict | None = None, lumen: tuple | None = None, **mesh_options) -> MeshResult:
+                  stage=None, report: dict | None = None, lumen: tuple | None = None, notify=None,
+                  **mesh_options) -> MeshResult:
     """Skeleton -> MeshResult (mesh, blocks, surface, seconds, report): the one orchestration the
     mesher filter, `tubemesh mesh` and `tubemesh demo` call.
 
@@ -204,7 +205,8 @@ def mesh_skeleton(skeleton: Skeleton, order: int = MeshOptions.order, elements=M
     turned or made plain, its cube shrunk) and meshed again, up to BLOCK_RETRIES times;
     report["block_retries"] counts them, report["block_adaptations"] lists the final blocks'
     adaptations; the last ValidityError propagates (also when a rebuild cannot be built or meshed
-    for another reason).
+    for another reason). notify: optional callable(text) told of each rebuild (a refusal can
+    cost BLOCK_RETRIES + 1 builds and meshes: minutes on a large tree).
     """
     from contextlib import nullcontext
 
@@ -254,6 +256,9 @@ def mesh_skeleton(skeleton: Skeleton, order: int = MeshOptions.order, elements=M
             if adapt is None:
                 raise
             block_options["adaptations"], retries, refusal = adapt, retries + 1, exc
+            if notify is not None:
+                notify(f"mesh refused ({exc.args[0].split('. ')[0]}): building the blocks again, adapted "
+                       f"there (rebuild {retries} of at most {BLOCK_RETRIES})")
         except MeshingError:
             if refusal is None:
                 raise

@@ -40,7 +40,9 @@ from ..surface import ProjectionError
 
 
 class Progress:
-    """Stage timer that reports on stderr: `with progress.stage("blocks"): ...`."""
+    """Stage timer that reports on stderr: `with progress.stage("blocks"): ...`. A stage entered
+    again (the blocks and mesh of a rebuild after a refusal) adds to its seconds; a stage left by
+    an exception says so (the caller may recover, as the rebuild does)."""
 
     def __init__(self, quiet=False):
         self.quiet = quiet
@@ -57,9 +59,10 @@ class Progress:
 
             def __exit__(self, *exc):
                 dt = time.perf_counter() - self.t
-                progress.seconds[name] = round(dt, 4)
-                if not progress.quiet and exc[0] is None:
-                    print(f"[tubemesh] {name} done in {dt:.2f} s", file=sys.stderr, flush=True)
+                progress.seconds[name] = round(progress.seconds.get(name, 0.0) + dt, 4)
+                if not progress.quiet:
+                    outcome = "done in" if exc[0] is None else "failed after"
+                    print(f"[tubemesh] {name} {outcome} {dt:.2f} s", file=sys.stderr, flush=True)
 
         return _Stage()
 

@@ -115,7 +115,7 @@ def mesh_stages(sk, args, progress, mesh_options: dict):
     from ..blocks import BlockStructureError
     try:
         return pipeline.mesh_skeleton(sk, iso=args.iso, block_options=block_options(args), stage=progress.stage,
-                                      **mesh_options)
+                                      notify=progress.message, **mesh_options)
     except BlockStructureError as exc:
         msg = str(exc)
         raise InputError(f"{args.skeleton}: {msg}" if msg == pipeline.EMPTY_BLOCKS else msg) from None
