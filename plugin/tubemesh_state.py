@@ -29,6 +29,47 @@ def _tubemesh_root():
                        "or start ParaView with PYTHONPATH=/path/to/tubemesh:/path/to/tubemesh/plugin")
 
 
+def titled_view(title):
+    """A white render view without orientation axes, with `title` centred at its top."""
+    view = CreateView("RenderView")
+    view.UseColorPaletteForBackground = 0
+    view.Background = [1.0, 1.0, 1.0]
+    view.OrientationAxesVisibility = 0
+    label = Text(registrationName="Title " + title, Text=title)
+    d = Show(label, view)
+    d.WindowLocation = "Upper Center"
+    d.FontSize = 14
+    d.Color = [0.1, 0.1, 0.1]
+    return view
+
+
+def style_scalar_bar(bar, title):
+    """The states' scalar bar: dark text, lower right, a third of the view high."""
+    bar.Title = title
+    bar.ComponentTitle = ""
+    bar.TitleColor = bar.LabelColor = [0.1, 0.1, 0.1]
+    bar.WindowLocation = "Lower Right Corner"
+    bar.ScalarBarLength = 0.3
+    bar.TitleFontSize = bar.LabelFontSize = 12
+
+
+def frame_views(views, bounds, direction, up, link="tubemesh_camera"):
+    """One camera for all `views`, from the data bounds (xmin, xmax, ymin, ymax, zmin, zmax), so
+    that a .pvsm saved without rendering stores the same camera: look along `direction` at the
+    bounding sphere, `up` up; the views' cameras linked."""
+    b = bounds
+    center = [0.5 * (b[0] + b[1]), 0.5 * (b[2] + b[3]), 0.5 * (b[4] + b[5])]
+    radius = 0.5 * ((b[1] - b[0]) ** 2 + (b[3] - b[2]) ** 2 + (b[5] - b[4]) ** 2) ** 0.5
+    distance = radius / 0.2588  # sin(15 deg): the bounding sphere fills the 30-degree view angle
+    for view in views:
+        view.CameraFocalPoint = center
+        view.CameraPosition = [c - distance * d for c, d in zip(center, direction)]
+        view.CameraViewUp = up
+        view.CameraViewAngle = 30.0
+        view.CameraParallelScale = radius
+    for k, view in enumerate(views[1:], start=1):
+        AddCameraLink(views[0], view, f"{link}_{k}")
+
 
 def build(CASE, ORDER, ELEMENTS, GRADING, ISO, CLIP_ORIGIN, CLIP_NORMAL, VIEW_DIRECTION, VIEW_UP):
     """Make the pipeline and views of one state (parameters as in the state files)."""
@@ -54,28 +95,13 @@ def build(CASE, ORDER, ELEMENTS, GRADING, ISO, CLIP_ORIGIN, CLIP_NORMAL, VIEW_DI
 
     # ------------------------------------------------------------------------------ views
     layout = CreateLayout("tubemesh")
-
-
-    def _view(title):
-        view = CreateView("RenderView")
-        view.UseColorPaletteForBackground = 0
-        view.Background = [1.0, 1.0, 1.0]
-        view.OrientationAxesVisibility = 0
-        label = Text(registrationName="Title " + title, Text=title)
-        d = Show(label, view)
-        d.WindowLocation = "Upper Center"
-        d.FontSize = 14
-        d.Color = [0.1, 0.1, 0.1]
-        return view
-
-
-    block_view = _view("Block structure")
+    block_view = titled_view("Block structure")
     AssignViewToLayout(block_view, layout, 0)
     layout.SplitHorizontal(0, 1.0 / 3.0)
-    mesh_view = _view("Curved mesh, order %d" % ORDER)
+    mesh_view = titled_view("Curved mesh, order %d" % ORDER)
     AssignViewToLayout(mesh_view, layout, 2)
     layout.SplitHorizontal(2, 0.5)
-    quality_view = _view("Scaled Jacobian")
+    quality_view = titled_view("Scaled Jacobian")
     AssignViewToLayout(quality_view, layout, 6)
 
     # block structure inside the translucent convolution surface, skeleton on top
@@ -113,29 +139,13 @@ def build(CASE, ORDER, ELEMENTS, GRADING, ISO, CLIP_ORIGIN, CLIP_NORMAL, VIEW_DI
     lut.AutomaticRescaleRangeMode = "Never"
     d.SetScalarBarVisibility(quality_view, True)
     bar = GetScalarBar(lut, quality_view)
-    bar.Title = "scaled Jacobian"
-    bar.ComponentTitle = ""
-    bar.TitleColor = bar.LabelColor = [0.1, 0.1, 0.1]
-    bar.WindowLocation = "Lower Right Corner"
-    bar.ScalarBarLength = 0.3
-    bar.TitleFontSize = bar.LabelFontSize = 12
+    style_scalar_bar(bar, "scaled Jacobian")
     bar.RangeLabelFormat = "%-#.1f"
     bar.LabelFormat = "%-#.1f"
 
-    # one camera for all three views, computed from the data bounds (so that a .pvsm saved
-    # without rendering stores the same camera): look along VIEW_DIRECTION at the bounding sphere
+    # one camera for all three views, looking along VIEW_DIRECTION
     surface.UpdatePipeline()
-    b = surface.GetDataInformation().GetBounds()
-    center = [0.5 * (b[0] + b[1]), 0.5 * (b[2] + b[3]), 0.5 * (b[4] + b[5])]
-    radius = 0.5 * ((b[1] - b[0]) ** 2 + (b[3] - b[2]) ** 2 + (b[5] - b[4]) ** 2) ** 0.5
-    distance = radius / 0.2588  # sin(15 deg): the bounding sphere fills the 30-degree view angle
-    for view in (block_view, mesh_view, quality_view):
-        view.CameraFocalPoint = center
-        view.CameraPosition = [c - distance * d for c, d in zip(center, VIEW_DIRECTION)]
-        view.CameraViewUp = VIEW_UP
-        view.CameraViewAngle = 30.0
-        view.CameraParallelScale = radius
-    AddCameraLink(block_view, mesh_view, "tubemesh_camera_1")
-    AddCameraLink(block_view, quality_view, "tubemesh_camera_2")
+    frame_views([block_view, mesh_view, quality_view], surface.GetDataInformation().GetBounds(),
+                VIEW_DIRECTION, VIEW_UP)
     SetActiveView(mesh_view)
     SetActiveSource(mesh)

@@ -10,12 +10,13 @@
 #
 # Layout "tubemesh" with two linked views: |Velocity| on the mesh crinkle-clipped through its
 # middle (whole curved elements, nonlinear subdivision 2) | Pressure on the wall.
-# Needs no plugin: the VTU is read by ParaView's own XML reader.
+# Needs no plugin filter: the VTU is read by ParaView's own XML reader (plugin/tubemesh_state.py
+# only styles the views, as for the other states).
 import os
 
-from paraview.simple import (AddCameraLink, AssignViewToLayout, Clip, ColorBy, CreateLayout, CreateView,
+from paraview.simple import (AssignViewToLayout, Clip, ColorBy, CreateLayout,
                              GetColorTransferFunction, GetScalarBar, SetActiveSource, SetActiveView, Show,
-                             Text, XMLUnstructuredGridReader)
+                             XMLUnstructuredGridReader)
 
 # ------------------------------------------------------------------------- parameters
 FLOW_VTU = os.environ.get("TUBEMESH_FLOW_VTU", os.path.join("flow_out", "aorta_p3_n1.vtu"))
@@ -50,17 +51,19 @@ clip.Invert = 0
 layout = CreateLayout("tubemesh")
 
 
-def _view(title):
-    view = CreateView("RenderView")
-    view.UseColorPaletteForBackground = 0
-    view.Background = [1.0, 1.0, 1.0]
-    view.OrientationAxesVisibility = 0
-    label = Text(registrationName="Title " + title, Text=title)
-    d = Show(label, view)
-    d.WindowLocation = "Upper Center"
-    d.FontSize = 14
-    d.Color = [0.1, 0.1, 0.1]
-    return view
+def _import_state_module():
+    """plugin/tubemesh_state.py (the states' shared view styling): on PYTHONPATH
+    (<checkout>/plugin), or next to this file's ../plugin."""
+    import sys
+    try:
+        sys.path.append(os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "plugin"))
+    except NameError:  # the GUI's Load State may not set __file__
+        pass
+    import tubemesh_state
+    return tubemesh_state
+
+
+state = _import_state_module()
 
 
 def _colour(display, view, array, component, title, preset):
@@ -69,19 +72,13 @@ def _colour(display, view, array, component, title, preset):
     lut.ApplyPreset(preset, True)
     display.RescaleTransferFunctionToDataRange(True, False)
     display.SetScalarBarVisibility(view, True)
-    bar = GetScalarBar(lut, view)
-    bar.Title = title
-    bar.ComponentTitle = ""
-    bar.TitleColor = bar.LabelColor = [0.1, 0.1, 0.1]
-    bar.WindowLocation = "Lower Right Corner"
-    bar.ScalarBarLength = 0.3
-    bar.TitleFontSize = bar.LabelFontSize = 12
+    state.style_scalar_bar(GetScalarBar(lut, view), title)
 
 
-velocity_view = _view("Velocity magnitude (clipped)")
+velocity_view = state.titled_view("Velocity magnitude (clipped)")
 AssignViewToLayout(velocity_view, layout, 0)
 layout.SplitHorizontal(0, 0.5)
-pressure_view = _view("Pressure on the wall")
+pressure_view = state.titled_view("Pressure on the wall")
 AssignViewToLayout(pressure_view, layout, 2)
 
 d = Show(clip, velocity_view)
@@ -93,15 +90,7 @@ d.Representation = "Surface"
 d.NonlinearSubdivisionLevel = 2
 _colour(d, pressure_view, "Pressure", None, "p", "Cool to Warm")
 
-# one camera for both views, from the data bounds: look along the cut's normal at the bounding sphere
-radius = 0.5 * sum(e * e for e in extent) ** 0.5
-distance = radius / 0.2588  # sin(15 deg): the bounding sphere fills the 30-degree view angle
-for view in (velocity_view, pressure_view):
-    view.CameraFocalPoint = centre
-    view.CameraPosition = [c - distance * v for c, v in zip(centre, normal)]
-    view.CameraViewUp = up
-    view.CameraViewAngle = 30.0
-    view.CameraParallelScale = radius
-AddCameraLink(velocity_view, pressure_view, "tubemesh_flow_camera")
+# one camera for both views, looking along the cut's normal at the cut face
+state.frame_views([velocity_view, pressure_view], bounds, normal, up, link="tubemesh_flow_camera")
 SetActiveView(velocity_view)
 SetActiveSource(flow)
