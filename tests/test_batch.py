@@ -62,6 +62,8 @@ def test_bad_input_finishes_the_others_and_exits_1(tmp_path, capsys):
         assert (out / f"{name}.vtu").stat().st_size > 1000 and (out / f"{name}_boundary.vtu").is_file()
         # linear quads over a quarter of the tube: their middles are chords, 0.29 radii inside
         assert 0.2 < float(rows[name]["wall_deviation_max_relative"]) < 0.4
+        assert rows[name]["block_retries"] == "0"            # straight tubes: never refused
+    assert rows["bad"]["block_retries"] == ""                # a failed case has no mesh report
     assert f"case bad failed: {inputs / 'bad.json'}: {BAD_REASON}" in captured.err
 
 

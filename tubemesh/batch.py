@@ -31,7 +31,7 @@ from .safety import InputError, atomic_outputs, check_writable_dir, one_line
 #: summary columns, in this order (a row may lack the counts: a failed case)
 COLUMNS = ("case", "input", "status", "reason", "output", "boundary", "blocks", "elements", "nodes", "order",
            "min_scaled_jacobian", "invalid_elements", "certified_valid", "uncertain", "wall_self_intersections",
-           "wall_deviation_max_relative", "seconds")
+           "wall_deviation_max_relative", "block_retries", "seconds")
 #: the further columns of a --consistent batch: the case's topology class (1, 2, ... in input
 #: order), whether it joined it (its cells are the class's), why not, and its cells' SHA-1
 COHORT_COLUMNS = ("topology_class", "joined", "cohort_note", "cells_sha1")
@@ -183,6 +183,8 @@ def _mesh_row(skeleton, output, argv, cohort) -> dict:
         row.update({k: v for k, v in summary.items() if k in COLUMNS + COHORT_COLUMNS and not isinstance(v, dict)})
         if "wall_deviation" in summary:      # how far the wall strays between its nodes, / radius
             row["wall_deviation_max_relative"] = summary["wall_deviation"]["max_relative"]
+        if "optimisation" in summary:        # blocks rebuilt after a refusal (a cohort's hard cases)
+            row["block_retries"] = summary["optimisation"].get("block_retries", 0)
         if code == 0:
             row.update(status="ok", output=str(output), boundary=str(boundary_path(output)))
         else:
