@@ -125,3 +125,20 @@ def test_mesher_filter_wall_surface_convolution_ignores_the_lumen():
     x = f.mesh.points[np.unique(f.mesh.boundary_faces[f.mesh.boundary_ids == WALL])]
     inner = (x[:, 2] > 1) & (x[:, 2] < 11)
     assert np.abs(np.hypot(x[inner, 0] / 1.15, x[inner, 1] / 0.9) - 1.0).max() > 0.08
+
+
+def test_mesher_filter_tells_a_rebuild_in_the_output_messages(tube_poly, monkeypatch):
+    """The pipeline's notify (a rebuild after a mesh refusal, which can take minutes) reaches
+    ParaView's Output Messages as text, and the filter keeps it in .messages."""
+    from tubemesh import pipeline
+    real = pipeline.mesh_skeleton
+
+    def refused_once(*args, notify=None, **kw):
+        notify("mesh refused (...): building the blocks again, adapted there (rebuild 1 of at most 10)")
+        return real(*args, notify=notify, **kw)
+    monkeypatch.setattr(pipeline, "mesh_skeleton", refused_once)
+    f = HighOrderHexMesher()
+    f.SetInputData(tube_poly)
+    f.Update()
+    assert f.GetOutputDataObject(0).GetNumberOfCells() > 0 and not getattr(f, "warnings", [])
+    assert f.messages == ["mesh refused (...): building the blocks again, adapted there (rebuild 1 of at most 10)"]

@@ -45,3 +45,10 @@ def report_warning(algorithm, message: str):
         algorithm.InvokeEvent(vtkCommand.WarningEvent, message)
     else:
         vtkOutputWindow.GetInstance().DisplayWarningText(f"{type(algorithm).__name__}: {message}\n")
+
+
+def report_message(algorithm, message: str):
+    """Progress text of a long run (a rebuild after a mesh refusal): VTK's output window as text,
+    ParaView's Output Messages, never a warning; kept in algorithm.messages."""
+    algorithm.messages = [*getattr(algorithm, "messages", []), message]
+    vtkOutputWindow.GetInstance().DisplayText(f"{type(algorithm).__name__}: {message}\n")

@@ -39,7 +39,7 @@ from vtkmodules.vtkCommonDataModel import vtkDataObject, vtkPolyData, vtkUnstruc
 from ..options import BlockOptions, MeshOptions, ReadOptions, SurfaceOptions, WallOptions
 from ..vtkio.hexmesh import boundary_to_vtk, hexmesh_to_vtk
 from ._base import TubemeshAlgorithm
-from ._errors import fails_cleanly
+from ._errors import fails_cleanly, report_message
 
 
 class HighOrderHexMesher(TubemeshAlgorithm):
@@ -90,7 +90,8 @@ class HighOrderHexMesher(TubemeshAlgorithm):
             skeleton, iso=self.options(SurfaceOptions).iso,
             block_options=dataclasses.asdict(self.options(BlockOptions)), stage=self._stage_progress, timings=stages,
             lumen=lumen, **dataclasses.asdict(self.options(MeshOptions)),
-            progress=lambda stage, f: self.UpdateProgress(0.15 + 0.75 * min(f, 1.0)))
+            progress=lambda stage, f: self.UpdateProgress(0.15 + 0.75 * min(f, 1.0)),
+            notify=lambda text: report_message(self, text))
         mesh, blocks, surface = result.mesh, result.blocks, result.surface
         if mesh.n_cells == 0:
             raise ValueError(f"{skeleton.name}: the mesh has no elements")
