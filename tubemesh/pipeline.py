@@ -257,8 +257,8 @@ def mesh_skeleton(skeleton: Skeleton, order: int = MeshOptions.order, elements=M
                 raise
             block_options["adaptations"], retries, refusal = adapt, retries + 1, exc
             if notify is not None:
-                notify(f"mesh refused ({exc.args[0].split('. ')[0]}): building the blocks again, adapted "
-                       f"there (rebuild {retries} of at most {BLOCK_RETRIES})")
+                notify(f"mesh refused ({exc.where or 'not certified valid'}): building the blocks again, "
+                       f"adapted there (rebuild {retries} of at most {BLOCK_RETRIES})")
         except MeshingError:
             if refusal is None:
                 raise

@@ -29,16 +29,6 @@ def laplacian_smooth(bs: BlockStructure, movable: np.ndarray, iterations: int) -
         V[idx] = (Am @ V) / deg[:, None]
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cross product over the last axis (..., 3): np.cross's own arithmetic (the same bits)
-    without its axis handling, which costs more than the products on these small arrays."""
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    return out
-
-
 def corner_quality(V: np.ndarray, blocks: np.ndarray, gradient: bool = False):
     """Scaled Jacobian at every block corner, (nb, 8), and optionally d sj / d corner positions.
 
@@ -49,7 +39,7 @@ def corner_quality(V: np.ndarray, blocks: np.ndarray, gradient: bool = False):
     P = X[:, _C]                                        # (nb, 8, 4, 3)
     e = P[:, :, 1:] - P[:, :, :1]                       # (nb, 8, 3, 3)
     e1, e2, e3 = e[:, :, 0], e[:, :, 1], e[:, :, 2]
-    c23, c31, c12 = _cross(e2, e3), _cross(e3, e1), _cross(e1, e2)
+    c23, c31, c12 = np.cross(e2, e3), np.cross(e3, e1), np.cross(e1, e2)
     det = np.einsum("...i,...i->...", e1, c23)
     L = np.linalg.norm(e, axis=-1)                      # (nb, 8, 3)
     Lp = np.maximum(L.prod(-1), 1e-300)

@@ -12,11 +12,13 @@ class MeshingError(MeshError):
 
 class ValidityError(MeshingError):
     """The node optimisation could not make every element certified valid (names the block).
-    blocks: (k,) int, the blocks of the elements not certified valid (empty if not known)."""
+    blocks: (k,) int, the blocks of the elements not certified valid (empty if not known);
+    where: how many and where the worst is, one clause for progress lines ("" if not known)."""
 
-    def __init__(self, message, blocks=()):
+    def __init__(self, message, blocks=(), where=""):
         super().__init__(message)
         self.blocks = np.asarray(blocks, np.int64)
+        self.where = where
 
 
 def block_name(bs, b) -> str:
@@ -29,6 +31,7 @@ def not_valid(ok, sj, bs, block_id, after: str, advice: str) -> ValidityError:
     Jacobians, block_id (nc,) their blocks): how many, after what, the worst one's block and
     skeleton point, and what to try."""
     e = int(np.flatnonzero(~ok)[np.argmin(sj[~ok])])
-    return ValidityError(f"{int((~ok).sum())} element(s) stay not certified valid {after}; the worst (element {e}, "
-                         f"scaled Jacobian {sj[e]:.3g}) is in {block_name(bs, block_id[e])}. {advice}",
-                         np.unique(np.asarray(block_id)[~ok]))
+    n, where = int((~ok).sum()), block_name(bs, block_id[e])
+    return ValidityError(f"{n} element(s) stay not certified valid {after}; the worst (element {e}, "
+                         f"scaled Jacobian {sj[e]:.3g}) is in {where}. {advice}",
+                         np.unique(np.asarray(block_id)[~ok]), f"{n} element(s) not certified valid, the worst in {where}")
