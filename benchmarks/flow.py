@@ -17,8 +17,9 @@ tube has an exact solution to check against. The wall shear stress is the physic
 tau = mu (grad u + grad u^T) n minus its normal part (on a no-slip wall the two forms have the
 same tangential part).
 
-Discretisation. Taylor-Hood: velocity H1 order p + 1 (vector), pressure H1 order p, on the
-order-p isoparametric geometry read by MFEM (`mfem.ser.Mesh(path, 1, 1)`). The mesh is read
+Discretisation. Taylor-Hood: velocity H1 order k = p + 1 (vector), pressure H1 order k - 1, on
+the order-p geometry (the aorta study with --velocity-offsets 0 also k = p, the isoparametric
+pair) read by MFEM (`mfem.ser.Mesh(path, 1, 1)`). The mesh is read
 from our Gmsh MSH 4.1 (tubemesh.gmsh_io.write_msh), not from the VTU: MFEM's VTU reader makes
 every boundary face attribute 1, while the MSH physical groups arrive as boundary attributes
 (wall 1, inlet 2, outlet_k 2 + k, the ids of HexMesh.boundary_ids plus one). Stokes is one
@@ -1229,7 +1230,7 @@ def aorta_study(args, work, out_dir):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--study", nargs="+", default=["poiseuille", "aorta"], choices=["poiseuille", "aorta"])
-    ap.add_argument("--orders", nargs="+", type=int, default=None, help="geometry orders p (velocity p + 1)")
+    ap.add_argument("--orders", nargs="+", type=int, default=None, help="geometry orders p (velocity p + --velocity-offsets)")
     ap.add_argument("--elements", nargs="+", type=int, default=None, help="elements per block n")
     ap.add_argument("--velocity-offsets", nargs="+", type=int, default=[1], choices=[0, 1],
                     help="aorta: velocity order p + offset (1: Q(p+1)-Qp on the order-p mesh; 0: the "
