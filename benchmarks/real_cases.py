@@ -193,7 +193,7 @@ def run_case(case, args, work: Path, wall: str = "convolution") -> dict:
     against = CASES / measure_against if measure_against else (path if kind != "centerline" else None)
     lumen = ["--lumen", str(against)] if wall == "lumen" else []
     code, m_sum, err, row["t_mesh"] = run(["mesh", str(sk_path), "-o", str(mesh_path), "--order", str(args.order),
-                                           "--elements", str(args.elements), *lumen])
+                                           "--elements", *map(str, args.elements), *lumen])
     if code != 0 or m_sum is None or m_sum.get("output") is None:
         row["error"] = "mesh: " + (err.splitlines()[-1] if err else f"exit {code}")
         return row
@@ -228,7 +228,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", nargs="*", help="case names containing these words")
     ap.add_argument("--order", type=int, default=2)
-    ap.add_argument("--elements", type=int, default=1)
+    ap.add_argument("--elements", type=int, nargs="+", default=[1],
+                    help="elements per block edge: N, or radial circumferential axial")
     ap.add_argument("--keep", type=Path, help="keep the skeletons and meshes in this folder")
     ap.add_argument("--walls", nargs="+", default=["convolution", "lumen"], choices=["convolution", "lumen"],
                     help="mesh each case with the wall on the convolution surface, on the input (--lumen), or both")

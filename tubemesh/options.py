@@ -28,7 +28,7 @@ from typing import Optional, Tuple, Union
 from .convolution import RADIUS_CONVENTIONS
 from .safety import InputError, check_number, range_text
 
-__all__ = ["option", "check_option", "help_text", "ReadOptions", "SurfaceOptions", "BlockOptions", "MeshOptions",
+__all__ = ["option", "automatic_elements", "check_option", "help_text", "ReadOptions", "SurfaceOptions", "BlockOptions", "MeshOptions",
            "SkeletonOptions", "WallOptions", "BatchOptions",
            "STAGES"]
 
@@ -64,8 +64,24 @@ CORE_TURN = 15.0
 SKELETON_METHODS = ("auto", "contraction", "voronoi")
 #: values of `tubemesh mesh --wall`, the default first
 WALL_SURFACES = ("auto", "convolution")
+#: elements per block edge (radial, circumferential, axial) when none are given: one per block
+#: edge, as in the paper, where the wall is the convolution surface (round cross-sections, which a
+#: block's quadratic wall over a quarter of the circumference follows); two around the
+#: circumference where it is the patient's lumen, whose sections are not circles. On the four real
+#: lumen walls farthest from their input at one element (benchmarks/README.md, "Real patient
+#: cases"), two around take mesh -> input p95 from 4.6-6.9 % of the local radius to 2.1-4.4 %,
+#: two along the vessel instead leave it at 3.5-6.4 %
+AUTOMATIC_ELEMENTS = {"convolution": (1, 1, 1), "lumen": (1, 2, 1)}
 #: grading functions of the mesher (tubemesh.mesher.grading: paper eqs. 10, 11)
 GRADING_KINDS = ("quadratic", "cubic")
+
+
+def automatic_elements(elements, on_lumen: bool):
+    """`elements` (N, (radial, circumferential, axial) or None: automatic) -> what the mesher
+    uses: None -> AUTOMATIC_ELEMENTS of the wall (on_lumen: the wall is the patient's lumen)."""
+    if elements is not None:
+        return elements
+    return AUTOMATIC_ELEMENTS["lumen" if on_lumen else "convolution"]
 
 
 def option(default, doc: str, *, lo=None, hi=None, lo_open=False, hi_open=False, integer=False, choices=None,
@@ -203,9 +219,10 @@ class MeshOptions(_Spec):
 
     order: int = option(2, "element order p; each element has (p + 1)^3 nodes (Gmsh .msh: 1..9)",
                         lo=1, hi=10, integer=True, vtk="Order", cli="--order")
-    elements: Union[int, Tuple[int, int, int]] = option(
-        1, "elements per block edge: N, or radial circumferential axial", lo=1, integer=True, components=3,
-        vtk="ElementsPerBlock", cli="--elements")
+    elements: Union[None, int, Tuple[int, int, int]] = option(
+        None, "elements per block edge: N, or radial circumferential axial (automatic: 1, and 1 2 1 when the "
+        "wall is the patient's lumen, whose cross-sections are not circles)", lo=1, integer=True, components=3,
+        vtk="ElementsPerBlock", none_as=0, cli="--elements")
     grading: float = option(0.0, "grading m of the radial element layers; m > 0 thins the layers at the wall "
                             "(boundary layers), m < 0 thickens them", lo=-1.0, hi=1.0, lo_open=True, hi_open=True,
                             vtk="Grading", cli="--grading")

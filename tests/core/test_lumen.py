@@ -90,3 +90,23 @@ def test_mesh_wall_on_an_elliptic_lumen():
         ellipse = np.hypot(x[inner, 0] / 1.15, x[inner, 1] / 0.9)
         off[lumen is None] = np.abs(ellipse - 1.0).max()
     assert off[False] < 0.02 and off[True] > 0.1, off
+
+
+def test_automatic_elements_go_twice_around_a_lumen():
+    """Elements not given: one per block edge on the convolution wall (round sections), two
+    around the circumference on the lumen (options.AUTOMATIC_ELEMENTS): on the 1.15 x 0.9
+    elliptic lumen the wall between its nodes comes three times closer (measured: 1.5 % -> 0.5 %
+    of the radius), 2.4x the elements (5 -> 12 per section)."""
+    from tubemesh.pipeline import mesh_skeleton
+    from tubemesh.wall_fidelity import mesh_wall_deviation
+    pts, faces = elliptic_tube()
+    sk = straight_tube(12, length=12.0, radius=1.0)
+    assert mesh_skeleton(sk, order=2).report["elements_per_block"] == [1, 1, 1]
+    strays, cells = {}, {}
+    for elements in (1, None):
+        r = mesh_skeleton(sk, order=2, elements=elements, lumen=(pts, faces))
+        strays[elements] = mesh_wall_deviation(r.mesh, r.wall, r.blocks.block_point, r.skeleton.radii).relative.max()
+        cells[elements] = r.mesh.n_cells
+        assert r.report["elements_per_block"] == ([1, 1, 1] if elements else [1, 2, 1])
+    assert cells[None] * 5 == cells[1] * 12
+    assert strays[1] > 0.012 and strays[None] < strays[1] / 2.5, strays

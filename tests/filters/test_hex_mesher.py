@@ -43,11 +43,15 @@ def test_mesher_filter_outputs(tube_poly, p, n, m):
 def test_mesher_filter_rejects_bad_properties():
     f = HighOrderHexMesher()
     for setter, value in [("SetOrder", 0), ("SetGrading", 1.0), ("SetGradingKind", "linear"),
-                          ("SetElementsPerBlock", 0), ("SetIsoValue", 2.5)]:
+                          ("SetElementsPerBlock", -1), ("SetIsoValue", 2.5)]:
         with pytest.raises(ValueError):
             getattr(f, setter)(value)
     f.SetElementsPerBlock(2, 3, 4)
     assert f.GetElementsPerBlock() == (2, 3, 4)
+    with pytest.raises(ValueError):    # automatic (0) is for every component or none
+        f.SetElementsPerBlock(0, 2, 1)
+    f.SetElementsPerBlock(0, 0, 0)     # automatic, as ParaView's default [0, 0, 0] sends it
+    assert f.GetElementsPerBlock() == 0 and f._options["elements"] is None
     mt = f.GetMTime()
     f.SetOrder(2)                      # unchanged: no Modified()
     assert f.GetMTime() == mt

@@ -100,7 +100,8 @@ def mesh_summary(args, progress) -> tuple:
         with progress.stage("write"):
             write_mesh(mesh, out)
     summary = {"output": None if failed else str(out), "blocks": bs.n_blocks, "elements": mesh.n_cells, "nodes": mesh.n_points,
-               "order": mesh.order, "wall": "lumen" if "lumen" in mesh_options else "convolution",
+               "order": mesh.order, "elements_per_block": fallback.get("elements_per_block"),
+               "wall": "lumen" if "lumen" in mesh_options else "convolution",
                "min_scaled_jacobian": float(q.scaled_jacobian.min()),
                "invalid_elements": int(q.n_invalid), **validity_counts(q),
                "wall_self_intersections": crossings.count, "wall_deviation": strays.summary(), **mesh.summary(),

@@ -19,6 +19,8 @@ from ..options import check_option, help_text
 def to_core(f: dataclasses.Field, value):
     """A VTK property value -> the core's value of field f."""
     m = f.metadata
+    if m["components"] > 1 and isinstance(value, (tuple, list)) and len(set(value)) == 1:
+        value = value[0]                 # one value for every component
     if m["none_as"] is not None and value == m["none_as"]:
         return None
     if value is None:
@@ -30,8 +32,7 @@ def to_core(f: dataclasses.Field, value):
     if "str" in str(f.type):
         return str(value)
     if m["components"] > 1 and isinstance(value, (tuple, list)):
-        value = tuple(int(v) for v in value)
-        return value[0] if len(set(value)) == 1 else value
+        return tuple(int(v) for v in value)
     return int(value) if m["integer"] else float(value)
 
 

@@ -56,13 +56,14 @@ import time
 import numpy as np
 
 from ..hexmesh import HexMesh
-from ..options import CORE_TURN, FALLBACK_MODES, OPTIMISE_BELOW, QUALITY_FLOOR, WALL_NODES, MeshOptions
+from ..options import CORE_TURN, FALLBACK_MODES, OPTIMISE_BELOW, QUALITY_FLOOR, WALL_NODES, MeshOptions, automatic_elements
 from ..quality import sampled_extremes
 from ..surface import project_in_plane
 from .build import MeshBuild
 from .coarse import STEPPED, coarse_elements, coarse_level, start_from_coarse
 from .errors import MeshingError, ValidityError, block_name
 from .fill import fill, place_nodes
+from .numbering import parse_elements
 from .projection import REL_TOL, project_along_rays
 from .rounds import element_checks, needs_optimising, optimise_rounds
 from .softening import soften
@@ -82,7 +83,9 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
     blocks: BlockStructure (wall vertices on the surface, faces tagged 0 wall / 1 inlet / 1+k).
     surface: ImplicitSurface (value_and_gradient, iso, project_to_surface).
     order: element order p, 1..10.
-    elements: int n, or (radial, circumferential, axial) elements per block edge class.
+    elements: int n, or (radial, circumferential, axial) elements per block edge class; None:
+        automatic (options.AUTOMATIC_ELEMENTS: 1, and two around the circumference when the wall
+        is another surface than the blocks', guide given: the patient's lumen).
     grading: m in (-1, 1) on edges with exactly one wall vertex; positive m thins the layers at
         the wall (grading.py documents the convention). grading_kind: "quadratic" | "cubic".
     geometry_order: order G of the surface representation (default max(order, 4)).
@@ -117,7 +120,8 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
         surface at their Gauss-Lobatto points (the nodes, equispaced in the element, lie within
         the geometric error of it); "equispaced": the nodes themselves are projected. Same mesh
         for order <= 2. See WALL_NODES.
-    report: optional dict, filled with optimise_rounds, optimised_elements (in the patches),
+    report: optional dict, filled with elements_per_block (the (radial, circumferential, axial)
+        counts used), optimise_rounds, optimised_elements (in the patches),
         optimise_moved_nodes, optimise_max_move (length), optimise_iterations, optimise_start (the start
         that certified every element: "coarse-quadratic", "coarse", "coarse-stepped", "quadratic" (n = 1, p > 2: from
         the optimised order-2 mesh), "bent" or "straight"), optimise_restarts (the
@@ -150,6 +154,7 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
     if G < 1:
         raise ValueError(f"geometry order {geometry_order} must be >= 1")
     lobatto = wall_nodes == "gauss-lobatto" and p >= 3
+    elements = automatic_elements(elements, on_lumen=guide is not None)
     b = place_nodes(MeshBuild(blocks, surface, p, elements, grading, grading_kind, G, lobatto=lobatto,
                               soft_ok=mode != "never", progress=progress, timings=timings, guide=guide),
                     float(core_turn))
@@ -200,7 +205,7 @@ def mesh_blocks(blocks, surface, order: int = MeshOptions.order, elements=MeshOp
     if soft and b.nb:
         share = soften(b, cells, block_id, qf[qi == 0], quality_floor, full_curvature, info)
     if report is not None:
-        report.update(info)
+        report.update(info, elements_per_block=list(parse_elements(elements)))
     order_q = np.argsort(qi, kind="stable")
     branch = np.asarray(blocks.block_branch)
     mesh = HexMesh(points=b.points, cells=cells, order=p,
