@@ -26,7 +26,7 @@ mesh -> input p95 <= 0.15 r.
 Each case with a surface is meshed twice, side by side: the wall on the convolution surface
 (default) and on the input (`tubemesh mesh --lumen INPUT`, tubemesh.lumen).
 
-    python benchmarks/real_cases.py [--only NAME ...] [--order 2] [--elements 1] [--keep DIR]
+    python benchmarks/real_cases.py [--only NAME ...] [--order 2] [--elements N | R C A] [--keep DIR]
                                     [--walls convolution lumen]
 """
 from __future__ import annotations
@@ -192,8 +192,9 @@ def run_case(case, args, work: Path, wall: str = "convolution") -> dict:
     row["outside"] = (sk_sum.get("points_outside", 0) or 0) + (sk_sum.get("chords_outside", 0) or 0)
     against = CASES / measure_against if measure_against else (path if kind != "centerline" else None)
     lumen = ["--lumen", str(against)] if wall == "lumen" else []
+    elements = ["--elements", *map(str, args.elements)] if args.elements else []      # default: automatic
     code, m_sum, err, row["t_mesh"] = run(["mesh", str(sk_path), "-o", str(mesh_path), "--order", str(args.order),
-                                           "--elements", *map(str, args.elements), *lumen])
+                                           *elements, *lumen])
     if code != 0 or m_sum is None or m_sum.get("output") is None:
         row["error"] = "mesh: " + (err.splitlines()[-1] if err else f"exit {code}")
         return row
@@ -228,8 +229,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", nargs="*", help="case names containing these words")
     ap.add_argument("--order", type=int, default=2)
-    ap.add_argument("--elements", type=int, nargs="+", default=[1],
-                    help="elements per block edge: N, or radial circumferential axial")
+    ap.add_argument("--elements", type=int, nargs="+",
+                    help="elements per block edge: N, or radial circumferential axial (default: tubemesh's automatic)")
     ap.add_argument("--keep", type=Path, help="keep the skeletons and meshes in this folder")
     ap.add_argument("--walls", nargs="+", default=["convolution", "lumen"], choices=["convolution", "lumen"],
                     help="mesh each case with the wall on the convolution surface, on the input (--lumen), or both")

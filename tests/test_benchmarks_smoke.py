@@ -90,7 +90,7 @@ def test_real_cases_one_case_measures_topology_validity_and_wall_distance():
     case_path(*case[1].split("/"))   # skip where ../shared/cases is absent
 
     class Args:
-        order, elements = 2, 1
+        order, elements = 2, None          # the defaults of real_cases.py
     import tempfile
     with tempfile.TemporaryDirectory() as tmp:
         row = real_cases.run_case(case, Args, Path(tmp))
