@@ -56,7 +56,15 @@ import time
 import numpy as np
 
 from ..hexmesh import HexMesh
-from ..options import CORE_TURN, FALLBACK_MODES, OPTIMISE_BELOW, QUALITY_FLOOR, WALL_NODES, MeshOptions, automatic_elements
+from ..options import (
+    CORE_TURN,
+    FALLBACK_MODES,
+    OPTIMISE_BELOW,
+    QUALITY_FLOOR,
+    WALL_NODES,
+    MeshOptions,
+    automatic_elements,
+)
 from ..quality import sampled_extremes
 from ..surface import project_in_plane
 from .build import MeshBuild
