@@ -67,10 +67,8 @@ WALL_SURFACES = ("auto", "convolution")
 #: elements per block edge (radial, circumferential, axial) when none are given: one per block
 #: edge, as in the paper, where the wall is the convolution surface (round cross-sections, which a
 #: block's quadratic wall over a quarter of the circumference follows); two around the
-#: circumference where it is the patient's lumen, whose sections are not circles. On the four real
-#: lumen walls farthest from their input at one element (benchmarks/README.md, "Real patient
-#: cases"), two around take mesh -> input p95 from 4.6-6.9 % of the local radius to 2.1-4.4 %,
-#: two along the vessel instead leave it at 3.5-6.4 %
+#: circumference where it is the patient's lumen, whose sections are not circles (two along the
+#: vessel instead help far less: benchmarks/README.md, "Real patient cases", 2026-12-25)
 AUTOMATIC_ELEMENTS = {"convolution": (1, 1, 1), "lumen": (1, 2, 1)}
 #: grading functions of the mesher (tubemesh.mesher.grading: paper eqs. 10, 11)
 GRADING_KINDS = ("quadratic", "cubic")
