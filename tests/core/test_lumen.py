@@ -110,3 +110,24 @@ def test_automatic_elements_go_twice_around_a_lumen():
         assert r.report["elements_per_block"] == ([1, 1, 1] if elements else [1, 2, 1])
     assert cells[None] * 5 == cells[1] * 12
     assert strays[1] > 0.012 and strays[None] < strays[1] / 2.5, strays
+
+
+@pytest.mark.slow
+def test_random_elliptic_lumens_mesh_on_their_wall():
+    """Property: straight lumens of random elliptic sections (semi-axes 1.0-1.35 by 0.75-1.0, axis
+    ratio up to 1.8) on a round skeleton of the smaller radius, automatic elements: at least 7 of
+    8 certified valid with the wall within 3 % of the radius of the lumen between its nodes and
+    min SJ above 0.7 (measured on seed 11, axis ratios 1.06-1.62: all 8, deviation <= 1.6 %,
+    min SJ >= 0.786)."""
+    from tubemesh.pipeline import mesh_skeleton
+    from tubemesh.quality import element_quality
+    from tubemesh.wall_fidelity import mesh_wall_deviation
+    rng = np.random.default_rng(11)
+    good = 0
+    for a, b in zip(rng.uniform(1.0, 1.35, 8), rng.uniform(0.75, 1.0, 8)):
+        pts, faces = elliptic_tube(a, b)
+        r = mesh_skeleton(straight_tube(12, length=12.0, radius=float(b)), order=2, lumen=(pts, faces))
+        q = element_quality(r.mesh)
+        strays = mesh_wall_deviation(r.mesh, r.wall, r.blocks.block_point, r.skeleton.radii).relative
+        good += bool(q.n_invalid == 0 and np.nanmax(strays) < 0.03 and q.scaled_jacobian.min() > 0.7)
+    assert good >= 7, good
