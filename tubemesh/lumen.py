@@ -64,12 +64,24 @@ SECTION_SAMPLES = 8
 def section_radii(skeleton, vertices, faces, most: float = SECTION_RADIUS_MAX) -> np.ndarray:
     """(n,) radii for the convolution surface the blocks are built on when the wall is the lumen
     of triangles (vertices (k, 3) float, faces (m, 3) int; the skeleton's unit and frame): at each
-    skeleton point inside a branch (degree 2), the median distance to it of the triangle centroids
-    whose nearest skeleton point it is (at least SECTION_SAMPLES of them), between its radius and
-    `most` times it; endpoints, junctions and points with fewer samples keep their radius."""
+    skeleton point inside a branch (degree 2), the median distance from its axis (through it,
+    along the chord of its two neighbours) of the triangle centroids whose nearest skeleton point
+    it is (at least SECTION_SAMPLES of them), between its radius and `most` times it; endpoints,
+    junctions and points with fewer samples keep their radius."""
     r = np.asarray(skeleton.radii, float)
+    x = np.asarray(skeleton.points, float)
     centroids = np.asarray(vertices, float)[np.asarray(faces, np.int64)].mean(axis=1)
-    dist, owner = cKDTree(skeleton.points).query(centroids)
+    _, owner = cKDTree(x).query(centroids)
+    # each point's two neighbours (for degree 2) from the edges sorted by their first end
+    e = np.asarray(skeleton.edges, np.int64)
+    at, other = np.concatenate([e[:, 0], e[:, 1]]), np.concatenate([e[:, 1], e[:, 0]])
+    by = np.argsort(at, kind="stable")
+    first = np.searchsorted(at[by], np.arange(len(r)))
+    nb = other[by][np.minimum(np.c_[first, first + 1], len(at) - 1)]          # (n, 2)
+    t = x[nb[:, 1]] - x[nb[:, 0]]
+    t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-300)
+    rel = centroids - x[owner]
+    dist = np.linalg.norm(rel - np.einsum("ij,ij->i", rel, t[owner])[:, None] * t[owner], axis=1)
     order = np.lexsort((dist, owner))
     d = dist[order]
     count = np.bincount(owner, minlength=len(r))
