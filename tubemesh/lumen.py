@@ -13,8 +13,10 @@ bandwidth of a few triangle sizes; each plane is then moved along its normal by 
 triangulation (BIAS_PASSES). f > 0 inside, iso 0; the gradient is analytic. Near the
 surface f is the signed distance to it to within the triangles' chord error, and f is smooth
 where the triangles are not, so Newton projections (Algorithm 1) and the node optimisation
-work on it unchanged. The blocks are still built on the convolution surface (its tubular
-topology and junction blending); only the wall nodes go onto the lumen.
+work on it unchanged. The blocks are still built on a convolution surface (its tubular
+topology and junction blending), of radii fitted to the lumen where that keeps the branches'
+sections (section_radii; tubemesh.pipeline.fitted_block_skeleton); only the wall nodes go onto
+the lumen.
 
 Units: any length unit (the input's); everything scales with the triangles.
 """
