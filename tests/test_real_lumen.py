@@ -47,25 +47,3 @@ def test_centerline_with_a_lumen_reports_the_wall_deviation_on_the_moved_skeleto
     summary = json.loads(out[out.index("{"):])
     assert rc == 0 and summary["wall"] == "lumen", summary
     assert 0 < summary["wall_deviation"]["max_relative"] < 0.5
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("case, fitted", [(("tortuous_coronary_sv", "mesh-complete.exterior.vtp"), False),
-                                          (("tree_five_outlets_sv", "model_surface.vtp"), True)])
-def test_blocks_take_the_fitted_radii_unless_a_branch_loses_its_sections(case, fitted, tmp_path):
-    """pipeline.fitted_block_skeleton: the five-outlet tree's blocks are built on the radii fitted
-    to its lumen (up to 1.3x its inscribed ones); the tortuous coronary's U-bend branch would keep
-    5 of its 22 cross-sections on them, so it keeps its own."""
-    import numpy as np
-
-    from tubemesh.pipeline import fitted_block_skeleton
-    from tubemesh.vtkio.skeleton_io import read_skeleton
-    from tubemesh.vtkio.surface_io import load_triangles
-    surface = case_path(*case)
-    sk_path = tmp_path / "skeleton.vtp"
-    assert main(["skeleton", str(surface), "-o", str(sk_path), "-q"]) == 0
-    sk = read_skeleton(sk_path)
-    chosen, (_, _, blocks) = fitted_block_skeleton(sk, load_triangles(surface, 0))
-    assert blocks.n_blocks > 0
-    assert (not np.array_equal(chosen.radii, sk.radii)) == fitted
-    assert np.all(chosen.radii >= sk.radii) and np.all(chosen.radii <= 1.3 * sk.radii + 1e-12)

@@ -13,10 +13,8 @@ bandwidth of a few triangle sizes; each plane is then moved along its normal by 
 triangulation (BIAS_PASSES). f > 0 inside, iso 0; the gradient is analytic. Near the
 surface f is the signed distance to it to within the triangles' chord error, and f is smooth
 where the triangles are not, so Newton projections (Algorithm 1) and the node optimisation
-work on it unchanged. The blocks are still built on a convolution surface (its tubular
-topology and junction blending), of radii fitted to the lumen where that keeps the branches'
-sections (section_radii; tubemesh.pipeline.fitted_block_skeleton); only the wall nodes go onto
-the lumen.
+work on it unchanged. The blocks are still built on the convolution surface (its tubular
+topology and junction blending); only the wall nodes go onto the lumen.
 
 Units: any length unit (the input's); everything scales with the triangles.
 """
@@ -28,7 +26,7 @@ from scipy.spatial import cKDTree
 from .extraction.surface_mesh import outward
 from .surface import ImplicitSurface
 
-__all__ = ["LumenSurface", "end_cap_faces", "section_radii", "BANDWIDTH", "NEIGHBOURS", "SECTION_RADIUS_MAX"]
+__all__ = ["LumenSurface", "end_cap_faces", "BANDWIDTH", "NEIGHBOURS"]
 
 #: h_i in units of the local triangle size (sqrt of the mean area of the 8 nearest triangles):
 #: below ~1.5 the field shows the facets, above ~4 it rounds off the curvature of thin vessels
@@ -52,46 +50,6 @@ BIAS_PASSES = 1
 NEIGHBOURS = 24
 #: points per chunk of an evaluation ((chunk, NEIGHBOURS, 3) floats at a time)
 CHUNK = 20000
-
-
-#: the blocks of a mesh on the lumen are built on the convolution surface of radii that fit the
-#: lumen (section_radii), at most this many inscribed radii: an inscribed radius is the smallest
-#: distance to the wall, so a non-circular section's wall lies farther out, and the wall nodes then
-#: move less from the blocks onto the lumen (benchmarks/README.md, "Real patient cases")
-SECTION_RADIUS_MAX = 1.3
-#: a skeleton point gets a fitted radius only from at least this many surface samples
-SECTION_SAMPLES = 8
-
-
-def section_radii(skeleton, vertices, faces, most: float = SECTION_RADIUS_MAX) -> np.ndarray:
-    """(n,) radii for the convolution surface the blocks are built on when the wall is the lumen
-    of triangles (vertices (k, 3) float, faces (m, 3) int; the skeleton's unit and frame): at each
-    skeleton point inside a branch (degree 2), the median distance from its axis (through it,
-    along the chord of its two neighbours) of the triangle centroids whose nearest skeleton point
-    it is (at least SECTION_SAMPLES of them), between its radius and `most` times it; endpoints,
-    junctions and points with fewer samples keep their radius."""
-    r = np.asarray(skeleton.radii, float)
-    x = np.asarray(skeleton.points, float)
-    centroids = np.asarray(vertices, float)[np.asarray(faces, np.int64)].mean(axis=1)
-    _, owner = cKDTree(x).query(centroids)
-    # each point's two neighbours (for degree 2) from the edges sorted by their first end
-    e = np.asarray(skeleton.edges, np.int64)
-    at, other = np.concatenate([e[:, 0], e[:, 1]]), np.concatenate([e[:, 1], e[:, 0]])
-    by = np.argsort(at, kind="stable")
-    first = np.searchsorted(at[by], np.arange(len(r)))
-    nb = other[by][np.minimum(np.c_[first, first + 1], len(at) - 1)]          # (n, 2)
-    t = x[nb[:, 1]] - x[nb[:, 0]]
-    t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-300)
-    rel = centroids - x[owner]
-    dist = np.linalg.norm(rel - np.einsum("ij,ij->i", rel, t[owner])[:, None] * t[owner], axis=1)
-    order = np.lexsort((dist, owner))
-    d = dist[order]
-    count = np.bincount(owner, minlength=len(r))
-    start = np.cumsum(count) - count
-    last = max(len(d) - 1, 0)
-    median = 0.5 * (d[np.minimum(start + (count - 1) // 2, last)] + d[np.minimum(start + count // 2, last)])
-    fit = (np.asarray(skeleton.degree) == 2) & (count >= SECTION_SAMPLES)
-    return np.where(fit, np.clip(median, r, most * r), r)
 
 
 #: a face belongs to an end cap if its centroid lies within CAP_DEPTH radii of the endpoint's

@@ -180,49 +180,6 @@ def fitted_lumen(skeleton: Skeleton, vertices, faces) -> tuple:
     return frame.to_world(moved), outward * frame.scale
 
 
-#: blocks of one cross-section of a tube (the paper's 5-block section)
-SECTION_BLOCKS = 5
-
-
-def fitted_block_skeleton(skeleton: Skeleton, lumen: tuple, iso: float = DEFAULT_ISO, block_options: dict | None = None,
-                          stage=None, seconds: dict | None = None) -> tuple:
-    """(the Skeleton the blocks of a mesh on the lumen are built on, its (frame, surface, blocks)
-    in its local frame). The skeleton's radii are inscribed radii, the smallest distance to the
-    wall: where a section is not a circle the lumen lies farther out than their convolution
-    surface, and the wall nodes move far from the blocks onto it (the node optimisation then
-    repairs what that folds). The blocks are built on the radii that fit the lumen
-    (tubemesh.lumen.section_radii; lumen: (vertices, faces) in the skeleton's unit and frame) when
-    every branch keeps its cross-sections, else on the skeleton's own. Sections are spaced in
-    radii, so with radii up to SECTION_RADIUS_MAX times larger a branch may have that many times
-    fewer (and one more for rounding); fewer still means the builder lost them otherwise (the
-    tortuous SV coronary's U-bend: 22 sections -> 5). Builds both (seconds: "surface" and
-    "blocks" accumulated)."""
-    from .blocks import BlockStructureError
-    from .lumen import SECTION_RADIUS_MAX, section_radii
-    seconds = {} if seconds is None else seconds
-    block_options = block_options or {}
-    fitted = Skeleton(skeleton.points, section_radii(skeleton, *lumen), skeleton.edges, name=skeleton.name)
-    results = []
-    for sk in (skeleton, fitted):
-        built = {}
-        try:
-            results.append(local_surface_and_blocks(sk, iso, built, stage=stage, **block_options))
-        except BlockStructureError:
-            results.append(None)
-        for k, v in built.items():
-            seconds[k] = seconds.get(k, 0.0) + v
-    own, fit = results
-    if fit is None or fit[2].n_blocks == 0:
-        return skeleton, own
-    if own is None or own[2].n_blocks == 0:
-        return fitted, fit
-    n = len(skeleton.branches)
-    count = [np.bincount(np.asarray(b[2].block_branch)[np.asarray(b[2].block_branch) >= 0], minlength=n)
-             for b in (own, fit)]
-    keeps = count[1] * SECTION_RADIUS_MAX + SECTION_BLOCKS >= count[0]
-    return (fitted, fit) if keeps.all() else (skeleton, own)
-
-
 def mesh_skeleton(skeleton: Skeleton, order: int = MeshOptions.order, elements=MeshOptions.elements,
                   grading: float = MeshOptions.grading, grading_kind: str = MeshOptions.grading_kind,
                   geometry_order=None, iso: float = DEFAULT_ISO, block_options: dict | None = None, progress=None,
@@ -239,8 +196,7 @@ def mesh_skeleton(skeleton: Skeleton, order: int = MeshOptions.order, elements=M
     filled as mesh_blocks fills it (also returned as result.report). lumen: optional
     (vertices (n, 3), faces (m, 3)) of the patient's closed lumen surface, in the skeleton's
     unit and frame: the wall nodes go onto it (tubemesh.lumen.LumenSurface) instead of the
-    convolution surface, which still shapes the blocks (with radii fitted to the lumen where
-    that keeps every branch's blocks: fitted_block_skeleton), and the skeleton's ends are put in its
+    convolution surface, which still shapes the blocks, and the skeleton's ends are put in its
     cap planes first (tubemesh.extraction.caps.ends_in_cap_planes; point ids keep their
     meaning). An empty block structure raises BlockStructureError.
     Where the node optimisation cannot certify the curved elements of some blocks with the wall
@@ -267,16 +223,11 @@ def mesh_skeleton(skeleton: Skeleton, order: int = MeshOptions.order, elements=M
         from .extraction.caps import ends_in_cap_planes
         skeleton = ends_in_cap_planes(skeleton, *lumen)[0].validate()
     block_options = dict(block_options or {})
-    block_skeleton, prebuilt = skeleton, None
-    if lumen is not None:
-        block_skeleton, prebuilt = fitted_block_skeleton(skeleton, lumen, iso, block_options, stage, seconds)
     lumen_wall, retries, refusal = None, 0, None
     while True:
         built = {}
         try:
-            frame, surface, blocks = prebuilt or local_surface_and_blocks(block_skeleton, iso, built, stage=stage,
-                                                                          **block_options)
-            prebuilt = None
+            frame, surface, blocks = local_surface_and_blocks(skeleton, iso, built, stage=stage, **block_options)
         except BlockStructureError:
             if refusal is None:
                 raise

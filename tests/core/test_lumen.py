@@ -131,20 +131,3 @@ def test_random_elliptic_lumens_mesh_on_their_wall():
         strays = mesh_wall_deviation(r.mesh, r.wall, r.blocks.block_point, r.skeleton.radii).relative
         good += bool(q.n_invalid == 0 and np.nanmax(strays) < 0.03 and q.scaled_jacobian.min() > 0.7)
     assert good >= 7, good
-
-
-def test_section_radii_fit_an_elliptic_lumen():
-    """On the 1.15 x 0.9 elliptic lumen around a round skeleton of its inscribed radius 0.9, the
-    radii the blocks are built on are the sections' median distance (sqrt((1.15^2 + 0.9^2) / 2)
-    = 1.03 at 45 degrees); the ends keep theirs; the blocks are built on them
-    (pipeline.fitted_block_skeleton: the straight tube keeps all its sections)."""
-    from tubemesh.lumen import section_radii
-    from tubemesh.pipeline import fitted_block_skeleton
-    pts, faces = elliptic_tube()
-    sk = straight_tube(12, length=12.0, radius=0.9)
-    r = section_radii(sk, pts, faces)
-    inner = sk.degree == 2
-    assert np.all((r[inner] > 1.0) & (r[inner] < 1.06)), r
-    assert np.array_equal(r[~inner], sk.radii[~inner])
-    chosen, (_, _, blocks) = fitted_block_skeleton(sk, (pts, faces))
-    assert np.array_equal(chosen.radii, r) and blocks.n_blocks == 5 * 12
