@@ -74,6 +74,11 @@ AUTOMATIC_ELEMENTS = {"convolution": (1, 1, 1), "lumen": (1, 2, 1)}
 GRADING_KINDS = ("quadratic", "cubic")
 
 
+def _counts(elements) -> str:
+    """(1, 2, 1) -> "1 2 1", (1, 1, 1) -> "1": how the command line takes them."""
+    return str(elements[0]) if len(set(elements)) == 1 else " ".join(map(str, elements))
+
+
 def automatic_elements(elements, on_lumen: bool):
     """`elements` (N, (radial, circumferential, axial) or None: automatic) -> what the mesher
     uses: None -> AUTOMATIC_ELEMENTS of the wall (on_lumen: the wall is the patient's lumen)."""
@@ -218,8 +223,9 @@ class MeshOptions(_Spec):
     order: int = option(2, "element order p; each element has (p + 1)^3 nodes (Gmsh .msh: 1..9)",
                         lo=1, hi=10, integer=True, vtk="Order", cli="--order")
     elements: Union[None, int, Tuple[int, int, int]] = option(
-        None, "elements per block edge: N, or radial circumferential axial (automatic: 1, and 1 2 1 when the "
-        "wall is the patient's lumen, whose cross-sections are not circles)", lo=1, integer=True, components=3,
+        None, "elements per block edge: N, or radial circumferential axial (automatic: "
+        f"{_counts(AUTOMATIC_ELEMENTS['convolution'])}, and {_counts(AUTOMATIC_ELEMENTS['lumen'])} when the wall "
+        "is the patient's lumen, whose cross-sections are not circles)", lo=1, integer=True, components=3,
         vtk="ElementsPerBlock", none_as=0, cli="--elements")
     grading: float = option(0.0, "grading m of the radial element layers; m > 0 thins the layers at the wall "
                             "(boundary layers), m < 0 thickens them", lo=-1.0, hi=1.0, lo_open=True, hi_open=True,
