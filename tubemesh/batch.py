@@ -240,7 +240,7 @@ def mesh_many(inputs, outdir, client=None, workers=None, resume=False, report=No
     report(text): called with one line per finished case (the CLI prints it on stderr).
     consistent: cases of one topology class get the same blocks and node numbering, so their
     meshes share the `cells` array (tubemesh.cohort; rows get COHORT_COLUMNS; see plan_cohort).
-    options: `tubemesh mesh` options for every case (field names: order=2, elements=(1, 2, 1), ...; defaults as there); a
+    options: `tubemesh mesh` options for every case (field names, e.g. order=3, elements=2 or (1, 2, 1)); a
     manifest's per-case options override them."""
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)

@@ -146,3 +146,6 @@ def test_mesher_filter_tells_a_rebuild_in_the_output_messages(tube_poly, monkeyp
     f.Update()
     assert f.GetOutputDataObject(0).GetNumberOfCells() > 0 and not getattr(f, "warnings", [])
     assert f.messages == ["mesh refused (...): building the blocks again, adapted there (rebuild 1 of at most 10)"]
+    f.SetOrder(3)                  # a second run keeps its own messages, not the sum of both runs'
+    f.Update()
+    assert len(f.messages) == 1

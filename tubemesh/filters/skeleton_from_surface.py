@@ -41,7 +41,7 @@ class SkeletonFromSurface(TubemeshAlgorithm):
         data = vtkDataObject.GetData(inInfo[0], 0)
         if data is None or data.GetNumberOfPoints() == 0:
             raise ValueError("SkeletonFromSurface: the input is empty")
-        self.info, self.warnings = {}, []
+        self.info = {}
         o = self.options(SkeletonOptions)
         if is_centerline(data):
             sk = self.input_skeleton(data)
