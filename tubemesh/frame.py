@@ -108,6 +108,15 @@ class WorldSurface:
     def gradient(self, points):
         return self.value_and_gradient(points)[1]
 
+    def evaluator(self, n: int):
+        """As ImplicitSurface.evaluator, at world points."""
+        local = self.local.evaluator(n)
+
+        def evaluate(points, rows):
+            f, g = local(self.frame.to_local(points), rows)
+            return f, g / self.frame.scale
+        return evaluate
+
     def project_to_surface(self, points, tol: float = 1e-10, max_iter: int = 30, max_step=None, strict=True):
         """As ImplicitSurface.project_to_surface (tol on |f - C|, max_step a world length)."""
         pr = self.local.project_to_surface(self.frame.to_local(points), tol=tol, max_iter=max_iter,

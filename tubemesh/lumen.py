@@ -50,6 +50,13 @@ BIAS_PASSES = 1
 NEIGHBOURS = 24
 #: points per chunk of an evaluation ((chunk, NEIGHBOURS, 3) floats at a time)
 CHUNK = 20000
+#: the neighbourhoods of batches of up to CACHED_ROWS points are kept for the next batch of the
+#: same size (the optimiser projects the same nodes again and again), of the CACHED_BATCHES sizes
+#: seen last
+CACHED_ROWS, CACHED_BATCHES = 50000, 8
+#: a row's neighbourhood is reused while its point stays within this share of the half gap
+#: around the (k+1)-th neighbour's distance (the share keeps rounding out of the proof)
+REUSE_SHARE = 0.9
 
 
 #: a face belongs to an end cap if its centroid lies within CAP_DEPTH radii of the endpoint's
@@ -103,6 +110,7 @@ class LumenSurface(ImplicitSurface):
         self.normals = cross[keep] / double_area[keep, None]
         self.areas = 0.5 * double_area[keep]
         self.tree = cKDTree(self.centroids)
+        self._hoods = {}                                # batch size -> _Neighbourhoods
         size = np.sqrt(self.areas)
         _, near = self.tree.query(self.centroids, k=min(8, len(size)))
         local = size[near].mean(axis=1)
@@ -128,25 +136,45 @@ class LumenSurface(ImplicitSurface):
 
     def value_and_gradient(self, points):
         x = np.asarray(points, float).reshape(-1, 3)
-        f = np.empty(len(x))
-        g = np.empty((len(x), 3))
-        for s in range(0, len(x), CHUNK):
-            f[s:s + CHUNK], g[s:s + CHUNK] = self._evaluate(x[s:s + CHUNK])
-        return f, g
+        return self.evaluator(len(x))(x, np.arange(len(x)))
 
-    def _evaluate(self, x):
-        k = min(NEIGHBOURS, len(self.areas) - 1)
-        dist, idx = self.tree.query(x, k=k + 1)
-        dist, idx = dist.reshape(len(x), k + 1), idx.reshape(len(x), k + 1)
-        # taper to 0 at the (k+1)-th neighbour: a triangle enters or leaves the k nearest with
-        # zero weight, so f is continuous (Newton would oscillate across a jump)
-        outer = self.centroids[idx[:, -1]] - x                                  # (n, 3) c_(k+1) - x
-        reach2 = np.maximum(dist[:, -1] ** 2, 1e-300)[:, None]
-        dist, idx = dist[:, :-1], idx[:, :-1]
-        dist2 = dist ** 2
-        taper = np.maximum(1.0 - dist2 / reach2, 1e-12)
+    def evaluator(self, n: int):
+        """As ImplicitSurface.evaluator: each row keeps the triangle neighbourhood of its last
+        query point (_Neighbourhoods), so the Newton steps of a projection, and the optimiser's
+        projections of the same nodes batch after batch, query the k-d tree only where a point
+        has moved out of it (the query is most of a fresh evaluation's cost)."""
+        hoods = self._hoods.get(n)
+        if hoods is None:
+            hoods = _Neighbourhoods(n, self)
+            if n <= CACHED_ROWS:
+                self._hoods[n] = hoods
+                while len(self._hoods) > CACHED_BATCHES:
+                    self._hoods.pop(next(iter(self._hoods)))
+
+        def evaluate(points, rows):
+            x = np.asarray(points, float).reshape(-1, 3)
+            rows = np.asarray(rows, np.int64)
+            f = np.empty(len(x))
+            g = np.empty((len(x), 3))
+            for s in range(0, len(x), CHUNK):
+                part = slice(s, s + CHUNK)
+                near, outer = hoods.of(x[part], rows[part])
+                f[part], g[part] = self._evaluate(x[part], near, outer)
+            return f, g
+        return evaluate
+
+    def _evaluate(self, x, idx, outer_idx):
+        """f (n,), grad f (n, 3) at x (n, 3) from the k nearest triangles idx (n, k) (in
+        increasing index order, so the sums do not depend on how they were found) and the
+        (k+1)-th nearest outer_idx (n,)."""
+        outer = self.centroids[outer_idx] - x                                   # (n, 3) c_(k+1) - x
+        reach2 = np.maximum(np.einsum("nd,nd->n", outer, outer), 1e-300)[:, None]
         d = np.take(self.centroids, idx, axis=0)
         d -= x[:, None]                                                         # (n, k, 3) c_i - x
+        dist2 = np.einsum("nkd,nkd->nk", d, d)
+        # taper to 0 at the (k+1)-th neighbour: a triangle enters or leaves the k nearest with
+        # zero weight, so f is continuous (Newton would oscillate across a jump)
+        taper = np.maximum(1.0 - dist2 / reach2, 1e-12)
         h2 = self.h2[idx]
         q = dist2 / h2
         q -= q.min(axis=1, keepdims=True)                                      # a common factor: cancels
@@ -164,3 +192,44 @@ class LumenSurface(ImplicitSurface):
         b = -(pw * (4.0 * dist2 / (reach2 ** 2 * taper))).sum(axis=1)
         grad = (np.einsum("nk,nkd->nd", a, d) + b[:, None] * outer - np.einsum("nk,nkd->nd", w, n)) / total[:, None]
         return f, grad
+
+
+class _Neighbourhoods:
+    """Per row of a batch of n points: the k nearest triangle centroids of the point it was last
+    queried at (x0), the (k+1)-th, and the radius within which a point has the same ones.
+
+    If |x - x0| < r = min(d_(k+1) - d_k, d_(k+2) - d_(k+1)) / 2 (distances from x0, 1-based),
+    every distance changes by less than r, so the k nearest of x are those of x0 and its
+    (k+1)-th nearest is theirs: the field at x from them is exactly the field of a fresh query.
+    Rows whose point left its radius are queried again (k + 2 neighbours)."""
+
+    def __init__(self, n, lumen):
+        self.lumen = lumen
+        self.k = min(NEIGHBOURS, len(lumen.areas) - 1)
+        self.x0 = np.zeros((n, 3))
+        self.near = np.zeros((n, self.k), np.int64)
+        self.outer = np.zeros(n, np.int64)
+        self.radius = np.full(n, -1.0)                  # < 0: never queried
+
+    def of(self, x, rows):
+        """(near (m, k) int, outer (m,) int) for the points x (m, 3) in rows (m,) int."""
+        step = x - self.x0[rows]
+        stale = np.einsum("md,md->m", step, step) >= self.radius[rows] ** 2
+        stale |= self.radius[rows] < 0
+        if stale.any():
+            self._query(x[stale], rows[stale])
+        return self.near[rows], self.outer[rows]
+
+    def _query(self, x, rows):
+        k, m = self.k, len(self.lumen.areas)
+        q = min(k + 2, m)
+        dist, idx = self.lumen.tree.query(x, k=q)
+        dist, idx = dist.reshape(len(x), q), idx.reshape(len(x), q)
+        self.x0[rows] = x
+        self.near[rows] = np.sort(idx[:, :k], axis=1)
+        self.outer[rows] = idx[:, k]
+        if q == k + 2:
+            gap = np.minimum(dist[:, k] - dist[:, k - 1], dist[:, k + 1] - dist[:, k])
+            self.radius[rows] = REUSE_SHARE * 0.5 * gap
+        else:                                           # too few triangles for a (k+2)-th: no reuse
+            self.radius[rows] = 0.0

@@ -50,6 +50,13 @@ class ImplicitSurface:
     def gradient(self, points: np.ndarray) -> np.ndarray:
         return self.value_and_gradient(points)[1]
 
+    def evaluator(self, n: int):
+        """callable(points (m, 3), rows (m,) int) -> (f (m,), grad f (m, 3)), for the repeated
+        evaluations of one batch of n points (the Newton steps of a projection): rows index the
+        points in the batch, so a surface may reuse work per row between calls (LumenSurface keeps
+        each row's triangle neighbourhood). The values are value_and_gradient's exactly."""
+        return lambda points, rows: self.value_and_gradient(points)
+
     def project_to_surface(self, points: np.ndarray, tol: float = 1e-10, max_iter: int = 30,
                            max_step: float | None = None, strict: bool = True) -> Projection:
         """Move points onto f = iso by Newton steps along the gradient (Algorithm 1).
@@ -64,10 +71,11 @@ class ImplicitSurface:
         iters = np.zeros(n, dtype=np.int64)
         residual = np.full(n, np.inf)
         active = np.arange(n)
+        evaluate = self.evaluator(n)
         for it in range(max_iter + 1):
             if active.size == 0:
                 break
-            f, g = self.value_and_gradient(x[active])
+            f, g = evaluate(x[active], active)
             F = f - self.iso
             residual[active] = np.abs(F)
             done = np.abs(F) <= tol
@@ -115,10 +123,11 @@ def project_in_plane(surface, points, normals, tol, max_iter=40, max_step=None):
         max_step = np.broadcast_to(np.asarray(max_step, float), (n,))
     trial = x.copy()
     active = np.arange(n)
+    evaluate = surface.evaluator(n)
     for it in range(2 * max_iter + 1):
         if active.size == 0:
             break
-        f, g = surface.value_and_gradient(trial[active])
+        f, g = evaluate(trial[active], active)
         F = f - surface.iso
         aF = np.abs(F)
         accept = (aF < residual[active]) | (lam[active] < 1e-3)

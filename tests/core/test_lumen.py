@@ -48,6 +48,30 @@ def test_lumen_gradient_is_the_derivative_of_its_value(tube_lumen):
     assert np.abs(g - fd).max() < 2e-3
 
 
+def test_reused_neighbourhoods_give_the_fresh_field_bit_for_bit():
+    # the rows of a batch keep their triangle neighbourhoods between evaluations (lumen
+    # _Neighbourhoods): after a walk of small and large moves, each point's value and gradient
+    # are those of a surface that never saw the batch, exactly
+    pts, faces = jittered_tube(length=10.0, radius=1.0, n_along=60, n_around=48)
+    walked = LumenSurface(pts, faces, InsideTest(pts, faces))
+    rng = np.random.default_rng(11)
+    x = np.c_[rng.uniform(-0.7, 0.7, (300, 2)), rng.uniform(2, 8, 300)]
+    walked.value_and_gradient(x)
+    evaluate = walked.evaluator(len(x))
+    reused = {}
+    for size in (1e-6, 1e-3, 0.05, 1e-4, 0.3, 1e-5):
+        x = x + rng.normal(scale=size, size=x.shape)
+        rows = np.sort(rng.choice(len(x), 200, replace=False))
+        hoods = walked._hoods[len(x)]
+        before = hoods.x0[rows].copy()
+        f, g = evaluate(x[rows], rows)
+        reused[size] = int((hoods.x0[rows] == before).all(axis=1).sum())
+        fresh = LumenSurface(pts, faces, InsideTest(pts, faces))
+        f0, g0 = fresh.value_and_gradient(x[rows])
+        assert np.array_equal(f, f0) and np.array_equal(g, g0), size
+    assert reused[1e-6] > 190 and reused[1e-5] > 100 and reused[0.3] < 5, reused
+
+
 def test_a_coarse_tube_is_fitted_between_its_vertices_and_its_facets():
     # 10 triangles around a unit circle: vertices at radius 1, facet centres at cos(18 deg) =
     # 0.951. Plain IMLS puts the surface outside the vertices (every triangle lies inside its
