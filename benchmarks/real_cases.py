@@ -9,7 +9,9 @@ and from the files they write:
 * the skeleton's self-check: points or chords outside the surface, share of the surface > 1
   local radius from the skeleton's tube (tubemesh.skeleton_check);
 * the mesh: elements, certified valid (Bernstein certificate: 0 invalid, 0 uncertain), min
-  scaled Jacobian, blocks that needed the softening fallback;
+  scaled Jacobian, blocks that needed the softening fallback, pairs of boundary quads that cross
+  between their nodes (tubemesh.intersections: the certificate proves each element, not that two
+  distant ones keep apart);
 * wall distance, relative to the local radius (local_radii: the radius of the vessel a point
   lies on, i.e. of the nearby skeleton point whose sphere is nearest; before 2026-12-24 the
   nearest skeleton point's, which near a thin branch measured the trunk in its radii): mesh
@@ -200,7 +202,8 @@ def run_case(case, args, work: Path, wall: str = "convolution") -> dict:
         return row
     row.update(elements=m_sum["elements"], min_sj=m_sum["min_scaled_jacobian"],
                certified=m_sum["certified_invalid"] == 0 and m_sum["uncertain"] == 0,
-               fallback=m_sum.get("fallback", {}).get("fallback_blocks", 0))
+               fallback=m_sum.get("fallback", {}).get("fallback_blocks", 0),
+               crossings=m_sum.get("wall_self_intersections", 0))
     if against is not None:
         row.update(wall_distances(mesh_path, sk_path, surface_triangles(against, kind)))
     return row
@@ -214,7 +217,8 @@ def fmt_row(r) -> list:
     if "error" in r:
         return cells + [r["error"][:90]] + [""] * 7
     cells += [f"{100 * r['uncovered']:.1f} %" if r.get("uncovered") is not None else "-", str(r.get("outside", "-")),
-              f"{r['elements']}", ("yes" if r["certified"] else "NO") + (f", {r['fallback']} softened" if r["fallback"] else ""),
+              f"{r['elements']}", ("yes" if r["certified"] else "NO") + (f", {r['fallback']} softened" if r["fallback"] else "")
+              + (f", {r['crossings']} wall crossing(s)" if r["crossings"] else ""),
               f"{r['min_sj']:.3f}"]
     if "in_beyond" in r:
         cells += [f"{r['out_median']:.3f} / {r['out_p95']:.3f} / {100 * r['out_beyond']:.1f} %",
