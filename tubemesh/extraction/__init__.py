@@ -145,11 +145,12 @@ def _contraction_graph(s: _Surface, o: ExtractionOptions) -> tuple:
     def contract(**laplacian):
         c = contract_mesh(vc, fc, max_iterations=o.max_iterations, area_ratio=o.area_ratio, s_l=o.s_l,
                           wl0_factor=o.wl0_factor, **laplacian)
-        r = radius_fn(c.points)
+        d_raw = radius_fn(c.points)
         # smooth the radius estimate over the mesh so stragglers get their neighbourhood's size
+        r = d_raw
         for _ in range(10):
             r = adj @ r
-        return c, np.maximum(r, 0.05 * np.median(r)), radius_fn(c.points)
+        return c, np.maximum(r, 0.05 * np.median(r)), d_raw
 
     con, rx, d_raw = contract()
     x = con.points

@@ -88,7 +88,7 @@ def _prune(g: _Graph, radius_fn, factor: float, protect=()):
                 a, b, ch = b, a, ch[::-1]
             if not (deg[b] == 1 and deg[a] >= 3) or b in protect:
                 continue
-            r = radius_fn(g.points[ch])
+            r = all_r[ch]
             r_tip = float(np.median(r[1:])) if len(ch) > 1 else float(r[0])
             # how far the tip's inscribed sphere sticks out of the union of the spheres of the
             # rest of the skeleton (a spurious stub lies inside its parent vessel)
