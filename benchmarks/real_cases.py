@@ -218,7 +218,7 @@ def fmt_row(r) -> list:
         return cells + [r["error"][:90]] + [""] * 7
     cells += [f"{100 * r['uncovered']:.1f} %" if r.get("uncovered") is not None else "-", str(r.get("outside", "-")),
               f"{r['elements']}", ("yes" if r["certified"] else "NO") + (f", {r['fallback']} softened" if r["fallback"] else "")
-              + (f", {r['crossings']} wall crossing(s)" if r["crossings"] else ""),
+              + (f", {r['crossings']} wall crossing(s)" if r.get("crossings") else ""),
               f"{r['min_sj']:.3f}"]
     if "in_beyond" in r:
         cells += [f"{r['out_median']:.3f} / {r['out_p95']:.3f} / {100 * r['out_beyond']:.1f} %",

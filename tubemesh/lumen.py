@@ -53,7 +53,7 @@ CHUNK = 20000
 #: the neighbourhoods of batches of up to CACHED_ROWS points are kept for the next batch of the
 #: same size (the optimiser projects the same nodes again and again), of the CACHED_BATCHES sizes
 #: seen last
-CACHED_ROWS, CACHED_BATCHES = 50000, 8
+CACHED_ROWS, CACHED_BATCHES = CHUNK, 8
 #: a row's neighbourhood is reused while its point stays within this share of the half gap
 #: around the (k+1)-th neighbour's distance (the share keeps rounding out of the proof)
 REUSE_SHARE = 0.9
