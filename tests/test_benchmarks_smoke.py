@@ -137,3 +137,6 @@ def test_real_cases_error_row_has_the_table_width():
             "elements": 10, "certified": True, "fallback": 0, "min_sj": 0.5, "t_skeleton": 1.0, "t_mesh": 2.0}
     bad = {"name": "b", "expected": (3, 1, 0), "found": (3, 1, 0), "method": "m", "error": "mesh: error: x"}
     assert len(rc.fmt_row(bad)) == len(rc.fmt_row(good)) == 12
+    # a mesh whose wall quads cross between nodes says so beside its certificate
+    assert rc.fmt_row(good)[7] == "yes"
+    assert rc.fmt_row({**good, "crossings": 2})[7] == "yes, 2 wall crossing(s)"
