@@ -20,6 +20,8 @@ Units: any length unit (the input's); everything scales with the triangles.
 """
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -110,7 +112,7 @@ class LumenSurface(ImplicitSurface):
         self.normals = cross[keep] / double_area[keep, None]
         self.areas = 0.5 * double_area[keep]
         self.tree = cKDTree(self.centroids)
-        self._hoods = {}                                # batch size -> _Neighbourhoods
+        self._hoods = {}                    # (thread, batch size) -> _Neighbourhoods, least recent first
         size = np.sqrt(self.areas)
         _, near = self.tree.query(self.centroids, k=min(8, len(size)))
         local = size[near].mean(axis=1)
@@ -143,13 +145,14 @@ class LumenSurface(ImplicitSurface):
         query point (_Neighbourhoods), so the Newton steps of a projection, and the optimiser's
         projections of the same nodes batch after batch, query the k-d tree only where a point
         has moved out of it (the query is most of a fresh evaluation's cost)."""
-        hoods = self._hoods.get(n)
+        key = (threading.get_ident(), n)           # a thread's rows are its own
+        hoods = self._hoods.pop(key, None)
         if hoods is None:
             hoods = _Neighbourhoods(n, self)
-            if n <= CACHED_ROWS:
-                self._hoods[n] = hoods
-                while len(self._hoods) > CACHED_BATCHES:
-                    self._hoods.pop(next(iter(self._hoods)))
+        if n <= CACHED_ROWS:
+            self._hoods[key] = hoods                # the most recent last
+            while len(self._hoods) > CACHED_BATCHES:
+                self._hoods.pop(next(iter(self._hoods)))
 
         def evaluate(points, rows):
             x = np.asarray(points, float).reshape(-1, 3)

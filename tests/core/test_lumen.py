@@ -1,4 +1,6 @@
 """The wall on the patient's lumen: the IMLS surface of the input triangles (tubemesh.lumen)."""
+import threading
+
 import numpy as np
 import pytest
 
@@ -62,7 +64,7 @@ def test_reused_neighbourhoods_give_the_fresh_field_bit_for_bit():
     for size in (1e-6, 1e-3, 0.05, 1e-4, 0.3, 1e-5):
         x = x + rng.normal(scale=size, size=x.shape)
         rows = np.sort(rng.choice(len(x), 200, replace=False))
-        hoods = walked._hoods[len(x)]
+        hoods = walked._hoods[(threading.get_ident(), len(x))]
         before = hoods.x0[rows].copy()
         f, g = evaluate(x[rows], rows)
         reused[size] = int((hoods.x0[rows] == before).all(axis=1).sum())
