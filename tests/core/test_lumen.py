@@ -74,6 +74,29 @@ def test_reused_neighbourhoods_give_the_fresh_field_bit_for_bit():
     assert reused[1e-6] > 190 and reused[1e-5] > 100 and reused[0.3] < 5, reused
 
 
+def test_threads_sharing_a_lumen_get_the_fresh_field():
+    # two threads walk batches of the same size through one surface at once: each keeps its
+    # own neighbourhoods, so neither sees the other's rows
+    from concurrent.futures import ThreadPoolExecutor
+    pts, faces = jittered_tube(length=10.0, radius=1.0, n_along=60, n_around=48)
+    shared = LumenSurface(pts, faces, InsideTest(pts, faces))
+    fresh = LumenSurface(pts, faces, InsideTest(pts, faces))
+    rng = np.random.default_rng(5)
+    starts = [np.c_[rng.uniform(-0.7, 0.7, (400, 2)), rng.uniform(2, 8, 400)] for _ in range(2)]
+
+    def walk(x):
+        out = []
+        for step in range(20):
+            x = x + 1e-4 * np.sin(step + x)
+            out.append((x, *shared.value_and_gradient(x)))
+        return out
+    with ThreadPoolExecutor(2) as pool:
+        walks = list(pool.map(walk, starts))
+    for x, f, g in (item for w in walks for item in w):
+        f0, g0 = fresh.value_and_gradient(x)
+        assert np.array_equal(f, f0) and np.array_equal(g, g0)
+
+
 def test_a_coarse_tube_is_fitted_between_its_vertices_and_its_facets():
     # 10 triangles around a unit circle: vertices at radius 1, facet centres at cos(18 deg) =
     # 0.951. Plain IMLS puts the surface outside the vertices (every triangle lies inside its
