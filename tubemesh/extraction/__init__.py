@@ -60,7 +60,7 @@ from ..medial_paths import covering_tree, interior_voronoi
 from ..skeleton import Skeleton
 from ..skeleton_check import check_skeleton
 from .base import ExtractionError, ExtractionOptions, _SingleCluster
-from .caps import ends_in_cap_planes
+from .caps import CapCandidates, cap_candidates, ends_in_cap_planes
 from .contraction import ContractionResult, contract_mesh, cotangent_laplacian
 from .ends import _attach_caps, _end_radii, _extend_ends, _points_at, _reach_closed_ends, _resample_graph
 from .graph import _center_points, _Graph, _medial, _merge_junctions, _prune, _tangents, _unkink
@@ -95,6 +95,8 @@ class _Surface:
     inside:              InsideTest of the closed surface.
     fine_vertices, fine_faces: the full-resolution surface (distance_surface, or the above).
     samples, sample_tree: points on the fine surface and their KD-tree (distance queries).
+    candidate_caps: the fine surface's open-end loops and triangle planes (caps.cap_candidates),
+                         where each method's skeleton ends are put in the cap planes.
     """
 
     vertices: np.ndarray
@@ -109,6 +111,7 @@ class _Surface:
     fine_faces: np.ndarray
     samples: np.ndarray
     sample_tree: cKDTree
+    candidate_caps: CapCandidates
 
     def radius_fn(self, p):
         """(k,) float distance of points (k, 3) to the fine surface."""
@@ -128,7 +131,7 @@ class _Surface:
         samples = _surface_samples(vd, fd)
         vc, fc, caps, cap_r = cap_boundary_loops(v, f)
         return cls(v, f, vc, fc, caps, cap_r, surface_genus(vc, fc), InsideTest(vc, fc), vd, fd, samples,
-                   cKDTree(samples))
+                   cKDTree(samples), cap_candidates(vd, fd))
 
 
 def _contraction_graph(s: _Surface, o: ExtractionOptions) -> tuple:
@@ -250,7 +253,8 @@ def _finish(g: _Graph, s: _Surface, o: ExtractionOptions, name: str, tidy_ends: 
     # radius of the first point (from the end) whose sphere no longer touches the cap
     radii = _end_radii(p, e, radii, cap_nodes)
     radii = np.maximum(radii, 1e-6 * _diag(s.vertices))
-    sk, caps = ends_in_cap_planes(Skeleton(p, radii, e, name=name), s.fine_vertices, s.fine_faces)
+    sk, caps = ends_in_cap_planes(Skeleton(p, radii, e, name=name), s.fine_vertices, s.fine_faces,
+                                  s.candidate_caps)
     placed = np.union1d(cap_nodes, np.array(sorted(caps), np.int64))     # on the surface: not tested
     sk = _reach_closed_ends(sk, inside, placed).validate()
     check = check_skeleton(sk, s.fine_vertices, s.fine_faces, inside, radius_fn, caps=len(s.caps),

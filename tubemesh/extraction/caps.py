@@ -201,18 +201,31 @@ def _placed(sk: Skeleton, end: int, direction, cap: Cap) -> bool:
     return bool(np.linalg.norm(sk.points[end] - cap.centroid) < 1e-3 * r and direction @ cap.normal > np.cos(1e-2))
 
 
-def ends_in_cap_planes(sk: Skeleton, vertices, faces) -> tuple:
-    """(Skeleton, {endpoint id: Cap} of the ends in their cap planes) with the ends of sk put in the cap
-    planes of the triangle surface vertices (n, 3), faces (m, 3) (same unit and frame) by
-    ends_on_caps: an open end's boundary loop (centroid and least-squares plane) within
-    CAP_SEARCH radii of the endpoint and CAP_LATERAL of its axis, else a flat cap face
-    (flat_cap). Ends already there, rounded ends and ends too short to blend are left alone (only
-    the first are in the returned dict)."""
+@dataclass(frozen=True)
+class CapCandidates:
+    """What ends_in_cap_planes looks for caps in, computed once per surface: the open ends'
+    boundary loops (centres (k, 3), unit normals (k, 3), sign arbitrary) and the triangles'
+    centroids (m, 3), unit normals (m, 3) and areas (m,)."""
+
+    loop_centres: np.ndarray
+    loop_normals: np.ndarray
+    centroids: np.ndarray
+    normals: np.ndarray
+    areas: np.ndarray
+
+    def validate(self) -> "CapCandidates":
+        if self.loop_centres.shape != self.loop_normals.shape:
+            raise ValueError(f"{len(self.loop_centres)} loop centres but {len(self.loop_normals)} loop normals")
+        m = len(self.centroids)
+        if self.normals.shape != (m, 3) or self.areas.shape != (m,):
+            raise ValueError(f"{m} triangle centroids but normals {self.normals.shape}, areas {self.areas.shape}")
+        return self
+
+
+def cap_candidates(vertices, faces) -> CapCandidates:
+    """CapCandidates of the triangle surface vertices (n, 3), faces (m, 3)."""
     from .surface_mesh import boundary_loops, cap_boundary_loops
     v, f = np.asarray(vertices, float), np.asarray(faces, np.int64)
-    ends, directions = sk.end_directions()
-    if len(ends) == 0:
-        return sk, {}
     vc, _, centre_ids, _ = cap_boundary_loops(v, f)
     centres = vc[centre_ids]
     b, lab = boundary_loops(f, len(v))
@@ -221,7 +234,22 @@ def ends_in_cap_planes(sk: Skeleton, vertices, faces) -> tuple:
     cross = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
     area = 0.5 * np.linalg.norm(cross, axis=1)
     normal = cross / np.maximum(2.0 * area, 1e-300)[:, None]
-    centroid = corners.mean(axis=1)
+    return CapCandidates(centres, loop_n, corners.mean(axis=1), normal, area).validate()
+
+
+def ends_in_cap_planes(sk: Skeleton, vertices, faces, candidates: CapCandidates | None = None) -> tuple:
+    """(Skeleton, {endpoint id: Cap} of the ends in their cap planes) with the ends of sk put in the cap
+    planes of the triangle surface vertices (n, 3), faces (m, 3) (same unit and frame) by
+    ends_on_caps: an open end's boundary loop (centroid and least-squares plane) within
+    CAP_SEARCH radii of the endpoint and CAP_LATERAL of its axis, else a flat cap face
+    (flat_cap). Ends already there, rounded ends and ends too short to blend are left alone (only
+    the first are in the returned dict). candidates: cap_candidates(vertices, faces), when the
+    caller places several skeletons' ends on one surface."""
+    ends, directions = sk.end_directions()
+    if len(ends) == 0:
+        return sk, {}
+    c = cap_candidates(vertices, faces) if candidates is None else candidates
+    centres, loop_n, centroid, normal, area = c.loop_centres, c.loop_normals, c.centroids, c.normals, c.areas
     caps, moved = {}, {}                             # in their plane already / to be moved
     for end, d in zip(ends, directions):             # the skeleton's few endpoints
         p, r = sk.points[end], sk.radii[end]
