@@ -215,3 +215,9 @@ def test_centerline_ends_moved_into_the_lumen_cap_planes_keep_their_ids():
     assert np.allclose(out.points[5], sk.points[5])            # beyond both blends: untouched
     again, _ = ends_in_cap_planes(out, v, f)
     assert np.array_equal(again.points, out.points) and np.array_equal(again.edges, out.edges)
+    # the surface's cap candidates found once serve every skeleton placed on it, to the bit
+    from tubemesh.extraction.caps import cap_candidates
+    shared = cap_candidates(v, f)
+    assert len(shared.loop_centres) == 0 and len(shared.areas) == len(f)     # a closed tube: flat caps
+    same, same_caps = ends_in_cap_planes(sk, v, f, shared)
+    assert np.array_equal(same.points, out.points) and sorted(same_caps) == sorted(caps)
