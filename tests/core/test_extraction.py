@@ -221,3 +221,15 @@ def test_centerline_ends_moved_into_the_lumen_cap_planes_keep_their_ids():
     assert len(shared.loop_centres) == 0 and len(shared.areas) == len(f)     # a closed tube: flat caps
     same, same_caps = ends_in_cap_planes(sk, v, f, shared)
     assert np.array_equal(same.points, out.points) and sorted(same_caps) == sorted(caps)
+
+
+def test_unique_pairs_is_numpys_row_unique():
+    """surface_mesh.unique_pairs returns np.unique(axis=0)'s rows, inverse and counts exactly."""
+    from tubemesh.extraction.surface_mesh import unique_pairs
+    rng = np.random.default_rng(0)
+    for n in (1, 7, 5000):
+        p = rng.integers(0, n, (4000, 2))
+        rows, inv, counts = np.unique(p, axis=0, return_inverse=True, return_counts=True)
+        r2, i2, c2 = unique_pairs(p, return_inverse=True, return_counts=True)
+        assert np.array_equal(rows, r2) and np.array_equal(inv.reshape(-1), i2) and np.array_equal(counts, c2)
+    assert unique_pairs(np.zeros((0, 2), np.int64)).shape == (0, 2)

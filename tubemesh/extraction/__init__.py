@@ -76,6 +76,7 @@ from .surface_mesh import (
     surface_genus,
     surface_topology,
     triangle_areas,
+    unique_pairs,
 )
 from .surgery import Contracted, _axis_graph, _length_kept, _path_graph, _tree_graph
 
@@ -143,7 +144,7 @@ def _contraction_graph(s: _Surface, o: ExtractionOptions) -> tuple:
     adj = coo_matrix((np.ones(len(ee)), tuple(ee.T)), shape=(nv, nv)).tocsr()
     adj = adj.maximum(adj.T) + diags(np.ones(nv))
     adj = diags(1.0 / np.asarray(adj.sum(1)).ravel()) @ adj
-    mesh_edges = np.unique(np.sort(ee, axis=1), axis=0)
+    mesh_edges = unique_pairs(np.sort(ee, axis=1))
 
     def contract(**laplacian):
         c = contract_mesh(vc, fc, max_iterations=o.max_iterations, area_ratio=o.area_ratio, s_l=o.s_l,

@@ -67,6 +67,18 @@ def clean_triangles(vertices, faces, merge_tol: float = 1e-7, largest_only: bool
     return v[used], new[f]
 
 
+def unique_pairs(pairs, return_inverse: bool = False, return_counts: bool = False):
+    """np.unique(pairs, axis=0, ...) of (k, 2) non-negative int pairs through one int64 key per
+    row: the same rows in the same order, the same inverse and counts, without the row sort's
+    structured view (the extraction's edge sets: most of its np.unique time)."""
+    p = np.asarray(pairs, np.int64).reshape(-1, 2)
+    n = int(p.max()) + 1 if len(p) else 1
+    out = np.unique(p[:, 0] * n + p[:, 1], return_inverse=return_inverse, return_counts=return_counts)
+    keys = out[0] if isinstance(out, tuple) else out
+    rows = np.stack([keys // n, keys % n], axis=1)
+    return (rows, *out[1:]) if isinstance(out, tuple) else rows
+
+
 def _edges(faces):
     """Half-edges (3m, 2) in face order: (f0,f1), (f1,f2), (f2,f0) for each face."""
     return np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
@@ -80,7 +92,7 @@ def boundary_loops(faces, n_vertices=None):
     """
     he = _edges(np.asarray(faces, np.int64))
     key = np.sort(he, axis=1)
-    _, inv, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    _, inv, counts = unique_pairs(key, return_inverse=True, return_counts=True)
     inv = inv.reshape(-1)
     b = he[counts[inv] == 1]
     if len(b) == 0:
@@ -118,7 +130,7 @@ def surface_genus(vertices, faces) -> int:
     """Genus of a closed connected triangle surface from its Euler characteristic."""
     f = np.asarray(faces, np.int64)
     n_v = len(np.unique(f))
-    n_e = len(np.unique(np.sort(_edges(f), axis=1), axis=0))
+    n_e = len(unique_pairs(np.sort(_edges(f), axis=1)))
     chi = n_v - n_e + len(f)
     return max(0, (2 - chi) // 2)
 
@@ -243,5 +255,5 @@ def inside_closed_surface(points, vertices, faces) -> np.ndarray:
 def _surface_samples(vertices, faces):
     """Points on the surface for distance queries: vertices, edge midpoints, face centroids."""
     v = vertices
-    e = np.unique(np.sort(_edges(faces), axis=1), axis=0)
+    e = unique_pairs(np.sort(_edges(faces), axis=1))
     return np.vstack([v, 0.5 * (v[e[:, 0]] + v[e[:, 1]]), v[faces].mean(1)])
