@@ -75,12 +75,14 @@ def _prune(g: _Graph, radius_fn, factor: float, protect=()):
     Stubs shorter than 1.5 junction radii whose tip radius is below 0.3 of the junction's (tip on
     a wall) are removed too."""
     protect = set(int(p) for p in protect)
+    all_r = None                             # the points' radii, kept through the compactions
     for _ in range(100):
         sk = g.skeleton()
         deg = sk.degree
         if len(sk.junctions) == 0:
             return
-        all_r = radius_fn(g.points)
+        if all_r is None:
+            all_r = radius_fn(g.points)
         cands = {}
         for ch in sk.branches:
             a, b = int(ch[0]), int(ch[-1])
@@ -108,6 +110,7 @@ def _prune(g: _Graph, radius_fn, factor: float, protect=()):
         for _, ch in cands.values():
             drop[ch[1:]] = True
         g.compact(~drop)
+        all_r = all_r[~drop]
 
 
 def _merge_junctions(g: _Graph, radius_fn, factor: float):
