@@ -51,6 +51,7 @@ This package holds the driver: both methods and the choice between them.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.sparse import coo_matrix, diags
@@ -96,8 +97,8 @@ class _Surface:
     inside:              InsideTest of the closed surface.
     fine_vertices, fine_faces: the full-resolution surface (distance_surface, or the above).
     samples, sample_tree: points on the fine surface and their KD-tree (distance queries).
-    candidate_caps: the fine surface's open-end loops and triangle planes (caps.cap_candidates),
-                         where each method's skeleton ends are put in the cap planes.
+    candidate_caps: the fine surface's open-end loops and triangle planes (caps.cap_candidates,
+                         found once, on first use), where each method's ends are put in the cap planes.
     """
 
     vertices: np.ndarray
@@ -112,7 +113,10 @@ class _Surface:
     fine_faces: np.ndarray
     samples: np.ndarray
     sample_tree: cKDTree
-    candidate_caps: CapCandidates
+
+    @cached_property
+    def candidate_caps(self) -> CapCandidates:
+        return cap_candidates(self.fine_vertices, self.fine_faces)
 
     def radius_fn(self, p):
         """(k,) float distance of points (k, 3) to the fine surface."""
@@ -132,7 +136,7 @@ class _Surface:
         samples = _surface_samples(vd, fd)
         vc, fc, caps, cap_r = cap_boundary_loops(v, f)
         return cls(v, f, vc, fc, caps, cap_r, surface_genus(vc, fc), InsideTest(vc, fc), vd, fd, samples,
-                   cKDTree(samples), cap_candidates(vd, fd))
+                   cKDTree(samples))
 
 
 def _contraction_graph(s: _Surface, o: ExtractionOptions) -> tuple:
