@@ -217,8 +217,8 @@ class _Neighbourhoods:
     def of(self, x, rows):
         """(near (m, k) int, outer (m,) int) for the points x (m, 3) in rows (m,) int."""
         step = x - self.x0[rows]
-        stale = np.einsum("md,md->m", step, step) >= self.radius[rows] ** 2
-        stale |= self.radius[rows] < 0
+        radius = self.radius[rows]
+        stale = (np.einsum("md,md->m", step, step) >= radius * radius) | (radius < 0)
         if stale.any():
             self._query(x[stale], rows[stale])
         return self.near[rows], self.outer[rows]

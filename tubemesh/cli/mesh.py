@@ -85,7 +85,7 @@ def mesh_summary(args, progress) -> tuple:
         # a refusal, not a usage error: the block and skeleton point, and nothing written
         Progress.warning(f"tubemesh mesh: {exc}")
         return {"output": None, "error": str(exc), "seconds": progress.seconds}, 1
-    mesh, bs, fallback = result.mesh, result.blocks, result.report
+    mesh, bs, report = result.mesh, result.blocks, result.report
     if mesh.n_cells == 0:
         raise InputError(f"{args.skeleton}: the mesh has no elements; nothing written")
     with progress.stage("quality"):
@@ -100,19 +100,19 @@ def mesh_summary(args, progress) -> tuple:
         with progress.stage("write"):
             write_mesh(mesh, out)
     summary = {"output": None if failed else str(out), "blocks": bs.n_blocks, "elements": mesh.n_cells, "nodes": mesh.n_points,
-               "order": mesh.order, "elements_per_block": fallback.get("elements_per_block"),
+               "order": mesh.order, "elements_per_block": report.get("elements_per_block"),
                "wall": "lumen" if "lumen" in mesh_options else "convolution",
                "min_scaled_jacobian": float(q.scaled_jacobian.min()),
                "invalid_elements": int(q.n_invalid), **validity_counts(q),
                "wall_self_intersections": crossings.count, "wall_deviation": strays.summary(), **mesh.summary(),
-               "optimisation": optimisation_summary(fallback), "fallback": fallback_summary(fallback),
+               "optimisation": optimisation_summary(report), "fallback": fallback_summary(report),
                "seconds": progress.seconds}
     if getattr(args, "cohort", None) is not None:    # a cohort's cases share their cells: say which
         import hashlib
 
         import numpy as np
         summary["cells_sha1"] = hashlib.sha1(np.ascontiguousarray(mesh.cells, np.int64).tobytes()).hexdigest()
-    report_warnings(fallback, q, crossings, progress)
+    report_warnings(report, q, crossings, progress)
     deviation_warning(strays, bs, mesh.order)
     if failed:
         progress.warning(f"--strict: {out} not written")
